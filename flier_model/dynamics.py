@@ -1,0 +1,176 @@
+"""Free-flier dynamics (2), contact dynamics (17)+(18) and plastic impact (19)+(21).
+
+All three are solved through the range-space (Schur complement) form of the saddle-point
+system, with a Cholesky factor of H:
+
+    [ H   -J^T ] [ Q_ddot ]   [ T - h            ]
+    [ J    0   ] [ F      ] = [ -A - stabilisation ]
+
+The stabilisation term is Baumgarte's 2 zeta omega s_dot + omega^2 s [choice: it keeps the
+restricted coordinates at zero over long runs; see `Settings`].
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg import cho_factor, cho_solve
+
+from .contact import (Character, ConstraintRows, FootKinematics, SoleContact, constraint_rows,
+                      corner_gaps, foot_kinematics)
+from .model import GRAVITY, FlierModel
+from .objects import ObjectKinematics
+
+
+@dataclass
+class SoleReaction:
+    """The reaction on one sole in contact (world axes unless named otherwise).
+
+    force: force on the foot (N); torque: torque on the foot about the sole centre (N m);
+    normal: force along the object's normal (N); cop_S: centre of pressure in the sole frame
+    (m, FULL contact), or along the edge from its midpoint (m, EDGE); margins: event functions
+    that are positive while the CoP is inside the sole (FULL: front, right, rear, left edge) or
+    inside the edge (EDGE: towards corner b, towards corner a); all scaled by the normal force so
+    they stay continuous through lift-off.
+    """
+
+    character: Character
+    F: np.ndarray
+    force: np.ndarray
+    torque: np.ndarray
+    normal: float
+    cop: np.ndarray
+    margins: np.ndarray
+
+
+@dataclass
+class Evaluation:
+    """Everything computed at one (t, q, v) for one contact set."""
+
+    t: float
+    q: np.ndarray
+    v: np.ndarray
+    obj: ObjectKinematics
+    tau: np.ndarray
+    a: np.ndarray
+    H: np.ndarray
+    h: np.ndarray
+    feet: list[FootKinematics]
+    rows: list[ConstraintRows | None]
+    reactions: list[SoleReaction | None]
+    gaps: list[np.ndarray] = field(default_factory=list)
+
+
+def mass_matrix_and_bias(model: FlierModel, data: pin.Data, q: np.ndarray, v: np.ndarray):
+    """H(Q) (symmetric, nv x nv) and h(Q, Q_dot) (Coriolis, centrifugal and gravity)."""
+    pm = model.pin_model
+    H = pin.crba(pm, data, q)
+    H = np.triu(H) + np.triu(H, 1).T  # Pinocchio fills the upper triangle only
+    h = pin.nle(pm, data, q, v)
+    return H, h.copy()
+
+
+def kinematics(model: FlierModel, data: pin.Data, q: np.ndarray, v: np.ndarray) -> list[FootKinematics]:
+    pm = model.pin_model
+    pin.forwardKinematics(pm, data, q, v, np.zeros(model.nv))
+    pin.computeJointJacobians(pm, data, q)
+    pin.updateFramePlacements(pm, data)
+    return [foot_kinematics(model, data, i) for i in range(len(model.soles))]
+
+
+def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.ndarray,
+             obj: ObjectKinematics, tau: np.ndarray, contacts, *, omega: float, zeta: float) -> Evaluation:
+    """Solve the dynamics at one instant: free flier when no contact, else (17)+(18).
+
+    Args:
+        tau: joint torques (n), N m.
+        contacts: per sole, a SoleContact or None.
+        omega, zeta: Baumgarte stabilisation frequency (rad/s) and damping ratio.
+    """
+    H, h = mass_matrix_and_bias(model, data, q, v)
+    feet = kinematics(model, data, q, v)
+    T = np.concatenate([np.zeros(6), tau])
+    rows = [constraint_rows(fk, c, obj, v) if c is not None else None for fk, c in zip(feet, contacts)]
+    active = [r for r in rows if r is not None]
+    chol = cho_factor(H)
+    a0 = cho_solve(chol, T - h)
+    reactions: list[SoleReaction | None] = [None] * len(rows)
+    if active:
+        J = np.vstack([r.J for r in active])
+        rhs = -np.concatenate([r.A + 2 * zeta * omega * r.s_dot + omega ** 2 * r.s for r in active])
+        MinvJT = cho_solve(chol, J.T)
+        F_all = np.linalg.solve(J @ MinvJT, rhs - J @ a0)
+        a = a0 + MinvJT @ F_all
+        k = 0
+        for i, r in enumerate(rows):
+            if r is None:
+                continue
+            m = len(r.A)
+            reactions[i] = sole_reaction(model, i, feet[i], contacts[i], r, obj, F_all[k:k + m])
+            k += m
+    else:
+        a = a0
+    gaps = [corner_gaps(fk, obj) for fk in feet]
+    return Evaluation(t, q, v, obj, tau, a, H, h, feet, rows, reactions, gaps)
+
+
+def wrench_from_rows(rows: ConstraintRows, obj: ObjectKinematics, F: np.ndarray, p_ref: np.ndarray):
+    """World force and torque about p_ref of the reaction F of one contact's rows."""
+    force = obj.R @ F[:3]
+    torque = rows.rot_axes.T @ F[3:] + np.cross(rows.p_point - p_ref, force)
+    return force, torque
+
+
+def sole_reaction(model: FlierModel, i: int, fk: FootKinematics, contact: SoleContact,
+                  rows: ConstraintRows, obj: ObjectKinematics, F: np.ndarray) -> SoleReaction:
+    force, torque = wrench_from_rows(rows, obj, F, fk.p_center)
+    normal = float(F[2])
+    sole = model.soles[i]
+    ch = contact.character
+    if ch == Character.FULL:
+        xS, yS, zS = fk.R_S.T
+        fn = zS @ force
+        tx, ty = xS @ torque, yS @ torque
+        half_l, half_w = sole.length / 2, sole.width / 2
+        # CoP in the sole frame: x = -ty/fn, y = tx/fn; margins = fn * (distance to each edge)
+        margins = np.array([half_l * fn + ty, half_w * fn + tx, half_l * fn - ty, half_w * fn - tx])
+        cop = np.array([-ty / fn, tx / fn]) if fn != 0 else np.full(2, np.nan)
+    elif ch == Character.EDGE:
+        a_idx, b_idx = contact.edge_corners()
+        e = fk.p_corners[b_idx] - fk.p_corners[a_idx]
+        half = np.linalg.norm(e) / 2
+        e /= 2 * half
+        n = obj.R[:, 2]
+        torque_mid = torque + np.cross(fk.p_center - rows.p_point, force)
+        lever = torque_mid @ np.cross(n, e)  # = -c * f_n, c the CoP along e from the midpoint
+        margins = np.array([half * normal + lever, half * normal - lever])
+        cop = np.array([-lever / normal if normal != 0 else np.nan])
+    else:
+        margins = np.zeros(0)
+        cop = np.zeros(0)
+    return SoleReaction(ch, F, force, torque, normal, cop, margins)
+
+
+def solve_impact(H: np.ndarray, J: np.ndarray, target_jump: np.ndarray):
+    """Plastic impact: H dQ = J^T P (19) and J dQ = target_jump (21, = -s_dot^c(t0-)).
+
+    Returns:
+        (dQ, P): velocity jump (nv) and impulse (m), in the rows' axes.
+    """
+    chol = cho_factor(H)
+    MinvJT = cho_solve(chol, J.T)
+    P = np.linalg.lstsq(J @ MinvJT, target_jump, rcond=None)[0]
+    return MinvJT @ P, P
+
+
+def pd_torque(model: FlierModel, q: np.ndarray, v: np.ndarray, q_ref, dq_ref, tau_ff,
+              k: np.ndarray | None = None, b: np.ndarray | None = None) -> np.ndarray:
+    """Local PD control (22): tau = -k (q - q*) - b (q_dot - q_dot*) + tau_ff (N m)."""
+    k = model.k if k is None else k
+    b = model.b if b is None else b
+    return -k * (q[7:] - q_ref) - b * (v[6:] - dq_ref) + tau_ff
+
+
+def gravity_vector() -> np.ndarray:
+    return np.array([0.0, 0.0, -GRAVITY])

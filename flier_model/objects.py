@@ -1,0 +1,142 @@
+"""External objects: the ground, or a body whose motion is given as functions of time.
+
+An object carries a frame O (its surface is the plane z_O = 0, normal +z_O) and a support
+region on that surface that decides which sole corners can touch it. Its motion is the pose
+X_WO(t) with the twist and acceleration of O in world axes:
+
+    p_WO (m), R_WO, v_WO = d p_WO/dt (m/s), w_WO (rad/s, world axes),
+    a_WO = d v_WO/dt (m/s^2), alpha_WO = d w_WO/dt (rad/s^2).
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ObjectKinematics:
+    """Pose, twist and acceleration of the object frame O in world, at one instant."""
+
+    p: np.ndarray
+    R: np.ndarray
+    v: np.ndarray
+    w: np.ndarray
+    a: np.ndarray
+    alpha: np.ndarray
+
+    def to_object(self, p_W: np.ndarray) -> np.ndarray:
+        """World point -> coordinates in O."""
+        return self.R.T @ (p_W - self.p)
+
+    def to_world(self, p_O: np.ndarray) -> np.ndarray:
+        return self.p + self.R @ p_O
+
+    def point_velocity(self, p_W: np.ndarray) -> np.ndarray:
+        """World velocity of the object's material point at world position p_W."""
+        return self.v + np.cross(self.w, p_W - self.p)
+
+
+def rpy_to_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll) (Z-Y-X convention)."""
+    cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    return np.array([
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ])
+
+
+def matrix_to_rpy(R: np.ndarray) -> np.ndarray:
+    """Inverse of rpy_to_matrix: (roll, pitch, yaw), rad."""
+    pitch = np.arcsin(np.clip(-R[2, 0], -1.0, 1.0))
+    return np.array([np.arctan2(R[2, 1], R[2, 2]), pitch, np.arctan2(R[1, 0], R[0, 0])])
+
+
+class ObjectMotion(ABC):
+    """The motion of an object frame; subclasses implement `at(t)`."""
+
+    @abstractmethod
+    def at(self, t: float) -> ObjectKinematics:
+        """Kinematics of the object frame at time t (s)."""
+
+    def is_still(self) -> bool:
+        return False
+
+
+class StillObject(ObjectMotion):
+    """An object at rest at a fixed pose (the ground by default)."""
+
+    def __init__(self, *, position=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0)):
+        z = np.zeros(3)
+        self._k = ObjectKinematics(np.array(position, dtype=float), rpy_to_matrix(*rpy), z, z, z, z)
+
+    def at(self, t: float) -> ObjectKinematics:
+        return self._k
+
+    def is_still(self) -> bool:
+        return True
+
+
+class PrescribedMotion(ObjectMotion):
+    """An object whose motion is given by a function t -> ObjectKinematics.
+
+    The caller is responsible for consistency (v = dp/dt and so on); `polynomial_motion`
+    builds consistent motions.
+    """
+
+    def __init__(self, kinematics: Callable[[float], ObjectKinematics]):
+        self._f = kinematics
+
+    def at(self, t: float) -> ObjectKinematics:
+        return self._f(t)
+
+
+def polynomial_motion(*, position=(0, 0, 0), velocity=(0, 0, 0), acceleration=(0, 0, 0),
+                      jerk=(0, 0, 0), rpy=(0.0, 0.0, 0.0), t0: float = 0.0) -> PrescribedMotion:
+    """A translating object (constant orientation) with p(t) a cubic in (t - t0).
+
+    Example: `jerk=(c, 0, 0)` ramps the horizontal acceleration as a_x = c (t - t0).
+    """
+    p0, v0, a0, j0 = (np.array(x, dtype=float) for x in (position, velocity, acceleration, jerk))
+    R = rpy_to_matrix(*rpy)
+    zero = np.zeros(3)
+
+    def f(t: float) -> ObjectKinematics:
+        s = t - t0
+        return ObjectKinematics(p0 + v0 * s + a0 * s * s / 2 + j0 * s ** 3 / 6, R,
+                                v0 + a0 * s + j0 * s * s / 2, zero, a0 + j0 * s, zero)
+
+    return PrescribedMotion(f)
+
+
+@dataclass(frozen=True)
+class SupportRegion:
+    """Where on the object's surface a sole corner can touch: a rectangle [x_min, x_max] x
+    [y_min, y_max] in object coordinates (m), or the whole plane (`SupportRegion.plane()`)."""
+
+    x_min: float = -np.inf
+    x_max: float = np.inf
+    y_min: float = -np.inf
+    y_max: float = np.inf
+
+    @classmethod
+    def plane(cls) -> "SupportRegion":
+        return cls()
+
+    def contains(self, p_O: np.ndarray) -> bool:
+        return bool(self.x_min <= p_O[0] <= self.x_max and self.y_min <= p_O[1] <= self.y_max)
+
+
+@dataclass(frozen=True)
+class ContactObject:
+    """An object the flier can touch: its motion and its support region."""
+
+    motion: ObjectMotion
+    support: SupportRegion = SupportRegion()
+
+    @classmethod
+    def ground(cls) -> "ContactObject":
+        return cls(StillObject())

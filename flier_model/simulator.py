@@ -1,0 +1,522 @@
+"""The hybrid simulation: free flight, impacts, contact motion and changes of contact character.
+
+Between events the state y = [q, v] is integrated with scipy's DOP853 (rtol 1e-10 by default).
+Every change is an event function of (t, y) located by scipy's root finder on the dense output
+(to about 1e-12 s), never by shrinking a fixed step:
+
+    touch-down / slap-back   gap of a free corner above the support reaches zero -> impact
+    to-edge                  the CoP of a FULL contact reaches an edge of the sole
+    to-corner                the CoP of an EDGE contact reaches the end of the edge
+    lift-off                 the normal reaction of a sole reaches zero
+
+After each event the contact set is made consistent (`_settle`): a contact whose normal force
+(or, at an impact, impulse) would pull is released, a CoP outside the sole turns the contact
+into an edge or corner contact, and an impact is re-solved with the new set.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Callable, Sequence
+
+import numpy as np
+import pinocchio as pin
+from scipy.integrate import solve_ivp
+
+from .contact import (Character, SoleContact, constraint_rows, corner_normal_accelerations,
+                      corner_normal_velocities, new_contact)
+from .dynamics import (Evaluation, evaluate, kinematics, mass_matrix_and_bias, pd_torque, sole_reaction,
+                       solve_impact, wrench_from_rows)
+from .model import CORNER_NAMES, EDGE_NAMES, FlierModel
+from .objects import ContactObject, rpy_to_matrix
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Numerical settings of the hybrid simulation [choice, see README]."""
+
+    rtol: float = 1e-10
+    atol: float = 1e-11
+    max_step: float = np.inf
+    baumgarte_omega: float = 20.0   # rad/s
+    baumgarte_zeta: float = 1.0
+    gap_hysteresis: float = 1e-12   # m: a corner touches at gap = -hysteresis, so a corner that
+    #                                 has just been released at gap 0 does not re-touch at once
+    touch_tolerance: float = 1e-9   # m: corners this close at an impact touch together
+    settle_speed: float = 1e-4      # m/s: an impact slower than this ends rocking (flat contact)
+    restitution: float = 0.0        # normal restitution of impacts (0: the paper's plastic impact)
+    max_events: int = 10000
+
+
+@dataclass
+class JointReference:
+    """Joint references of the PD control (22) as functions of time.
+
+    Each of q_ref (rad), dq_ref (rad/s), tau_ff (N m) is an array of n, or a callable t -> array.
+    """
+
+    q_ref: np.ndarray | Callable[[float], np.ndarray]
+    dq_ref: np.ndarray | Callable[[float], np.ndarray]
+    tau_ff: np.ndarray | Callable[[float], np.ndarray]
+
+    @classmethod
+    def hold(cls, q_ref: np.ndarray) -> "JointReference":
+        n = len(q_ref)
+        return cls(np.asarray(q_ref, dtype=float), np.zeros(n), np.zeros(n))
+
+    def at(self, t: float):
+        return tuple(x(t) if callable(x) else x for x in (self.q_ref, self.dq_ref, self.tau_ff))
+
+
+@dataclass
+class EventRecord:
+    """One entry of the event log."""
+
+    t: float
+    kind: str
+    sole: str
+    before: Character
+    after: Character
+    detail: dict = field(default_factory=dict)
+
+    def describe(self) -> str:
+        return f"t={self.t:.9f} s  {self.kind:11s} {self.sole:12s} {self.before.name} -> {self.after.name}"
+
+
+@dataclass
+class ImpactRecord:
+    """Velocity jump and impulses of one impact (the paper's Table 1)."""
+
+    t: float
+    dv: np.ndarray                 # velocity jump, Pinocchio v coordinates
+    impulse: np.ndarray            # total impulse on the flier, world axes (N s)
+    sole_impulses: dict            # sole name -> (force impulse, torque impulse about the sole
+    #                                centre), object axes (N s, N m s)
+    raw: np.ndarray                # P of (19)+(21), in the rows' axes
+    energy_lost: float             # J
+    v_before: np.ndarray
+    v_after: np.ndarray
+
+
+class Simulator:
+    """Hybrid simulation of one flier touching one object.
+
+    Args:
+        model: the flier.
+        obj: the object (motion and support region).
+        q, v: initial state (Pinocchio coordinates, see model.py).
+        t: initial time (s).
+        contacts: initial contact per sole (None: detect the soles touching at t).
+        reference: joint references (default: hold the model's reference posture).
+        k, b: PD gains (default: the model's).
+        settings: numerical settings.
+    """
+
+    def __init__(self, model: FlierModel, obj: ContactObject, q: np.ndarray, v: np.ndarray, *,
+                 t: float = 0.0, contacts: Sequence[SoleContact | None] | None = None,
+                 reference: JointReference | None = None, k=None, b=None,
+                 settings: Settings = Settings()):
+        self.model = model
+        self.obj = obj
+        self.settings = settings
+        self.data = model.pin_model.createData()
+        self.reference = reference or JointReference.hold(model.q_reference)
+        self.k = model.k if k is None else np.asarray(k, dtype=float)
+        self.b = model.b if b is None else np.asarray(b, dtype=float)
+        self.t = float(t)
+        self.q = np.array(q, dtype=float)
+        self.v = np.array(v, dtype=float)
+        self.events: list[EventRecord] = []
+        self.impacts: list[ImpactRecord] = []
+        self._cache: dict = {}
+        if contacts is None:
+            contacts = self._touching_contacts()
+        self.contacts: list[SoleContact | None] = list(contacts)
+        self.stop_reason: str | None = None
+
+    # -- evaluation ------------------------------------------------------------------------
+    def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        q_ref, dq_ref, tau_ff = self.reference.at(t)
+        return pd_torque(self.model, q, v, q_ref, dq_ref, tau_ff, self.k, self.b)
+
+    def evaluate(self, t: float, q: np.ndarray, v: np.ndarray, contacts=None) -> Evaluation:
+        contacts = self.contacts if contacts is None else contacts
+        s = self.settings
+        return evaluate(self.model, self.data, t, q, v, self.obj.motion.at(t), self.torque(t, q, v), contacts,
+                        omega=s.baumgarte_omega, zeta=s.baumgarte_zeta)
+
+    def current(self) -> Evaluation:
+        return self.evaluate(self.t, self.q, self.v)
+
+    def _evaluate_y(self, t: float, y: np.ndarray) -> Evaluation:
+        key = (t, y.tobytes())
+        ev = self._cache.get(key)
+        if ev is None:
+            q, v = self._split(y)
+            ev = self.evaluate(t, q, v)
+            if len(self._cache) > 16:
+                self._cache.clear()
+            self._cache[key] = ev
+        return ev
+
+    def _split(self, y: np.ndarray):
+        nq = self.model.nq
+        q = y[:nq].copy()
+        q[3:7] /= np.linalg.norm(q[3:7])
+        return q, y[nq:]
+
+    def _rhs(self, t: float, y: np.ndarray) -> np.ndarray:
+        ev = self._evaluate_y(t, y)
+        return np.concatenate([configuration_rate(ev.q, ev.v), ev.a])
+
+    # -- events ----------------------------------------------------------------------------
+    def _event_functions(self):
+        funcs, tags = [], []
+        hyst = self.settings.gap_hysteresis
+        ev = self.current()
+        arm = self._force_tolerance() * 1e-3
+        for i, c in enumerate(self.contacts):
+            touching = c.corners if c is not None else frozenset()
+            for k in range(4):
+                if k in touching:
+                    continue
+                funcs.append(self._make_gap_event(i, k, hyst))
+                tags.append(("touch", i, k))
+            if c is None:
+                continue
+            # A force or CoP event is armed only while its function is clearly positive: a
+            # contact held at zero (see _change) must not fire again at once.
+            if ev.reactions[i].normal > arm:
+                funcs.append(lambda t, y, i=i: self._evaluate_y(t, y).reactions[i].normal)
+                tags.append(("lift", i, None))
+            for k, margin in enumerate(ev.reactions[i].margins):
+                if margin <= arm:
+                    continue
+                funcs.append(lambda t, y, i=i, k=k: self._evaluate_y(t, y).reactions[i].margins[k])
+                tags.append(("cop", i, k))
+        for f in funcs:
+            f.terminal = True
+            f.direction = -1
+        return funcs, tags
+
+    def _make_gap_event(self, i: int, k: int, hyst: float):
+        def gap(t, y):
+            ev = self._evaluate_y(t, y)
+            if not self.obj.support.contains(ev.obj.to_object(ev.feet[i].p_corners[k])):
+                return 1.0
+            return ev.gaps[i][k] + hyst
+        return gap
+
+    # -- main loop -------------------------------------------------------------------------
+    def advance(self, t_end: float, *, sample_times: Sequence[float] = (), on_sample=None,
+                stop: Callable[[Evaluation], float] | None = None) -> None:
+        """Integrate from self.t to t_end across every event.
+
+        Args:
+            t_end: final time (s).
+            sample_times: times (s, increasing, in (t, t_end]) at which `on_sample(ev)` is called.
+            on_sample: callback receiving the Evaluation at each sample time.
+            stop: optional event function of the Evaluation; the run stops where it falls to zero.
+        """
+        samples = [ts for ts in sample_times if self.t < ts <= t_end]
+        while self.t < t_end and self.stop_reason is None:
+            if len(self.events) > self.settings.max_events:
+                raise RuntimeError(f"more than {self.settings.max_events} events before t = {t_end} s "
+                                   "(chattering contact?)")
+            self._settle()
+            funcs, tags = self._event_functions()
+            if stop is not None:
+                sf = lambda t, y: stop(self._evaluate_y(t, y))
+                sf.terminal, sf.direction = True, -1
+                funcs.append(sf)
+                tags.append(("stop", None, None))
+            y0 = np.concatenate([self.q, self.v])
+            s = self.settings
+            sol = solve_ivp(self._rhs, (self.t, t_end), y0, method="DOP853", rtol=s.rtol, atol=s.atol,
+                            max_step=s.max_step, events=funcs, dense_output=True)
+            if sol.status < 0:
+                raise RuntimeError(f"integration failed at t = {sol.t[-1]} s: {sol.message}")
+            t_stop = sol.t[-1]
+            while samples and samples[0] <= t_stop:
+                ts = samples.pop(0)
+                if on_sample is not None:
+                    q, v = self._split(sol.sol(ts))
+                    on_sample(self.evaluate(ts, q, v))
+            self.q, self.v = self._split(sol.y[:, -1])
+            self.t = float(t_stop)
+            if sol.status == 1:
+                fired = [(te[0], j) for j, te in enumerate(sol.t_events) if len(te)]
+                t_ev, j = min(fired)
+                self.t = float(t_ev)
+                self.q, self.v = self._split(sol.y_events[j][0])
+                self._handle(tags[j])
+            self._cache.clear()
+
+    def _handle(self, tag) -> None:
+        kind, i, k = tag
+        if kind == "stop":
+            self.stop_reason = "stop condition"
+            self.events.append(EventRecord(self.t, "stop", "", Character.NONE, Character.NONE))
+            return
+        if kind == "touch":
+            self._impact()
+            return
+        c = self.contacts[i]
+        if kind == "lift":
+            self._change(i, frozenset(), "lift-off")
+        elif c.character == Character.FULL:  # the CoP reached edge k
+            self._change(i, frozenset([k, (k + 1) % 4]), "to-edge", edge=EDGE_NAMES[k])
+        else:  # the CoP reached the end of the edge: corner b (k = 0) or a (k = 1)
+            a, b = c.edge_corners()
+            self._change(i, frozenset([b if k == 0 else a]), "to-corner", corner=CORNER_NAMES[b if k == 0 else a])
+
+    def _change(self, i: int, corners: frozenset[int], kind: str, **detail) -> bool:
+        """Give sole i the corner set `corners`, unless a corner it releases would be pushed into
+        the surface at once (then the change needs sliding, which is not modelled, and the
+        contact is held). Returns whether the change was made."""
+        c = self.contacts[i]
+        before = c.character if c is not None else Character.NONE
+        ev = self.current()
+        obj = ev.obj
+        trial = list(self.contacts)
+        trial[i] = new_contact(ev.feet[i], corners, obj) if corners else None
+        released = (c.corners - corners) & self._corners_at_surface(ev, i) if c is not None and corners else frozenset()
+        if released:
+            ev_trial = self.evaluate(self.t, self.q, self.v, trial)
+            acc = corner_normal_accelerations(ev_trial.feet[i], obj, ev_trial.v, ev_trial.a)
+            if min(acc[k] for k in released) < -1e-6:
+                self.events.append(EventRecord(self.t, "held", self.model.soles[i].name, before, before,
+                                               {"instead_of": kind, "reason": "a released corner would be pushed "
+                                                "into the surface (needs sliding, not modelled)", **detail}))
+                return False
+        self.contacts[i] = trial[i]
+        self._log(kind, i, before, **detail)
+        return True
+
+    def _log(self, kind: str, i: int, before: Character, **detail) -> None:
+        c = self.contacts[i]
+        after = c.character if c is not None else Character.NONE
+        self.events.append(EventRecord(self.t, kind, self.model.soles[i].name, before, after, detail))
+
+    # -- contact consistency ---------------------------------------------------------------
+    def _touching_contacts(self) -> list[SoleContact | None]:
+        """Contacts of the soles whose corners touch the support at the current state."""
+        ev = self.evaluate(self.t, self.q, self.v, [None] * len(self.model.soles))
+        out = []
+        for i, fk in enumerate(ev.feet):
+            corners = self._corners_at_surface(ev, i)
+            out.append(new_contact(fk, corners, ev.obj) if corners else None)
+        return out
+
+    def _corners_at_surface(self, ev: Evaluation, i: int) -> frozenset[int]:
+        tol = self.settings.touch_tolerance + self.settings.gap_hysteresis
+        return frozenset(k for k in range(4) if ev.gaps[i][k] <= tol
+                         and self.obj.support.contains(ev.obj.to_object(ev.feet[i].p_corners[k])))
+
+    def _force_tolerance(self) -> float:
+        return 1e-9 * self.model.total_mass * 9.81
+
+    def _settle(self) -> None:
+        """Project drift away and make the contact set consistent at force level: release a
+        pulling contact, turn a CoP outside the sole into an edge or corner contact, and add a
+        corner at the surface that is pushed into it."""
+        for _ in range(12):
+            self._project()
+            ev = self.current()
+            changed = False
+            tol = self._force_tolerance()
+            for i, (c, r) in enumerate(zip(self.contacts, ev.reactions)):
+                if c is None:
+                    continue
+                proposal = consistent_corners(c, r.normal, r.margins, tol)
+                if proposal != c.corners:
+                    changed |= self._change(i, proposal, "lift-off" if not proposal else "settle")
+                    continue
+                joining = self._corners_at_surface(ev, i) - c.corners
+                if joining:
+                    acc = corner_normal_accelerations(ev.feet[i], ev.obj, ev.v, ev.a)
+                    # at a switch to EDGE/CORNER the released corners' acceleration is zero up
+                    # to round-off; only a clear push into the surface counts
+                    joining = frozenset(k for k in joining if acc[k] < -1e-6)
+                    if joining:
+                        changed |= self._change(i, c.corners | joining, "settle")
+            if not changed:
+                return
+        raise RuntimeError(f"no consistent contact set found at t = {self.t} s")
+
+    def _project(self) -> None:
+        """Newton projection of q onto s^c = 0 and H-metric projection of v onto s_dot^c = 0."""
+        if all(c is None for c in self.contacts):
+            return
+        pm = self.model.pin_model
+        obj = self.obj.motion.at(self.t)
+        for _ in range(6):
+            feet = kinematics(self.model, self.data, self.q, self.v)
+            rows = [constraint_rows(fk, c, obj, self.v) for fk, c in zip(feet, self.contacts) if c is not None]
+            err = np.concatenate([r.s for r in rows])
+            if np.max(np.abs(err)) < 1e-14:
+                break
+            J = np.vstack([r.J for r in rows])
+            self.q = pin.integrate(pm, self.q, -np.linalg.lstsq(J, err, rcond=None)[0])
+        H, _ = mass_matrix_and_bias(self.model, self.data, self.q, self.v)
+        feet = kinematics(self.model, self.data, self.q, self.v)
+        rows = [constraint_rows(fk, c, obj, self.v) for fk, c in zip(feet, self.contacts) if c is not None]
+        J = np.vstack([r.J for r in rows])
+        sdot = np.concatenate([r.s_dot for r in rows])
+        dv, _ = solve_impact(H, J, -sdot)
+        self.v = self.v + dv
+
+    # -- impacts ---------------------------------------------------------------------------
+    def _impact(self) -> None:
+        """Plastic impact (19)+(21) with every sole that touches now, re-solved until consistent."""
+        s = self.settings
+        ev = self.evaluate(self.t, self.q, self.v)
+        obj = ev.obj
+        before = [c.character if c is not None else Character.NONE for c in self.contacts]
+        proposed = list(self.contacts)
+        impacting = []
+        approach = 0.0
+        for i, fk in enumerate(ev.feet):
+            touching = self.contacts[i].corners if self.contacts[i] is not None else frozenset()
+            new = self._corners_at_surface(ev, i) - touching
+            if new:
+                impacting.append(i)
+                proposed[i] = new_contact(fk, touching | new, obj)
+                approach = max(approach, -corner_normal_velocities(fk, obj, ev.v)[list(new)].min())
+        if not impacting:
+            # The gap function jumped: a corner already below the surface entered the support
+            # region from the side. Side contact with the support is not modelled; go on.
+            self.events.append(EventRecord(self.t, "side-entry", "", Character.NONE, Character.NONE))
+            return
+        tol = self._force_tolerance() * 1e-3
+        warnings: list[str] = []
+        for _ in range(12):
+            warnings.clear()
+            rows = {i: constraint_rows(ev.feet[i], c, obj, ev.v) for i, c in enumerate(proposed) if c is not None}
+            order = sorted(rows)
+            J = np.vstack([rows[i].J for i in order])
+            target = []
+            for i in order:
+                t_i = -rows[i].s_dot.copy()
+                if i in impacting:
+                    t_i[2] *= 1.0 + s.restitution
+                target.append(t_i)
+            dv, P = solve_impact(ev.H, J, np.concatenate(target))
+            if approach < s.settle_speed:
+                break  # [choice] a slow slap ends rocking: keep the full set, no re-solve
+            changed = False
+            k = 0
+            for i in order:
+                m = len(rows[i].A)
+                Pi = P[k:k + m]
+                k += m
+                margins = impulse_margins(self.model, i, ev.feet[i], proposed[i], rows[i], obj, Pi)
+                corners = consistent_corners(proposed[i], Pi[2], margins, tol)
+                if not corners and i in impacting:
+                    # [choice] A sticking impact whose normal impulse pulls would need sliding,
+                    # which is not modelled: keep the contact and say so in the event log.
+                    warnings.append(f"{self.model.soles[i].name}: normal impulse {Pi[2]:.4g} N s pulls "
+                                    "(the impact would need sliding, not modelled); contact kept")
+                    continue
+                if corners != proposed[i].corners:
+                    proposed[i] = new_contact(ev.feet[i], corners, obj) if corners else None
+                    changed = True
+            if not changed:
+                break
+        v_after = ev.v + dv
+        energy_lost = 0.5 * ev.v @ ev.H @ ev.v - 0.5 * v_after @ ev.H @ v_after
+        impulse_world = np.zeros(3)
+        sole_impulses = {}
+        k = 0
+        for i in order:
+            m = len(rows[i].A)
+            f, tq = wrench_from_rows(rows[i], obj, P[k:k + m], ev.feet[i].p_center)
+            k += m
+            impulse_world += f
+            sole_impulses[self.model.soles[i].name] = (obj.R.T @ f, obj.R.T @ tq)
+        self.v = v_after
+        self.contacts = proposed
+        if s.restitution > 0:
+            for i in impacting:
+                self.contacts[i] = None
+        self.impacts.append(ImpactRecord(self.t, dv, impulse_world, sole_impulses, P, energy_lost, ev.v, v_after))
+        for i in impacting:
+            self._log("impact", i, before[i], impulse=impulse_world.copy(), warnings=list(warnings))
+
+
+def consistent_corners(contact: SoleContact, normal: float, margins: np.ndarray, tol: float) -> frozenset[int]:
+    """The corner set a contact should have given its normal force (or impulse) and CoP margins.
+
+    A pulling normal reaction releases the sole; a CoP beyond edges keeps only the corners of
+    those edges (beyond one edge: that edge; beyond two: their common corner).
+    """
+    if normal < -tol:
+        return frozenset()
+    ch = contact.character
+    if ch == Character.FULL:
+        beyond = [k for k in range(4) if margins[k] < -tol]
+        if not beyond:
+            return contact.corners
+        corners = set(range(4))
+        for k in beyond:
+            corners &= {k, (k + 1) % 4}
+        return frozenset(corners & set(contact.corners)) or contact.corners
+    if ch == Character.EDGE:
+        a, b = contact.edge_corners()
+        if margins[0] < -tol:
+            return frozenset([b])
+        if margins[1] < -tol:
+            return frozenset([a])
+    return contact.corners
+
+
+def impulse_margins(model, i, fk, contact, rows, obj, P) -> np.ndarray:
+    """CoP margins of an impulse, as for a reaction force (see dynamics.sole_reaction)."""
+    return sole_reaction(model, i, fk, contact, rows, obj, P).margins
+
+
+def configuration_rate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """dq/dt from Pinocchio's v: position rate R v_lin, quaternion rate 0.5 quat * (w, 0)."""
+    x, y, z, w = q[3:7]
+    R = pin.Quaternion(w, x, y, z).toRotationMatrix()
+    u = np.array([x, y, z])
+    omega = v[3:6]
+    dquat = np.concatenate([0.5 * (w * omega + np.cross(u, omega)), [-0.5 * u @ omega]])
+    return np.concatenate([R @ v[:3], dquat, v[6:]])
+
+
+def place_on_object(model: FlierModel, obj: ContactObject, *, joints=None, dq=None, x: float = 0.0, y: float = 0.0,
+                    yaw: float = 0.0, height: float = 0.0, level_sole: str | None = None, t: float = 0.0):
+    """Initial (q, v) of a flier placed relative to the object frame at time t.
+
+    The sole `level_sole` (default: the first) is parallel to the object's surface with heading
+    `yaw` (rad, about z_O); the basic body's origin is at (x, y) in O; the lowest sole corner
+    is `height` (m) above the surface. The flier moves with the object (its velocity is the
+    object's velocity field) plus the joint rates `dq`.
+    """
+    pm = model.pin_model
+    joints = model.q_reference if joints is None else np.asarray(joints, dtype=float)
+    dq = np.zeros(model.n) if dq is None else np.asarray(dq, dtype=float)
+    for name, arr in (("joints", joints), ("dq", dq)):
+        if arr.shape != (model.n,) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be {model.n} finite values")
+    if not (np.isfinite(height) and height >= 0):
+        raise ValueError(f"height must be finite and >= 0 m, got {height}")
+    q = model.neutral_q(joints)
+    data = pm.createData()
+    pin.framesForwardKinematics(pm, data, q)
+    i_level = model.sole_index[level_sole] if level_sole else 0
+    R_BS = data.oMf[model.sole_frame_ids[i_level]].rotation
+    R_OB = rpy_to_matrix(0.0, 0.0, yaw) @ R_BS.T
+    corners_B = np.array([data.oMf[f].translation for ids in model.corner_frame_ids for f in ids])
+    z_lowest = (corners_B @ R_OB.T)[:, 2].min()
+    p_OB = np.array([x, y, height - z_lowest])
+    kin = obj.motion.at(t)
+    R_WB = kin.R @ R_OB
+    p_WB = kin.to_world(p_OB)
+    q[:3] = p_WB
+    q[3:7] = pin.Quaternion(R_WB).coeffs()
+    v = np.zeros(model.nv)
+    v[:3] = R_WB.T @ kin.point_velocity(p_WB)
+    v[3:6] = R_WB.T @ kin.w
+    v[6:] = dq
+    return q, v
