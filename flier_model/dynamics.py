@@ -63,12 +63,29 @@ class Evaluation:
 
 
 def mass_matrix_and_bias(model: FlierModel, data: pin.Data, q: np.ndarray, v: np.ndarray):
-    """H(Q) (symmetric, nv x nv) and h(Q, Q_dot) (Coriolis, centrifugal and gravity)."""
-    pm = model.pin_model
+    """H(Q) (symmetric, nv x nv) and h(Q, Q_dot) (Coriolis, centrifugal and gravity terms)."""
+    H, h_velocity = mass_matrix_and_velocity_bias(model, data, q, v)
+    return H, h_velocity - H @ gravity_acceleration(q, model.nv)
+
+
+def mass_matrix_and_velocity_bias(model: FlierModel, data: pin.Data, q: np.ndarray, v: np.ndarray):
+    """H(Q) and the velocity-product part of h (no gravity)."""
+    pm = model.pin_model_no_gravity
     H = pin.crba(pm, data, q)
     H = np.triu(H) + np.triu(H, 1).T  # Pinocchio fills the upper triangle only
-    h = pin.nle(pm, data, q, v)
-    return H, h.copy()
+    return H, pin.nle(pm, data, q, v).copy()
+
+
+def gravity_acceleration(q: np.ndarray, nv: int) -> np.ndarray:
+    """The generalised acceleration that moves every point of the flier by g: the basic body's
+    linear acceleration R^T g (body axes), nothing else. Uniform gravity enters the dynamics
+    exactly as H times it, so adding it after the solve instead of putting it in h keeps free
+    fall free of round-off in the joints (they stay at rest to the last bit)."""
+    x, y, z, w = q[3:7]
+    R = pin.Quaternion(w, x, y, z).toRotationMatrix()
+    e = np.zeros(nv)
+    e[:3] = R.T @ np.array([0.0, 0.0, -GRAVITY])
+    return e
 
 
 def kinematics(model: FlierModel, data: pin.Data, q: np.ndarray, v: np.ndarray) -> list[FootKinematics]:
@@ -88,19 +105,21 @@ def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.n
         contacts: per sole, a SoleContact or None.
         omega, zeta: Baumgarte stabilisation frequency (rad/s) and damping ratio.
     """
-    H, h = mass_matrix_and_bias(model, data, q, v)
+    H, h_velocity = mass_matrix_and_velocity_bias(model, data, q, v)
     feet = kinematics(model, data, q, v)
     T = np.concatenate([np.zeros(6), tau])
     rows = [constraint_rows(fk, c, obj, v) if c is not None else None for fk, c in zip(feet, contacts)]
     active = [r for r in rows if r is not None]
     chol = cho_factor(H)
-    a0 = cho_solve(chol, T - h)
+    a0 = gravity_acceleration(q, model.nv) + cho_solve(chol, T - h_velocity)
+    h = h_velocity - H @ gravity_acceleration(q, model.nv)
     reactions: list[SoleReaction | None] = [None] * len(rows)
     if active:
         J = np.vstack([r.J for r in active])
         rhs = -np.concatenate([r.A + 2 * zeta * omega * r.s_dot + omega ** 2 * r.s for r in active])
         MinvJT = cho_solve(chol, J.T)
-        F_all = np.linalg.solve(J @ MinvJT, rhs - J @ a0)
+        F_all = np.linalg.solve(J @ MinvJT, rhs - J @ a0) if len(rhs) <= 6 else \
+            np.linalg.lstsq(J @ MinvJT, rhs - J @ a0, rcond=1e-12)[0]  # two soles may be redundant
         a = a0 + MinvJT @ F_all
         k = 0
         for i, r in enumerate(rows):

@@ -126,6 +126,9 @@ class FlierModel:
                                                         cp, pin.FrameType.OP_FRAME)))
             self.corner_frame_ids.append(tuple(ids))
         self.sole_index = {s.name: i for i, s in enumerate(self.soles)}
+        # The same model without gravity: gravity is added exactly after the solve (dynamics.py).
+        self.pin_model_no_gravity = pin_model.copy()
+        self.pin_model_no_gravity.gravity = pin.Motion.Zero()
 
     # -- factories -------------------------------------------------------------------------
     @classmethod

@@ -249,7 +249,21 @@ class Simulator:
                 self.t = float(t_ev)
                 self.q, self.v = self._split(sol.y_events[j][0])
                 self._handle(tags[j])
+                self._stop_if_stuck()
             self._cache.clear()
+
+    STUCK_EVENTS = 12
+
+    def _stop_if_stuck(self) -> None:
+        """Stop when contact changes repeat at one instant: release and re-touch alternate
+        because the contact would have to slide (a tangential reaction without a normal one),
+        and sliding is not modelled. The log says so."""
+        recent = self.events[-self.STUCK_EVENTS:]
+        if len(recent) == self.STUCK_EVENTS and recent[-1].t - recent[0].t < 1e-9:
+            self.stop_reason = ("contact cannot continue without sliding (tangential reaction with zero normal "
+                                "reaction); sliding is not modelled")
+            self.events.append(EventRecord(self.t, "stop", recent[-1].sole, recent[-1].after, recent[-1].after,
+                                           {"reason": self.stop_reason}))
 
     def _handle(self, tag) -> None:
         kind, i, k = tag
@@ -279,7 +293,7 @@ class Simulator:
         obj = ev.obj
         trial = list(self.contacts)
         trial[i] = new_contact(ev.feet[i], corners, obj) if corners else None
-        released = (c.corners - corners) & self._corners_at_surface(ev, i) if c is not None and corners else frozenset()
+        released = (c.corners - corners) & self._corners_resting(ev, i) if c is not None and corners else frozenset()
         if released:
             ev_trial = self.evaluate(self.t, self.q, self.v, trial)
             acc = corner_normal_accelerations(ev_trial.feet[i], obj, ev_trial.v, ev_trial.a)
@@ -312,6 +326,14 @@ class Simulator:
         return frozenset(k for k in range(4) if ev.gaps[i][k] <= tol
                          and self.obj.support.contains(ev.obj.to_object(ev.feet[i].p_corners[k])))
 
+    def _corners_resting(self, ev: Evaluation, i: int) -> frozenset[int]:
+        """Corners at the surface that are not moving away from it."""
+        at = self._corners_at_surface(ev, i)
+        if not at:
+            return at
+        vn = corner_normal_velocities(ev.feet[i], ev.obj, ev.v)
+        return frozenset(k for k in at if vn[k] < 1e-9)
+
     def _force_tolerance(self) -> float:
         return 1e-9 * self.model.total_mass * 9.81
 
@@ -331,7 +353,7 @@ class Simulator:
                 if proposal != c.corners:
                     changed |= self._change(i, proposal, "lift-off" if not proposal else "settle")
                     continue
-                joining = self._corners_at_surface(ev, i) - c.corners
+                joining = self._corners_resting(ev, i) - c.corners
                 if joining:
                     acc = corner_normal_accelerations(ev.feet[i], ev.obj, ev.v, ev.a)
                     # at a switch to EDGE/CORNER the released corners' acceleration is zero up
@@ -485,12 +507,14 @@ def configuration_rate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def place_on_object(model: FlierModel, obj: ContactObject, *, joints=None, dq=None, x: float = 0.0, y: float = 0.0,
-                    yaw: float = 0.0, height: float = 0.0, level_sole: str | None = None, t: float = 0.0):
+                    yaw: float = 0.0, height: float = 0.0, level_sole: str | None = None,
+                    orientation: Sequence[float] | None = None, t: float = 0.0):
     """Initial (q, v) of a flier placed relative to the object frame at time t.
 
     The sole `level_sole` (default: the first) is parallel to the object's surface with heading
-    `yaw` (rad, about z_O); the basic body's origin is at (x, y) in O; the lowest sole corner
-    is `height` (m) above the surface. The flier moves with the object (its velocity is the
+    `yaw` (rad, about z_O), unless `orientation` gives the basic body's roll, pitch, yaw in O
+    (rad, Z-Y-X); the basic body's origin is at (x, y) in O; the lowest sole corner is
+    `height` (m) above the surface. The flier moves with the object (its velocity is the
     object's velocity field) plus the joint rates `dq`.
     """
     pm = model.pin_model
@@ -506,7 +530,7 @@ def place_on_object(model: FlierModel, obj: ContactObject, *, joints=None, dq=No
     pin.framesForwardKinematics(pm, data, q)
     i_level = model.sole_index[level_sole] if level_sole else 0
     R_BS = data.oMf[model.sole_frame_ids[i_level]].rotation
-    R_OB = rpy_to_matrix(0.0, 0.0, yaw) @ R_BS.T
+    R_OB = rpy_to_matrix(0.0, 0.0, yaw) @ R_BS.T if orientation is None else rpy_to_matrix(*orientation)
     corners_B = np.array([data.oMf[f].translation for ids in model.corner_frame_ids for f in ids])
     z_lowest = (corners_B @ R_OB.T)[:, 2].min()
     p_OB = np.array([x, y, height - z_lowest])

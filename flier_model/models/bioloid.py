@@ -26,6 +26,9 @@ HIP_HALF_SPACING = 0.037     # m
 ANKLE_HEIGHT = 0.033         # m, ankle axes above the sole
 SOLE_LENGTH, SOLE_WIDTH = 0.104, 0.066  # m; ankle above the sole centre
 GAIN_K, GAIN_B = 10.0, 0.05  # N m/rad, N m s/rad: a linearised AX-12A position loop
+# Reference posture: knees bent (hip pitch -0.3, knee 0.6, ankle pitch -0.3 rad, soles flat),
+# as the robot stands; straight legs in double support make the 12 sole constraints redundant.
+STANCE = (0.0, -0.3, 0.6, -0.3, 0.0) * 2
 
 JOINT_LABELS = tuple(f"q{i + 1} {side}_{j}" for i, (side, j) in enumerate(
     (s, j) for s in ("right", "left") for j in ("hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")))
@@ -59,4 +62,5 @@ def bioloid(*, q_reference=None) -> FlierModel:
     soles = tuple(Sole(f"{s}_foot", f"{s}_foot", (0.0, 0.0, -ANKLE_HEIGHT), SOLE_LENGTH, SOLE_WIDTH)
                   for s in ("right", "left"))
     return FlierModel.from_description(description(), soles=soles, k=[GAIN_K] * 10, b=[GAIN_B] * 10,
-                                       q_reference=q_reference, joint_labels=JOINT_LABELS)
+                                       q_reference=STANCE if q_reference is None else q_reference,
+                                       joint_labels=JOINT_LABELS)
