@@ -32,6 +32,22 @@ THIGH_RADIUS, SHANK_RADIUS, ARM_RADIUS = 0.07, 0.05, 0.04  # m, uniform cylinder
 #   q9..q14 left leg, same order; q15 right shoulder pitch, q16 right elbow,
 #   q17 left shoulder pitch, q18 left elbow.
 # The leg with the larger gains (q3..q8) is the stance leg of the demonstration: the right one.
+#
+# The demonstration of Sec. 7 (its posture is not published). Found by a search over a few
+# posture parameters for the paper's phase sequence (full sole -> left edge -> front-left
+# corner): right hip roll 0.03 with the ankle roll levelling the sole, stance knee bent 0.15
+# (hip and ankle pitch -0.075 each, ankle pitch a further -0.03: a slight forward lean of the
+# body over the foot), waist pitch 0.1, left leg lifted (hip pitch -0.6, knee 1.2, foot level),
+# both arms forward (shoulder pitch -0.8, elbows 0.3 bent back... see DEMO_POSTURE).
+DEMO_DROP_HEIGHT = 0.1034    # m, sole above the support (Sec. 7)
+DEMO_SUPPORT_MARGIN = 0.001  # m: the support ends this far beyond the right sole's left edge
+DEMO_END_TIME = 2.0          # s
+DEMO_POSTURE = (
+    0.10, 0.0,                                  # q1 waist pitch, q2 waist roll
+    0.0, 0.03, -0.075, 0.15, -0.105, -0.03,     # q3..q8 right leg
+    0.0, 0.0, -0.6, 1.2, -0.6, 0.0,             # q9..q14 left leg (lifted)
+    -0.8, -0.3, -0.8, -0.3,                     # q15..q18 arms
+)
 # ------------------------------------------------------------------------------------------
 
 TRUNK_MASS, PELVIS_MASS, THIGH_MASS, SHANK_MASS, FOOT_MASS = 30.85, 6.96, 8.41, 3.21, 1.53

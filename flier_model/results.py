@@ -1,0 +1,181 @@
+"""Recording a run: named output quantities at sample times, the event log, the impacts.
+
+One function, `snapshot`, defines every output quantity with its unit and frame; the CSV
+writer, the CLI and the FMU all read it, so a quantity has one definition.
+
+Frames: world W (z up); object O (the platform); sole frames S. Velocities of the basic body
+are world-axes velocities of its mass centre and its world angular velocity.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .contact import Character
+from .dynamics import Evaluation
+from .model import FlierModel
+from .objects import matrix_to_rpy
+from .zmp import cop, zmp
+
+
+def base_report(model: FlierModel, data: pin.Data, q: np.ndarray, v: np.ndarray):
+    """Position (W) of the basic body's mass centre, its roll/pitch/yaw (Z-Y-X), the world
+    velocity of that point and the world angular velocity. Needs forwardKinematics done."""
+    M = data.oMi[1]
+    lever = model.pin_model.inertias[1].lever
+    p = M.act(lever)
+    R = M.rotation
+    w_body = v[3:6]
+    vel = R @ (v[:3] + np.cross(w_body, lever))
+    return p, matrix_to_rpy(R), vel, R @ w_body
+
+
+def free_rotation(contact, fk, obj) -> float:
+    """The free rotation of an EDGE contact about its edge (rad, from the anchor), or the
+    tilt of the sole against the surface for a CORNER contact; 0 otherwise."""
+    if contact is None or contact.character in (Character.NONE, Character.FULL):
+        return 0.0
+    R_rel = obj.R.T @ fk.R_S
+    if contact.character == Character.CORNER:
+        return float(np.arccos(np.clip(R_rel[2, 2], -1.0, 1.0)))
+    axis = 1 if contact.edge_corners() in ((0, 1), (2, 3)) else 0
+    a, b = contact.edge_corners()
+    sign = 1.0 if (a, b) in ((0, 1), (1, 2)) else -1.0  # positive: the sole lifts off the surface
+    return float(sign * pin.log3(contact.anchor_R.T @ R_rel)[axis])
+
+
+def snapshot(model: FlierModel, data: pin.Data, ev: Evaluation, contacts) -> dict[str, float]:
+    """Every output quantity at one instant, by name (see README for units and frames)."""
+    pm = model.pin_model
+    out: dict[str, float] = {"t": float(ev.t)}
+    pin.forwardKinematics(pm, data, ev.q, ev.v)
+    p, rpy, vel, w = base_report(model, data, ev.q, ev.v)
+    for key, val in zip(("x", "y", "z", "roll", "pitch", "yaw"), (*p, *rpy)):
+        out[f"base.{key}"] = float(val)
+    for key, val in zip(("vx", "vy", "vz", "wx", "wy", "wz"), (*vel, *w)):
+        out[f"base.{key}"] = float(val)
+    for j in range(model.n):
+        out[f"q[{j + 1}]"] = float(ev.q[7 + j])
+    for j in range(model.n):
+        out[f"dq[{j + 1}]"] = float(ev.v[6 + j])
+    for j in range(model.n):
+        out[f"tau[{j + 1}]"] = float(ev.tau[j])
+    com = pin.centerOfMass(pm, data, ev.q, ev.v)
+    vcom = data.vcom[0]
+    for key, val in zip(("x", "y", "z", "vx", "vy", "vz"), (*com, *vcom)):
+        out[f"com.{key}"] = float(val)
+    in_contact = any(r is not None for r in ev.reactions)
+    p_zmp = zmp(model, data, ev) if in_contact else np.full(2, np.nan)
+    p_cop = cop(ev) if in_contact else np.full(2, np.nan)
+    out["zmp.x"], out["zmp.y"] = float(p_zmp[0]), float(p_zmp[1])
+    out["cop.x"], out["cop.y"] = float(p_cop[0]), float(p_cop[1])
+    RO = ev.obj.R
+    for i, sole in enumerate(model.soles):
+        c, r = contacts[i], ev.reactions[i]
+        ch = c.character if c is not None else Character.NONE
+        out[f"{sole.name}.contact"] = int(ch)
+        out[f"{sole.name}.m"] = ch.m
+        f = RO.T @ r.force if r is not None else np.zeros(3)
+        tq = RO.T @ r.torque if r is not None else np.zeros(3)
+        for key, val in zip(("fx", "fy", "fz", "tx", "ty", "tz"), (*f, *tq)):
+            out[f"{sole.name}.{key}"] = float(val)
+        out[f"{sole.name}.rotation"] = free_rotation(c, ev.feet[i], ev.obj)
+    out["energy.kinetic"] = float(0.5 * ev.v @ ev.H @ ev.v)
+    out["energy.potential"] = float(-model.total_mass * pm.gravity.linear @ com)
+    return out
+
+
+@dataclass
+class RunResult:
+    """A finished run: sampled outputs, event log, impacts and why it ended."""
+
+    model: FlierModel
+    rows: list[dict] = field(default_factory=list)
+    events: list = field(default_factory=list)
+    impacts: list = field(default_factory=list)
+    stop_reason: str = "end time reached"
+
+    def column(self, name: str) -> np.ndarray:
+        return np.array([r[name] for r in self.rows])
+
+    def write(self, directory: str | Path) -> dict[str, Path]:
+        """Write results.csv, events.csv and impacts.json into `directory`; return the paths."""
+        d = Path(directory)
+        d.mkdir(parents=True, exist_ok=True)
+        paths = {"results": d / "results.csv", "events": d / "events.csv", "impacts": d / "impacts.json"}
+        with open(paths["results"], "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(self.rows[0]))
+            w.writeheader()
+            for row in self.rows:
+                w.writerow({k: f"{v:.12g}" if isinstance(v, float) else v for k, v in row.items()})
+        with open(paths["events"], "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["t", "kind", "sole", "before", "after", "detail"])
+            for e in self.events:
+                detail = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in e.detail.items()}
+                w.writerow([f"{e.t:.12g}", e.kind, e.sole, e.before.name, e.after.name, json.dumps(detail)])
+        impacts = []
+        for imp in self.impacts:
+            impacts.append({
+                "t": imp.t, "impulse_world": imp.impulse.tolist(), "energy_lost": imp.energy_lost,
+                "velocity_jump": imp.dv.tolist(),
+                "sole_impulses": {k: {"force": f.tolist(), "torque": tq.tolist()} for k, (f, tq) in imp.sole_impulses.items()},
+            })
+        paths["impacts"].write_text(json.dumps({"stop_reason": self.stop_reason, "impacts": impacts}, indent=2))
+        return paths
+
+
+class Progress:
+    """A one-line progress bar on stderr for long runs (silent when not a terminal unless forced)."""
+
+    def __init__(self, total: float, *, label: str = "simulating", enabled: bool | None = None):
+        self.total, self.label = total, label
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.start = time.monotonic()
+        self._last = -1
+
+    def update(self, value: float) -> None:
+        if not self.enabled:
+            return
+        pct = int(100 * value / self.total) if self.total > 0 else 100
+        if pct == self._last:
+            return
+        self._last = pct
+        bar = "#" * (pct // 4) + "-" * (25 - pct // 4)
+        sys.stderr.write(f"\r{self.label} [{bar}] {pct:3d}%  t = {value:.3f} s  ({time.monotonic() - self.start:.1f} s wall)")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+
+
+def run_and_record(sim, t_end: float, *, dt: float = 1e-3, progress: bool | None = None, stop=None) -> RunResult:
+    """Run a Simulator to t_end, sampling every `dt` seconds (and at t0) into a RunResult."""
+    if not (np.isfinite(t_end) and t_end > sim.t):
+        raise ValueError(f"t_end must be finite and after the start time {sim.t} s, got {t_end}")
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be finite and > 0 s, got {dt}")
+    result = RunResult(sim.model)
+    data = sim.model.pin_model.createData()
+    bar = Progress(t_end - sim.t, enabled=progress)
+    t0 = sim.t
+
+    def record(ev):
+        result.rows.append(snapshot(sim.model, data, ev, sim.contacts))
+        bar.update(ev.t - t0)
+
+    record(sim.current())
+    n = int(np.floor((t_end - t0) / dt + 1e-9))
+    sim.advance(t_end, sample_times=t0 + dt * np.arange(1, n + 1), on_sample=record, stop=stop)
+    bar.close()
+    result.events, result.impacts = list(sim.events), list(sim.impacts)
+    result.stop_reason = sim.stop_reason or "end time reached"
+    return result

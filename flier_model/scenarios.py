@@ -1,0 +1,84 @@
+"""Named scenarios: the paper's demonstration (Sec. 7) and a few small ones.
+
+Each scenario builds (model, object, initial state, settings, stop condition) from data in one
+place, so the CLI, the tests and the FMU reference results run exactly the same case.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import pinocchio as pin
+
+from .model import FlierModel
+from .models import bioloid, paper_humanoid
+from .models.paper_humanoid import DEMO_DROP_HEIGHT, DEMO_END_TIME, DEMO_POSTURE, DEMO_SUPPORT_MARGIN
+from .objects import ContactObject, SupportRegion
+from .results import RunResult, run_and_record
+from .simulator import Settings, Simulator, place_on_object
+
+
+@dataclass
+class Scenario:
+    name: str
+    model: FlierModel
+    obj: ContactObject
+    q: np.ndarray
+    v: np.ndarray
+    t_end: float
+    description: str
+    stop: Callable | None = None
+    stop_description: str = ""
+
+    def simulator(self, settings: Settings = Settings()) -> Simulator:
+        return Simulator(self.model, self.obj, self.q, self.v, settings=settings)
+
+    def run(self, *, dt: float = 1e-3, t_end: float | None = None, progress: bool | None = None) -> RunResult:
+        return run_and_record(self.simulator(), self.t_end if t_end is None else t_end, dt=dt,
+                              progress=progress, stop=self.stop)
+
+
+def right_foot_support(model: FlierModel, q: np.ndarray, margin: float) -> SupportRegion:
+    """A support under the right sole only (the paper's Sec. 7): its left border lies `margin`
+    metres beyond the right sole's left edge, so the left foot has nothing under it."""
+    data = model.pin_model.createData()
+    pin.framesForwardKinematics(model.pin_model, data, q)
+    i = model.sole_index["right_foot"]
+    left_edge_y = max(data.oMf[f].translation[1] for f in model.corner_frame_ids[i])
+    return SupportRegion(-np.inf, np.inf, -np.inf, left_edge_y + margin)
+
+
+def paper_drop() -> Scenario:
+    """Sec. 7: the humanoid falls from 0.1034 m onto a support under its right foot, holding
+    its initial posture with the PD control (22) and Table 3 gains."""
+    model = paper_humanoid(q_reference=DEMO_POSTURE)
+    ground = ContactObject.ground()
+    q, v = place_on_object(model, ground, height=DEMO_DROP_HEIGHT, level_sole="right_foot")
+    obj = ContactObject(ground.motion, right_foot_support(model, q, DEMO_SUPPORT_MARGIN))
+    fallen = 0.5 * (q[2] - DEMO_DROP_HEIGHT)
+
+    def stop(ev):  # documented stop: the trunk centre has come down by half its standing height
+        return ev.q[2] - fallen
+
+    return Scenario("paper-drop", model, obj, q, v, DEMO_END_TIME, paper_drop.__doc__, stop,
+                    f"the torso mass centre falls below {fallen:.3f} m (the body would hit the support "
+                    f"with links that carry no contact model), or t = {DEMO_END_TIME} s")
+
+
+def bioloid_stand() -> Scenario:
+    """The Bioloid standing in double support on still ground, holding its stance."""
+    model = bioloid()
+    obj = ContactObject.ground()
+    q, v = place_on_object(model, obj, height=0.0)
+    return Scenario("bioloid-stand", model, obj, q, v, 1.0, bioloid_stand.__doc__)
+
+
+SCENARIOS = {"paper-drop": paper_drop, "bioloid-stand": bioloid_stand}
+
+
+def scenario(name: str) -> Scenario:
+    try:
+        return SCENARIOS[name]()
+    except KeyError:
+        raise ValueError(f"unknown scenario {name!r}; choose one of {sorted(SCENARIOS)}") from None
