@@ -177,3 +177,18 @@ def test_frame_invariance_rotated_translated_and_moving_object():
         assert [e[1:] for e in events] == [e[1:] for e in ev_ref]
         assert max(abs(a[0] - b[0]) for a, b in zip(events, ev_ref)) < 1e-9
         assert np.nanmax(np.abs(zmps - zmp_ref)) < 1e-9
+
+
+def test_urdf_humanoid_stands_in_double_support_with_zmp_equal_to_cop():
+    from flier_model.models import talos_reduced
+    model = talos_reduced()
+    obj = ContactObject.ground()
+    q, v = place_on_object(model, obj, height=0.0)
+    sim = Simulator(model, obj, q, v, k=np.full(model.n, 2000.0), b=np.full(model.n, 50.0))
+    assert [c.character for c in sim.contacts] == [Character.FULL, Character.FULL]
+    data = model.pin_model.createData()
+    diffs = []
+    sim.advance(0.2, sample_times=[0.05, 0.1, 0.2],
+                on_sample=lambda ev: diffs.append(np.linalg.norm(zmp(model, data, ev) - cop(ev))))
+    assert len(diffs) == 3 and max(diffs) < 1e-9
+    assert [c.character for c in sim.contacts] == [Character.FULL, Character.FULL]
