@@ -140,3 +140,65 @@ class ContactObject:
     @classmethod
     def ground(cls) -> "ContactObject":
         return cls(StillObject())
+
+
+def _so3_left_jacobian_terms(theta: float):
+    """a, b of J_l = I + a [phi]x + b [phi]x^2 and their derivatives da/dtheta, db/dtheta."""
+    if theta < 1e-4:
+        t2 = theta * theta
+        return 0.5 - t2 / 24, 1 / 6 - t2 / 120, -theta / 12, -theta / 60
+    s, c = np.sin(theta), np.cos(theta)
+    a = (1 - c) / theta ** 2
+    b = (theta - s) / theta ** 3
+    da = (theta * s - 2 * (1 - c)) / theta ** 3
+    db = (theta * (1 - c) - 3 * (theta - s)) / theta ** 4
+    return a, b, da, db
+
+
+def _skew(x: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]])
+
+
+class SecondOrderHold(ObjectMotion):
+    """The motion of an object over one communication step from its state at t0.
+
+    Position: p(t) = p0 + v0 s + a0 s^2 / 2, s = t - t0. Orientation: R(t) = exp([phi(s)]x) R0
+    with phi(s) = w0 s + alpha0 s^2 / 2 (world axes). The angular velocity and acceleration are
+    the exact derivatives of that R(t) (w = J_l(phi) phi_dot and its derivative), so pose,
+    twist and acceleration are consistent to round-off, as the contact constraints need; at
+    s = 0 they equal the inputs.
+    """
+
+    def __init__(self, t0: float, position, rpy, velocity, angular_velocity, acceleration, angular_acceleration):
+        self.t0 = float(t0)
+        self.p0, self.v0, self.a0 = (np.array(x, dtype=float) for x in (position, velocity, acceleration))
+        self.w0, self.alpha0 = np.array(angular_velocity, dtype=float), np.array(angular_acceleration, dtype=float)
+        self.R0 = rpy_to_matrix(*rpy)
+
+    def at(self, t: float) -> ObjectKinematics:
+        s = t - self.t0
+        phi = self.w0 * s + 0.5 * self.alpha0 * s * s
+        dphi = self.w0 + self.alpha0 * s
+        ddphi = self.alpha0
+        theta = float(np.linalg.norm(phi))
+        a, b, da, db = _so3_left_jacobian_terms(theta)
+        P, dP = _skew(phi), _skew(dphi)
+        J = np.eye(3) + a * P + b * P @ P
+        dtheta = float(phi @ dphi / theta) if theta > 0 else 0.0
+        dJ = da * dtheta * P + a * dP + db * dtheta * P @ P + b * (dP @ P + P @ dP)
+        w = J @ dphi
+        alpha = dJ @ dphi + J @ ddphi
+        R = _exp_so3(phi) @ self.R0
+        return ObjectKinematics(self.p0 + self.v0 * s + 0.5 * self.a0 * s * s, R, self.v0 + self.a0 * s, w,
+                                self.a0.copy(), alpha)
+
+    def is_still(self) -> bool:
+        return not (np.any(self.v0) or np.any(self.a0) or np.any(self.w0) or np.any(self.alpha0))
+
+
+def _exp_so3(phi: np.ndarray) -> np.ndarray:
+    theta = float(np.linalg.norm(phi))
+    P = _skew(phi)
+    if theta < 1e-8:
+        return np.eye(3) + P + 0.5 * P @ P
+    return np.eye(3) + np.sin(theta) / theta * P + (1 - np.cos(theta)) / theta ** 2 * P @ P

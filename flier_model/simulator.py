@@ -133,6 +133,29 @@ class Simulator:
         self.contacts: list[SoleContact | None] = list(contacts)
         self.stop_reason: str | None = None
 
+    # -- state -----------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        """Everything that evolves, as plain copies (picklable): restoring it with set_state
+        continues bit for bit."""
+        return {"t": self.t, "q": self.q.copy(), "v": self.v.copy(), "contacts": list(self.contacts),
+                "events": list(self.events), "impacts": list(self.impacts), "stop_reason": self.stop_reason}
+
+    def set_state(self, state: dict) -> None:
+        self.t = float(state["t"])
+        self.q = np.array(state["q"], dtype=float)
+        self.v = np.array(state["v"], dtype=float)
+        self.contacts = list(state["contacts"])
+        self.events = list(state["events"])
+        self.impacts = list(state["impacts"])
+        self.stop_reason = state["stop_reason"]
+        self._cache.clear()
+
+    def set_object(self, obj: ContactObject) -> None:
+        """Replace the object's motion (e.g. a new second-order hold of a platform's inputs);
+        contacts keep their anchors in object coordinates."""
+        self.obj = obj
+        self._cache.clear()
+
     # -- evaluation ------------------------------------------------------------------------
     def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         q_ref, dq_ref, tau_ff = self.reference.at(t)

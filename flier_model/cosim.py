@@ -1,0 +1,280 @@
+"""The flier as a co-simulation slave, without any FMI code.
+
+`CoSimFlier` declares its ports once (name, kind, causality, unit, description, default), as a
+Drake system declares its ports; holds their values; validates what it is given; and steps the
+hybrid simulation from one communication point to the next with the platform moving by a
+second-order hold of its inputs. The pythonfmu class in `fmu_src/` only maps FMI calls onto
+it, so everything here is tested without building an FMU.
+
+Problems never raise: they are collected as messages (`problems`) and the next step refuses
+to run until they are fixed, so a master gets a clear message and a non-OK status, and the
+state is not touched.
+"""
+from __future__ import annotations
+
+import math
+import pickle
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .model import FlierModel
+from .objects import ContactObject, SecondOrderHold, SupportRegion
+from .results import snapshot
+from .simulator import JointReference, Settings, Simulator, place_on_object
+from .zmp import total_reaction
+
+POSE = ("x", "y", "z", "roll", "pitch", "yaw")
+TWIST = ("vx", "vy", "vz", "wx", "wy", "wz")
+ACCELERATION = ("ax", "ay", "az", "alphax", "alphay", "alphaz")
+PLATFORM_SIGNALS = tuple(f"platform.{n}" for n in POSE + TWIST + ACCELERATION)
+PLATFORM_UNITS = ("m",) * 3 + ("rad",) * 3 + ("m/s",) * 3 + ("rad/s",) * 3 + ("m/s2",) * 3 + ("rad/s2",) * 3
+SUPPORT_CODES = {1: "first sole (right foot) only", 2: "second sole (left foot) only", 3: "every sole"}
+
+
+@dataclass(frozen=True)
+class Port:
+    """One scalar variable of the co-simulation interface."""
+
+    name: str
+    kind: str          # "real" or "integer"
+    causality: str     # "input", "parameter" or "output"
+    unit: str
+    description: str
+    start: float = 0.0
+
+
+def support_region(model: FlierModel, code: int, corners_O: np.ndarray, margin: float = 0.001) -> SupportRegion:
+    """The support for `support` code 1 (only the first sole has support under it), 2 (only the
+    second) or 3 (the whole plane). corners_O: (n_soles, 4, 3) sole corners in object coordinates
+    at t0; the support ends `margin` beyond the inner edge of the supported sole."""
+    if code == 3 or len(model.soles) < 2:
+        return SupportRegion.plane()
+    if code == 1:
+        return SupportRegion(y_max=float(corners_O[0, :, 1].max() + margin))
+    return SupportRegion(y_min=float(corners_O[1, :, 1].min() - margin))
+
+
+class CoSimFlier:
+    """A flier model stepped between communication points.
+
+    Args:
+        model: the flier (its q_reference is the default joint reference and posture).
+        initial_height: default of `initial.height` (m).
+        support: default `support` code.
+        settings: numerical settings of the hybrid simulation.
+    """
+
+    def __init__(self, model: FlierModel, *, initial_height: float = 0.0, support: int = 3,
+                 settings: Settings = Settings()):
+        self.model = model
+        self.settings = settings
+        n = model.n
+        j = range(1, n + 1)
+        q0 = model.q_reference
+        ports = [Port(name, "real", "input", unit, f"platform frame motion, world axes ({unit})")
+                 for name, unit in zip(PLATFORM_SIGNALS, PLATFORM_UNITS)]
+        ports += [Port(f"q_ref[{i}]", "real", "input", "rad", f"reference angle of joint {i}", float(q0[i - 1])) for i in j]
+        ports += [Port(f"dq_ref[{i}]", "real", "input", "rad/s", f"reference rate of joint {i}") for i in j]
+        ports += [Port(f"tau_ff[{i}]", "real", "input", "N.m", f"feed-forward torque of joint {i}") for i in j]
+        ports += [Port(f"k[{i}]", "real", "parameter", "N.m/rad", f"PD stiffness of joint {i}", float(model.k[i - 1])) for i in j]
+        ports += [Port(f"b[{i}]", "real", "parameter", "N.m.s/rad", f"PD damping of joint {i}", float(model.b[i - 1])) for i in j]
+        ports += [
+            Port("initial.height", "real", "parameter", "m", "clearance of the lowest sole corner above the support at t0", initial_height),
+            Port("initial.x", "real", "parameter", "m", "torso position in the platform frame at t0"),
+            Port("initial.y", "real", "parameter", "m", "torso position in the platform frame at t0"),
+            Port("initial.yaw", "real", "parameter", "rad", "heading of the first sole in the platform frame at t0"),
+        ]
+        ports += [Port(f"initial.q[{i}]", "real", "parameter", "rad", f"angle of joint {i} at t0", float(q0[i - 1])) for i in j]
+        ports += [Port(f"initial.dq[{i}]", "real", "parameter", "rad/s", f"rate of joint {i} at t0") for i in j]
+        ports += [
+            Port("support", "integer", "parameter", "", "1: support under the first (right) sole only, 2: the second "
+                 "(left) only, 3: every sole", support),
+            Port("restitution", "real", "parameter", "", "normal restitution of impacts (0 = plastic)", 0.0),
+        ]
+        ports += self._output_ports()
+        self.ports = tuple(ports)
+        self.port = {p.name: p for p in self.ports}
+        self.values: dict[str, float] = {p.name: p.start for p in self.ports}
+        self.problems: dict[str, str] = {}
+        self.sim: Simulator | None = None
+        self.support: SupportRegion | None = None
+        self._data = model.pin_model.createData()
+
+    def _output_ports(self) -> list[Port]:
+        n = self.model.n
+        out = [Port(f"q[{i}]", "real", "output", "rad", f"angle of joint {i}") for i in range(1, n + 1)]
+        out += [Port(f"dq[{i}]", "real", "output", "rad/s", f"rate of joint {i}") for i in range(1, n + 1)]
+        out += [Port(f"tau[{i}]", "real", "output", "N.m", f"drive torque of joint {i}") for i in range(1, n + 1)]
+        for name, unit in zip(POSE, ("m",) * 3 + ("rad",) * 3):
+            out.append(Port(f"base.{name}", "real", "output", unit, "torso mass centre, world (angles Z-Y-X)"))
+        for name, unit in zip(("vx", "vy", "vz", "wx", "wy", "wz"), ("m/s",) * 3 + ("rad/s",) * 3):
+            out.append(Port(f"base.{name}", "real", "output", unit, "torso mass-centre velocity and angular velocity, world"))
+        for name, unit in zip(("x", "y", "z", "vx", "vy", "vz"), ("m",) * 3 + ("m/s",) * 3):
+            out.append(Port(f"com.{name}", "real", "output", unit, "whole-body mass centre, world"))
+        for name in ("zmp.x", "zmp.y", "cop.x", "cop.y"):
+            out.append(Port(name, "real", "output", "m", "platform frame, on its surface (NaN in flight)"))
+        for sole in self.model.soles:
+            s = sole.name
+            out.append(Port(f"{s}.contact", "integer", "output", "", "0 none, 1 full sole, 2 edge, 3 corner"))
+            out.append(Port(f"{s}.m", "integer", "output", "", "number of restricted coordinates"))
+            for name, unit in zip(("fx", "fy", "fz", "tx", "ty", "tz"), ("N",) * 3 + ("N.m",) * 3):
+                out.append(Port(f"{s}.{name}", "real", "output", unit, "reaction on the foot at the sole centre, platform axes"))
+            out.append(Port(f"{s}.rotation", "real", "output", "rad", "free rotation about the edge (EDGE) or tilt (CORNER)"))
+        out.append(Port("impacts", "integer", "output", "", "number of impacts so far"))
+        out.append(Port("impact.time", "real", "output", "s", "time of the last impact (NaN before the first)"))
+        for a in "xyz":
+            out.append(Port(f"impulse.{a}", "real", "output", "N.s", "total impulse of the last impact, world axes"))
+        for name, unit in zip(("fx", "fy", "fz", "tx", "ty", "tz"), ("N",) * 3 + ("N.m",) * 3):
+            out.append(Port(f"platform_wrench.{name}", "real", "output", unit,
+                            "wrench of the flier on the platform at the platform origin, world axes"))
+        out.append(Port("energy.kinetic", "real", "output", "J", "kinetic energy, world frame"))
+        out.append(Port("energy.potential", "real", "output", "J", "potential energy m g z_com"))
+        return out
+
+    # -- values ----------------------------------------------------------------------------
+    def get(self, name: str) -> float:
+        return self.values[name]
+
+    def set(self, name: str, value) -> bool:
+        """Set an input or parameter. A bad value is refused (the old one is kept) and recorded
+        in `problems`; returns whether it was taken."""
+        port = self.port.get(name)
+        problem = None
+        if port is None or port.causality == "output":
+            problem = f"{name!r} is not an input or parameter; outputs cannot be set"
+        elif port.causality == "parameter" and self.sim is not None:
+            problem = f"parameter {name!r} can only be set before initialisation (reset the FMU to change it)"
+        else:
+            problem = self._check(port, value)
+        if problem:
+            self.problems[name] = problem
+            return False
+        self.problems.pop(name, None)
+        self.values[name] = int(value) if port.kind == "integer" else float(value)
+        return True
+
+    def _check(self, port: Port, value) -> str | None:
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            return f"{port.name} = {value!r} is not a number"
+        if not math.isfinite(x):
+            return f"{port.name} = {x} is not finite; give a finite value in {port.unit or 'its unit'}"
+        name = port.name
+        if (name.startswith("k[") or name.startswith("b[")) and x < 0:
+            return f"{name} = {x} is negative; PD gains must be >= 0 ({port.unit})"
+        if name == "initial.height" and x < 0:
+            return f"initial.height = {x} m is below the support; it must be >= 0"
+        if name == "support" and int(x) not in SUPPORT_CODES:
+            return f"support = {int(x)} is not a support code; use 1, 2 or 3 ({SUPPORT_CODES})"
+        if name == "restitution" and not 0.0 <= x <= 1.0:
+            return f"restitution = {x} is outside [0, 1]"
+        return None
+
+    def _vector(self, prefix: str) -> np.ndarray:
+        return np.array([self.values[f"{prefix}[{i}]"] for i in range(1, self.model.n + 1)])
+
+    def _platform_hold(self, t: float) -> SecondOrderHold:
+        v = [self.values[s] for s in PLATFORM_SIGNALS]
+        return SecondOrderHold(t, v[0:3], v[3:6], v[6:9], v[9:12], v[12:15], v[15:18])
+
+    # -- simulation ------------------------------------------------------------------------
+    def initialize(self, t0: float) -> list[str]:
+        """Build the initial state relative to the platform at t0 (inputs as set now)."""
+        if self.problems:
+            return list(self.problems.values())
+        try:
+            motion = self._platform_hold(t0)
+            ground = ContactObject(motion)
+            q, v = place_on_object(self.model, ground, joints=self._vector("initial.q"), dq=self._vector("initial.dq"),
+                                   x=self.values["initial.x"], y=self.values["initial.y"], yaw=self.values["initial.yaw"],
+                                   height=self.values["initial.height"], t=t0)
+            data = self.model.pin_model.createData()
+            pin.framesForwardKinematics(self.model.pin_model, data, q)
+            kin = motion.at(t0)
+            corners = np.array([[kin.to_object(data.oMf[f].translation) for f in ids] for ids in self.model.corner_frame_ids])
+            self.support = support_region(self.model, int(self.values["support"]), corners)
+            settings = Settings(**{**self.settings.__dict__, "restitution": self.values["restitution"]})
+            self.sim = Simulator(self.model, ContactObject(motion, self.support), q, v, t=t0,
+                                 reference=self._reference(), k=self._vector("k"), b=self._vector("b"), settings=settings)
+            self._update_outputs()
+        except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
+            self.sim = None
+            return [f"initialisation failed: {exc}"]
+        return []
+
+    def _reference(self) -> JointReference:
+        return JointReference(self._vector("q_ref"), self._vector("dq_ref"), self._vector("tau_ff"))
+
+    def step(self, t: float, h: float) -> list[str]:
+        """Advance from communication point t by h seconds. Returns the problems (empty: done)."""
+        if self.sim is None:
+            return ["do_step called before initialisation finished (call exit_initialization_mode first)"]
+        if self.problems:
+            return list(self.problems.values())
+        if not (math.isfinite(h) and h > 0):
+            return [f"communication step size {h} s must be finite and > 0"]
+        if not math.isfinite(t) or abs(t - self.sim.t) > 1e-9 * max(1.0, abs(t)):
+            return [f"communication point {t} s does not continue from the FMU's time {self.sim.t} s"]
+        if self.sim.stop_reason:
+            return [f"the simulation stopped at t = {self.sim.t} s: {self.sim.stop_reason}"]
+        try:
+            self.sim.set_object(ContactObject(self._platform_hold(self.sim.t), self.support))
+            self.sim.reference = self._reference()
+            self.sim.advance(t + h)
+            self._update_outputs()
+        except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
+            return [f"step from t = {t} s failed: {exc}"]
+        if self.sim.stop_reason:
+            return [f"the simulation stopped at t = {self.sim.t} s: {self.sim.stop_reason}"]
+        return []
+
+    def _update_outputs(self) -> None:
+        sim = self.sim
+        ev = sim.current()
+        snap = snapshot(self.model, self._data, ev, sim.contacts)
+        for name, value in snap.items():
+            if name in self.port:
+                self.values[name] = value
+        self.values["impacts"] = len(sim.impacts)
+        last = sim.impacts[-1] if sim.impacts else None
+        self.values["impact.time"] = last.t if last else math.nan
+        for a, x in zip("xyz", last.impulse if last else np.zeros(3)):
+            self.values[f"impulse.{a}"] = float(x)
+        f, m = total_reaction(ev, ev.obj.p)
+        for name, x in zip(("fx", "fy", "fz", "tx", "ty", "tz"), np.concatenate([-f, -m])):
+            self.values[f"platform_wrench.{name}"] = float(x)
+
+    @property
+    def events(self):
+        return self.sim.events if self.sim is not None else []
+
+    # -- state -----------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        return {"values": dict(self.values), "problems": dict(self.problems),
+                "sim": self.sim.get_state() if self.sim is not None else None, "support": self.support}
+
+    def set_state(self, state: dict) -> None:
+        self.values = dict(state["values"])
+        self.problems = dict(state["problems"])
+        self.support = state["support"]
+        if state["sim"] is None:
+            self.sim = None
+        else:
+            if self.sim is None:  # a state taken after initialisation, restored into a fresh instance
+                self.sim = Simulator(self.model, ContactObject(self._platform_hold(state["sim"]["t"]), self.support),
+                                     state["sim"]["q"], state["sim"]["v"], t=state["sim"]["t"],
+                                     contacts=state["sim"]["contacts"], k=self._vector("k"), b=self._vector("b"))
+            self.sim.set_state(state["sim"])
+            self.sim.k, self.sim.b = self._vector("k"), self._vector("b")
+            self.sim.settings = Settings(**{**self.sim.settings.__dict__, "restitution": self.values["restitution"]})
+
+    @staticmethod
+    def state_to_bytes(state: dict) -> bytes:
+        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+
+    @staticmethod
+    def state_from_bytes(data: bytes) -> dict:
+        return pickle.loads(data)

@@ -1,0 +1,70 @@
+"""Building the FMUs with pythonfmu: `flier build` and `flier build --urdf FILE`.
+
+Each FMU gets its script, the shared `cosim_slave.py`, the `flier_model` package (and
+`co_sim/platforms.py` for the platform FMUs) in resources/, and a requirements.txt naming the
+third-party packages the host Python must have (the FMU runs inside the host's Python).
+"""
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+FMU_SRC = ROOT / "fmu_src"
+BUILD = ROOT / "build"
+FLIER_REQUIREMENTS = "numpy\nscipy\npin\nexample-robot-data\n"
+PLATFORM_REQUIREMENTS = "numpy\n"
+STATE_OPTIONS = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True, canHandleVariableCommunicationStepSize=True)
+
+FLIER_FMUS = ("Flier", "Bioloid")
+PLATFORM_FMUS = ("PlatformMotion", "ShipDeck", "Boat")
+
+
+def _build(script: Path, dest: Path, project_files: list[Path], requirements: str) -> Path:
+    from pythonfmu import FmuBuilder
+
+    with tempfile.TemporaryDirectory(prefix="flier_build_") as tmp:
+        req = Path(tmp) / "requirements.txt"
+        req.write_text(requirements)
+        return FmuBuilder.build_FMU(script, dest=dest, project_files=[*project_files, req], **STATE_OPTIONS)
+
+
+def build_all(dest: Path = BUILD) -> list[Path]:
+    """Build Flier.fmu, Bioloid.fmu and the platform FMUs into `dest`."""
+    dest.mkdir(parents=True, exist_ok=True)
+    flier_files = [FMU_SRC / "cosim_slave.py", ROOT / "flier_model"]
+    out = [_build(FMU_SRC / f"{name}.py", dest, flier_files, FLIER_REQUIREMENTS) for name in FLIER_FMUS]
+    platform_files = [FMU_SRC / "cosim_slave.py", ROOT / "co_sim"]
+    out += [_build(FMU_SRC / f"{name}.py", dest, platform_files, PLATFORM_REQUIREMENTS) for name in PLATFORM_FMUS]
+    return out
+
+
+def build_urdf(urdf: Path, soles: list[dict], dest: Path = BUILD, *, name: str | None = None,
+               initial_height: float = 0.0, support: int = 3) -> Path:
+    """Build an FMU of a floating-base URDF model.
+
+    Args:
+        urdf: the URDF file (meshes are not needed: only inertias are used).
+        soles: [{"name", "link", "length", "width", "center": [x, y, z]}], first the right foot.
+    """
+    from flier_model.model import FlierModel, Sole
+
+    urdf = Path(urdf)
+    sole_objs = [Sole(s["name"], s["link"], tuple(s.get("center", (0.0, 0.0, 0.0))), float(s["length"]), float(s["width"]))
+                 for s in soles]
+    FlierModel.from_urdf(urdf, soles=sole_objs)  # fail here, with a clear message, not inside the FMU
+    class_name = name or "".join(w.capitalize() for w in re.split(r"[^A-Za-z0-9]+", urdf.stem) if w)
+    if not class_name.isidentifier():
+        class_name = "Urdf" + class_name
+    with tempfile.TemporaryDirectory(prefix="flier_urdf_") as tmp:
+        tmp = Path(tmp)
+        shutil.copy2(urdf, tmp / "model.urdf")
+        (tmp / "urdf_model.json").write_text(json.dumps(
+            {"name": class_name, "soles": soles, "initial_height": initial_height, "support": support}, indent=2))
+        script = tmp / f"{class_name}.py"
+        script.write_text((FMU_SRC / "urdf_flier_template.py").read_text().replace("UrdfFlier", class_name))
+        files = [FMU_SRC / "cosim_slave.py", ROOT / "flier_model", tmp / "model.urdf", tmp / "urdf_model.json"]
+        return _build(script, dest, files, FLIER_REQUIREMENTS)

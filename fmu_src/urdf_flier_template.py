@@ -1,0 +1,22 @@
+"""An FMU of a URDF model; `flier build --urdf` copies this file under the model's class name,
+with model.urdf and urdf_model.json (the soles) next to it in resources/."""
+import json
+from pathlib import Path
+
+from cosim_slave import CoSimSlave
+
+from flier_model.cosim import CoSimFlier
+from flier_model.model import FlierModel, Sole
+
+HERE = Path(__file__).resolve().parent
+
+
+class UrdfFlier(CoSimSlave):
+    description = "A floating-base URDF model with rectangular soles, built by `flier build --urdf`"
+
+    def make_core(self):
+        spec = json.loads((HERE / "urdf_model.json").read_text())
+        soles = [Sole(s["name"], s["link"], tuple(s.get("center", (0.0, 0.0, 0.0))), float(s["length"]), float(s["width"]))
+                 for s in spec["soles"]]
+        model = FlierModel.from_urdf(HERE / "model.urdf", soles=soles, name=spec["name"])
+        return CoSimFlier(model, initial_height=spec["initial_height"], support=spec["support"])
