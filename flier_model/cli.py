@@ -1,11 +1,16 @@
 """The `flier` command line.
 
     flier simulate paper-drop [--out DIR] [--t-end S] [--dt S]
+    flier build [--dest DIR]                       all FMUs into build/
+    flier build --urdf FILE --sole NAME:LINK:LENGTH:WIDTH[:X,Y,Z] ... [--height M] [--support N]
+    flier cosim co_sim/cases/NAME.toml [--out DIR] [--stop-time S]
+    flier export-urdf MODEL FILE
 """
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from .scenarios import SCENARIOS, scenario
 
@@ -25,6 +30,56 @@ def _simulate(args) -> int:
     return 0
 
 
+def _parse_sole(text: str) -> dict:
+    parts = text.split(":")
+    if len(parts) not in (4, 5):
+        raise ValueError(f"--sole {text!r}: expected NAME:LINK:LENGTH:WIDTH[:X,Y,Z] (m)")
+    sole = {"name": parts[0], "link": parts[1], "length": float(parts[2]), "width": float(parts[3])}
+    if len(parts) == 5:
+        sole["center"] = [float(x) for x in parts[4].split(",")]
+    return sole
+
+
+def _build(args) -> int:
+    from pathlib import Path
+
+    from fmu_src.build import BUILD, build_all, build_urdf
+    dest = Path(args.dest) if args.dest else BUILD
+    if args.urdf:
+        if not args.sole:
+            raise ValueError("--urdf needs at least one --sole NAME:LINK:LENGTH:WIDTH[:X,Y,Z]")
+        paths = [build_urdf(Path(args.urdf), [_parse_sole(s) for s in args.sole], dest,
+                            initial_height=args.height, support=args.support)]
+    else:
+        paths = build_all(dest)
+    for p in paths:
+        print(f"built {p}")
+    return 0
+
+
+def _cosim(args) -> int:
+    from co_sim.master import run_case
+    result = run_case(args.case, stop_time=args.stop_time, out_dir=args.out or f"results/cosim/{Path(args.case).stem}",
+                      progress=not args.quiet or None)
+    print(f"{args.case}: {len(result.rows)} rows, {len(result.events)} events; {result.message}")
+    for t, name, old, new in result.events:
+        print(f"  t={t:.9f} s  {name}: {old} -> {new}")
+    for name, path in result.paths.items():
+        print(f"  {name}: {path}")
+    return 0 if result.completed else 3
+
+
+def _export_urdf(args) -> int:
+    from .models import load_model
+    model = load_model(args.model)
+    if not model.urdf_text:
+        raise ValueError(f"model {args.model!r} has no URDF text")
+    Path(args.file).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.file).write_text(model.urdf_text)
+    print(f"wrote {args.file} ({model.n} joints, {model.total_mass:.2f} kg)")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="flier", description="Humanoid and human dynamics: flight, impact, contact.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -34,14 +89,27 @@ def main(argv: list[str] | None = None) -> int:
     sim.add_argument("--t-end", type=float, default=None, help="end time, s (default: the scenario's)")
     sim.add_argument("--dt", type=float, default=1e-3, help="output sample interval, s (default 0.001)")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    b = sub.add_parser("build", help="build the FMUs (all, or one of a URDF model) into build/")
+    b.add_argument("--dest", help="output directory (default build/)")
+    b.add_argument("--urdf", help="a floating-base URDF file to build an FMU of")
+    b.add_argument("--sole", action="append", help="NAME:LINK:LENGTH:WIDTH[:X,Y,Z], a rectangular sole (m); repeat")
+    b.add_argument("--height", type=float, default=0.0, help="default initial.height, m")
+    b.add_argument("--support", type=int, default=3, help="default support code (1, 2, 3)")
+    c = sub.add_parser("cosim", help="run a co-simulation case file with fmpy")
+    c.add_argument("case")
+    c.add_argument("--out", help="output directory (default results/cosim/NAME)")
+    c.add_argument("--stop-time", type=float, default=None, help="override the case's stop time, s")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    e = sub.add_parser("export-urdf", help="write a built-in model as URDF")
+    e.add_argument("model", help="paper_humanoid, bioloid or talos_reduced")
+    e.add_argument("file")
     args = parser.parse_args(argv)
+    commands = {"simulate": _simulate, "build": _build, "cosim": _cosim, "export-urdf": _export_urdf}
     try:
-        if args.command == "simulate":
-            return _simulate(args)
-    except (ValueError, RuntimeError) as exc:
+        return commands[args.command](args)
+    except (ValueError, RuntimeError, OSError) as exc:
         print(f"flier: error: {exc}", file=sys.stderr)
         return 2
-    return 1
 
 
 if __name__ == "__main__":

@@ -122,6 +122,8 @@ class CoSimFlier:
             for name, unit in zip(("fx", "fy", "fz", "tx", "ty", "tz"), ("N",) * 3 + ("N.m",) * 3):
                 out.append(Port(f"{s}.{name}", "real", "output", unit, "reaction on the foot at the sole centre, platform axes"))
             out.append(Port(f"{s}.rotation", "real", "output", "rad", "free rotation about the edge (EDGE) or tilt (CORNER)"))
+        out.append(Port("events", "integer", "output", "", "number of entries in the event log so far"))
+        out.append(Port("event.time", "real", "output", "s", "time of the last event-log entry, located to 1e-9 s (NaN before)"))
         out.append(Port("impacts", "integer", "output", "", "number of impacts so far"))
         out.append(Port("impact.time", "real", "output", "s", "time of the last impact (NaN before the first)"))
         for a in "xyz":
@@ -238,6 +240,8 @@ class CoSimFlier:
         for name, value in snap.items():
             if name in self.port:
                 self.values[name] = value
+        self.values["events"] = len(sim.events)
+        self.values["event.time"] = sim.events[-1].t if sim.events else math.nan
         self.values["impacts"] = len(sim.impacts)
         last = sim.impacts[-1] if sim.impacts else None
         self.values["impact.time"] = last.t if last else math.nan

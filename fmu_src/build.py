@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parent.parent
 FMU_SRC = ROOT / "fmu_src"
 BUILD = ROOT / "build"
 FLIER_REQUIREMENTS = "numpy\nscipy\npin\nexample-robot-data\n"
-PLATFORM_REQUIREMENTS = "numpy\n"
+PLATFORM_REQUIREMENTS = "numpy\nscipy\n"
 STATE_OPTIONS = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True, canHandleVariableCommunicationStepSize=True)
 
 FLIER_FMUS = ("Flier", "Bioloid")

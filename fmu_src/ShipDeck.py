@@ -1,0 +1,11 @@
+"""ShipDeck.fmu: see co_sim/platforms.py for its equations."""
+from cosim_slave import CoSimSlave
+
+from co_sim import platforms
+
+
+class ShipDeck(CoSimSlave):
+    description = platforms.ShipDeck.__doc__.split("\n\n")[0].replace("\n", " ")
+
+    def make_core(self):
+        return platforms.ShipDeck()
