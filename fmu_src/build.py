@@ -66,5 +66,6 @@ def build_urdf(urdf: Path, soles: list[dict], dest: Path = BUILD, *, name: str |
             {"name": class_name, "soles": soles, "initial_height": initial_height, "support": support}, indent=2))
         script = tmp / f"{class_name}.py"
         script.write_text((FMU_SRC / "urdf_flier_template.py").read_text().replace("UrdfFlier", class_name))
-        files = [FMU_SRC / "cosim_slave.py", ROOT / "flier_model", tmp / "model.urdf", tmp / "urdf_model.json"]
+        shutil.copy2(FMU_SRC / "cosim_slave.py", tmp)  # the builder imports the script from its folder
+        files = [tmp / "cosim_slave.py", ROOT / "flier_model", tmp / "model.urdf", tmp / "urdf_model.json"]
         return _build(script, dest, files, FLIER_REQUIREMENTS)

@@ -1,0 +1,162 @@
+"""Platforms, the master and its cases, URDF FMUs and URDF export."""
+import csv
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from fmpy.validation import validate_fmu
+
+from co_sim.master import CaseError, load_case, run_case
+from co_sim.platforms import Boat, PlatformMotion, ShipDeck, jonswap
+from flier_model.models import example_robot_data_file, paper_humanoid
+from test_fmu import Slave
+
+CASES = ("paper_drop", "heave", "ship_sea_state_5", "boat_two_way")
+
+
+def _derivative_check(core_factory, params, t_values, tol):
+    """Platform velocities and accelerations are the time derivatives of pose and velocity."""
+    core = core_factory()
+    for k, v in params.items():
+        assert core.set(k, v)
+    assert core.initialize(0.0) == []
+    h = 1e-5
+    for t in t_values:
+        s0, sp, sm = core.signals(t), core.signals(t + h), core.signals(t - h)
+        for a, da in zip(("x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz"),
+                         ("vx", "vy", "vz", "ax", "ay", "az", "alphax", "alphay", "alphaz")):
+            fd = (sp[f"platform.{a}"] - sm[f"platform.{a}"]) / (2 * h)
+            assert fd == pytest.approx(s0[f"platform.{da}"], abs=tol), (t, a)
+        # angular velocity from the rotation matrices
+        from co_sim.platforms import rpy_matrix
+        R = lambda s: rpy_matrix(s["platform.roll"], s["platform.pitch"], s["platform.yaw"])
+        W = (R(sp) - R(sm)) / (2 * h) @ R(s0).T
+        assert np.allclose([W[2, 1], W[0, 2], W[1, 0]], [s0["platform.wx"], s0["platform.wy"], s0["platform.wz"]], atol=tol)
+
+
+def test_platform_motion_signals_are_consistent():
+    params = {"z.amplitude": 0.05, "z.period": 2.0, "x.ramp": 0.3, "roll.amplitude": 0.1, "roll.period": 3.0,
+              "pitch.amplitude": 0.05, "pitch.period": 5.0, "pitch.phase": 0.4, "yaw.ramp": 0.02}
+    _derivative_check(PlatformMotion, params, [0.3, 1.7, 4.2], 1e-6)
+
+
+def test_ship_deck_signals_are_consistent_and_the_spectrum_has_its_hs():
+    _derivative_check(ShipDeck, {"seed": 3}, [0.5, 12.0, 40.0], 1e-5)
+    omega = np.linspace(0.05, 10.0, 200000)
+    m0 = np.trapezoid(jonswap(omega, 3.25, 9.7, 3.3), omega)
+    assert 4 * math.sqrt(m0) == pytest.approx(3.25, rel=0.01)  # Hs = 4 sqrt(m0)
+    deck = ShipDeck()
+    deck.set("components", 400)
+    assert deck.initialize(0.0) == []
+    t = np.arange(0.0, 3000.0, 0.5)
+    eta = np.array([deck.elevation(x) for x in t])
+    assert 4 * eta.std() == pytest.approx(3.25, rel=0.1)
+
+
+def test_boat_settles_under_a_constant_push_where_the_spring_says():
+    boat = Boat()
+    assert boat.initialize(0.0) == []
+    boat.set("wrench.fz", -700.0)
+    for k in range(3000):
+        assert boat.step(k * 0.001, 0.001) == []
+    assert boat.get("platform.z") == pytest.approx(-700.0 / 40000.0, rel=1e-6)
+    assert abs(boat.get("platform.az")) < 1e-6
+
+
+def test_platform_parameters_are_checked():
+    deck = ShipDeck()
+    assert not deck.set("Hs", -1.0) and "must be > 0" in deck.problems["Hs"]
+    assert deck.initialize(0.0) != []
+    assert not PlatformMotion().set("z.period", float("nan"))
+
+
+def test_platform_fmus_through_fmpy(fmus):
+    for name in ("PlatformMotion", "ShipDeck", "Boat"):
+        s = Slave(fmus[name]).init()
+        for _ in range(10):
+            s.step(0.01)
+        assert all(math.isfinite(s.get(f"platform.{a}")) for a in ("z", "vz", "az", "roll", "wx"))
+        state = s.fmu.getFMUstate()
+        s.step(0.01)
+        after = s.get("platform.z")
+        s.fmu.setFMUstate(state)
+        s.t -= 0.01
+        s.step(0.01)
+        assert s.get("platform.z") == after
+        s.close()
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_each_case_runs_through_the_master(fmus, case, tmp_path):
+    result = run_case(f"co_sim/cases/{case}.toml", stop_time=0.25, out_dir=tmp_path, progress=False)
+    assert result.completed, result.message
+    with open(result.paths["results"]) as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 251 and "flier.zmp.x" in rows[0] and "flier.right_foot.contact" in rows[0]
+    assert result.paths["events"].is_file()
+    if case == "paper_drop":
+        touch = [e for e in result.events if e[1] == "flier.right_foot.contact" and e[3] == 1]
+        assert touch and abs(touch[0][0] - math.sqrt(2 * 0.1034 / 9.81)) < 1e-9
+    if case == "heave":
+        z = np.array([float(r["deck.platform.z"]) for r in rows])
+        fz = np.array([float(r["flier.right_foot.fz"]) + float(r["flier.left_foot.fz"]) for r in rows])
+        assert np.ptp(z) > 0.01 and np.all(fz > 0)
+
+
+def test_two_way_boat_sinks_under_the_fliers_weight(fmus, tmp_path):
+    result = run_case("co_sim/cases/boat_two_way.toml", stop_time=2.0, out_dir=tmp_path, progress=False)
+    assert result.completed, result.message
+    col = result.columns.index("boat.platform.z")
+    z_end = result.rows[-1][col]
+    weight = paper_humanoid().total_mass * 9.81
+    assert z_end == pytest.approx(-weight / 40000.0, rel=0.05)
+    push = result.rows[-1][result.columns.index("flier.platform_wrench.fz")]
+    assert push == pytest.approx(-weight, rel=0.05)
+
+
+def test_bad_case_files_are_refused_with_a_reason(tmp_path):
+    with pytest.raises(CaseError, match="does not exist"):
+        load_case(tmp_path / "none.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("stop_time = 1\n")
+    with pytest.raises(CaseError, match="missing 'step'"):
+        load_case(bad)
+    bad.write_text('stop_time = 1\nstep = 0.01\n[[fmu]]\nname = "a"\npath = "build/Nope.fmu"\n')
+    with pytest.raises(CaseError, match="build it with `flier build`"):
+        run_case(bad, progress=False)
+    proc = subprocess.run([sys.executable, "-m", "flier_model.cli", "cosim", str(bad)], capture_output=True, text=True)
+    assert proc.returncode == 2 and "does not exist" in proc.stderr
+
+
+def test_urdf_fmu_builds_validates_and_stands(tmp_path):
+    urdf = example_robot_data_file("talos_data/robots/talos_reduced.urdf")
+    proc = subprocess.run([sys.executable, "-m", "flier_model.cli", "build", "--urdf", str(urdf), "--dest", str(tmp_path),
+                           "--sole", "right_foot:right_sole_link:0.21:0.138", "--sole", "left_foot:left_sole_link:0.21:0.138"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    path = tmp_path / "TalosReduced.fmu"
+    assert validate_fmu(str(path)) == []
+    s = Slave(path).init(**{f"k[{j}]": 2000.0 for j in range(1, 33)}, **{f"b[{j}]": 50.0 for j in range(1, 33)})
+    for _ in range(20):
+        s.step(0.005)
+    assert s.get("right_foot.contact") == 1 and s.get("left_foot.contact") == 1
+    assert abs(s.get("zmp.x") - s.get("cop.x")) < 1e-9
+    s.close()
+
+
+def test_export_urdf_round_trip(tmp_path):
+    out = tmp_path / "h.urdf"
+    proc = subprocess.run([sys.executable, "-m", "flier_model.cli", "export-urdf", "paper_humanoid", str(out)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    pm = pin.buildModelFromUrdf(str(out), pin.JointModelFreeFlyer())
+    ours = paper_humanoid().pin_model
+    assert pm.nv == ours.nv and sum(i.mass for i in pm.inertias) == pytest.approx(70.53)
+    # same inertia matrix in the reference posture, after matching joints by name
+    q = pin.neutral(pm)
+    H = pin.crba(pm, pm.createData(), q)
+    H0 = pin.crba(ours, ours.createData(), pin.neutral(ours))
+    assert np.allclose(np.triu(H)[:6, :6], np.triu(H0)[:6, :6], atol=1e-9)

@@ -1,0 +1,220 @@
+"""The FMUs through fmpy: validation, the interface contract, stepping, state, bad input."""
+import math
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+from fmpy.validation import validate_fmu
+
+from flier_model.cosim import CoSimFlier
+from flier_model.models import paper_humanoid
+from flier_model.models.paper_humanoid import DEMO_DROP_HEIGHT, DEMO_POSTURE
+
+FMUS = ("Flier", "Bioloid", "PlatformMotion", "ShipDeck", "Boat")
+
+
+class Slave:
+    """A small fmpy wrapper: variables by name, messages collected."""
+
+    def __init__(self, path, name="inst"):
+        self.md = read_model_description(str(path))
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.dir = extract(str(path))
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.messages = []
+        self.fmu.instantiate(loggingOn=True)
+        self.t = 0.0
+
+    def init(self, **params):
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        for k, v in params.items():
+            self.set(k, v)
+        self.fmu.exitInitializationMode()
+        self.t = 0.0
+        return self
+
+    def set(self, name, value):
+        v = self.vars[name]
+        if v.type == "Integer":
+            self.fmu.setInteger([v.valueReference], [int(value)])
+        else:
+            self.fmu.setReal([v.valueReference], [float(value)])
+
+    def get(self, name):
+        v = self.vars[name]
+        return (self.fmu.getInteger if v.type == "Integer" else self.fmu.getReal)([v.valueReference])[0]
+
+    def outputs(self):
+        names = [n for n, v in self.vars.items() if v.causality == "output"]
+        return {n: self.get(n) for n in names}
+
+    def step(self, h):
+        self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=h)
+        self.t += h
+
+    def close(self):
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+def same(a: dict, b: dict) -> bool:
+    """Bit-identical outputs, NaN equal to NaN."""
+    return a.keys() == b.keys() and all(a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]) for k in a)
+
+
+def test_every_fmu_validates_and_declares_its_capabilities(fmus):
+    assert set(fmus) == set(FMUS)
+    for name, path in fmus.items():
+        assert validate_fmu(str(path)) == [], name
+        md = read_model_description(str(path))
+        cs = md.coSimulation
+        assert cs.canHandleVariableCommunicationStepSize and cs.canGetAndSetFMUstate and cs.canSerializeFMUstate
+        outputs = [v for v in md.modelVariables if v.causality == "output"]
+        assert len(md.initialUnknowns) == len(outputs) == len(md.outputs)
+
+
+def test_flier_interface_contract_names(fmus):
+    names = {v.name for v in read_model_description(str(fmus["Flier"])).modelVariables}
+    n = 18
+    expected = [f"platform.{s}" for s in ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz",
+                                          "ax", "ay", "az", "alphax", "alphay", "alphaz")]
+    for j in range(1, n + 1):
+        expected += [f"q_ref[{j}]", f"dq_ref[{j}]", f"tau_ff[{j}]", f"k[{j}]", f"b[{j}]", f"initial.q[{j}]",
+                     f"initial.dq[{j}]", f"q[{j}]", f"dq[{j}]", f"tau[{j}]"]
+    expected += ["initial.height", "initial.x", "initial.y", "initial.yaw", "support", "restitution",
+                 "base.x", "base.y", "base.z", "base.roll", "base.pitch", "base.yaw",
+                 "com.x", "com.y", "com.z", "com.vx", "com.vy", "com.vz", "zmp.x", "zmp.y", "cop.x", "cop.y",
+                 "impacts", "impact.time", "impulse.x", "impulse.y", "impulse.z", "energy.kinetic", "energy.potential"]
+    for foot in ("right_foot", "left_foot"):
+        expected += [f"{foot}.{s}" for s in ("contact", "m", "fx", "fy", "fz", "tx", "ty", "tz", "rotation")]
+    expected += [f"platform_wrench.{s}" for s in ("fx", "fy", "fz", "tx", "ty", "tz")]
+    assert not set(expected) - names
+
+
+def _drop_events(path, steps):
+    """Run Flier.fmu through the steps; return the exact event times and the state at 0.5 and 1.0 s."""
+    s = Slave(path).init()
+    events, states, seen = [], {}, 0
+    for h in steps:
+        s.step(h)
+        if s.get("events") != seen:
+            seen = s.get("events")
+            events.append(s.get("event.time"))
+        for tc in (0.5, 1.0):
+            if abs(s.t - tc) < 1e-12:
+                states[tc] = np.array([s.get("base.z"), s.get("base.roll"), s.get("q[6]"), s.get("zmp.x")])
+    s.close()
+    return events, states
+
+
+def test_events_and_states_do_not_depend_on_the_communication_step(fmus):
+    t_end = 1.12
+    fine = [0.001] * int(round(t_end / 0.001))
+    coarse = [0.01] * int(round(t_end / 0.01))
+    rng = np.random.default_rng(3)
+    varying = []
+    while sum(varying) < 0.5 - 1e-12:
+        varying.append(min(float(rng.uniform(0.0005, 0.02)), 0.5 - sum(varying)))
+    varying += [0.02] * 25 + [0.004] * int(round((t_end - 1.0) / 0.004))
+    ref_events, ref_states = _drop_events(fmus["Flier"], fine)
+    assert len(ref_events) == 2  # the impact at 0.145 s and the edge at 0.710 s
+    for steps in (coarse, varying):
+        events, states = _drop_events(fmus["Flier"], steps)
+        assert len(events) == len(ref_events)
+        assert max(abs(a - b) for a, b in zip(events, ref_events)) < 1e-9
+        for tc in (0.5, 1.0):
+            assert np.max(np.abs(states[tc] - ref_states[tc])) < 1e-7
+
+
+def test_fmu_reproduces_the_library(fmus):
+    core = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE), initial_height=DEMO_DROP_HEIGHT, support=1)
+    assert core.initialize(0.0) == []
+    s = Slave(fmus["Flier"]).init()
+    for _ in range(300):
+        assert core.step(s.t, 0.001) == []
+        s.step(0.001)
+    out = s.outputs()
+    worst = max(abs(out[k] - core.get(k)) for k in out if not (isinstance(out[k], float) and math.isnan(out[k])))
+    assert worst < 1e-9
+    s.close()
+
+
+def test_state_get_set_and_serialisation_are_bit_identical_and_reset_restarts(fmus):
+    s = Slave(fmus["Flier"]).init()
+    initial = s.outputs()
+    for _ in range(160):
+        s.step(0.001)  # past the impact
+    state = s.fmu.getFMUstate()
+    t = s.t
+    for _ in range(20):
+        s.step(0.002)
+    first = s.outputs()
+    s.fmu.setFMUstate(state)
+    s.t = t
+    for _ in range(20):
+        s.step(0.002)
+    assert same(s.outputs(), first)
+    blob = s.fmu.serializeFMUstate(state)
+    s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(blob))
+    s.t = t
+    for _ in range(20):
+        s.step(0.002)
+    assert same(s.outputs(), first)
+    s.fmu.reset()
+    s.init()
+    assert same(s.outputs(), initial)
+    s.close()
+
+
+def test_instances_are_independent(fmus):
+    a, b = Slave(fmus["Flier"], "a").init(), Slave(fmus["Flier"], "b").init(**{"initial.height": 0.2})
+    for _ in range(100):
+        a.step(0.001)
+    assert b.get("base.z") == pytest.approx(a.get("base.z") - 0.1034 + 0.2 + 0.5 * 9.81 * 0.1 ** 2, abs=1e-9)
+    c = Slave(fmus["Flier"], "c").init()
+    for _ in range(100):
+        c.step(0.001)
+    assert same(c.outputs(), a.outputs())
+    for x in (a, b, c):
+        x.close()
+
+
+@pytest.mark.parametrize("name, value, message", [
+    ("platform.z", float("nan"), "platform.z = nan is not finite"),
+    ("k[3]", -5.0, "k[3] = -5.0 is negative"),
+    ("support", 7, "support = 7 is not a support code"),
+    ("initial.height", float("inf"), "initial.height = inf is not finite"),
+])
+def test_bad_input_is_refused_with_a_message_and_a_non_ok_status(fmus, name, value, message, capfd):
+    s = Slave(fmus["Flier"])
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.enterInitializationMode()
+    s.set(name, value)
+    s.fmu.exitInitializationMode()
+    with pytest.raises(FMICallException, match="discard"):
+        s.step(0.001)
+    assert message in capfd.readouterr().out
+    other = Slave(fmus["Flier"], "other").init()  # the host and other instances keep working
+    other.step(0.001)
+    assert other.get("base.z") > 1.0
+    other.close()
+    s.close()
+
+
+def test_bad_step_sizes_and_wrong_order_are_refused(fmus, capfd):
+    s = Slave(fmus["Flier"])
+    with pytest.raises(FMICallException, match="discard"):
+        s.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.001)  # before initialisation
+    assert "before initialisation" in capfd.readouterr().out
+    s.init()
+    for h in (0.0, -0.001, float("nan")):
+        with pytest.raises(FMICallException, match="discard"):
+            s.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=h)
+        assert "must be finite and > 0" in capfd.readouterr().out
+    s.step(0.001)  # still works after refusing
+    assert s.get("base.z") > 1.0
+    s.close()
