@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test venv clean
+.PHONY: demo test venv bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -16,10 +16,16 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 demo: $(STAMP)
+	$(VENV)/bin/flier build
 	$(VENV)/bin/flier simulate paper-drop --out results/paper-drop
+	$(VENV)/bin/flier cosim co_sim/cases/paper_drop.toml --out results/cosim/paper_drop
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(PY) -m pip install --quiet "mujoco>=3.2"
+	$(PY) benchmarks/fmu_vs_mujoco.py
 
 clean:
 	rm -rf $(VENV) build results

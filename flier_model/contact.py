@@ -29,6 +29,7 @@ from enum import IntEnum
 import numpy as np
 import pinocchio as pin
 
+from .spatial import cross
 from .model import FlierModel
 from .objects import ObjectKinematics
 
@@ -150,9 +151,9 @@ def constraint_rows(fk: FootKinematics, contact: SoleContact, obj: ObjectKinemat
     RO = obj.R
     d = p - obj.p
     vP = Jv @ v
-    u = vP - obj.v - np.cross(obj.w, d)
+    u = vP - obj.v - cross(obj.w, d)
     J_t = RO.T @ Jv
-    A_t = RO.T @ (ap - obj.a - np.cross(obj.alpha, d) - 2 * np.cross(obj.w, u) - np.cross(obj.w, np.cross(obj.w, d)))
+    A_t = RO.T @ (ap - obj.a - cross(obj.alpha, d) - 2 * cross(obj.w, u) - cross(obj.w, cross(obj.w, d)))
     s_t = RO.T @ d - contact.anchor_p
     sdot_t = RO.T @ u
     sel = rotational_axes_in_sole(contact)
@@ -162,7 +163,7 @@ def constraint_rows(fk: FootKinematics, contact: SoleContact, obj: ObjectKinemat
     Jw = fk.J_center[3:]
     wL = Jw @ v
     J_r = sel @ RS.T @ Jw
-    A_r = sel @ RS.T @ (fk.drift_center[3:] - obj.alpha + np.cross(wL, obj.w))
+    A_r = sel @ RS.T @ (fk.drift_center[3:] - obj.alpha + cross(wL, obj.w))
     sdot_r = sel @ RS.T @ (wL - obj.w)
     R_rel = RO.T @ RS
     if contact.character == Character.FULL:
@@ -171,7 +172,7 @@ def constraint_rows(fk: FootKinematics, contact: SoleContact, obj: ObjectKinemat
         # Small-angle error of the edge direction: e_anchor x e_now (O axes), in sole axes.
         free_axis = np.setdiff1d(np.arange(3), np.nonzero(sel)[1])[0]
         e_S = np.eye(3)[free_axis]
-        s_r = sel @ (R_rel.T @ np.cross(contact.anchor_R @ e_S, R_rel @ e_S))
+        s_r = sel @ (R_rel.T @ cross(contact.anchor_R @ e_S, R_rel @ e_S))
     return ConstraintRows(np.vstack([J_t, J_r]), np.concatenate([A_t, A_r]), np.concatenate([s_t, s_r]),
                           np.concatenate([sdot_t, sdot_r]), p, (RS @ sel.T).T)
 

@@ -17,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg import cho_factor, cho_solve
 
+from .spatial import cross
 from .contact import (Character, ConstraintRows, FootKinematics, SoleContact, constraint_rows,
                       corner_gaps, foot_kinematics)
 from .model import GRAVITY, FlierModel
@@ -137,7 +138,7 @@ def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.n
 def wrench_from_rows(rows: ConstraintRows, obj: ObjectKinematics, F: np.ndarray, p_ref: np.ndarray):
     """World force and torque about p_ref of the reaction F of one contact's rows."""
     force = obj.R @ F[:3]
-    torque = rows.rot_axes.T @ F[3:] + np.cross(rows.p_point - p_ref, force)
+    torque = rows.rot_axes.T @ F[3:] + cross(rows.p_point - p_ref, force)
     return force, torque
 
 
@@ -161,8 +162,8 @@ def sole_reaction(model: FlierModel, i: int, fk: FootKinematics, contact: SoleCo
         half = np.linalg.norm(e) / 2
         e /= 2 * half
         n = obj.R[:, 2]
-        torque_mid = torque + np.cross(fk.p_center - rows.p_point, force)
-        lever = torque_mid @ np.cross(n, e)  # = -c * f_n, c the CoP along e from the midpoint
+        torque_mid = torque + cross(fk.p_center - rows.p_point, force)
+        lever = torque_mid @ cross(n, e)  # = -c * f_n, c the CoP along e from the midpoint
         margins = np.array([half * normal + lever, half * normal - lever])
         cop = np.array([-lever / normal if normal != 0 else np.nan])
     else:

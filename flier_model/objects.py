@@ -15,6 +15,8 @@ from typing import Callable
 
 import numpy as np
 
+from .spatial import cross
+
 
 @dataclass(frozen=True)
 class ObjectKinematics:
@@ -36,7 +38,7 @@ class ObjectKinematics:
 
     def point_velocity(self, p_W: np.ndarray) -> np.ndarray:
         """World velocity of the object's material point at world position p_W."""
-        return self.v + np.cross(self.w, p_W - self.p)
+        return self.v + cross(self.w, p_W - self.p)
 
 
 def rpy_to_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:

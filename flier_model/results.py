@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from .spatial import cross
 from .contact import Character
 from .dynamics import Evaluation
 from .model import FlierModel
@@ -33,7 +34,7 @@ def base_report(model: FlierModel, data: pin.Data, q: np.ndarray, v: np.ndarray)
     p = M.act(lever)
     R = M.rotation
     w_body = v[3:6]
-    vel = R @ (v[:3] + np.cross(w_body, lever))
+    vel = R @ (v[:3] + cross(w_body, lever))
     return p, matrix_to_rpy(R), vel, R @ w_body
 
 

@@ -22,6 +22,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
+from .spatial import cross
 from .contact import (Character, SoleContact, constraint_rows, corner_normal_accelerations,
                       corner_normal_velocities, new_contact)
 from .dynamics import (Evaluation, evaluate, kinematics, mass_matrix_and_bias, pd_torque, sole_reaction,
@@ -525,7 +526,7 @@ def configuration_rate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     R = pin.Quaternion(w, x, y, z).toRotationMatrix()
     u = np.array([x, y, z])
     omega = v[3:6]
-    dquat = np.concatenate([0.5 * (w * omega + np.cross(u, omega)), [-0.5 * u @ omega]])
+    dquat = np.concatenate([0.5 * (w * omega + cross(u, omega)), [-0.5 * u @ omega]])
     return np.concatenate([R @ v[:3], dquat, v[6:]])
 
 

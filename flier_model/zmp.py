@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from .spatial import cross
 from .dynamics import Evaluation
 from .model import FlierModel
 from .objects import ObjectKinematics
@@ -45,14 +46,14 @@ def multibody_gravito_inertial_wrench(model: FlierModel, data: pin.Data, q, v, a
         r = inertia.lever
         w, w_dot = vel.angular, acc.angular
         # classical acceleration of the link's mass centre, joint-frame axes
-        acc_com = acc.linear + np.cross(w_dot, r) + np.cross(w, vel.linear + np.cross(w, r))
+        acc_com = acc.linear + cross(w_dot, r) + cross(w, vel.linear + cross(w, r))
         p_i = oMi.act(r)
         f_i = inertia.mass * (R @ acc_com - g)
         I_c = inertia.inertia  # about the mass centre, joint-frame axes
         w_W, w_dot_W = R @ w, R @ w_dot
         I_W = R @ I_c @ R.T
         F += f_i
-        n += np.cross(p_i - point, f_i) + I_W @ w_dot_W + np.cross(w_W, I_W @ w_W)
+        n += cross(p_i - point, f_i) + I_W @ w_dot_W + cross(w_W, I_W @ w_W)
     return F, n
 
 
@@ -69,7 +70,7 @@ def total_reaction(ev: Evaluation, point: np.ndarray):
         if r is None:
             continue
         f += r.force
-        m += r.torque + np.cross(fk.p_center - point, r.force)
+        m += r.torque + cross(fk.p_center - point, r.force)
     return f, m
 
 
