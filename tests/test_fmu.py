@@ -218,3 +218,17 @@ def test_bad_step_sizes_and_wrong_order_are_refused(fmus, capfd):
     s.step(0.001)  # still works after refusing
     assert s.get("base.z") > 1.0
     s.close()
+
+
+def test_readme_lists_every_flier_variable():
+    import re
+    from pathlib import Path
+    readme = Path(__file__).resolve().parent.parent.joinpath("README.md").read_text()
+    core = CoSimFlier(paper_humanoid(), initial_height=0.1, support=1)
+    missing = set()
+    for p in core.ports:
+        name = re.sub(r"\[\d+\]", "[j]", p.name)
+        name = re.sub(r"^(right_foot|left_foot)\.", "<foot>.", name)
+        if f"`{name}`" not in readme:
+            missing.add(name)
+    assert not missing
