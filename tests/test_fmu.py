@@ -130,16 +130,35 @@ def test_events_and_states_do_not_depend_on_the_communication_step(fmus):
             assert np.max(np.abs(states[tc] - ref_states[tc])) < 1e-7
 
 
+POSITIONS = {f"base.{a}" for a in ("x", "y", "z", "roll", "pitch", "yaw")} | {f"com.{a}" for a in "xyz"}
+
+
 def test_fmu_reproduces_the_library(fmus):
+    """Flier.fmu through fmpy against flier_model's own continuous run of the same case (the
+    paper demonstration) and against the library's co-simulation core stepped in-process."""
+    from flier_model.scenarios import scenario
+    library = scenario("paper-drop").run(dt=0.001, t_end=0.8, progress=False)
     core = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE), initial_height=DEMO_DROP_HEIGHT, support=1)
     assert core.initialize(0.0) == []
     s = Slave(fmus["Flier"]).init()
-    for _ in range(300):
+    compared = 0
+    for row in library.rows[1:]:
         assert core.step(s.t, 0.001) == []
         s.step(0.001)
-    out = s.outputs()
-    worst = max(abs(out[k] - core.get(k)) for k in out if not (isinstance(out[k], float) and math.isnan(out[k])))
-    assert worst < 1e-9
+        out = s.outputs()
+        for name, ref in row.items():
+            if name == "t" or name not in out or ref != ref:
+                continue
+            # positions to 1e-9; rates, torques and reactions to 1e-7 relative: the restarts at
+            # communication points differ at the integrator's tolerance (rtol 1e-10), which the
+            # light, fast swinging foot amplifies in its ankle rate (measured worst: tau[14],
+            # 2.2e-8 relative; everything else below 4e-9)
+            position = name.startswith("q[") or name in POSITIONS
+            tol = 1e-9 if position else 1e-7 * max(1.0, abs(ref))
+            assert abs(out[name] - ref) < tol, (row["t"], name, out[name] - ref)
+            compared += 1
+        assert same({k: core.get(k) for k in out}, out)
+    assert compared > 100000
     s.close()
 
 
