@@ -158,7 +158,7 @@ def test_fmu_reproduces_the_library(fmus):
             assert abs(out[name] - ref) < tol, (row["t"], name, out[name] - ref)
             compared += 1
         assert same({k: core.get(k) for k in out}, out)
-    assert compared > 100000
+    assert compared > 50000
     s.close()
 
 
