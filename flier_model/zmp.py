@@ -30,13 +30,18 @@ def point_of_zero_tangential_moment(force: np.ndarray, moment_o: np.ndarray, obj
 
 def multibody_gravito_inertial_wrench(model: FlierModel, data: pin.Data, q, v, a, point: np.ndarray):
     """F = sum m_i (p_ddot_i - g) and n(point) = sum (p_i - point) x m_i (p_ddot_i - g)
-    + sum (I_i w_dot_i + w_i x I_i w_i), over every link, world axes."""
-    pm = model.pin_model
+    + sum (I_i w_dot_i + w_i x I_i w_i), over every link of the flier, world axes."""
+    return gravito_inertial_wrench(model.pin_model, data, q, v, a, point)
+
+
+def gravito_inertial_wrench(pm: pin.Model, data: pin.Data, q, v, a, point: np.ndarray, *, include_universe: bool = False):
+    """The gravito-inertial wrench of any Pinocchio model's links (METHOD.md §4), world axes.
+    include_universe: also count the bodies fixed to the universe (a fixed-base model's root)."""
     pin.forwardKinematics(pm, data, q, v, a)
     g = pm.gravity.linear
     F = np.zeros(3)
     n = np.zeros(3)
-    for jid in range(1, pm.njoints):
+    for jid in range(0 if include_universe else 1, pm.njoints):
         inertia = pm.inertias[jid]
         if inertia.mass == 0.0:
             continue
