@@ -19,6 +19,9 @@ demo: $(STAMP)
 	$(VENV)/bin/flier build
 	$(VENV)/bin/flier simulate paper-drop --out results/paper-drop
 	$(VENV)/bin/flier cosim co_sim/cases/paper_drop.toml --out results/cosim/paper_drop
+	$(VENV)/bin/flier verify --out results/verify
+	$(VENV)/bin/flier plot results/paper-drop
+	$(VENV)/bin/flier report results/paper-drop
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -5,6 +5,9 @@
     flier build --urdf FILE --sole NAME:LINK:LENGTH:WIDTH[:X,Y,Z] ... [--height M] [--support N]
     flier cosim co_sim/cases/NAME.toml [--out DIR] [--stop-time S]
     flier export-urdf MODEL FILE
+    flier verify [--out DIR]                       the Sec. 6 semi-inverse ZMP check
+    flier plot RESULT [--out DIR]                  every figure of a result directory
+    flier report RESULT [--out FILE]               one self-contained HTML page
 """
 from __future__ import annotations
 
@@ -80,6 +83,32 @@ def _export_urdf(args) -> int:
     return 0
 
 
+def _verify(args) -> int:
+    from .plots import verification_figures
+    from .verification import verify
+    vr = verify()
+    paths = verification_figures(vr, args.out)
+    print(f"semi-inverse verification (Sec. 6): largest ZMP deviation of the general model = {vr.max_deviation:.3e} m")
+    for name, files in paths.items():
+        print(f"  {name}: {files[0]}")
+    return 0
+
+
+def _plot(args) -> int:
+    from .plots import Result, write_figures
+    paths = write_figures(Result.load(args.result), args.out)
+    for name, files in paths.items():
+        print(f"  {name}: {', '.join(str(f) for f in files)}")
+    return 0
+
+
+def _report(args) -> int:
+    from .plots import Result, report
+    path = report(Result.load(args.result), args.out)
+    print(f"report: {path.resolve()}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="flier", description="Humanoid and human dynamics: flight, impact, contact.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -103,8 +132,17 @@ def main(argv: list[str] | None = None) -> int:
     e = sub.add_parser("export-urdf", help="write a built-in model as URDF")
     e.add_argument("model", help="paper_humanoid, bioloid or talos_reduced")
     e.add_argument("file")
+    v = sub.add_parser("verify", help="the paper's Sec. 6 semi-inverse ZMP check, with its figures")
+    v.add_argument("--out", default="results/verify", help="figure directory (default results/verify)")
+    p = sub.add_parser("plot", help="draw every figure of a result directory (PNG and SVG)")
+    p.add_argument("result")
+    p.add_argument("--out", help="figure directory (default RESULT/figures)")
+    r = sub.add_parser("report", help="one self-contained HTML page of a result directory")
+    r.add_argument("result")
+    r.add_argument("--out", help="HTML file (default RESULT/report.html)")
     args = parser.parse_args(argv)
-    commands = {"simulate": _simulate, "build": _build, "cosim": _cosim, "export-urdf": _export_urdf}
+    commands = {"simulate": _simulate, "build": _build, "cosim": _cosim, "export-urdf": _export_urdf,
+                "verify": _verify, "plot": _plot, "report": _report}
     try:
         return commands[args.command](args)
     except (ValueError, RuntimeError, OSError) as exc:

@@ -102,6 +102,7 @@ class RunResult:
     events: list = field(default_factory=list)
     impacts: list = field(default_factory=list)
     stop_reason: str = "end time reached"
+    meta: dict = field(default_factory=dict)
 
     def column(self, name: str) -> np.ndarray:
         return np.array([r[name] for r in self.rows])
@@ -110,7 +111,9 @@ class RunResult:
         """Write results.csv, events.csv and impacts.json into `directory`; return the paths."""
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
-        paths = {"results": d / "results.csv", "events": d / "events.csv", "impacts": d / "impacts.json"}
+        paths = {"results": d / "results.csv", "events": d / "events.csv", "impacts": d / "impacts.json",
+                 "meta": d / "meta.json"}
+        paths["meta"].write_text(json.dumps({**self.meta, "stop_reason": self.stop_reason}, indent=2))
         with open(paths["results"], "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=list(self.rows[0]))
             w.writeheader()
@@ -158,7 +161,8 @@ class Progress:
             sys.stderr.write("\n")
 
 
-def run_and_record(sim, t_end: float, *, dt: float = 1e-3, progress: bool | None = None, stop=None) -> RunResult:
+def run_and_record(sim, t_end: float, *, dt: float = 1e-3, progress: bool | None = None, stop=None,
+                   extra=None) -> RunResult:
     """Run a Simulator to t_end, sampling every `dt` seconds (and at t0) into a RunResult."""
     if not (np.isfinite(t_end) and t_end > sim.t):
         raise ValueError(f"t_end must be finite and after the start time {sim.t} s, got {t_end}")
@@ -170,7 +174,10 @@ def run_and_record(sim, t_end: float, *, dt: float = 1e-3, progress: bool | None
     t0 = sim.t
 
     def record(ev):
-        result.rows.append(snapshot(sim.model, data, ev, sim.contacts))
+        row = snapshot(sim.model, data, ev, sim.contacts)
+        if extra is not None:
+            row.update(extra(sim.model, data, ev))
+        result.rows.append(row)
         bar.update(ev.t - t0)
 
     record(sim.current())

@@ -16,7 +16,7 @@ from .models import bioloid, paper_humanoid
 from .models.paper_humanoid import DEMO_DROP_HEIGHT, DEMO_END_TIME, DEMO_POSTURE, DEMO_SUPPORT_MARGIN
 from .objects import ContactObject, SupportRegion
 from .results import RunResult, run_and_record
-from .simulator import Settings, Simulator, place_on_object
+from .simulator import JointReference, Settings, Simulator, place_on_object
 
 
 @dataclass
@@ -30,13 +30,18 @@ class Scenario:
     description: str
     stop: Callable | None = None
     stop_description: str = ""
+    reference: JointReference | None = None
+    extra: Callable | None = None  # (model, data, ev) -> {name: value}, more output columns
 
     def simulator(self, settings: Settings = Settings()) -> Simulator:
-        return Simulator(self.model, self.obj, self.q, self.v, settings=settings)
+        return Simulator(self.model, self.obj, self.q, self.v, settings=settings, reference=self.reference)
 
     def run(self, *, dt: float = 1e-3, t_end: float | None = None, progress: bool | None = None) -> RunResult:
-        return run_and_record(self.simulator(), self.t_end if t_end is None else t_end, dt=dt,
-                              progress=progress, stop=self.stop)
+        result = run_and_record(self.simulator(), self.t_end if t_end is None else t_end, dt=dt,
+                                progress=progress, stop=self.stop, extra=self.extra)
+        result.meta = {"scenario": self.name, "model": self.model.name, "object_still": self.obj.motion.is_still(),
+                       "soles": [s.name for s in self.model.soles], "stop": self.stop_description}
+        return result
 
 
 def right_foot_support(model: FlierModel, q: np.ndarray, margin: float) -> SupportRegion:
@@ -74,7 +79,38 @@ def bioloid_stand() -> Scenario:
     return Scenario("bioloid-stand", model, obj, q, v, 1.0, bioloid_stand.__doc__)
 
 
-SCENARIOS = {"paper-drop": paper_drop, "bioloid-stand": bioloid_stand}
+SQUAT_DEPTH = 0.35   # rad of knee flexion added at the bottom of the squat [choice]
+SQUAT_PERIOD = 2.0   # s, down and up again
+SQUAT_PATTERN = np.tile([0.0, -0.5, 1.0, -0.5, 0.0], 2)  # hip, knee, ankle pitch: soles stay flat
+
+
+def bioloid_squat() -> Scenario:
+    """The second paper's experiment: the Bioloid squats down and stands up in double support
+    (both soles flat, m = 6 + 6), its PD servos tracking smooth joint references
+    q_ref(t) = stance + depth (1 - cos(2 pi t / T)) / 2 x pattern, with their rates."""
+    model = bioloid()
+    obj = ContactObject.ground()
+    q, v = place_on_object(model, obj, height=0.0)
+    stance = model.q_reference
+    w = 2 * np.pi / SQUAT_PERIOD
+    reference = JointReference(lambda t: stance + SQUAT_DEPTH * 0.5 * (1 - np.cos(w * t)) * SQUAT_PATTERN,
+                               lambda t: SQUAT_DEPTH * 0.5 * w * np.sin(w * t) * SQUAT_PATTERN,
+                               np.zeros(model.n))
+    hips = [model.pin_model.getJointId(f"{s}_hip_roll") for s in ("right", "left")]
+    start = {}
+
+    def hip_midpoint(model_, data, ev):
+        pin.forwardKinematics(model_.pin_model, data, ev.q)
+        mid = 0.5 * (data.oMi[hips[0]].translation + data.oMi[hips[1]].translation)
+        start.setdefault("p", mid.copy())
+        d = mid - start["p"]
+        return {"hip_mid.dx": float(d[0]), "hip_mid.dy": float(d[1]), "hip_mid.dz": float(d[2])}
+
+    return Scenario("bioloid-squat", model, obj, q, v, SQUAT_PERIOD, bioloid_squat.__doc__,
+                    reference=reference, extra=hip_midpoint)
+
+
+SCENARIOS = {"paper-drop": paper_drop, "bioloid-stand": bioloid_stand, "bioloid-squat": bioloid_squat}
 
 
 def scenario(name: str) -> Scenario:
