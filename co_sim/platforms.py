@@ -15,10 +15,10 @@ contact constraints need.
 from __future__ import annotations
 
 import math
-import pickle
-from dataclasses import dataclass
 
 import numpy as np
+
+from flier_model.ports import Port, PortValues
 
 GRAVITY = 9.81
 AXES = ("x", "y", "z", "roll", "pitch", "yaw")
@@ -26,16 +26,6 @@ POSE = AXES
 TWIST = ("vx", "vy", "vz", "wx", "wy", "wz")
 ACCELERATION = ("ax", "ay", "az", "alphax", "alphay", "alphaz")
 UNITS = ("m",) * 3 + ("rad",) * 3 + ("m/s",) * 3 + ("rad/s",) * 3 + ("m/s2",) * 3 + ("rad/s2",) * 3
-
-
-@dataclass(frozen=True)
-class Port:
-    name: str
-    kind: str
-    causality: str
-    unit: str
-    description: str
-    start: float = 0.0
 
 
 def euler_zyx_to_world(rpy, drpy, ddrpy):
@@ -69,44 +59,18 @@ def platform_signals(p, rpy, v, drpy, a, ddrpy) -> dict[str, float]:
     return {f"platform.{n}": float(x) for n, x in zip(POSE + TWIST + ACCELERATION, vals)}
 
 
-class PlatformCore:
-    """Shared port bookkeeping of the platform models (same interface as CoSimFlier)."""
+class PlatformCore(PortValues):
+    """Shared bookkeeping of the platform models (the same interface as CoSimFlier)."""
 
     def __init__(self, parameters: list[Port], inputs: list[Port] = ()):
         outputs = [Port(f"platform.{n}", "real", "output", u, "platform frame motion, world axes")
                    for n, u in zip(POSE + TWIST + ACCELERATION, UNITS)]
-        self.ports = tuple(parameters) + tuple(inputs) + tuple(outputs)
-        self.port = {p.name: p for p in self.ports}
-        self.values = {p.name: p.start for p in self.ports}
-        self.problems: dict[str, str] = {}
         self.t: float | None = None
+        super().__init__([*parameters, *inputs, *outputs])
 
-    def get(self, name):
-        return self.values[name]
-
-    def set(self, name, value) -> bool:
-        port = self.port.get(name)
-        try:
-            x = float(value)
-        except (TypeError, ValueError):
-            x = math.nan
-        if port is None or port.causality == "output":
-            problem = f"{name!r} is not an input or parameter"
-        elif port.causality == "parameter" and self.t is not None:
-            problem = f"parameter {name!r} can only be set before initialisation"
-        elif not math.isfinite(x):
-            problem = f"{name} = {value!r} is not a finite number"
-        else:
-            problem = self.check(name, x)
-        if problem:
-            self.problems[name] = problem
-            return False
-        self.problems.pop(name, None)
-        self.values[name] = int(x) if port.kind == "integer" else x
-        return True
-
-    def check(self, name: str, x: float) -> str | None:
-        return None
+    @property
+    def initialized(self) -> bool:
+        return self.t is not None
 
     def initialize(self, t0: float) -> list[str]:
         if self.problems:
@@ -150,10 +114,6 @@ class PlatformCore:
     def restore_extra(self, extra) -> None:
         pass
 
-    @staticmethod
-    def state_to_bytes(state) -> bytes:
-        return pickle.dumps(state)
-
 
 class PlatformMotion(PlatformCore):
     """Prescribed motion: per axis q(t) = offset + amplitude sin(2 pi t / period + phase) + ramp t^2 / 2
@@ -169,7 +129,8 @@ class PlatformMotion(PlatformCore):
                        Port(f"{axis}.ramp", "real", "parameter", unit + "/s2", f"{axis}: constant acceleration")]
         super().__init__(params)
 
-    def check(self, name, x):
+    def check(self, port, x):
+        name = port.name
         if name.endswith(".period") and x < 0:
             return f"{name} = {x} s must be >= 0 (0: no sinusoid)"
         return None
@@ -234,7 +195,8 @@ class ShipDeck(PlatformCore):
         super().__init__(params)
         self._components = None
 
-    def check(self, name, x):
+    def check(self, port, x):
+        name = port.name
         positive = ("Hs", "Tp", "heave.period", "roll.period", "pitch.period")
         if name in positive and x <= 0:
             return f"{name} = {x} must be > 0"
@@ -300,7 +262,8 @@ class Boat(PlatformCore):
         super().__init__(params, inputs)
         self.z = np.zeros(2)  # displacement (m), velocity (m/s)
 
-    def check(self, name, x):
+    def check(self, port, x):
+        name = port.name
         if name in ("mass", "stiffness") and x <= 0:
             return f"{name} = {x} must be > 0"
         if name == "damping" and x < 0:

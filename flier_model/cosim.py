@@ -13,14 +13,13 @@ state is not touched.
 from __future__ import annotations
 
 import math
-import pickle
-from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
 from .model import FlierModel
 from .objects import ContactObject, SecondOrderHold, SupportRegion
+from .ports import Port, PortValues
 from .results import snapshot
 from .simulator import JointReference, Settings, Simulator, place_on_object
 from .zmp import total_reaction
@@ -31,18 +30,6 @@ ACCELERATION = ("ax", "ay", "az", "alphax", "alphay", "alphaz")
 PLATFORM_SIGNALS = tuple(f"platform.{n}" for n in POSE + TWIST + ACCELERATION)
 PLATFORM_UNITS = ("m",) * 3 + ("rad",) * 3 + ("m/s",) * 3 + ("rad/s",) * 3 + ("m/s2",) * 3 + ("rad/s2",) * 3
 SUPPORT_CODES = {1: "first sole (right foot) only", 2: "second sole (left foot) only", 3: "every sole"}
-
-
-@dataclass(frozen=True)
-class Port:
-    """One scalar variable of the co-simulation interface."""
-
-    name: str
-    kind: str          # "real" or "integer"
-    causality: str     # "input", "parameter" or "output"
-    unit: str
-    description: str
-    start: float = 0.0
 
 
 def support_region(model: FlierModel, code: int, corners_O: np.ndarray, margin: float = 0.001) -> SupportRegion:
@@ -56,7 +43,7 @@ def support_region(model: FlierModel, code: int, corners_O: np.ndarray, margin: 
     return SupportRegion(y_min=float(corners_O[1, :, 1].min() - margin))
 
 
-class CoSimFlier:
+class CoSimFlier(PortValues):
     """A flier model stepped between communication points.
 
     Args:
@@ -93,12 +80,8 @@ class CoSimFlier:
                  "(left) only, 3: every sole", support),
             Port("restitution", "real", "parameter", "", "normal restitution of impacts (0 = plastic)", 0.0),
         ]
-        ports += self._output_ports()
-        self.ports = tuple(ports)
-        self.port = {p.name: p for p in self.ports}
-        self.values: dict[str, float] = {p.name: p.start for p in self.ports}
-        self.problems: dict[str, str] = {}
         self.sim: Simulator | None = None
+        super().__init__(ports + self._output_ports())
         self.support: SupportRegion | None = None
         self._data = model.pin_model.createData()
 
@@ -136,34 +119,11 @@ class CoSimFlier:
         return out
 
     # -- values ----------------------------------------------------------------------------
-    def get(self, name: str) -> float:
-        return self.values[name]
+    @property
+    def initialized(self) -> bool:
+        return self.sim is not None
 
-    def set(self, name: str, value) -> bool:
-        """Set an input or parameter. A bad value is refused (the old one is kept) and recorded
-        in `problems`; returns whether it was taken."""
-        port = self.port.get(name)
-        problem = None
-        if port is None or port.causality == "output":
-            problem = f"{name!r} is not an input or parameter; outputs cannot be set"
-        elif port.causality == "parameter" and self.sim is not None:
-            problem = f"parameter {name!r} can only be set before initialisation (reset the FMU to change it)"
-        else:
-            problem = self._check(port, value)
-        if problem:
-            self.problems[name] = problem
-            return False
-        self.problems.pop(name, None)
-        self.values[name] = int(value) if port.kind == "integer" else float(value)
-        return True
-
-    def _check(self, port: Port, value) -> str | None:
-        try:
-            x = float(value)
-        except (TypeError, ValueError):
-            return f"{port.name} = {value!r} is not a number"
-        if not math.isfinite(x):
-            return f"{port.name} = {x} is not finite; give a finite value in {port.unit or 'its unit'}"
+    def check(self, port: Port, x: float) -> str | None:
         name = port.name
         if (name.startswith("k[") or name.startswith("b[")) and x < 0:
             return f"{name} = {x} is negative; PD gains must be >= 0 ({port.unit})"
@@ -274,11 +234,3 @@ class CoSimFlier:
             self.sim.set_state(state["sim"])
             self.sim.k, self.sim.b = self._vector("k"), self._vector("b")
             self.sim.settings = Settings(**{**self.sim.settings.__dict__, "restitution": self.values["restitution"]})
-
-    @staticmethod
-    def state_to_bytes(state: dict) -> bytes:
-        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
-
-    @staticmethod
-    def state_from_bytes(data: bytes) -> dict:
-        return pickle.loads(data)

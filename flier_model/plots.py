@@ -375,20 +375,17 @@ def verification_figures(vr, out: str | Path) -> dict[str, list[Path]]:
     d = Path(out)
     d.mkdir(parents=True, exist_ok=True)
     figs = {}
-    fig, ax = plt.subplots(figsize=(8, 4))
-    for j, name in KEY.items():
-        ax.plot(vr.t, vr.q[:, j], label=name)
-    ax.set(xlabel="t (s)", ylabel="rad", title="Fig. 4: leg key joints of the half step (prescribed)")
-    ax.legend()
-    ax.grid(alpha=0.3)
-    figs["fig04_key_joints"] = fig
-    fig, ax = plt.subplots(figsize=(8, 4))
-    ax.plot(vr.t, vr.q[:, 0], label="q1 waist pitch")
-    ax.plot(vr.t, vr.q[:, 1], label="q2 waist roll")
-    ax.set(xlabel="t (s)", ylabel="rad", title="Fig. 5: compensating joints, from the two ZMP conditions")
-    ax.legend()
-    ax.grid(alpha=0.3)
-    figs["fig05_compensation"] = fig
+    for key, title, columns in (
+            ("fig04_key_joints", "Fig. 4: leg key joints of the half step (prescribed)", KEY),
+            ("fig05_compensation", "Fig. 5: compensating joints, from the two ZMP conditions",
+             {0: "q1 waist pitch", 1: "q2 waist roll"})):
+        fig, ax = plt.subplots(figsize=(8, 4))
+        for j, name in columns.items():
+            ax.plot(vr.t, vr.q[:, j], label=name)
+        ax.set(xlabel="t (s)", ylabel="rad", title=title)
+        ax.legend()
+        ax.grid(alpha=0.3)
+        figs[key] = fig
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(vr.t, vr.zmp_general[:, 0], label="x: general model (reactions)")
     ax.plot(vr.t, vr.zmp_general[:, 1], label="y: general model (reactions)")

@@ -37,7 +37,7 @@ def build_all(dest: Path = BUILD) -> list[Path]:
     dest.mkdir(parents=True, exist_ok=True)
     flier_files = [FMU_SRC / "cosim_slave.py", ROOT / "flier_model"]
     out = [_build(FMU_SRC / f"{name}.py", dest, flier_files, FLIER_REQUIREMENTS) for name in FLIER_FMUS]
-    platform_files = [FMU_SRC / "cosim_slave.py", ROOT / "co_sim"]
+    platform_files = [FMU_SRC / "cosim_slave.py", ROOT / "co_sim", ROOT / "flier_model"]  # ports.py only
     out += [_build(FMU_SRC / f"{name}.py", dest, platform_files, PLATFORM_REQUIREMENTS) for name in PLATFORM_FMUS]
     return out
 
