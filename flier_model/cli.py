@@ -20,7 +20,7 @@ from .scenarios import SCENARIOS, scenario
 
 def _simulate(args) -> int:
     sc = scenario(args.scenario)
-    result = sc.run(dt=args.dt, t_end=args.t_end, progress=not args.quiet or None)
+    result = sc.run(dt=args.dt, t_end=args.t_end, progress=False if args.quiet else None)
     paths = result.write(args.out or f"results/{sc.name}")
     print(f"{sc.name}: {len(result.rows)} samples, {len(result.events)} events; stopped: {result.stop_reason}")
     for e in result.events:
@@ -63,10 +63,10 @@ def _build(args) -> int:
 def _cosim(args) -> int:
     from co_sim.master import run_case
     result = run_case(args.case, stop_time=args.stop_time, out_dir=args.out or f"results/cosim/{Path(args.case).stem}",
-                      progress=not args.quiet or None)
+                      progress=False if args.quiet else None)
     print(f"{args.case}: {len(result.rows)} rows, {len(result.events)} events; {result.message}")
     for t, name, old, new in result.events:
-        print(f"  t={t:.9f} s  {name}: {old} -> {new}")
+        print(f"  t={t:.9f} s  {name}: " + (f"{old} -> {new}" if old is not None else f"initially {new}"))
     for name, path in result.paths.items():
         print(f"  {name}: {path}")
     return 0 if result.completed else 3
