@@ -30,15 +30,19 @@ import csv
 import fnmatch
 import json
 import shutil
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from fmpy import extract, read_model_description
+import tomllib
+from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \
-    fmi2CallbackFreeMemoryTYPE
-from fmpy import calloc, free
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
 
 from flier_model.results import Progress
 
@@ -220,11 +224,11 @@ def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir
         bar.close()
     finally:
         for inst in instances.values():
-            try:
-                inst.fmu.terminate()
-                inst.fmu.freeInstance()
-            except Exception:
-                pass
+            for call in (inst.fmu.terminate, inst.fmu.freeInstance):
+                try:
+                    call()
+                except FMICallException as exc:  # an FMU that refused a step may refuse this too
+                    inst.messages.append(("ERROR", f"{call.__name__}: {exc}"))
             shutil.rmtree(inst.unzip_dir, ignore_errors=True)
     result = CosimResult(columns, rows, events, completed, message)
     if out_dir is not None:

@@ -109,10 +109,11 @@ class PlatformCore(PortValues):
         self.prepare()
 
     def extra_state(self):
+        """Internal state beyond the port values (prescribed motions have none)."""
         return None
 
     def restore_extra(self, extra) -> None:
-        pass
+        """Restore what extra_state returned."""
 
 
 class PlatformMotion(PlatformCore):

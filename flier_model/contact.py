@@ -29,9 +29,9 @@ from enum import IntEnum
 import numpy as np
 import pinocchio as pin
 
-from .spatial import cross
 from .model import FlierModel
 from .objects import ObjectKinematics
+from .spatial import cross
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 

@@ -121,7 +121,7 @@ class Description:
         def vec(v):
             return " ".join(f"{float(x):.12g}" for x in v)
 
-        lines = [f'<?xml version="1.0"?>', f'<robot name="{self.name}">']
+        lines = ['<?xml version="1.0"?>', f'<robot name="{self.name}">']
         for seg in self.segments:
             lines.append(f'  <link name="{seg.name}">')
             if seg.mass > 0:

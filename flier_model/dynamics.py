@@ -17,11 +17,10 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg import cho_factor, cho_solve
 
-from .spatial import cross
-from .contact import (Character, ConstraintRows, FootKinematics, SoleContact, constraint_rows,
-                      corner_gaps, foot_kinematics)
+from .contact import Character, ConstraintRows, FootKinematics, SoleContact, constraint_rows, corner_gaps, foot_kinematics
 from .model import GRAVITY, FlierModel
 from .objects import ObjectKinematics
+from .spatial import cross
 
 
 @dataclass

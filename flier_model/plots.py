@@ -164,8 +164,7 @@ def filmstrip(result: Result, model, *, frames: int = 8):
         gaps = np.diff(marks)
         i = int(np.argmax(gaps))
         marks.insert(i + 1, marks[i] + gaps[i] / 2)
-    marks = marks[:frames] if len(marks) > frames else marks
-    idx = [int(np.argmin(np.abs(t - m))) for m in marks]
+    idx = sorted({int(np.argmin(np.abs(t - m))) for m in marks})[:frames]  # one frame per sample
     fig, axes = plt.subplots(2, len(idx), figsize=(1.6 * len(idx) + 1, 6), squeeze=False)
     for col, k in enumerate(idx):
         q = configuration(result, k)

@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .spatial import cross
 from .contact import Character
 from .dynamics import Evaluation
 from .model import FlierModel
 from .objects import matrix_to_rpy
+from .spatial import cross
 from .zmp import cop, zmp
 
 

@@ -15,20 +15,27 @@ into an edge or corner contact, and an impact is re-solved with the new set.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
-from .spatial import cross
-from .contact import (Character, SoleContact, constraint_rows, corner_normal_accelerations,
-                      corner_normal_velocities, new_contact)
-from .dynamics import (Evaluation, evaluate, kinematics, mass_matrix_and_bias, pd_torque, sole_reaction,
-                       solve_impact, wrench_from_rows)
+from .contact import Character, SoleContact, constraint_rows, corner_normal_accelerations, corner_normal_velocities, new_contact
+from .dynamics import (
+    Evaluation,
+    evaluate,
+    kinematics,
+    mass_matrix_and_bias,
+    pd_torque,
+    sole_reaction,
+    solve_impact,
+    wrench_from_rows,
+)
 from .model import CORNER_NAMES, EDGE_NAMES, FlierModel
 from .objects import ContactObject, rpy_to_matrix
+from .spatial import cross
 
 
 @dataclass(frozen=True)

@@ -14,10 +14,10 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from .spatial import cross
 from .dynamics import Evaluation
 from .model import FlierModel
 from .objects import ObjectKinematics
+from .spatial import cross
 
 
 def point_of_zero_tangential_moment(force: np.ndarray, moment_o: np.ndarray, obj: ObjectKinematics) -> np.ndarray:

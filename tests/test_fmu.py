@@ -1,5 +1,4 @@
 """The FMUs through fmpy: validation, the interface contract, stepping, state, bad input."""
-import math
 
 import numpy as np
 import pytest

@@ -7,7 +7,7 @@ from flier_model.contact import Character, constraint_rows
 from flier_model.dynamics import kinematics, mass_matrix_and_bias
 from flier_model.model import GRAVITY
 from flier_model.models import bioloid, paper_humanoid, rigid_box
-from flier_model.objects import ContactObject, StillObject, SupportRegion, polynomial_motion
+from flier_model.objects import ContactObject, StillObject, polynomial_motion
 from flier_model.simulator import JointReference, Simulator, place_on_object
 from flier_model.zmp import cop, multibody_gravito_inertial_wrench, total_reaction, zmp
 

@@ -128,7 +128,6 @@ def test_figures_shade_the_phases_of_the_event_log_and_table1_is_the_impact(demo
     expected = _phases_from_event_log(result)
     assert [p[2] for p in phases(result)] == expected and len(expected) == 3  # flight, full sole, edge
     figs = figures(result)
-    from matplotlib.patches import Polygon, Rectangle
     for name in ("fig09_joint_coordinates", "fig10_joint_velocities", "fig11_base_coordinates", "fig15_edge_rotation"):
         ax = figs[name].axes[0]
         shaded = [p for p in ax.patches if p.get_label() == "_phase"]
