@@ -155,6 +155,11 @@ def _draw_body(ax, model, q, plane: tuple[int, int], colour="k"):
         ax.plot(s[:, plane[0]], s[:, plane[1]], color="tab:blue", lw=1.0)
 
 
+def _body_size(result: Result) -> float:
+    """A view size (m) that fits the body: 1.4 times the basic body's initial height."""
+    return max(0.3, 1.4 * float(result.columns["base.z"][0]))
+
+
 def filmstrip(result: Result, model, *, frames: int = 8):
     """Fig. 8: the body at the event instants and between, front (y-z) and side (x-z) views."""
     plt = _pyplot()
@@ -166,6 +171,7 @@ def filmstrip(result: Result, model, *, frames: int = 8):
         marks.insert(i + 1, marks[i] + gaps[i] / 2)
     idx = sorted({int(np.argmin(np.abs(t - m))) for m in marks})[:frames]  # one frame per sample
     fig, axes = plt.subplots(2, len(idx), figsize=(1.6 * len(idx) + 1, 6), squeeze=False)
+    size = _body_size(result)
     for col, k in enumerate(idx):
         q = configuration(result, k)
         for row, (plane, name) in enumerate((((1, 2), "front"), ((0, 2), "side"))):
@@ -173,8 +179,8 @@ def filmstrip(result: Result, model, *, frames: int = 8):
             _draw_body(ax, model, q, plane)
             ax.axhline(0.0, color="0.5", lw=0.8)
             ax.set_aspect("equal")
-            ax.set_xlim(q[plane[0]] - 0.9, q[plane[0]] + 0.9)
-            ax.set_ylim(-0.2, 2.0)
+            ax.set_xlim(q[plane[0]] - 0.5 * size, q[plane[0]] + 0.5 * size)
+            ax.set_ylim(-0.1 * size, 1.05 * size)
             ax.set_xticks([])
             ax.set_yticks([])
             if row == 0:
@@ -303,7 +309,7 @@ def animation(result: Result, path: str | Path, *, fps: int = 20, seconds_per_se
     idx = [int(np.argmin(np.abs(t - x))) for x in times]
     fig, axes = plt.subplots(1, 2, figsize=(6, 4))
     q0 = configuration(result, 0)
-    height = max(0.5, float(q0[2]) * 1.4)
+    height = _body_size(result)
 
     def draw(i):
         k = idx[i]

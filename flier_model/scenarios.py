@@ -79,7 +79,7 @@ def bioloid_stand() -> Scenario:
     return Scenario("bioloid-stand", model, obj, q, v, 1.0, bioloid_stand.__doc__)
 
 
-SQUAT_DEPTH = 0.35   # rad of knee flexion added at the bottom of the squat [choice]
+SQUAT_DEPTH = 0.8    # rad of knee flexion added at the bottom of the squat [choice]
 SQUAT_PERIOD = 2.0   # s, down and up again
 SQUAT_PATTERN = np.tile([0.0, -0.5, 1.0, -0.5, 0.0], 2)  # hip, knee, ankle pitch: soles stay flat
 
