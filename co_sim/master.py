@@ -33,6 +33,7 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import tomllib
 from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi1 import FMICallException
@@ -206,21 +207,21 @@ def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir
         rows = [[0.0] + _all_outputs(instances)]
         events = _event_rows(columns, None, rows[0])
         bar = Progress(stop, label=Path(case.get("_file", "case")).stem, enabled=progress)
-        n_steps = int(round(stop / h))
+        # every step h, the last one shorter if the stop time is not a multiple of h
+        times = np.append(np.arange(0.0, stop - 1e-9 * h, h), stop)
         completed, message = True, "stop time reached"
-        for k in range(n_steps):
-            t = k * h
+        for t, t_next in zip(times[:-1], times[1:]):
             _transfer(links, instances)
             try:
                 for inst in instances.values():
-                    inst.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+                    inst.fmu.doStep(currentCommunicationPoint=float(t), communicationStepSize=float(t_next - t))
             except FMICallException:
                 bad = [f"{i.name}: {m}" for i in instances.values() for s, m in i.messages if s in ("ERROR", "FATAL")]
                 completed, message = False, f"stopped at t = {t:.6f} s: " + ("; ".join(bad[-3:]) or "an FMU refused the step")
                 break
-            rows.append([t + h] + _all_outputs(instances))
+            rows.append([float(t_next)] + _all_outputs(instances))
             events += _event_rows(columns, rows[-2], rows[-1])
-            bar.update(t + h)
+            bar.update(t_next)
         bar.close()
     finally:
         for inst in instances.values():
@@ -258,12 +259,14 @@ EVENT_SIGNALS = (".contact", ".impacts")
 
 def _event_rows(columns, before, after) -> list[tuple]:
     """Changes of contact characters and impact counts between two output rows, at the exact
-    event time when the FMU reports one (`<instance>.event.time`), else at the step's end."""
+    event time when the FMU reports one (`<instance>.event.time`, `<instance>.impact.time` for
+    impacts), else at the step's end."""
     out = []
     index = {name: i for i, name in enumerate(columns)}
     for name, new, old in zip(columns[1:], after[1:], before[1:] if before else [None] * (len(after) - 1)):
         if name.endswith(EVENT_SIGNALS) and new != old:
-            exact = index.get(name.split(".", 1)[0] + ".event.time")
+            clock = ".impact.time" if name.endswith(".impacts") else ".event.time"
+            exact = index.get(name.split(".", 1)[0] + clock)
             t = after[exact] if exact is not None and before is not None else after[0]
             out.append((t, name, old, new))
     return out

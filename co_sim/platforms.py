@@ -18,14 +18,11 @@ import math
 
 import numpy as np
 
-from flier_model.ports import Port, PortValues
+from flier_model.objects import rpy_to_matrix
+from flier_model.ports import PLATFORM_SIGNALS, PLATFORM_UNITS, POSE, Port, PortValues
+from flier_model.spatial import GRAVITY
 
-GRAVITY = 9.81
-AXES = ("x", "y", "z", "roll", "pitch", "yaw")
-POSE = AXES
-TWIST = ("vx", "vy", "vz", "wx", "wy", "wz")
-ACCELERATION = ("ax", "ay", "az", "alphax", "alphay", "alphaz")
-UNITS = ("m",) * 3 + ("rad",) * 3 + ("m/s",) * 3 + ("rad/s",) * 3 + ("m/s2",) * 3 + ("rad/s2",) * 3
+AXES = POSE
 
 
 def euler_zyx_to_world(rpy, drpy, ddrpy):
@@ -44,27 +41,19 @@ def euler_zyx_to_world(rpy, drpy, ddrpy):
     return w, alpha
 
 
-def rpy_matrix(roll, pitch, yaw):
-    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
-                              math.cos(yaw), math.sin(yaw))
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
-
-
 def platform_signals(p, rpy, v, drpy, a, ddrpy) -> dict[str, float]:
     """The 18 outputs from position, angles and their derivatives."""
     w, alpha = euler_zyx_to_world(rpy, drpy, ddrpy)
     vals = [*p, *rpy, *v, *w, *a, *alpha]
-    return {f"platform.{n}": float(x) for n, x in zip(POSE + TWIST + ACCELERATION, vals)}
+    return {name: float(x) for name, x in zip(PLATFORM_SIGNALS, vals)}
 
 
 class PlatformCore(PortValues):
     """Shared bookkeeping of the platform models (the same interface as CoSimFlier)."""
 
     def __init__(self, parameters: list[Port], inputs: list[Port] = ()):
-        outputs = [Port(f"platform.{n}", "real", "output", u, "platform frame motion, world axes")
-                   for n, u in zip(POSE + TWIST + ACCELERATION, UNITS)]
+        outputs = [Port(n, "real", "output", u, "platform frame motion, world axes")
+                   for n, u in zip(PLATFORM_SIGNALS, PLATFORM_UNITS)]
         self.t: float | None = None
         super().__init__([*parameters, *inputs, *outputs])
 
@@ -218,7 +207,10 @@ class ShipDeck(PlatformCore):
         amp = np.sqrt(2 * jonswap(omega, v["Hs"], v["Tp"], v["gamma"]) * dw)
         phase = np.random.default_rng(int(v["seed"])).uniform(0, 2 * math.pi, n)
         k = omega ** 2 / GRAVITY  # deep-water wave number
-        slope = k * amp
+        # eta = Re(a e^{i(omega t + phase - k x')}) along the heading x': the slope d(eta)/dx' is
+        # Re(-i k a e^{...}), a quarter period ahead of the elevation. Bow up (slope along the
+        # ship rising forward) is negative pitch; port side up is positive roll.
+        slope = -1j * k * amp
         self._components = {
             "omega": omega, "phase": phase, "amp": amp,
             "heave": amp * second_order_response(omega, v["heave.period"], v["heave.damping"]),
@@ -241,7 +233,7 @@ class ShipDeck(PlatformCore):
         heave, roll, pitch = (self._dof(k, t) for k in ("heave", "roll", "pitch"))
         rpy, drpy, ddrpy = (np.array([roll[i], pitch[i], 0.0]) for i in range(3))
         w, alpha = euler_zyx_to_world(rpy, drpy, ddrpy)
-        R = rpy_matrix(*rpy)
+        R = rpy_to_matrix(*rpy)
         r = R @ np.array([self.values["deck.x"], self.values["deck.y"], self.values["deck.z"]])
         p = np.array([0.0, 0.0, heave[0]]) + r
         v = np.array([0.0, 0.0, heave[1]]) + np.cross(w, r)

@@ -131,6 +131,12 @@ def constraint_point(fk: FootKinematics, contact: SoleContact):
     return fk.p_corners[idx].mean(0), fk.J_corners[idx].mean(0), fk.drift_corners[idx].mean(0)
 
 
+def free_axis_of_edge(contact: SoleContact) -> int:
+    """The sole axis (0: x, 1: y) an EDGE contact rotates about. The front (0-1) and rear (2-3)
+    edges run along the sole's y axis, the side edges along x."""
+    return 1 if contact.edge_corners() in ((0, 1), (2, 3)) else 0
+
+
 def rotational_axes_in_sole(contact: SoleContact) -> np.ndarray:
     """Rows of the sole-axes rotations that are restricted (k x 3 in sole axes)."""
     ch = contact.character
@@ -138,9 +144,7 @@ def rotational_axes_in_sole(contact: SoleContact) -> np.ndarray:
         return np.eye(3)
     if ch == Character.CORNER:
         return np.zeros((0, 3))
-    # The front (0-1) and rear (2-3) edges run along the sole's y axis, the side edges along x;
-    # the free rotation is about the edge's own axis.
-    free = 1 if contact.edge_corners() in ((0, 1), (2, 3)) else 0
+    free = free_axis_of_edge(contact)
     return np.eye(3)[[k for k in range(3) if k != free]]
 
 

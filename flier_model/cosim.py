@@ -15,32 +15,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pinocchio as pin
 
 from .model import FlierModel
 from .objects import ContactObject, SecondOrderHold, SupportRegion
-from .ports import Port, PortValues
+from .ports import PLATFORM_SIGNALS, PLATFORM_UNITS, POSE, Port, PortValues
 from .results import snapshot
-from .simulator import JointReference, Settings, Simulator, place_on_object
+from .simulator import JointReference, Settings, Simulator, place_on_object, support_under_sole
 from .zmp import total_reaction
 
-POSE = ("x", "y", "z", "roll", "pitch", "yaw")
-TWIST = ("vx", "vy", "vz", "wx", "wy", "wz")
-ACCELERATION = ("ax", "ay", "az", "alphax", "alphay", "alphaz")
-PLATFORM_SIGNALS = tuple(f"platform.{n}" for n in POSE + TWIST + ACCELERATION)
-PLATFORM_UNITS = ("m",) * 3 + ("rad",) * 3 + ("m/s",) * 3 + ("rad/s",) * 3 + ("m/s2",) * 3 + ("rad/s2",) * 3
 SUPPORT_CODES = {1: "first sole (right foot) only", 2: "second sole (left foot) only", 3: "every sole"}
-
-
-def support_region(model: FlierModel, code: int, corners_O: np.ndarray, margin: float = 0.001) -> SupportRegion:
-    """The support for `support` code 1 (only the first sole has support under it), 2 (only the
-    second) or 3 (the whole plane). corners_O: (n_soles, 4, 3) sole corners in object coordinates
-    at t0; the support ends `margin` beyond the inner edge of the supported sole."""
-    if code == 3 or len(model.soles) < 2:
-        return SupportRegion.plane()
-    if code == 1:
-        return SupportRegion(y_max=float(corners_O[0, :, 1].max() + margin))
-    return SupportRegion(y_min=float(corners_O[1, :, 1].min() - margin))
 
 
 class CoSimFlier(PortValues):
@@ -153,11 +136,9 @@ class CoSimFlier(PortValues):
             q, v = place_on_object(self.model, ground, joints=self._vector("initial.q"), dq=self._vector("initial.dq"),
                                    x=self.values["initial.x"], y=self.values["initial.y"], yaw=self.values["initial.yaw"],
                                    height=self.values["initial.height"], t=t0)
-            data = self.model.pin_model.createData()
-            pin.framesForwardKinematics(self.model.pin_model, data, q)
-            kin = motion.at(t0)
-            corners = np.array([[kin.to_object(data.oMf[f].translation) for f in ids] for ids in self.model.corner_frame_ids])
-            self.support = support_region(self.model, int(self.values["support"]), corners)
+            code = int(self.values["support"])
+            self.support = (SupportRegion.plane() if code == 3 or len(self.model.soles) < 2 else
+                            support_under_sole(self.model, q, ground, self.model.soles[code - 1].name, t=t0))
             settings = Settings(**{**self.settings.__dict__, "restitution": self.values["restitution"]})
             self.sim = Simulator(self.model, ContactObject(motion, self.support), q, v, t=t0,
                                  reference=self._reference(), k=self._vector("k"), b=self._vector("b"), settings=settings)
@@ -182,12 +163,14 @@ class CoSimFlier(PortValues):
             return [f"communication point {t} s does not continue from the FMU's time {self.sim.t} s"]
         if self.sim.stop_reason:
             return [f"the simulation stopped at t = {self.sim.t} s: {self.sim.stop_reason}"]
+        saved = self.sim.get_state()
         try:
             self.sim.set_object(ContactObject(self._platform_hold(self.sim.t), self.support))
             self.sim.reference = self._reference()
             self.sim.advance(t + h)
             self._update_outputs()
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
+            self.sim.set_state(saved)  # a refused step leaves the state as it was
             return [f"step from t = {t} s failed: {exc}"]
         if self.sim.stop_reason:
             return [f"the simulation stopped at t = {self.sim.t} s: {self.sim.stop_reason}"]
@@ -230,7 +213,8 @@ class CoSimFlier(PortValues):
             if self.sim is None:  # a state taken after initialisation, restored into a fresh instance
                 self.sim = Simulator(self.model, ContactObject(self._platform_hold(state["sim"]["t"]), self.support),
                                      state["sim"]["q"], state["sim"]["v"], t=state["sim"]["t"],
-                                     contacts=state["sim"]["contacts"], k=self._vector("k"), b=self._vector("b"))
+                                     contacts=state["sim"]["contacts"], k=self._vector("k"), b=self._vector("b"),
+                                     settings=self.settings)
             self.sim.set_state(state["sim"])
             self.sim.k, self.sim.b = self._vector("k"), self._vector("b")
             self.sim.settings = Settings(**{**self.sim.settings.__dict__, "restitution": self.values["restitution"]})

@@ -18,9 +18,9 @@ import pinocchio as pin
 from scipy.linalg import cho_factor, cho_solve
 
 from .contact import Character, ConstraintRows, FootKinematics, SoleContact, constraint_rows, corner_gaps, foot_kinematics
-from .model import GRAVITY, FlierModel
+from .model import FlierModel
 from .objects import ObjectKinematics
-from .spatial import cross
+from .spatial import GRAVITY, cross
 
 
 @dataclass
@@ -28,7 +28,7 @@ class SoleReaction:
     """The reaction on one sole in contact (world axes unless named otherwise).
 
     force: force on the foot (N); torque: torque on the foot about the sole centre (N m);
-    normal: force along the object's normal (N); cop_S: centre of pressure in the sole frame
+    normal: force along the object's normal (N); cop: centre of pressure in the sole frame
     (m, FULL contact), or along the edge from its midpoint (m, EDGE); margins: event functions
     that are positive while the CoP is inside the sole (FULL: front, right, rear, left edge) or
     inside the edge (EDGE: towards corner b, towards corner a); all scaled by the normal force so
@@ -55,7 +55,6 @@ class Evaluation:
     tau: np.ndarray
     a: np.ndarray
     H: np.ndarray
-    h: np.ndarray
     feet: list[FootKinematics]
     rows: list[ConstraintRows | None]
     reactions: list[SoleReaction | None]
@@ -112,7 +111,6 @@ def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.n
     active = [r for r in rows if r is not None]
     chol = cho_factor(H)
     a0 = gravity_acceleration(q, model.nv) + cho_solve(chol, T - h_velocity)
-    h = h_velocity - H @ gravity_acceleration(q, model.nv)
     reactions: list[SoleReaction | None] = [None] * len(rows)
     if active:
         J = np.vstack([r.J for r in active])
@@ -131,7 +129,7 @@ def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.n
     else:
         a = a0
     gaps = [corner_gaps(fk, obj) for fk in feet]
-    return Evaluation(t, q, v, obj, tau, a, H, h, feet, rows, reactions, gaps)
+    return Evaluation(t, q, v, obj, tau, a, H, feet, rows, reactions, gaps)
 
 
 def wrench_from_rows(rows: ConstraintRows, obj: ObjectKinematics, F: np.ndarray, p_ref: np.ndarray):
@@ -189,7 +187,3 @@ def pd_torque(model: FlierModel, q: np.ndarray, v: np.ndarray, q_ref, dq_ref, ta
     k = model.k if k is None else k
     b = model.b if b is None else b
     return -k * (q[7:] - q_ref) - b * (v[6:] - dq_ref) + tau_ff
-
-
-def gravity_vector() -> np.ndarray:
-    return np.array([0.0, 0.0, -GRAVITY])

@@ -10,7 +10,7 @@ Conventions, written once (a test pins them):
   the built-in models.
 - Generalised velocity `v` is Pinocchio's: [linear velocity of B's origin, angular velocity of
   B, both in B axes (body twist), joint rates (n)]. Reported velocities are converted to world
-  axes (see `kinematics.base_report`).
+  axes (see `results.base_report`).
 - World frame W: z up, gravity -9.81 m/s^2 along z.
 - A sole frame S: origin at the sole centre, x forward, y left, z the outward normal of the
   foot (pointing from the ground into the foot), so a flat foot on flat ground has z_S = z_W.
@@ -19,12 +19,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Sequence
 
 import numpy as np
 import pinocchio as pin
 
-GRAVITY = 9.81  # m/s^2, along -z of the world frame [choice, METHOD.md §2]
+from .spatial import GRAVITY
 
 # Corner numbering of every sole rectangle, in the sole frame (x forward, y left).
 CORNER_NAMES = ("front_left", "front_right", "rear_right", "rear_left")
@@ -59,15 +59,6 @@ class Sole:
         half = np.array([self.length / 2, self.width / 2])
         xy = CORNER_SIGNS * half
         return np.column_stack([xy, np.zeros(4)])
-
-    def edge_of_corners(self, corners: frozenset[int]) -> int:
-        """Index of the edge joining two adjacent corners."""
-        a, b = sorted(corners)
-        if (a, b) == (0, 3):
-            return 3
-        if b - a != 1:
-            raise ValueError(f"corners {sorted(corners)} of sole {self.name!r} are not adjacent")
-        return a
 
 
 class FlierModel:
@@ -199,10 +190,3 @@ def _vector(values, n: int, default: float, what: str) -> np.ndarray:
         raise ValueError(f"{what} must be finite, got {arr}")
     return arr
 
-
-def gains_from_mapping(model_joint_names: Sequence[str], mapping: Mapping[str, float], default: float) -> np.ndarray:
-    """Per-joint values from a {joint name: value} mapping with a default."""
-    unknown = set(mapping) - set(model_joint_names)
-    if unknown:
-        raise ValueError(f"unknown joint names {sorted(unknown)}")
-    return np.array([mapping.get(n, default) for n in model_joint_names], dtype=float)

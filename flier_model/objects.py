@@ -116,20 +116,26 @@ def polynomial_motion(*, position=(0, 0, 0), velocity=(0, 0, 0), acceleration=(0
 
 @dataclass(frozen=True)
 class SupportRegion:
-    """Where on the object's surface a sole corner can touch: a rectangle [x_min, x_max] x
-    [y_min, y_max] in object coordinates (m), or the whole plane (`SupportRegion.plane()`)."""
+    """Where on the object's surface a sole corner can touch: the rectangle [x_min, x_max] x
+    [y_min, y_max] in object coordinates (m), cut by the half plane n_x x + n_y y <= c when
+    `half_plane` = (n_x, n_y, c) is given; `SupportRegion.plane()` is the whole surface."""
 
     x_min: float = -np.inf
     x_max: float = np.inf
     y_min: float = -np.inf
     y_max: float = np.inf
+    half_plane: tuple[float, float, float] | None = None
 
     @classmethod
     def plane(cls) -> "SupportRegion":
         return cls()
 
     def contains(self, p_O: np.ndarray) -> bool:
-        return bool(self.x_min <= p_O[0] <= self.x_max and self.y_min <= p_O[1] <= self.y_max)
+        inside = self.x_min <= p_O[0] <= self.x_max and self.y_min <= p_O[1] <= self.y_max
+        if inside and self.half_plane is not None:
+            nx, ny, c = self.half_plane
+            inside = nx * p_O[0] + ny * p_O[1] <= c
+        return bool(inside)
 
 
 @dataclass(frozen=True)

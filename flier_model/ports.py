@@ -10,6 +10,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+# The 18 signals of a platform (object) frame's motion: pose (Z-Y-X angles), twist and their
+# accelerations, world axes. The flier's inputs and every platform's outputs.
+POSE = ("x", "y", "z", "roll", "pitch", "yaw")
+TWIST = ("vx", "vy", "vz", "wx", "wy", "wz")
+ACCELERATION = ("ax", "ay", "az", "alphax", "alphay", "alphaz")
+PLATFORM_SIGNALS = tuple(f"platform.{n}" for n in POSE + TWIST + ACCELERATION)
+PLATFORM_UNITS = ("m",) * 3 + ("rad",) * 3 + ("m/s",) * 3 + ("rad/s",) * 3 + ("m/s2",) * 3 + ("rad/s2",) * 3
+
 
 @dataclass(frozen=True)
 class Port:
@@ -32,6 +40,7 @@ class PortValues:
         self.port = {p.name: p for p in self.ports}
         self.values: dict[str, float] = {p.name: p.start for p in self.ports}
         self.problems: dict[str, str] = {}
+        self.refusal: str | None = None  # why the last refused `set` was refused
 
     @property
     def initialized(self) -> bool:
@@ -41,12 +50,16 @@ class PortValues:
         return self.values[name]
 
     def set(self, name: str, value) -> bool:
-        """Set an input or parameter; returns whether the value was taken."""
+        """Set an input or parameter; returns whether the value was taken (else `refusal` says
+        why). A bad value blocks the next step until a good one is set; setting an output or a
+        parameter after initialisation is refused without blocking (nothing needs fixing)."""
         port = self.port.get(name)
         if port is None or port.causality == "output":
-            problem = f"{name!r} is not an input or parameter; outputs cannot be set"
-        elif port.causality == "parameter" and self.initialized:
-            problem = f"parameter {name!r} can only be set before initialisation (reset the FMU to change it)"
+            self.refusal = f"{name!r} is not an input or parameter; outputs cannot be set"
+            return False
+        if port.causality == "parameter" and self.initialized:
+            self.refusal = f"parameter {name!r} can only be set before initialisation (reset the FMU to change it)"
+            return False
         else:
             try:
                 x = float(value)
@@ -59,7 +72,7 @@ class PortValues:
             else:
                 problem = self.check(port, x)
         if problem:
-            self.problems[name] = problem
+            self.problems[name] = self.refusal = problem
             return False
         self.problems.pop(name, None)
         self.values[name] = int(x) if port.kind == "integer" else x

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .contact import Character
+from .contact import Character, free_axis_of_edge
 from .dynamics import Evaluation
 from .model import FlierModel
 from .objects import matrix_to_rpy
@@ -46,7 +46,7 @@ def free_rotation(contact, fk, obj) -> float:
     R_rel = obj.R.T @ fk.R_S
     if contact.character == Character.CORNER:
         return float(np.arccos(np.clip(R_rel[2, 2], -1.0, 1.0)))
-    axis = 1 if contact.edge_corners() in ((0, 1), (2, 3)) else 0
+    axis = free_axis_of_edge(contact)
     a, b = contact.edge_corners()
     sign = 1.0 if (a, b) in ((0, 1), (1, 2)) else -1.0  # positive: the sole lifts off the surface
     return float(sign * pin.log3(contact.anchor_R.T @ R_rel)[axis])

@@ -14,9 +14,9 @@ import pinocchio as pin
 from .model import FlierModel
 from .models import bioloid, paper_humanoid
 from .models.paper_humanoid import DEMO_DROP_HEIGHT, DEMO_END_TIME, DEMO_POSTURE, DEMO_SUPPORT_MARGIN
-from .objects import ContactObject, SupportRegion
+from .objects import ContactObject
 from .results import RunResult, run_and_record
-from .simulator import JointReference, Settings, Simulator, place_on_object
+from .simulator import JointReference, Settings, Simulator, place_on_object, support_under_sole
 
 
 @dataclass
@@ -44,26 +44,16 @@ class Scenario:
         return result
 
 
-def right_foot_support(model: FlierModel, q: np.ndarray, margin: float) -> SupportRegion:
-    """A support under the right sole only (the paper's Sec. 7): its left border lies `margin`
-    metres beyond the right sole's left edge, so the left foot has nothing under it."""
-    data = model.pin_model.createData()
-    pin.framesForwardKinematics(model.pin_model, data, q)
-    i = model.sole_index["right_foot"]
-    left_edge_y = max(data.oMf[f].translation[1] for f in model.corner_frame_ids[i])
-    return SupportRegion(-np.inf, np.inf, -np.inf, left_edge_y + margin)
-
-
 def paper_drop() -> Scenario:
     """Sec. 7: the humanoid falls from 0.1034 m onto a support under its right foot, holding
     its initial posture with the PD control (22) and Table 3 gains."""
     model = paper_humanoid(q_reference=DEMO_POSTURE)
     ground = ContactObject.ground()
     q, v = place_on_object(model, ground, height=DEMO_DROP_HEIGHT, level_sole="right_foot")
-    obj = ContactObject(ground.motion, right_foot_support(model, q, DEMO_SUPPORT_MARGIN))
+    obj = ContactObject(ground.motion, support_under_sole(model, q, ground, "right_foot", margin=DEMO_SUPPORT_MARGIN))
     fallen = 0.5 * (q[2] - DEMO_DROP_HEIGHT)
 
-    def stop(ev):  # documented stop: the trunk centre has come down by half its standing height
+    def stop(ev):  # documented stop: the torso mass centre is down to half its standing height
         return ev.q[2] - fallen
 
     return Scenario("paper-drop", model, obj, q, v, DEMO_END_TIME, paper_drop.__doc__, stop,

@@ -2,7 +2,7 @@
 
 Between events the state y = [q, v] is integrated with scipy's DOP853 (rtol 1e-10 by default).
 Every change is an event function of (t, y) located by scipy's root finder on the dense output
-(to about 1e-12 s), never by shrinking a fixed step:
+(to 1e-9 s or better; the tests measure about 1e-12 s), never by shrinking a fixed step:
 
     touch-down / slap-back   gap of a free corner above the support reaches zero -> impact
     to-edge                  the CoP of a FULL contact reaches an edge of the sole
@@ -34,8 +34,8 @@ from .dynamics import (
     wrench_from_rows,
 )
 from .model import CORNER_NAMES, EDGE_NAMES, FlierModel
-from .objects import ContactObject, rpy_to_matrix
-from .spatial import cross
+from .objects import ContactObject, SupportRegion, rpy_to_matrix
+from .spatial import GRAVITY, cross
 
 
 @dataclass(frozen=True)
@@ -143,8 +143,9 @@ class Simulator:
 
     # -- state -----------------------------------------------------------------------------
     def get_state(self) -> dict:
-        """Everything that evolves, as plain copies (picklable): restoring it with set_state
-        continues bit for bit."""
+        """Everything the simulation itself evolves, as plain copies (picklable): restoring it with
+        set_state continues bit for bit. The inputs its owner sets (the object's motion, the joint
+        reference, the gains) are not part of it: the owner sets them again (see cosim.py)."""
         return {"t": self.t, "q": self.q.copy(), "v": self.v.copy(), "contacts": list(self.contacts),
                 "events": list(self.events), "impacts": list(self.impacts), "stop_reason": self.stop_reason}
 
@@ -366,7 +367,7 @@ class Simulator:
         return frozenset(k for k in at if vn[k] < 1e-9)
 
     def _force_tolerance(self) -> float:
-        return 1e-9 * self.model.total_mass * 9.81
+        return 1e-9 * self.model.total_mass * GRAVITY
 
     def _settle(self) -> None:
         """Project drift away and make the contact set consistent at force level: release a
@@ -462,7 +463,7 @@ class Simulator:
                 m = len(rows[i].A)
                 Pi = P[k:k + m]
                 k += m
-                margins = impulse_margins(self.model, i, ev.feet[i], proposed[i], rows[i], obj, Pi)
+                margins = sole_reaction(self.model, i, ev.feet[i], proposed[i], rows[i], obj, Pi).margins
                 corners = consistent_corners(proposed[i], Pi[2], margins, tol)
                 if not corners and i in impacting:
                     # [choice] A sticking impact whose normal impulse pulls would need sliding,
@@ -475,6 +476,8 @@ class Simulator:
                     changed = True
             if not changed:
                 break
+        else:
+            raise RuntimeError(f"impact at t = {self.t} s: no consistent contact set after 12 re-solves")
         v_after = ev.v + dv
         energy_lost = 0.5 * ev.v @ ev.H @ ev.v - 0.5 * v_after @ ev.H @ v_after
         impulse_world = np.zeros(3)
@@ -522,11 +525,6 @@ def consistent_corners(contact: SoleContact, normal: float, margins: np.ndarray,
     return contact.corners
 
 
-def impulse_margins(model, i, fk, contact, rows, obj, P) -> np.ndarray:
-    """CoP margins of an impulse, as for a reaction force (see dynamics.sole_reaction)."""
-    return sole_reaction(model, i, fk, contact, rows, obj, P).margins
-
-
 def configuration_rate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """dq/dt from Pinocchio's v: position rate R v_lin, quaternion rate 0.5 quat * (w, 0)."""
     x, y, z, w = q[3:7]
@@ -535,6 +533,26 @@ def configuration_rate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     omega = v[3:6]
     dquat = np.concatenate([0.5 * (w * omega + cross(u, omega)), [-0.5 * u @ omega]])
     return np.concatenate([R @ v[:3], dquat, v[6:]])
+
+
+def support_under_sole(model: FlierModel, q: np.ndarray, obj: ContactObject, sole: str, *, margin: float = 0.001,
+                       t: float = 0.0) -> SupportRegion:
+    """A support under one sole only (the paper's Sec. 7): the half of the object's surface on
+    that sole's side of a line `margin` (m) beyond its inner edge (the side edge facing the other
+    soles), so the other soles have nothing under them. Follows the sole's heading."""
+    pm = model.pin_model
+    data = pm.createData()
+    pin.framesForwardKinematics(pm, data, q)
+    kin = obj.motion.at(t)
+    i = model.sole_index[sole]
+    centre = kin.to_object(data.oMf[model.sole_frame_ids[i]].translation)
+    others = [kin.to_object(data.oMf[f].translation) for k, f in enumerate(model.sole_frame_ids) if k != i]
+    y_sole = (kin.R.T @ data.oMf[model.sole_frame_ids[i]].rotation[:, 1])[:2]
+    toward = (np.mean(others, axis=0) - centre)[:2] if others else y_sole
+    n = y_sole * (1.0 if toward @ y_sole >= 0 else -1.0)
+    n /= np.linalg.norm(n)
+    corners = np.array([kin.to_object(data.oMf[f].translation)[:2] for f in model.corner_frame_ids[i]])
+    return SupportRegion(half_plane=(float(n[0]), float(n[1]), float(np.max(corners @ n) + margin)))
 
 
 def place_on_object(model: FlierModel, obj: ContactObject, *, joints=None, dq=None, x: float = 0.0, y: float = 0.0,

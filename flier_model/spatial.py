@@ -1,5 +1,7 @@
-"""Small 3-vector helpers for the hot paths (numpy's general `cross` costs ~30x more on 3-vectors)."""
+"""Physical constants and small 3-vector helpers (numpy only, so light modules can use them)."""
 import numpy as np
+
+GRAVITY = 9.81  # m/s^2, along -z of the world frame [choice, METHOD.md §2]
 
 
 def cross(a, b) -> np.ndarray:

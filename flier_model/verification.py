@@ -35,6 +35,7 @@ from .dynamics import kinematics, mass_matrix_and_bias, wrench_from_rows
 from .model import FlierModel
 from .models.paper_humanoid import description as humanoid_description
 from .models.paper_humanoid import paper_humanoid
+from .models.paper_humanoid import soles as humanoid_soles
 from .objects import ContactObject
 from .simulator import configuration_rate, place_on_object
 from .zmp import gravito_inertial_wrench, point_of_zero_tangential_moment
@@ -144,8 +145,9 @@ class SemiInverse:
         desc = humanoid_description()
         self.model, self.order = reroot(desc, "right_foot")
         self.data = self.model.createData()
-        # the sole centre in the foot's new frame (at the foot's mass centre)
-        self.sole_from_root = np.array([0.0, 0.0, -desc.segments[[s.name for s in desc.segments].index("right_foot")].size[2] / 2])
+        # the sole centre in the root (right foot) frame, which sits at the foot's mass centre
+        foot = next(s for s in desc.segments if s.name == "right_foot")
+        self.sole_from_root = np.array(humanoid_soles()[0].center) - np.array(foot.com)
         self.perm = np.array(self.order)  # new joint k <- old joint order[k]
 
     def to_new(self, x_old: np.ndarray) -> np.ndarray:

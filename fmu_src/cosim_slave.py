@@ -3,8 +3,9 @@
 It translates FMI calls onto a *core*: an FMI-free object with `ports`, `get`, `set`,
 `problems`, `initialize(t0)`, `step(t, h)`, `get_state`, `set_state` (a `CoSimFlier` from
 `flier_model.cosim`, or a platform from `co_sim.platforms`). No Python exception leaves it:
-pythonfmu turns one into fmi2Fatal, which kills the instance, so every problem is logged with
-fmi2Error status and answered with a non-OK status (doStep returns fmi2Discard).
+pythonfmu turns one into fmi2Fatal, which kills the instance. Every problem is logged with
+fmi2Error status; a refused value (setter) or a failed initialisation returns fmi2OK, as
+pythonfmu can fail those calls only fatally, and the next doStep returns fmi2Discard.
 """
 from __future__ import annotations
 
@@ -51,7 +52,7 @@ class CoSimSlave(Fmi2Slave):
     def _set(self, name, value) -> None:
         try:
             if not self.core.set(name, value):
-                self.log(self.core.problems.get(name, f"{name}: value refused"), Fmi2Status.error)
+                self.log(self.core.refusal or f"{name}: value refused", Fmi2Status.error)
         except Exception as exc:  # never let an exception become fmi2Fatal
             self.log(f"setting {name} failed: {exc!r}", Fmi2Status.error)
 
@@ -77,8 +78,9 @@ class CoSimSlave(Fmi2Slave):
         return not problems
 
     # -- FMU state: everything, pickled ------------------------------------------------------
+    # Serialised states are pickles: restore only states this FMU wrote (pickle runs code).
     def _get_fmu_state(self):
-        return pickle.loads(pickle.dumps(self.core.get_state()))
+        return pickle.loads(pickle.dumps(self.core.get_state()))  # a deep copy
 
     def _set_fmu_state(self, state):
         try:

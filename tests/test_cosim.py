@@ -8,11 +8,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from fmpy.validation import validate_fmu
+from test_fmu import Slave
 
 from co_sim.master import CaseError, load_case, run_case
 from co_sim.platforms import Boat, PlatformMotion, ShipDeck, jonswap
 from flier_model.models import example_robot_data_file, paper_humanoid
-from test_fmu import Slave
 
 CASES = ("paper_drop", "heave", "ship_sea_state_5", "boat_two_way")
 
@@ -31,8 +31,8 @@ def _derivative_check(core_factory, params, t_values, tol):
             fd = (sp[f"platform.{a}"] - sm[f"platform.{a}"]) / (2 * h)
             assert fd == pytest.approx(s0[f"platform.{da}"], abs=tol), (t, a)
         # angular velocity from the rotation matrices
-        from co_sim.platforms import rpy_matrix
-        R = lambda s: rpy_matrix(s["platform.roll"], s["platform.pitch"], s["platform.yaw"])
+        from flier_model.objects import rpy_to_matrix
+        R = lambda s: rpy_to_matrix(s["platform.roll"], s["platform.pitch"], s["platform.yaw"])
         W = (R(sp) - R(sm)) / (2 * h) @ R(s0).T
         assert np.allclose([W[2, 1], W[0, 2], W[1, 0]], [s0["platform.wx"], s0["platform.wy"], s0["platform.wz"]], atol=tol)
 

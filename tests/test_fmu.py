@@ -1,4 +1,6 @@
 """The FMUs through fmpy: validation, the interface contract, stepping, state, bad input."""
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -250,3 +252,57 @@ def test_readme_lists_every_flier_variable():
         if f"`{name}`" not in readme:
             missing.add(name)
     assert not missing
+
+
+def test_flier_fmu_runs_from_its_packed_sources(fmus, tmp_path):
+    """In a fresh interpreter that cannot see the project (no working tree on the path, the
+    editable install's finder removed), Flier.fmu imports flier_model from its resources."""
+    script = f"""
+import sys
+sys.meta_path = [f for f in sys.meta_path if "editable" not in repr(f).lower()]
+sys.path = [p for p in sys.path if p not in ("", {str(fmus['Flier'].parent.parent)!r}) and "__editable__" not in p]
+sys.path_importer_cache.clear()
+try:
+    import flier_model
+    raise SystemExit("the project is still importable: the test would prove nothing")
+except ImportError:
+    pass
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+path = {str(fmus['Flier'])!r}
+md = read_model_description(path)
+vr = {{v.name: v.valueReference for v in md.modelVariables}}
+d = extract(path)
+fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="x")
+fmu.instantiate()
+fmu.setupExperiment(startTime=0.0)
+fmu.enterInitializationMode()
+fmu.exitInitializationMode()
+for k in range(150):
+    fmu.doStep(currentCommunicationPoint=k * 0.001, communicationStepSize=0.001)
+print("IMPACT", fmu.getReal([vr["impact.time"]])[0])
+print("FROM", sys.modules["flier_model"].__file__.startswith(str(d)))
+"""
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "FROM True" in proc.stdout
+    assert abs(float(proc.stdout.split("IMPACT")[1].split()[0]) - 0.145191357) < 1e-9
+
+
+def test_a_late_parameter_is_refused_without_blocking_and_a_failed_step_keeps_the_state():
+    core = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE), initial_height=DEMO_DROP_HEIGHT, support=1)
+    assert core.initialize(0.0) == []
+    assert not core.set("k[1]", 5.0) and "before initialisation" in core.refusal
+    for k in range(14):
+        assert core.step(0.01 * k, 0.01) == []  # not blocked
+    before = core.get_state()
+
+    def fail_after_the_event():  # the impact at 0.145 s is applied, then the step fails
+        raise RuntimeError("injected failure")
+
+    core.sim._stop_if_stuck = fail_after_the_event
+    problems = core.step(0.14, 0.01)
+    assert problems and "injected failure" in problems[0]
+    after = core.get_state()
+    assert after["sim"]["t"] == before["sim"]["t"] == pytest.approx(0.14)
+    assert np.array_equal(after["sim"]["v"], before["sim"]["v"]) and len(after["sim"]["events"]) == 0

@@ -4,8 +4,8 @@ import pinocchio as pin
 import pytest
 
 from flier_model.dynamics import mass_matrix_and_bias
-from flier_model.models import bioloid, load_model, paper_humanoid, rigid_box, talos_reduced
 from flier_model.model import FlierModel, Sole
+from flier_model.models import bioloid, load_model, paper_humanoid, rigid_box, talos_reduced
 from flier_model.models.paper_humanoid import GAINS_K
 
 

@@ -148,6 +148,7 @@ def test_figures_shade_the_phases_of_the_event_log_and_table1_is_the_impact(demo
 
 def test_animation_has_frames(demo_dir):
     from PIL import Image
+
     from flier_model.plots import animation
     gif = Image.open(animation(Result.load(demo_dir), demo_dir / "a.gif", fps=10))
     assert gif.n_frames == 11  # 1.0 s at 10 frames per second, both ends
