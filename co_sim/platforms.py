@@ -75,12 +75,9 @@ class PlatformCore(PortValues):
         return None
 
     def step(self, t: float, h: float) -> list[str]:
-        if self.t is None:
-            return ["do_step called before initialisation"]
-        if self.problems:
-            return list(self.problems.values())
-        if not (math.isfinite(h) and h > 0):
-            return [f"communication step size {h} s must be finite and > 0"]
+        refusals = self.step_refusals(t, h, self.t)
+        if refusals:
+            return refusals
         self.advance(t, h)
         self.t = t + h
         self.values.update(self.signals(self.t))

@@ -153,14 +153,9 @@ class CoSimFlier(PortValues):
 
     def step(self, t: float, h: float) -> list[str]:
         """Advance from communication point t by h seconds. Returns the problems (empty: done)."""
-        if self.sim is None:
-            return ["do_step called before initialisation finished (call exit_initialization_mode first)"]
-        if self.problems:
-            return list(self.problems.values())
-        if not (math.isfinite(h) and h > 0):
-            return [f"communication step size {h} s must be finite and > 0"]
-        if not math.isfinite(t) or abs(t - self.sim.t) > 1e-9 * max(1.0, abs(t)):
-            return [f"communication point {t} s does not continue from the FMU's time {self.sim.t} s"]
+        refusals = self.step_refusals(t, h, self.sim.t if self.sim is not None else None)
+        if refusals:
+            return refusals
         if self.sim.stop_reason:
             return [f"the simulation stopped at t = {self.sim.t} s: {self.sim.stop_reason}"]
         saved = self.sim.get_state()

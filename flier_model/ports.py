@@ -80,3 +80,16 @@ class PortValues:
 
     def check(self, port: Port, x: float) -> str | None:
         return None
+
+    def step_refusals(self, t: float, h: float, now: float | None) -> list[str]:
+        """Why a step from communication point t by h cannot run (empty: it can); `now` is the
+        model's own time (None before initialisation)."""
+        if not self.initialized or now is None:
+            return ["do_step called before initialisation finished (call exit_initialization_mode first)"]
+        if self.problems:
+            return list(self.problems.values())
+        if not (math.isfinite(h) and h > 0):
+            return [f"communication step size {h} s must be finite and > 0"]
+        if not math.isfinite(t) or abs(t - now) > 1e-9 * max(1.0, abs(t)):
+            return [f"communication point {t} s does not continue from the FMU's time {now} s"]
+        return []

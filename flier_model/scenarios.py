@@ -12,7 +12,7 @@ import numpy as np
 import pinocchio as pin
 
 from .model import FlierModel
-from .models import bioloid, paper_humanoid
+from .models import bioloid, named, paper_humanoid
 from .models.paper_humanoid import DEMO_DROP_HEIGHT, DEMO_END_TIME, DEMO_POSTURE, DEMO_SUPPORT_MARGIN
 from .objects import ContactObject
 from .results import RunResult, run_and_record
@@ -104,7 +104,5 @@ SCENARIOS = {"paper-drop": paper_drop, "bioloid-stand": bioloid_stand, "bioloid-
 
 
 def scenario(name: str) -> Scenario:
-    try:
-        return SCENARIOS[name]()
-    except KeyError:
-        raise ValueError(f"unknown scenario {name!r}; choose one of {sorted(SCENARIOS)}") from None
+    """A named scenario (see SCENARIOS)."""
+    return named(SCENARIOS, name, "scenario")

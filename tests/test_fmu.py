@@ -262,11 +262,9 @@ import sys
 sys.meta_path = [f for f in sys.meta_path if "editable" not in repr(f).lower()]
 sys.path = [p for p in sys.path if p not in ("", {str(fmus['Flier'].parent.parent)!r}) and "__editable__" not in p]
 sys.path_importer_cache.clear()
-try:
-    import flier_model
+import importlib.util
+if importlib.util.find_spec("flier_model") is not None:
     raise SystemExit("the project is still importable: the test would prove nothing")
-except ImportError:
-    pass
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 path = {str(fmus['Flier'])!r}

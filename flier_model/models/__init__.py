@@ -58,9 +58,15 @@ def talos_reduced() -> FlierModel:
 BUILT_IN = {"paper_humanoid": paper_humanoid, "bioloid": bioloid, "talos_reduced": talos_reduced}
 
 
+def named(registry: dict, name: str, what: str):
+    """Call the factory `registry[name]`, or say which names there are."""
+    try:
+        factory = registry[name]
+    except KeyError:
+        raise ValueError(f"unknown {what} {name!r}; choose one of {sorted(registry)}") from None
+    return factory()
+
+
 def load_model(name: str) -> FlierModel:
     """A built-in model by name (see BUILT_IN)."""
-    try:
-        return BUILT_IN[name]()
-    except KeyError:
-        raise ValueError(f"unknown model {name!r}; choose one of {sorted(BUILT_IN)}") from None
+    return named(BUILT_IN, name, "model")
