@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test venv bench clean
+.PHONY: demo test venv chromium bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -23,8 +23,14 @@ demo: $(STAMP)
 	$(VENV)/bin/flier plot results/paper-drop
 	$(VENV)/bin/flier report results/paper-drop
 
-test: $(STAMP)
+# The report test opens the HTML report in Debian's chromium: `chromium` installs it when it is
+# missing (as root or with sudo), or stops at once with the command that does. It comes first,
+# so a machine that cannot run the suite is told so before the environment is built.
+test: chromium $(STAMP)
 	$(PY) -m pytest -q
+
+chromium:
+	@sh .ci/ensure-chromium
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet "mujoco>=3.2"
