@@ -23,6 +23,11 @@ from flier_model.ports import PLATFORM_SIGNALS, PLATFORM_UNITS, POSE, Port, Port
 from flier_model.spatial import GRAVITY
 
 AXES = POSE
+# Bounds for quantities that must be > 0: model descriptions can only state inclusive bounds.
+POSITIVE_PERIOD = 1e-3      # s
+POSITIVE_MASS = 1e-3        # kg
+POSITIVE_STIFFNESS = 1e-3   # N/m
+MAX_DAMPING_RATIO = 0.999   # the second-order responses are written for underdamped modes
 
 
 def euler_zyx_to_world(rpy, drpy, ddrpy):
@@ -111,16 +116,10 @@ class PlatformMotion(PlatformCore):
         for axis, unit in zip(AXES, ("m",) * 3 + ("rad",) * 3):
             params += [Port(f"{axis}.offset", "real", "parameter", unit, f"{axis}: constant part"),
                        Port(f"{axis}.amplitude", "real", "parameter", unit, f"{axis}: sinusoid amplitude"),
-                       Port(f"{axis}.period", "real", "parameter", "s", f"{axis}: sinusoid period (0: none)"),
+                       Port(f"{axis}.period", "real", "parameter", "s", f"{axis}: sinusoid period (0: none)", min=0.0),
                        Port(f"{axis}.phase", "real", "parameter", "rad", f"{axis}: sinusoid phase"),
                        Port(f"{axis}.ramp", "real", "parameter", unit + "/s2", f"{axis}: constant acceleration")]
         super().__init__(params)
-
-    def check(self, port, x):
-        name = port.name
-        if name.endswith(".period") and x < 0:
-            return f"{name} = {x} s must be >= 0 (0: no sinusoid)"
-        return None
 
     def signals(self, t: float) -> dict[str, float]:
         q, dq, ddq = np.zeros(6), np.zeros(6), np.zeros(6)
@@ -165,35 +164,27 @@ class ShipDeck(PlatformCore):
     """
 
     def __init__(self):
-        P = lambda n, u, d, s: Port(n, "real", "parameter", u, d, s)
+        P = lambda n, u, d, s, **bounds: Port(n, "real", "parameter", u, d, s, **bounds)
+        period = dict(min=POSITIVE_PERIOD)
+        damping = dict(min=0.0, max=MAX_DAMPING_RATIO)
         params = [
-            P("Hs", "m", "significant wave height", 3.25), P("Tp", "s", "peak period", 9.7),
-            P("gamma", "", "JONSWAP peak enhancement", 3.3),
+            P("Hs", "m", "significant wave height", 3.25, min=0.0), P("Tp", "s", "peak period", 9.7, **period),
+            P("gamma", "", "JONSWAP peak enhancement", 3.3, min=1.0),
             P("heading", "rad", "wave heading relative to the bow (0: head seas, pi/2: beam seas)", math.pi / 4),
             Port("seed", "integer", "parameter", "", "random seed of the phases", 1),
-            Port("components", "integer", "parameter", "", "number of wave components", 60),
-            P("heave.period", "s", "heave natural period", 8.0), P("heave.damping", "", "heave damping ratio", 0.3),
-            P("roll.period", "s", "roll natural period", 12.0), P("roll.damping", "", "roll damping ratio", 0.08),
-            P("pitch.period", "s", "pitch natural period", 7.0), P("pitch.damping", "", "pitch damping ratio", 0.25),
+            Port("components", "integer", "parameter", "", "number of wave components", 60, min=1, max=2000),
+            P("heave.period", "s", "heave natural period", 8.0, **period),
+            P("heave.damping", "", "heave damping ratio", 0.3, **damping),
+            P("roll.period", "s", "roll natural period", 12.0, **period),
+            P("roll.damping", "", "roll damping ratio", 0.08, **damping),
+            P("pitch.period", "s", "pitch natural period", 7.0, **period),
+            P("pitch.damping", "", "pitch damping ratio", 0.25, **damping),
             P("deck.x", "m", "deck point forward of the motion centre", 10.0),
             P("deck.y", "m", "deck point to port of the motion centre", 3.0),
             P("deck.z", "m", "deck point above the motion centre", 2.0),
         ]
         super().__init__(params)
         self._components = None
-
-    def check(self, port, x):
-        name = port.name
-        positive = ("Hs", "Tp", "heave.period", "roll.period", "pitch.period")
-        if name in positive and x <= 0:
-            return f"{name} = {x} must be > 0"
-        if name == "gamma" and x < 1:
-            return f"gamma = {x} must be >= 1"
-        if name.endswith(".damping") and not 0 <= x < 1:
-            return f"{name} = {x} must be in [0, 1)"
-        if name == "components" and not 1 <= x <= 2000:
-            return f"components = {int(x)} must be in 1..2000"
-        return None
 
     def prepare(self):
         v = self.values
@@ -245,20 +236,14 @@ class Boat(PlatformCore):
     constant (the step response of a damped oscillator)."""
 
     def __init__(self):
-        P = lambda n, u, d, s: Port(n, "real", "parameter", u, d, s)
-        params = [P("mass", "kg", "boat mass", 300.0), P("stiffness", "N/m", "heave stiffness rho g A_waterplane", 40000.0),
-                  P("damping", "N.s/m", "heave damping", 4000.0)]
+        params = [Port("mass", "real", "parameter", "kg", "boat mass", 300.0, min=POSITIVE_MASS),
+                  Port("stiffness", "real", "parameter", "N/m", "heave stiffness rho g A_waterplane", 40000.0,
+                       min=POSITIVE_STIFFNESS),
+                  Port("damping", "real", "parameter", "N.s/m", "heave damping", 4000.0, min=0.0)]
         inputs = [Port("wrench.fz", "real", "input", "N", "vertical force of the flier on the boat, world z")]
         super().__init__(params, inputs)
         self.z = np.zeros(2)  # displacement (m), velocity (m/s)
 
-    def check(self, port, x):
-        name = port.name
-        if name in ("mass", "stiffness") and x <= 0:
-            return f"{name} = {x} must be > 0"
-        if name == "damping" and x < 0:
-            return f"damping = {x} must be >= 0"
-        return None
 
     def _system(self):
         m, k, c = self.values["mass"], self.values["stiffness"], self.values["damping"]

@@ -23,8 +23,6 @@ from .results import snapshot
 from .simulator import JointReference, Settings, Simulator, place_on_object, support_under_sole
 from .zmp import total_reaction
 
-SUPPORT_CODES = {1: "first sole (right foot) only", 2: "second sole (left foot) only", 3: "every sole"}
-
 
 class CoSimFlier(PortValues):
     """A flier model stepped between communication points.
@@ -43,15 +41,18 @@ class CoSimFlier(PortValues):
         n = model.n
         j = range(1, n + 1)
         q0 = model.q_reference
-        ports = [Port(name, "real", "input", unit, f"platform frame motion, world axes ({unit})")
+        ports = [Port(name, "real", "input", unit, "platform frame motion, world axes")
                  for name, unit in zip(PLATFORM_SIGNALS, PLATFORM_UNITS)]
         ports += [Port(f"q_ref[{i}]", "real", "input", "rad", f"reference angle of joint {i}", float(q0[i - 1])) for i in j]
         ports += [Port(f"dq_ref[{i}]", "real", "input", "rad/s", f"reference rate of joint {i}") for i in j]
         ports += [Port(f"tau_ff[{i}]", "real", "input", "N.m", f"feed-forward torque of joint {i}") for i in j]
-        ports += [Port(f"k[{i}]", "real", "parameter", "N.m/rad", f"PD stiffness of joint {i}", float(model.k[i - 1])) for i in j]
-        ports += [Port(f"b[{i}]", "real", "parameter", "N.m.s/rad", f"PD damping of joint {i}", float(model.b[i - 1])) for i in j]
+        ports += [Port(f"k[{i}]", "real", "parameter", "N.m/rad", f"PD stiffness of joint {i}", float(model.k[i - 1]), min=0.0)
+                  for i in j]
+        ports += [Port(f"b[{i}]", "real", "parameter", "N.m.s/rad", f"PD damping of joint {i}", float(model.b[i - 1]), min=0.0)
+                  for i in j]
         ports += [
-            Port("initial.height", "real", "parameter", "m", "clearance of the lowest sole corner above the support at t0", initial_height),
+            Port("initial.height", "real", "parameter", "m", "clearance of the lowest sole corner above the support at t0",
+                 initial_height, min=0.0),
             Port("initial.x", "real", "parameter", "m", "torso position in the platform frame at t0"),
             Port("initial.y", "real", "parameter", "m", "torso position in the platform frame at t0"),
             Port("initial.yaw", "real", "parameter", "rad", "heading of the first sole in the platform frame at t0"),
@@ -60,8 +61,8 @@ class CoSimFlier(PortValues):
         ports += [Port(f"initial.dq[{i}]", "real", "parameter", "rad/s", f"rate of joint {i} at t0") for i in j]
         ports += [
             Port("support", "integer", "parameter", "", "1: support under the first (right) sole only, 2: the second "
-                 "(left) only, 3: every sole", support),
-            Port("restitution", "real", "parameter", "", "normal restitution of impacts (0 = plastic)", 0.0),
+                 "(left) only, 3: every sole", support, min=1, max=3),
+            Port("restitution", "real", "parameter", "", "normal restitution of impacts (0 = plastic)", 0.0, min=0.0, max=1.0),
         ]
         self.sim: Simulator | None = None
         super().__init__(ports + self._output_ports())
@@ -105,18 +106,6 @@ class CoSimFlier(PortValues):
     @property
     def initialized(self) -> bool:
         return self.sim is not None
-
-    def check(self, port: Port, x: float) -> str | None:
-        name = port.name
-        if (name.startswith("k[") or name.startswith("b[")) and x < 0:
-            return f"{name} = {x} is negative; PD gains must be >= 0 ({port.unit})"
-        if name == "initial.height" and x < 0:
-            return f"initial.height = {x} m is below the support; it must be >= 0"
-        if name == "support" and int(x) not in SUPPORT_CODES:
-            return f"support = {int(x)} is not a support code; use 1, 2 or 3 ({SUPPORT_CODES})"
-        if name == "restitution" and not 0.0 <= x <= 1.0:
-            return f"restitution = {x} is outside [0, 1]"
-        return None
 
     def _vector(self, prefix: str) -> np.ndarray:
         return np.array([self.values[f"{prefix}[{i}]"] for i in range(1, self.model.n + 1)])

@@ -29,11 +29,41 @@ class Port:
     unit: str
     description: str
     start: float = 0.0
+    min: float = -math.inf   # inclusive bounds; the FMU refuses values outside them and the
+    max: float = math.inf    # model description declares them, so a tool can check first
+
+    def bounds_text(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        if math.isfinite(self.min) and math.isfinite(self.max):
+            return f"[{_number(self.min)}, {_number(self.max)}]{unit}"
+        if math.isfinite(self.min):
+            return f">= {_number(self.min)}{unit}"
+        if math.isfinite(self.max):
+            return f"<= {_number(self.max)}{unit}"
+        return f"any finite value{unit}"
+
+
+def _number(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() else f"{x:g}"
+
+
+# Base-unit exponents (kg, m, s, rad) of every unit a port may have, for the model
+# description's UnitDefinitions; a port with a unit not listed here fails the build.
+BASE_UNITS = {
+    "m": {"m": 1}, "rad": {"rad": 1}, "s": {"s": 1}, "kg": {"kg": 1},
+    "m/s": {"m": 1, "s": -1}, "rad/s": {"rad": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2}, "rad/s2": {"rad": 1, "s": -2},
+    "m/s/s2": {"m": 1, "s": -3}, "rad/s/s2": {"rad": 1, "s": -3},
+    "N": {"kg": 1, "m": 1, "s": -2}, "N.s": {"kg": 1, "m": 1, "s": -1},
+    "N.m": {"kg": 1, "m": 2, "s": -2}, "J": {"kg": 1, "m": 2, "s": -2},
+    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1}, "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "N/m": {"kg": 1, "s": -2}, "N.s/m": {"kg": 1, "s": -1},
+}
 
 
 class PortValues:
-    """Values of declared ports, with validation. Subclasses define `initialized` and may add
-    range checks in `check(port, x)`."""
+    """Values of declared ports, with validation against their bounds. Subclasses define
+    `initialized` and may add checks that bounds cannot express in `check(port, x)`."""
 
     def __init__(self, ports):
         self.ports = tuple(ports)
@@ -66,9 +96,11 @@ class PortValues:
             except (TypeError, ValueError):
                 x = None
             if x is None:
-                problem = f"{name} = {value!r} is not a number"
+                problem = f"{name} = {value!r} was refused: not a number (allowed: {port.bounds_text()})"
             elif not math.isfinite(x):
-                problem = f"{name} = {x} is not finite; give a finite value in {port.unit or 'its unit'}"
+                problem = f"{name} = {x} was refused: not finite (allowed: {port.bounds_text()})"
+            elif not port.min <= x <= port.max:
+                problem = f"{name} = {_number(x)} was refused: outside its range (allowed: {port.bounds_text()})"
             else:
                 problem = self.check(port, x)
         if problem:

@@ -12,6 +12,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
+from fmu_src.export_library import compile_export_library, install_export_library
+
 ROOT = Path(__file__).resolve().parent.parent
 FMU_SRC = ROOT / "fmu_src"
 BUILD = ROOT / "build"
@@ -26,10 +28,13 @@ PLATFORM_FMUS = ("PlatformMotion", "ShipDeck", "Boat")
 def _build(script: Path, dest: Path, project_files: list[Path], requirements: str) -> Path:
     from pythonfmu import FmuBuilder
 
+    library = compile_export_library(BUILD / ".native")
     with tempfile.TemporaryDirectory(prefix="flier_build_") as tmp:
         req = Path(tmp) / "requirements.txt"
         req.write_text(requirements)
-        return FmuBuilder.build_FMU(script, dest=dest, project_files=[*project_files, req], **STATE_OPTIONS)
+        fmu = Path(FmuBuilder.build_FMU(script, dest=dest, project_files=[*project_files, req], **STATE_OPTIONS))
+    install_export_library(fmu, library)  # our FMI layer in place of pythonfmu's (see export_library.py)
+    return fmu
 
 
 def build_all(dest: Path = BUILD) -> list[Path]:

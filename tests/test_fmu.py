@@ -204,32 +204,34 @@ def test_instances_are_independent(fmus):
 
 
 @pytest.mark.parametrize("name, value, message", [
-    ("platform.z", float("nan"), "platform.z = nan is not finite"),
-    ("k[3]", -5.0, "k[3] = -5.0 is negative"),
-    ("support", 7, "support = 7 is not a support code"),
-    ("initial.height", float("inf"), "initial.height = inf is not finite"),
+    ("platform.z", float("nan"), "platform.z = nan was refused: not finite"),
+    ("q_ref[3]", float("inf"), "q_ref[3] = inf was refused: not finite"),
 ])
-def test_bad_input_is_refused_with_a_message_and_a_non_ok_status(fmus, name, value, message, capfd):
-    s = Slave(fmus["Flier"])
-    s.fmu.setupExperiment(startTime=0.0)
-    s.fmu.enterInitializationMode()
-    s.set(name, value)
-    s.fmu.exitInitializationMode()
+def test_a_bad_input_is_refused_with_a_message_and_blocks_steps_until_fixed(fmus, name, value, message, capfd):
+    """Inputs while stepping (parameters: tests/test_misuse.py): the setter returns fmi2Error,
+    every step returns fmi2Discard with the reason until a good value is set."""
+    s = Slave(fmus["Flier"]).init()
+    s.step(0.001)
+    with pytest.raises(FMICallException, match="error"):
+        s.set(name, value)
     with pytest.raises(FMICallException, match="discard"):
-        s.step(0.001)
+        s.fmu.doStep(currentCommunicationPoint=s.t, communicationStepSize=0.001)
     assert message in capfd.readouterr().out
     other = Slave(fmus["Flier"], "other").init()  # the host and other instances keep working
     other.step(0.001)
     assert other.get("base.z") > 1.0
     other.close()
+    s.set(name, 0.0)
+    s.step(0.001)
+    assert s.get("base.z") > 1.0
     s.close()
 
 
 def test_bad_step_sizes_and_wrong_order_are_refused(fmus, capfd):
     s = Slave(fmus["Flier"])
-    with pytest.raises(FMICallException, match="discard"):
+    with pytest.raises(FMICallException, match="error"):
         s.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.001)  # before initialisation
-    assert "before initialisation" in capfd.readouterr().out
+    assert "fmi2DoStep is not allowed in instantiated" in capfd.readouterr().out
     s.init()
     for h in (0.0, -0.001, float("nan")):
         with pytest.raises(FMICallException, match="discard"):
