@@ -1,4 +1,4 @@
-"""Contacts by functional coordinates (METHOD.md §2, eqs. 8-17).
+"""Contacts by functional coordinates (docs/method.md §2, eqs. 8-17).
 
 For a sole touching the object, the touching corners decide the contact character:
 

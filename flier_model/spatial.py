@@ -1,7 +1,7 @@
 """Physical constants and small 3-vector helpers (numpy only, so light modules can use them)."""
 import numpy as np
 
-GRAVITY = 9.81  # m/s^2, along -z of the world frame [choice, METHOD.md §2]
+GRAVITY = 9.81  # m/s^2, along -z of the world frame [choice, docs/method.md §2]
 
 
 def cross(a, b) -> np.ndarray:

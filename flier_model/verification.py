@@ -4,7 +4,7 @@ Classical side (written independently of the flier): a fixed-base model rooted a
 (right) foot, built by re-rooting the humanoid's segment tree. The leg key joints q5, q6, q7,
 q11, q12 follow a half-step trajectory; q3, q4, q8..q10, q13..q18 are constant; the waist joints
 q1, q2 are computed so that the ZMP stays at the origin of the support foot (its sole centre):
-the two conditions M_x = M_y = 0 of the gravito-inertial moment (METHOD.md §4, with link
+the two conditions M_x = M_y = 0 of the gravito-inertial moment (docs/method.md §4, with link
 inertias) about that point are linear in (q1'', q2''), which gives the two second-order ODEs.
 
 General side: the synthesised motion is imposed on the flier in full-sole contact (m = 6); the

@@ -1,4 +1,4 @@
-"""ZMP from the multibody formula and CoP from the reactions (METHOD.md §4).
+"""ZMP from the multibody formula and CoP from the reactions (docs/method.md §4).
 
 Both are points on the object's surface z_O = 0, returned as (x, y) in object coordinates.
 Inertial forces are taken in the inertial (world) frame, so on a moving deck the ZMP is still
@@ -35,7 +35,7 @@ def multibody_gravito_inertial_wrench(model: FlierModel, data: pin.Data, q, v, a
 
 
 def gravito_inertial_wrench(pm: pin.Model, data: pin.Data, q, v, a, point: np.ndarray, *, include_universe: bool = False):
-    """The gravito-inertial wrench of any Pinocchio model's links (METHOD.md §4), world axes.
+    """The gravito-inertial wrench of any Pinocchio model's links (docs/method.md §4), world axes.
     include_universe: also count the bodies fixed to the universe (a fixed-base model's root)."""
     pin.forwardKinematics(pm, data, q, v, a)
     g = pm.gravity.linear
