@@ -160,7 +160,7 @@ def test_report_is_self_contained_and_loads_in_headless_chromium(demo_dir):
     assert "http://" not in page and "https://" not in page and "src=\"data:image/gif;base64," in page
     assert page.count("<tr>") > 20 and "Table 1" in page
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
-    assert chromium, "Debian's chromium is needed for this test: apt-get install chromium (.ci/run does it)"
+    assert chromium, "Debian's chromium is needed for this test: apt-get install chromium (make test installs it: .ci/ensure-chromium)"
     proc = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                            "--disable-background-networking", "--disable-component-update", "--disable-sync",
                            f"--user-data-dir={demo_dir / 'chromium-profile'}", "--virtual-time-budget=10000",
