@@ -29,6 +29,8 @@ GAIN_K, GAIN_B = 10.0, 0.05  # N m/rad, N m s/rad: a linearised AX-12A position 
 # Reference posture: knees bent (hip pitch -0.3, knee 0.6, ankle pitch -0.3 rad, soles flat),
 # as the robot stands; straight legs in double support make the 12 sole constraints redundant.
 STANCE = (0.0, -0.3, 0.6, -0.3, 0.0) * 2
+# Named postures, q1..q10 (rad), for case files: `"initial.q" = "stand"` (co_sim/master.py).
+POSTURES = {"stand": STANCE}
 
 JOINT_LABELS = tuple(f"q{i + 1} {side}_{j}" for i, (side, j) in enumerate(
     (s, j) for s in ("right", "left") for j in ("hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")))

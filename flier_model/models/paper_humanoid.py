@@ -48,6 +48,11 @@ DEMO_POSTURE = (
     0.0, 0.0, -0.6, 1.2, -0.6, 0.0,             # q9..q14 left leg (lifted)
     -0.8, -0.3, -0.8, -0.3,                     # q15..q18 arms
 )
+# Standing on both soles, knees bent 0.1 rad (hip and ankle pitch -0.05 each), the rest 0: the
+# posture of the standing co-simulation cases (co_sim/cases/).
+STAND_POSTURE = (0.0, 0.0) + (0.0, 0.0, -0.05, 0.1, -0.05, 0.0) * 2 + (0.0,) * 4
+# Named postures, q1..q18 (rad), for case files: `"initial.q" = "stand"` (co_sim/master.py).
+POSTURES = {"stand": STAND_POSTURE, "demo": DEMO_POSTURE}
 # ------------------------------------------------------------------------------------------
 
 TRUNK_MASS, PELVIS_MASS, THIGH_MASS, SHANK_MASS, FOOT_MASS = 30.85, 6.96, 8.41, 3.21, 1.53
