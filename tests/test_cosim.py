@@ -68,7 +68,8 @@ def test_boat_settles_under_a_constant_push_where_the_spring_says():
 
 def test_platform_parameters_are_checked():
     deck = ShipDeck()
-    assert not deck.set("Hs", -1.0) and "must be > 0" in deck.problems["Hs"]
+    assert not deck.set("Hs", -1.0) and "outside its range (allowed: >= 0 m)" in deck.problems["Hs"]
+    assert not deck.set("Tp", 0.0) and "Tp" in deck.problems
     assert deck.initialize(0.0) != []
     assert not PlatformMotion().set("z.period", float("nan"))
 
