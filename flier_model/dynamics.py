@@ -20,6 +20,7 @@ from scipy.linalg import cho_factor, cho_solve
 from .contact import Character, ConstraintRows, FootKinematics, SoleContact, constraint_rows, corner_gaps, foot_kinematics
 from .model import FlierModel
 from .objects import ObjectKinematics
+from .soft_contact import SoftContact, SoftContactResult
 from .spatial import GRAVITY, cross
 
 
@@ -59,6 +60,7 @@ class Evaluation:
     rows: list[ConstraintRows | None]
     reactions: list[SoleReaction | None]
     gaps: list[np.ndarray] = field(default_factory=list)
+    soft: SoftContactResult | None = None  # the soft contact of the other body parts, if modelled
 
 
 def mass_matrix_and_bias(model: FlierModel, data: pin.Data, q: np.ndarray, v: np.ndarray):
@@ -96,17 +98,23 @@ def kinematics(model: FlierModel, data: pin.Data, q: np.ndarray, v: np.ndarray) 
 
 
 def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.ndarray,
-             obj: ObjectKinematics, tau: np.ndarray, contacts, *, omega: float, zeta: float) -> Evaluation:
+             obj: ObjectKinematics, tau: np.ndarray, contacts, *, omega: float, zeta: float,
+             soft: SoftContact | None = None) -> Evaluation:
     """Solve the dynamics at one instant: free flier when no contact, else (17)+(18).
 
     Args:
         tau: joint torques (n), N m.
         contacts: per sole, a SoleContact or None.
         omega, zeta: Baumgarte stabilisation frequency (rad/s) and damping ratio.
+        soft: the soft contact of the other body parts (its forces are applied forces, known
+            before the solve, like the joint torques).
     """
     H, h_velocity = mass_matrix_and_velocity_bias(model, data, q, v)
     feet = kinematics(model, data, q, v)
     T = np.concatenate([np.zeros(6), tau])
+    soft_result = soft.evaluate(data, obj) if soft is not None else None
+    if soft_result is not None:
+        T = T + soft_result.generalized_force
     rows = [constraint_rows(fk, c, obj, v) if c is not None else None for fk, c in zip(feet, contacts)]
     active = [r for r in rows if r is not None]
     chol = cho_factor(H)
@@ -129,7 +137,7 @@ def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.n
     else:
         a = a0
     gaps = [corner_gaps(fk, obj) for fk in feet]
-    return Evaluation(t, q, v, obj, tau, a, H, feet, rows, reactions, gaps)
+    return Evaluation(t, q, v, obj, tau, a, H, feet, rows, reactions, gaps, soft_result)
 
 
 def wrench_from_rows(rows: ConstraintRows, obj: ObjectKinematics, F: np.ndarray, p_ref: np.ndarray):

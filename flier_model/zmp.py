@@ -69,13 +69,17 @@ def zmp(model: FlierModel, data: pin.Data, ev: Evaluation) -> np.ndarray:
 
 
 def total_reaction(ev: Evaluation, point: np.ndarray):
-    """Sum of all sole reactions: force and moment about `point`, world axes."""
+    """Sum of all reactions on the flier (rigid soles and soft contacts): force and moment
+    about `point`, world axes."""
     f, m = np.zeros(3), np.zeros(3)
     for fk, r in zip(ev.feet, ev.reactions):
         if r is None:
             continue
         f += r.force
         m += r.torque + cross(fk.p_center - point, r.force)
+    if ev.soft is not None:
+        f += ev.soft.force
+        m += ev.soft.torque + cross(ev.obj.p - point, ev.soft.force)
     return f, m
 
 

@@ -1,0 +1,334 @@
+"""Soft contact of every body part with the object's surface (docs/method.md §8).
+
+The rigid contact of the paper (contact.py) is kept for the soles. Every other part of the
+body meets the object through compliant spheres fixed on its links: a box segment carries a
+sphere in each of its eight corners (inset by the radius, so the spheres touch the box's faces),
+a cylinder one at each end; a URDF link its collision geometry the same way (boxes, cylinders,
+capsules, spheres; a mesh by its bounding box). The object's surface is its whole plane z_O = 0:
+the support region (objects.py) says where a rigid sole can stand, not where a falling body
+stops [choice].
+
+Force on a sphere of radius r whose centre is at height z above the plane (penetration
+delta = r - z > 0), at its lowest point c, with u the velocity of the body's material point at c
+relative to the object's material point there and n the plane's normal:
+
+    normal     F_n = k delta^p (1 + alpha delta_dot)_+          (Hunt and Crossley, 1975)
+    friction   F_t = -mu F_n u_t / sqrt(|u_t|^2 + v_s^2)        (regularised Coulomb)
+
+with delta_dot = -n.u, u_t = u - (n.u) n. Hunt-Crossley's damping vanishes with the
+penetration, so the force is continuous at touch-down and never pulls (the clamp acts only
+when the surface separates faster than 1/alpha). Its coefficient of restitution for a mass
+striking at speed v_in, with gravity negligible during the contact, follows from
+m v dv/d delta = -k delta^p (1 + alpha v) integrated in and out:
+
+    alpha v_in - ln(1 + alpha v_in) = -alpha v_out - ln(1 - alpha v_out),   e = v_out / v_in
+
+(`SoftContactLaw.restitution`). The generalised force is sum_i J_i^T f_i over the touching
+spheres, J_i the Jacobian of the material point c_i.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from scipy.optimize import brentq
+
+from .model import FlierModel
+from .objects import ObjectKinematics
+from .spatial import GRAVITY
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+@dataclass(frozen=True)
+class SoftContactLaw:
+    """Hunt-Crossley normal force and regularised Coulomb friction [choice, defaults below].
+
+    Defaults: k = 3e6 N/m^1.5 with p = 1.5 (Hertz's exponent) lets a 70 kg body rest on its
+    side on about ten spheres at about 1 mm each (one sphere alone would carry its whole
+    weight at (m g / k)^(1/p) = 3.8 mm); alpha = 1 s/m gives e = 0.58 at 1 m/s; mu = 0.6
+    (shoe or clothing on a steel deck); v_s = 0.01 m/s, below which friction grows linearly
+    with the slip speed.
+    """
+
+    stiffness: float = 3.0e6      # k, N/m^p
+    exponent: float = 1.5         # p
+    dissipation: float = 1.0      # alpha, s/m
+    friction: float = 0.6         # mu
+    slip_speed: float = 0.01      # v_s, m/s
+
+    def __post_init__(self):
+        for name in ("stiffness", "exponent", "slip_speed"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"soft contact {name} must be > 0, got {getattr(self, name)}")
+        for name in ("dissipation", "friction"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"soft contact {name} must be >= 0, got {getattr(self, name)}")
+
+    def normal_force(self, delta, delta_dot):
+        """F_n (N) for penetration delta (m) and its rate (m/s); zero out of contact."""
+        delta = np.maximum(delta, 0.0)
+        return self.stiffness * delta ** self.exponent * np.maximum(1.0 + self.dissipation * delta_dot, 0.0)
+
+    def static_penetration(self, load: float) -> float:
+        """Penetration (m) of one sphere carrying `load` (N) at rest."""
+        return (load / self.stiffness) ** (1.0 / self.exponent)
+
+    def restitution(self, v_in: float) -> float:
+        """Coefficient of restitution of an impact at v_in (m/s), gravity neglected."""
+        a = self.dissipation
+        if a == 0:
+            return 1.0
+        x = a * v_in
+        f = lambda y: x - math.log1p(x) + y + math.log1p(-y)
+        return brentq(f, 0.0, 1.0 - 1e-15) / x
+
+
+@dataclass(frozen=True)
+class ContactSphere:
+    """A contact sphere fixed on a link: centre in the frame of the joint that moves it (m)."""
+
+    link: str
+    joint: int
+    center: tuple[float, float, float]
+    radius: float
+
+
+@dataclass
+class SoftContactResult:
+    """The soft contact at one (t, q, v).
+
+    generalized_force: sum J_i^T f_i (nv); force, torque: total wrench on the flier, world
+    axes, torque about the object frame's origin (N, N m); touching: links with a touching
+    sphere; points, forces: contact points and forces of the touching spheres (world);
+    penetration: the deepest penetration (m, 0 out of contact).
+    """
+
+    generalized_force: np.ndarray
+    force: np.ndarray
+    torque: np.ndarray
+    touching: tuple[str, ...]
+    points: np.ndarray
+    forces: np.ndarray
+    penetration: float
+
+
+class SoftContact:
+    """The soft-contact spheres of one model and their law (constant, like FlierModel).
+
+    Args:
+        model: the flier.
+        spheres: the contact spheres.
+        law: the force law.
+    """
+
+    def __init__(self, model: FlierModel, spheres, law: SoftContactLaw = SoftContactLaw()):
+        self.model = model
+        self.law = law
+        self.spheres = tuple(spheres)
+        if not self.spheres:
+            raise ValueError(f"model {model.name!r}: no soft contact spheres")
+        joints = sorted({s.joint for s in self.spheres})
+        # spheres grouped by joint, for one matrix product per joint
+        self._groups = []
+        for j in joints:
+            mine = [s for s in self.spheres if s.joint == j]
+            self._groups.append((j, np.array([s.center for s in mine]), np.array([s.radius for s in mine]),
+                                 tuple(s.link for s in mine)))
+        self.radius = np.concatenate([g[2] for g in self._groups])
+        self.links = tuple(name for g in self._groups for name in g[3])
+
+    @classmethod
+    def of_model(cls, model: FlierModel, law: SoftContactLaw = SoftContactLaw(), *, soft_soles: bool = False,
+                 radius: float = 0.02) -> "SoftContact":
+        """Spheres from the model's segment solids (built-in models) or its URDF collision
+        geometry. The bottom corners of a foot carrying a rigid sole are left out (the sole
+        is there), unless `soft_soles`, when the sole's four corners get spheres instead."""
+        if model.description is not None:
+            spheres = _spheres_of_description(model, radius)
+        elif model.urdf_text:
+            spheres = _spheres_of_urdf(model, radius)
+        else:
+            raise ValueError(f"model {model.name!r} has neither segment solids nor URDF collision geometry")
+        spheres = [s for s in spheres if not _under_a_sole(model, s)]
+        if soft_soles:
+            spheres += _sole_spheres(model)
+        return cls(model, spheres, law)
+
+    def sphere_centers(self, data: pin.Data) -> np.ndarray:
+        """World centres (K x 3) of every sphere; needs forwardKinematics done."""
+        out = []
+        for j, centers, _, _ in self._groups:
+            M = data.oMi[j]
+            out.append(M.translation + centers @ M.rotation.T)
+        return np.vstack(out)
+
+    def evaluate(self, data: pin.Data, obj: ObjectKinematics) -> SoftContactResult:
+        """Forces at the state of `data` (forwardKinematics(q, v) and computeJointJacobians done)."""
+        pm = self.model.pin_model
+        nv = self.model.nv
+        n = obj.R[:, 2]
+        tau = np.zeros(nv)
+        force, torque = np.zeros(3), np.zeros(3)
+        points, forces, touching = [], [], []
+        deepest = 0.0
+        law = self.law
+        for j, centers, radii, links in self._groups:
+            M = data.oMi[j]
+            P = M.translation + centers @ M.rotation.T
+            delta = radii - (P - obj.p) @ n
+            hit = np.nonzero(delta > 0)[0]
+            if hit.size == 0:
+                continue
+            vj = pin.getVelocity(pm, data, j, LWA)
+            C = P[hit] - np.outer(radii[hit], n)                  # lowest points of the spheres
+            r = C - M.translation
+            v_body = vj.linear + np.cross(vj.angular, r)
+            v_obj = obj.v + np.cross(obj.w, C - obj.p)
+            u = v_body - v_obj
+            un = u @ n
+            fn = law.normal_force(delta[hit], -un)
+            ut = u - np.outer(un, n)
+            ft = -(law.friction * fn / np.sqrt(np.einsum("ij,ij->i", ut, ut) + law.slip_speed ** 2))[:, None] * ut
+            f = np.outer(fn, n) + ft
+            fsum = f.sum(axis=0)
+            msum = np.cross(r, f).sum(axis=0)                    # about the joint origin
+            J = pin.getJointJacobian(pm, data, j, LWA)
+            tau += J[:3].T @ fsum + J[3:].T @ msum
+            force += fsum
+            torque += np.cross(C - obj.p, f).sum(axis=0)
+            points.append(C)
+            forces.append(f)
+            touching.extend(links[i] for i in hit)
+            deepest = max(deepest, float(delta[hit].max()))
+        return SoftContactResult(tau, force, torque, tuple(dict.fromkeys(touching)),
+                                 np.vstack(points) if points else np.zeros((0, 3)),
+                                 np.vstack(forces) if forces else np.zeros((0, 3)), deepest)
+
+    def penetration_scale(self) -> float:
+        """The penetration (m) at which one sphere carries the whole body's weight: the scale
+        of how far a body part may sink into the surface."""
+        return self.law.static_penetration(self.model.total_mass * GRAVITY)
+
+
+# -- geometry ------------------------------------------------------------------------------------
+def _box_sphere_centers(center, size, radius, rotation=np.eye(3)) -> list[np.ndarray]:
+    half = np.maximum(np.asarray(size, dtype=float) / 2 - radius, 0.0)
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+    return [np.asarray(center, dtype=float) + rotation @ (s * half) for s in signs]
+
+
+def _segment_spheres(radius_box: float, shape: str, size, center, rotation=np.eye(3)):
+    """(centre in the link frame, radius) of the spheres of one solid."""
+    if shape == "box":
+        r = min(radius_box, min(size) / 2)
+        return [(c, r) for c in _box_sphere_centers(center, size, r, rotation)]
+    if shape in ("cylinder", "capsule"):
+        r, length = size
+        inset = 0.0 if shape == "capsule" else min(r, length / 2)
+        axis = rotation @ np.array([0.0, 0.0, 1.0])
+        half = max(length / 2 - inset, 0.0) if shape == "cylinder" else length / 2
+        return [(np.asarray(center, dtype=float) + s * half * axis, r) for s in (-1.0, 1.0)]
+    if shape == "sphere":
+        return [(np.asarray(center, dtype=float), size[0])]
+    return []
+
+
+def _in_joint_frame(model: FlierModel, link: str, points_radii) -> list[ContactSphere]:
+    pm = model.pin_model
+    body = pm.frames[pm.getBodyId(link)]
+    out = []
+    for c, r in points_radii:
+        p = body.placement.act(np.asarray(c, dtype=float))
+        out.append(ContactSphere(link, int(body.parentJoint), tuple(float(x) for x in p), float(r)))
+    return out
+
+
+def _spheres_of_description(model: FlierModel, radius: float) -> list[ContactSphere]:
+    out = []
+    for seg in model.description.segments:
+        if seg.shape == "none" or seg.mass == 0:
+            continue
+        out += _in_joint_frame(model, seg.name, _segment_spheres(radius, seg.shape, seg.size, seg.com))
+    return out
+
+
+def _spheres_of_urdf(model: FlierModel, radius: float) -> list[ContactSphere]:
+    """Collision geometry of the URDF (Pinocchio's geometry model, shapes from coal)."""
+    import coal
+
+    geom = pin.GeometryModel()
+    try:
+        pin.buildGeomFromUrdfString(model.pin_model, model.urdf_text, pin.GeometryType.COLLISION, geom)
+    except (RuntimeError, ValueError):  # meshes that cannot be found: fall back to boxes from inertias
+        geom = pin.GeometryModel()
+    out = []
+    pm = model.pin_model
+    for obj in geom.geometryObjects:
+        shape = obj.geometry
+        link = pm.frames[obj.parentFrame].name if obj.parentFrame < len(pm.frames) else None
+        M = pm.frames[obj.parentFrame].placement.inverse() * obj.placement if link else obj.placement
+        R, p = M.rotation, M.translation
+        if isinstance(shape, coal.Box):
+            solids = _segment_spheres(radius, "box", 2 * np.asarray(shape.halfSide), p, R)
+        elif isinstance(shape, coal.Cylinder):
+            solids = _segment_spheres(radius, "cylinder", (shape.radius, 2 * shape.halfLength), p, R)
+        elif isinstance(shape, coal.Capsule):
+            solids = _segment_spheres(radius, "capsule", (shape.radius, 2 * shape.halfLength), p, R)
+        elif isinstance(shape, coal.Sphere):
+            solids = _segment_spheres(radius, "sphere", (shape.radius,), p, R)
+        else:  # a mesh or another shape: its bounding box
+            shape.computeLocalAABB()
+            box = shape.aabb_local
+            solids = _segment_spheres(radius, "box", np.asarray(box.max_) - np.asarray(box.min_),
+                                      p + R @ np.asarray(box.center()), R)
+        out += _in_joint_frame(model, link, solids) if link else []
+    if not out:
+        out = _spheres_from_inertias(model, radius)
+    return out
+
+
+def _spheres_from_inertias(model: FlierModel, radius: float) -> list[ContactSphere]:
+    """Without collision geometry: the box of uniform density with each link's inertia."""
+    out = []
+    pm = model.pin_model
+    for jid in range(1, pm.njoints):
+        inertia = pm.inertias[jid]
+        if inertia.mass <= 0:
+            continue
+        evals, evecs = np.linalg.eigh(inertia.inertia)
+        # box with principal moments I_a = m (b^2 + c^2) / 12: squares of the sides
+        s = np.clip(6.0 / inertia.mass * (evals.sum() - 2 * evals), 0.0, None)
+        size = np.sqrt(s)
+        for c, r in _segment_spheres(radius, "box", size, inertia.lever, evecs):
+            out.append(ContactSphere(pm.names[jid], jid, tuple(float(x) for x in c), float(r)))
+    return out
+
+
+def _under_a_sole(model: FlierModel, sphere: ContactSphere) -> bool:
+    """A sphere on a sole's link whose centre is within one radius above the sole rectangle
+    (the foot's bottom corners): the rigid sole carries that part of the foot."""
+    pm = model.pin_model
+    for sole, fid in zip(model.soles, model.sole_frame_ids):
+        frame = pm.frames[fid]
+        if int(frame.parentJoint) != sphere.joint:
+            continue
+        local = frame.placement.actInv(np.asarray(sphere.center))  # in the sole frame
+        if (local[2] <= sphere.radius * 1.5 and abs(local[0]) <= sole.length / 2 + 1e-9
+                and abs(local[1]) <= sole.width / 2 + 1e-9):
+            return True
+    return False
+
+
+def _sole_spheres(model: FlierModel, radius: float = 0.005) -> list[ContactSphere]:
+    """Small spheres at each sole's corners (the elastic-layer support), just above the sole."""
+    pm = model.pin_model
+    out = []
+    for sole, fid in zip(model.soles, model.sole_frame_ids):
+        frame = pm.frames[fid]
+        for corner in sole.corners_in_sole():
+            p = frame.placement.act(corner + np.array([0.0, 0.0, radius]))
+            out.append(ContactSphere(sole.link, int(frame.parentJoint), tuple(float(x) for x in p), radius))
+    return out
