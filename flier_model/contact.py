@@ -70,6 +70,7 @@ class SoleContact:
     corners: frozenset[int]
     anchor_p: np.ndarray
     anchor_R: np.ndarray
+    slip: tuple[float, ...] | None = None  # None: sticking; else the unit slip direction (friction.py)
 
     @property
     def character(self) -> Character:
@@ -120,6 +121,22 @@ class ConstraintRows:
     s_dot: np.ndarray   # m
     p_point: np.ndarray  # the constraint point, world
     rot_axes: np.ndarray  # k x 3: world directions of the rotational rows (torque axes)
+    # A slipping contact's rows (friction.slip_rows) keep fewer rows and carry the friction:
+    force_rows: np.ndarray | None = None    # G, generalised force of each multiplier (None: J)
+    expand: np.ndarray | None = None        # E, the full reaction is E F (None: F)
+    full: "ConstraintRows | None" = None    # the sticking rows they were reduced from
+
+    @property
+    def G(self) -> np.ndarray:
+        return self.J if self.force_rows is None else self.force_rows
+
+    @property
+    def all_rows(self) -> "ConstraintRows":
+        return self if self.full is None else self.full
+
+    def full_reaction(self, F: np.ndarray) -> np.ndarray:
+        """The reaction on every row of the sticking rows (the friction included)."""
+        return F if self.expand is None else self.expand @ F
 
 
 def constraint_point(fk: FootKinematics, contact: SoleContact):
@@ -170,8 +187,12 @@ def constraint_rows(fk: FootKinematics, contact: SoleContact, obj: ObjectKinemat
     A_r = sel @ RS.T @ (fk.drift_center[3:] - obj.alpha + cross(wL, obj.w))
     sdot_r = sel @ RS.T @ (wL - obj.w)
     R_rel = RO.T @ RS
-    if contact.character == Character.FULL:
+    if contact.character == Character.FULL and contact.slip is None:
         s_r = pin.log3(contact.anchor_R.T @ R_rel)
+    elif contact.character == Character.FULL:
+        # slipping: the sole may turn about its normal; only its tilt from the anchor counts
+        e_z = np.array([0.0, 0.0, 1.0])
+        s_r = R_rel.T @ cross(contact.anchor_R @ e_z, R_rel @ e_z)
     else:
         # Small-angle error of the edge direction: e_anchor x e_now (O axes), in sole axes.
         free_axis = np.setdiff1d(np.arange(3), np.nonzero(sel)[1])[0]

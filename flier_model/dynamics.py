@@ -122,17 +122,19 @@ def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.n
     reactions: list[SoleReaction | None] = [None] * len(rows)
     if active:
         J = np.vstack([r.J for r in active])
+        G = np.vstack([r.G for r in active])  # = J unless a contact slips (friction.py)
         rhs = -np.concatenate([r.A + 2 * zeta * omega * r.s_dot + omega ** 2 * r.s for r in active])
-        MinvJT = cho_solve(chol, J.T)
-        F_all = np.linalg.solve(J @ MinvJT, rhs - J @ a0) if len(rhs) <= 6 else \
-            np.linalg.lstsq(J @ MinvJT, rhs - J @ a0, rcond=1e-12)[0]  # two soles may be redundant
-        a = a0 + MinvJT @ F_all
+        MinvGT = cho_solve(chol, G.T)
+        F_all = np.linalg.solve(J @ MinvGT, rhs - J @ a0) if len(rhs) <= 6 else \
+            np.linalg.lstsq(J @ MinvGT, rhs - J @ a0, rcond=1e-12)[0]  # two soles may be redundant
+        a = a0 + MinvGT @ F_all
         k = 0
         for i, r in enumerate(rows):
             if r is None:
                 continue
             m = len(r.A)
-            reactions[i] = sole_reaction(model, i, feet[i], contacts[i], r, obj, F_all[k:k + m])
+            reactions[i] = sole_reaction(model, i, feet[i], contacts[i], r.all_rows, obj,
+                                         r.full_reaction(F_all[k:k + m]))
             k += m
     else:
         a = a0
@@ -177,16 +179,17 @@ def sole_reaction(model: FlierModel, i: int, fk: FootKinematics, contact: SoleCo
     return SoleReaction(ch, F, force, torque, normal, cop, margins)
 
 
-def solve_impact(H: np.ndarray, J: np.ndarray, target_jump: np.ndarray):
-    """Plastic impact: H dQ = J^T P (19) and J dQ = target_jump (21, = -s_dot^c(t0-)).
+def solve_impact(H: np.ndarray, J: np.ndarray, target_jump: np.ndarray, G: np.ndarray | None = None):
+    """Plastic impact: H dQ = G^T P (19) and J dQ = target_jump (21, = -s_dot^c(t0-)); G = J
+    unless a contact slides through the impact (its friction impulse folded in, friction.py).
 
     Returns:
         (dQ, P): velocity jump (nv) and impulse (m), in the rows' axes.
     """
     chol = cho_factor(H)
-    MinvJT = cho_solve(chol, J.T)
-    P = np.linalg.lstsq(J @ MinvJT, target_jump, rcond=None)[0]
-    return MinvJT @ P, P
+    MinvGT = cho_solve(chol, (J if G is None else G).T)
+    P = np.linalg.lstsq(J @ MinvGT, target_jump, rcond=None)[0]
+    return MinvGT @ P, P
 
 
 def pd_torque(model: FlierModel, q: np.ndarray, v: np.ndarray, q_ref, dq_ref, tau_ff,
