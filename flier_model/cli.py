@@ -2,7 +2,8 @@
 
     flier simulate paper-drop [--out DIR] [--t-end S] [--dt S]
     flier build [--dest DIR]                       all FMUs into build/
-    flier build --urdf FILE --sole NAME:LINK:LENGTH:WIDTH[:X,Y,Z] ... [--height M] [--support N]
+    flier build --urdf FILE --sole NAME:LINK[:LENGTH:WIDTH[:X,Y,Z]][:rpy=R,P,Y|:normal=AXIS] ...
+                [--srdf FILE [--posture NAME]] [--height M] [--support N]
     flier cosim co_sim/cases/NAME.toml [--out DIR] [--stop-time S]
     flier export-urdf MODEL FILE
     flier verify [--out DIR]                       the Sec. 6 semi-inverse ZMP check
@@ -33,13 +34,48 @@ def _simulate(args) -> int:
     return 0
 
 
+SOLE_SYNTAX = "NAME:LINK[:LENGTH:WIDTH[:X,Y,Z]][:rpy=R,P,Y | :normal=AXIS]"
+
+
 def _parse_sole(text: str) -> dict:
+    """NAME:LINK, then optionally LENGTH:WIDTH (m) and the centre X,Y,Z (m, link axes), and the
+    sole frame's orientation in the link: rpy=R,P,Y (rad) or normal=AXIS (the link axis pointing
+    out of the sole to the ground: +x, -x, +y, -y, +z, -z, or X,Y,Z). Keyed parts may also give
+    length=, width=, center=. What is left out comes from the link's collision box."""
     parts = text.split(":")
-    if len(parts) not in (4, 5):
-        raise ValueError(f"--sole {text!r}: expected NAME:LINK:LENGTH:WIDTH[:X,Y,Z] (m)")
-    sole = {"name": parts[0], "link": parts[1], "length": float(parts[2]), "width": float(parts[3])}
-    if len(parts) == 5:
-        sole["center"] = [float(x) for x in parts[4].split(",")]
+    if len(parts) < 2 or not parts[0] or not parts[1]:
+        raise ValueError(f"--sole {text!r}: expected {SOLE_SYNTAX}")
+    sole: dict = {"name": parts[0], "link": parts[1]}
+    positional = ["length", "width", "center"]
+
+    def number_list(key, value, n):
+        try:
+            vals = [float(x) for x in value.split(",")]
+        except ValueError:
+            vals = []
+        if len(vals) != n:
+            raise ValueError(f"--sole {text!r}: {key} needs {n} number{'s' if n > 1 else ''}, got {value!r} "
+                             f"(expected {SOLE_SYNTAX})")
+        return vals if n > 1 else vals[0]
+
+    counts = {"length": 1, "width": 1, "center": 3, "rpy": 3}
+    for part in parts[2:]:
+        if "=" in part:
+            key, _, value = part.partition("=")
+            key = key.strip().lower()
+            if key == "normal":
+                sole["normal"] = value.strip()
+            elif key in counts:
+                sole[key] = number_list(key, value, counts[key])
+            else:
+                raise ValueError(f"--sole {text!r}: unknown key {key!r} (rpy, normal, length, width, center)")
+        elif positional:
+            key = positional.pop(0)
+            sole[key] = number_list(key, part, counts[key])
+        else:
+            raise ValueError(f"--sole {text!r}: too many parts (expected {SOLE_SYNTAX})")
+    if "rpy" in sole and "normal" in sole:
+        raise ValueError(f"--sole {text!r}: give rpy= or normal=, not both")
     return sole
 
 
@@ -50,10 +86,13 @@ def _build(args) -> int:
     dest = Path(args.dest) if args.dest else BUILD
     if args.urdf:
         if not args.sole:
-            raise ValueError("--urdf needs at least one --sole NAME:LINK:LENGTH:WIDTH[:X,Y,Z]")
+            raise ValueError(f"--urdf needs at least one --sole {SOLE_SYNTAX}")
         paths = [build_urdf(Path(args.urdf), [_parse_sole(s) for s in args.sole], dest,
-                            initial_height=args.height, support=args.support)]
+                            initial_height=args.height, support=args.support,
+                            srdf=Path(args.srdf) if args.srdf else None, posture=args.posture)]
     else:
+        if args.sole or args.srdf or args.posture:
+            raise ValueError("--sole, --srdf and --posture need --urdf FILE")
         paths = build_all(dest)
     for p in paths:
         print(f"built {p}")
@@ -121,7 +160,10 @@ def main(argv: list[str] | None = None) -> int:
     b = sub.add_parser("build", help="build the FMUs (all, or one of a URDF model) into build/")
     b.add_argument("--dest", help="output directory (default build/)")
     b.add_argument("--urdf", help="a floating-base URDF file to build an FMU of")
-    b.add_argument("--sole", action="append", help="NAME:LINK:LENGTH:WIDTH[:X,Y,Z], a rectangular sole (m); repeat")
+    b.add_argument("--sole", action="append", help=f"{SOLE_SYNTAX.replace('%', '%%')}, a rectangular sole (m, rad; "
+                   "what is left out comes from the link's collision box); repeat, first the right foot")
+    b.add_argument("--srdf", help="an SRDF file whose group state is the reference posture (e.g. talos.srdf)")
+    b.add_argument("--posture", help="the SRDF group state (default half_sitting)")
     b.add_argument("--height", type=float, default=0.0, help="default initial.height, m")
     b.add_argument("--support", type=int, default=3, help="default support code (1, 2, 3)")
     c = sub.add_parser("cosim", help="run a co-simulation case file with fmpy")

@@ -17,7 +17,7 @@ Conventions, written once (a test pins them):
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
@@ -33,6 +33,9 @@ CORNER_SIGNS = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, -1.0], [-1.0, 1.0]])
 EDGE_NAMES = ("front", "right", "rear", "left")
 
 
+IDENTITY = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+
 @dataclass(frozen=True)
 class Sole:
     """A rectangular foot sole on a link.
@@ -43,19 +46,63 @@ class Sole:
         center: sole centre in the link frame, m.
         length: extent along the sole x axis (forward), m.
         width: extent along the sole y axis (left), m.
-        rotation: rotation of the sole frame in the link frame (3x3); identity when the link
-            axes already are x forward, y left, z up.
+        rotation: rotation R_LS of the sole frame S in the link frame L (3x3, columns x_S, y_S,
+            z_S in link axes); identity when the link axes already are x forward, y left, z up.
+        rpy: the same rotation as roll, pitch, yaw (rad; Pinocchio's / URDF's convention,
+            R = Rz(yaw) Ry(pitch) Rx(roll)), instead of `rotation`.
+        normal: the same as the sole's outward normal in link axes (the link axis that points
+            out of the sole, down to the ground: "+x", "-x", "+y", "-y", "+z", "-z" or a 3-vector),
+            instead of `rotation`; x_S is then the link's x axis projected on the sole (its z
+            axis when the normal is along x).
+        how: where the orientation came from (set by `FlierModel.from_urdf`; for messages).
+
+    `FlierModel.from_urdf` fills what is left out (None, or an identity rotation with neither
+    rpy nor normal) from the link's collision box (see `flier_model.urdf_setup`); other
+    factories need center, length and width.
     """
 
     name: str
     link: str
-    center: tuple[float, float, float]
-    length: float
-    width: float
-    rotation: tuple[tuple[float, ...], ...] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+    center: tuple[float, float, float] | None = None
+    length: float | None = None
+    width: float | None = None
+    rotation: tuple[tuple[float, ...], ...] = IDENTITY
+    rpy: tuple[float, float, float] | None = None
+    normal: str | tuple[float, float, float] | None = None
+    how: str = field(default="given", compare=False)
+
+    def __post_init__(self):
+        if self.rpy is not None and self.normal is not None:
+            raise ValueError(f"sole {self.name!r}: give one of rotation, rpy, normal")
+        if self.rpy is not None:
+            rpy = np.asarray(self.rpy, dtype=float).reshape(-1)
+            if rpy.shape != (3,) or not np.all(np.isfinite(rpy)):
+                raise ValueError(f"sole {self.name!r}: rpy must be 3 finite angles (rad), got {self.rpy}")
+            R = pin.rpy.rpyToMatrix(*rpy)
+        elif self.normal is not None:
+            from .urdf_setup import rotation_from_normal
+            R = rotation_from_normal(self.normal)
+        else:
+            return
+        given = np.array(self.rotation, dtype=float)
+        if not (np.allclose(given, np.eye(3)) or np.allclose(given, R, atol=1e-9)):
+            raise ValueError(f"sole {self.name!r}: give one of rotation, rpy, normal")
+        object.__setattr__(self, "rotation", tuple(tuple(float(x) for x in row) for row in R))
+
+    def orientation_given(self) -> bool:
+        """Whether the caller gave the orientation (rpy, normal or a non-identity rotation)."""
+        return (self.rpy is not None or self.normal is not None
+                or not np.allclose(np.array(self.rotation, dtype=float), np.eye(3)))
+
+    def rpy_in_link(self) -> np.ndarray:
+        """The orientation of the sole frame in the link frame as roll, pitch, yaw (rad)."""
+        return pin.rpy.matrixToRpy(np.array(self.rotation, dtype=float))
 
     def corners_in_sole(self) -> np.ndarray:
         """The 4 corners (4x3) in the sole frame, numbered as CORNER_NAMES."""
+        if self.length is None or self.width is None or self.center is None:
+            raise ValueError(f"sole {self.name!r}: centre, length and width are needed (only FlierModel.from_urdf "
+                             "finds them from the link's geometry)")
         half = np.array([self.length / 2, self.width / 2])
         xy = CORNER_SIGNS * half
         return np.column_stack([xy, np.zeros(4)])
@@ -123,17 +170,65 @@ class FlierModel:
 
     # -- factories -------------------------------------------------------------------------
     @classmethod
-    def from_urdf(cls, path: str | Path, *, soles: Sequence[Sole], name: str | None = None, **kw) -> "FlierModel":
-        """A flier from a floating-base URDF file (the root link becomes the basic body).
+    def from_urdf(cls, path: str | Path, *, soles: Sequence[Sole], name: str | None = None,
+                  srdf: str | Path | None = None, posture: str | None = None, standing: bool = True,
+                  **kw) -> "FlierModel":
+        """A flier from a floating-base URDF file of any axis convention (the root link becomes
+        the basic body). The rules are in `flier_model.urdf_setup`:
+
+        - each sole's orientation is the one given (`Sole.rpy`, `.normal`, `.rotation`), else the
+          down-facing face of the link's collision box (or collision STL mesh, or visual geometry),
+          else the link frame; centre, length and width left out come from that face;
+        - the reference posture is `q_reference` if given, else the SRDF group state `posture`
+          (default "half_sitting") of `srdf`, else the neutral posture; unless given, it is made
+          standing (`standing_posture`: soles level, mass centre over them; `standing=False`
+          keeps it as it is);
+        - every sole must face the support, upright, in the reference posture (its outward
+          normal within `UPRIGHT_TOLERANCE_DEG` = 10 deg of world -z);
+        - gains `k`, `b` not given hold the standing posture (`holding_gains`).
 
         Raises:
-            ValueError: the file is missing or is not a URDF Pinocchio can read.
+            ValueError: the file is missing or is not a URDF Pinocchio can read; the URDF has a
+                fixed base (root link `world`); a sole does not face the support; no standing
+                posture is near the reference one; an SRDF or group state is missing.
         """
+        from . import urdf_setup as us
+
         path = Path(path)
         if not path.is_file():
             raise ValueError(f"URDF file {str(path)!r} does not exist")
         text = path.read_text()
-        return cls.from_urdf_string(text, soles=soles, name=name or path.stem, **kw)
+        name = name or path.stem
+        robot = us.parse_urdf(text, name)
+        us.refuse_fixed_base(robot, name)
+        try:
+            pm = pin.buildModelFromXML(text, pin.JointModelFreeFlyer())
+        except Exception as exc:  # Pinocchio raises bare RuntimeError/ValueError on bad XML
+            raise ValueError(f"cannot read URDF {name!r}: {exc}") from exc
+        n = pm.nv - 6
+        if pm.nq != pm.nv + 1:  # a joint that is not 1-DOF: the constructor says which
+            cls(name=name, pin_model=pm.copy(), soles=soles)
+        q_given = kw.pop("q_reference", None)
+        if q_given is not None:
+            joints, label = _vector(q_given, n, 0.0, "q_reference"), "given"
+        elif srdf is not None:
+            posture = posture or "half_sitting"
+            joints, label = us.srdf_posture(pm, srdf, posture), f"SRDF {posture!r}"
+        else:
+            joints, label = pin.neutral(pm)[7:], "neutral"
+        q = pin.neutral(pm)
+        q[7:] = joints
+        resolved = us.resolve_soles(pm, robot, path, soles, q)
+        us.check_soles_face_support(pm, resolved, q, label)
+        k, b = kw.pop("k", None), kw.pop("b", None)
+        model = cls(name=name, pin_model=pm, soles=resolved, urdf_text=text, q_reference=joints, k=k, b=b, **kw)
+        if q_given is None and standing:
+            model.q_reference = us.standing_posture(model, joints)
+        if k is None or b is None:
+            k_rule, b_rule = us.holding_gains(model, model.q_reference)
+            model.k = model.k if k is not None else k_rule
+            model.b = model.b if b is not None else b_rule
+        return model
 
     @classmethod
     def from_urdf_string(cls, text: str, *, soles: Sequence[Sole], name: str = "urdf", **kw) -> "FlierModel":

@@ -48,19 +48,41 @@ def build_all(dest: Path = BUILD) -> list[Path]:
 
 
 def build_urdf(urdf: Path, soles: list[dict], dest: Path = BUILD, *, name: str | None = None,
-               initial_height: float = 0.0, support: int = 3) -> Path:
-    """Build an FMU of a floating-base URDF model.
+               initial_height: float = 0.0, support: int = 3, srdf: Path | None = None,
+               posture: str | None = None) -> Path:
+    """Build an FMU of a floating-base URDF model of any axis convention.
 
     Args:
-        urdf: the URDF file (meshes are not needed: only inertias are used).
-        soles: [{"name", "link", "length", "width", "center": [x, y, z]}], first the right foot.
+        urdf: the URDF file (meshes are read only to find a sole's box: see `urdf_setup`).
+        soles: [{"name", "link", and optionally "length", "width", "center": [x, y, z],
+            "rpy": [r, p, y] or "normal": "-y"}], first the right foot. What is left out comes
+            from the link's collision box (`FlierModel.from_urdf`).
+        srdf, posture: an SRDF file and its group state (default "half_sitting") as the
+            reference posture; without them the neutral posture, made standing.
+    Raises:
+        ValueError: what `FlierModel.from_urdf` refuses (a fixed base, a sole that does not face
+            the support, ...), here rather than inside the FMU.
+
+    The FMU gets the model as resolved here (soles with their orientation, the standing
+    posture as the default q_ref and initial.q, the holding gains as the default k and b) in
+    urdf_model.json, so it does not depend on the SRDF or the meshes.
     """
     from flier_model.model import FlierModel, Sole
 
     urdf = Path(urdf)
-    sole_objs = [Sole(s["name"], s["link"], tuple(s.get("center", (0.0, 0.0, 0.0))), float(s["length"]), float(s["width"]))
-                 for s in soles]
-    FlierModel.from_urdf(urdf, soles=sole_objs)  # fail here, with a clear message, not inside the FMU
+    keys = {"name", "link", "length", "width", "center", "rpy", "normal"}
+    sole_objs = []
+    for s in soles:
+        extra = set(s) - keys
+        if extra or not {"name", "link"} <= set(s):
+            raise ValueError(f"sole {s}: needs 'name' and 'link', may have {sorted(keys - {'name', 'link'})}"
+                             + (f"; unknown {sorted(extra)}" if extra else ""))
+        sole_objs.append(Sole(s["name"], s["link"], tuple(float(x) for x in s["center"]) if "center" in s else None,
+                              float(s["length"]) if "length" in s else None, float(s["width"]) if "width" in s else None,
+                              rpy=tuple(float(x) for x in s["rpy"]) if "rpy" in s else None, normal=s.get("normal")))
+    model = FlierModel.from_urdf(urdf, soles=sole_objs, srdf=srdf, posture=posture)
+    resolved = [{"name": s.name, "link": s.link, "center": list(s.center), "length": s.length, "width": s.width,
+                 "rpy": [float(x) for x in s.rpy_in_link()], "how": s.how} for s in model.soles]
     class_name = name or "".join(w.capitalize() for w in re.split(r"[^A-Za-z0-9]+", urdf.stem) if w)
     if not class_name.isidentifier():
         class_name = "Urdf" + class_name
@@ -68,7 +90,8 @@ def build_urdf(urdf: Path, soles: list[dict], dest: Path = BUILD, *, name: str |
         tmp = Path(tmp)
         shutil.copy2(urdf, tmp / "model.urdf")
         (tmp / "urdf_model.json").write_text(json.dumps(
-            {"name": class_name, "soles": soles, "initial_height": initial_height, "support": support}, indent=2))
+            {"name": class_name, "soles": resolved, "initial_height": initial_height, "support": support,
+             "q_reference": model.q_reference.tolist(), "k": model.k.tolist(), "b": model.b.tolist()}, indent=2))
         script = tmp / f"{class_name}.py"
         script.write_text((FMU_SRC / "urdf_flier_template.py").read_text().replace("UrdfFlier", class_name))
         shutil.copy2(FMU_SRC / "cosim_slave.py", tmp)  # the builder imports the script from its folder

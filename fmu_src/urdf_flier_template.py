@@ -1,5 +1,7 @@
 """An FMU of a URDF model; `flier build --urdf` copies this file under the model's class name,
-with model.urdf and urdf_model.json (the soles) next to it in resources/."""
+with model.urdf and urdf_model.json next to it in resources/: the soles as resolved at build
+time (centre, size, orientation as rpy in the link), the standing reference posture and the
+holding gains (see flier_model/urdf_setup.py)."""
 import json
 from pathlib import Path
 
@@ -16,7 +18,9 @@ class UrdfFlier(CoSimSlave):
 
     def make_core(self):
         spec = json.loads((HERE / "urdf_model.json").read_text())
-        soles = [Sole(s["name"], s["link"], tuple(s.get("center", (0.0, 0.0, 0.0))), float(s["length"]), float(s["width"]))
+        soles = [Sole(s["name"], s["link"], tuple(s.get("center", (0.0, 0.0, 0.0))), float(s["length"]), float(s["width"]),
+                      rpy=tuple(s["rpy"]) if "rpy" in s else None)
                  for s in spec["soles"]]
-        model = FlierModel.from_urdf(HERE / "model.urdf", soles=soles, name=spec["name"])
+        model = FlierModel.from_urdf(HERE / "model.urdf", soles=soles, name=spec["name"], q_reference=spec.get("q_reference"),
+                                     k=spec.get("k"), b=spec.get("b"))
         return CoSimFlier(model, initial_height=spec["initial_height"], support=spec["support"])

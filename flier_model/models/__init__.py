@@ -45,14 +45,18 @@ def example_robot_data_file(relative: str) -> Path:
 # [choice] Talos sole: the contact rectangle used by the Talos controllers (0.21 m x 0.138 m)
 # centred on the sole link, which the URDF places 0.107 m below the ankle.
 TALOS_SOLE_LENGTH, TALOS_SOLE_WIDTH = 0.21, 0.138
+TALOS_SRDF = "talos_data/srdf/talos.srdf"
 
 
 def talos_reduced() -> FlierModel:
-    """PAL Robotics' Talos (reduced, 32 joints) from example-robot-data."""
+    """PAL Robotics' Talos (reduced, 32 joints) from example-robot-data, standing in its SRDF
+    "half_sitting" posture (knees bent 0.86 rad, made exactly level by `standing_posture`) with
+    gains that hold it (`flier_model.urdf_setup.holding_gains`)."""
     path = example_robot_data_file("talos_data/robots/talos_reduced.urdf")
     soles = [Sole(f"{s}_foot", f"{s}_sole_link", (0.0, 0.0, 0.0), TALOS_SOLE_LENGTH, TALOS_SOLE_WIDTH)
              for s in ("right", "left")]
-    return FlierModel.from_urdf(path, soles=soles, name="talos_reduced", k=None, b=None)
+    return FlierModel.from_urdf(path, soles=soles, name="talos_reduced", srdf=example_robot_data_file(TALOS_SRDF),
+                                posture="half_sitting")
 
 
 BUILT_IN = {"paper_humanoid": paper_humanoid, "bioloid": bioloid, "talos_reduced": talos_reduced}
