@@ -141,7 +141,12 @@ class CoSimFlier(PortValues):
         return JointReference(self._vector("q_ref"), self._vector("dq_ref"), self._vector("tau_ff"))
 
     def step(self, t: float, h: float) -> list[str]:
-        """Advance from communication point t by h seconds. Returns the problems (empty: done)."""
+        """Advance from communication point t by h seconds. Returns the problems (empty: done).
+
+        The platform moves by the second-order hold of its inputs at t. When the inputs continue
+        the motion and references the running integration uses (a still platform, held joint
+        references: `Simulator.set_inputs`), the integration goes on across t without a restart,
+        so the trajectory does not depend on the communication step; otherwise it restarts at t."""
         refusals = self.step_refusals(t, h, self.sim.t if self.sim is not None else None)
         if refusals:
             return refusals
@@ -149,8 +154,7 @@ class CoSimFlier(PortValues):
             return [f"the simulation stopped at t = {self.sim.t} s: {self.sim.stop_reason}"]
         saved = self.sim.get_state()
         try:
-            self.sim.set_object(ContactObject(self._platform_hold(self.sim.t), self.support))
-            self.sim.reference = self._reference()
+            self.sim.set_inputs(ContactObject(self._platform_hold(self.sim.t), self.support), self._reference(), t + h)
             self.sim.advance(t + h)
             self._update_outputs()
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:

@@ -1,8 +1,9 @@
 """The hybrid simulation: free flight, impacts, contact motion and changes of contact character.
 
 Between events the state y = [q, v] is integrated with scipy's DOP853 (rtol 1e-10 by default).
-Every change is an event function of (t, y) located by scipy's root finder on the dense output
-(to 1e-9 s or better; the tests measure about 1e-12 s), never by shrinking a fixed step:
+Every change is an event function of (t, y) located by root finding (brentq, as solve_ivp does)
+on the integrator's dense output (to 1e-9 s or better; the tests measure about 1e-12 s), never
+by shrinking a fixed step:
 
     touch-down / slap-back   gap of a free corner above the support reaches zero -> impact
     to-edge                  the CoP of a FULL contact reaches an edge of the sole
@@ -12,6 +13,12 @@ Every change is an event function of (t, y) located by scipy's root finder on th
 After each event the contact set is made consistent (`_settle`): a contact whose normal force
 (or, at an impact, impulse) would pull is released, a CoP outside the sole turns the contact
 into an edge or corner contact, and an impact is re-solved with the new set.
+
+One integration path: the integrator restarts (with `_settle`) only at an event or when an
+input changes. `advance` may be called any number of times: the running integration goes on
+across the points where it is called (outputs there come from the dense output), so a run
+advanced in 1 ms pieces (the FMU) takes exactly the integrator steps of one call to its end
+(the library), and a run with held inputs does not depend on where its outputs are taken.
 """
 from __future__ import annotations
 
@@ -20,7 +27,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 import pinocchio as pin
-from scipy.integrate import solve_ivp
+from scipy.integrate import DOP853
+from scipy.optimize import brentq
 
 from .contact import Character, SoleContact, constraint_rows, corner_normal_accelerations, corner_normal_velocities, new_contact
 from .dynamics import (
@@ -127,7 +135,9 @@ class Simulator:
         self.obj = obj
         self.settings = settings
         self.data = model.pin_model.createData()
-        self.reference = reference or JointReference.hold(model.q_reference)
+        self._segment: _Segment | None = None
+        self._horizon = np.inf
+        self._reference = reference or JointReference.hold(model.q_reference)
         self.k = model.k if k is None else np.asarray(k, dtype=float)
         self.b = model.b if b is None else np.asarray(b, dtype=float)
         self.t = float(t)
@@ -143,11 +153,14 @@ class Simulator:
 
     # -- state -----------------------------------------------------------------------------
     def get_state(self) -> dict:
-        """Everything the simulation itself evolves, as plain copies (picklable): restoring it with
-        set_state continues bit for bit. The inputs its owner sets (the object's motion, the joint
-        reference, the gains) are not part of it: the owner sets them again (see cosim.py)."""
+        """Everything the simulation itself evolves, as plain copies (picklable when the inputs
+        are): restoring it with set_state continues bit for bit. That includes the running
+        integration (the integrator's step state, armed events) and the inputs it runs with (the
+        object, the joint reference); the gains are the owner's parameters (see cosim.py)."""
         return {"t": self.t, "q": self.q.copy(), "v": self.v.copy(), "contacts": list(self.contacts),
-                "events": list(self.events), "impacts": list(self.impacts), "stop_reason": self.stop_reason}
+                "events": list(self.events), "impacts": list(self.impacts), "stop_reason": self.stop_reason,
+                "segment": self._segment.state() if self._segment is not None else None,
+                "obj": self.obj, "reference": self._reference, "horizon": self._horizon}
 
     def set_state(self, state: dict) -> None:
         self.t = float(state["t"])
@@ -158,12 +171,52 @@ class Simulator:
         self.impacts = list(state["impacts"])
         self.stop_reason = state["stop_reason"]
         self._cache.clear()
+        self._segment = None
+        if "obj" in state:
+            self.obj, self._reference, self._horizon = state["obj"], state["reference"], state["horizon"]
+        if state.get("segment") is not None:
+            self._segment = _Segment.restore(self, state["segment"])
 
     def set_object(self, obj: ContactObject) -> None:
         """Replace the object's motion (e.g. a new second-order hold of a platform's inputs);
-        contacts keep their anchors in object coordinates."""
+        contacts keep their anchors in object coordinates. The integration restarts here."""
         self.obj = obj
         self._cache.clear()
+        self._segment = None
+
+    @property
+    def reference(self) -> JointReference:
+        return self._reference
+
+    @reference.setter
+    def reference(self, reference: JointReference) -> None:
+        """New joint references; the integration restarts here."""
+        self._reference = reference
+        self._cache.clear()
+        self._segment = None
+
+    INPUT_TOLERANCE = 1e-12  # relative: inputs this close to the running ones count as held
+
+    def set_inputs(self, obj: ContactObject, reference: JointReference, until: float) -> bool:
+        """Inputs from now (self.t) on, e.g. a co-simulation step's second-order hold of the
+        platform's signals and its joint references, valid until `until` (s).
+
+        When they are the inputs the running integration already uses (the same support and
+        references; the object's pose, twist and acceleration equal at now and at `until` to
+        1e-12 relative), nothing changes and the integration goes on across this point: a still
+        object, or one whose hold continues the one running, such as a motion polynomial of
+        degree <= 2 about a fixed axis. Otherwise the integration restarts here, its first
+        segment bounded by `until` (the next inputs will likely differ again). Returns whether
+        the inputs were held."""
+        held = (_same_reference(reference, self._reference) and obj.support == self.obj.support
+                and all(_same_kinematics(obj.motion.at(t), self.obj.motion.at(t), self.INPUT_TOLERANCE)
+                        for t in (self.t, until)))
+        if held:
+            return True
+        self.set_object(obj)
+        self._reference = reference
+        self._horizon = float(until)
+        return False
 
     # -- evaluation ------------------------------------------------------------------------
     def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -202,33 +255,29 @@ class Simulator:
 
     # -- events ----------------------------------------------------------------------------
     def _event_functions(self):
-        funcs, tags = [], []
-        hyst = self.settings.gap_hysteresis
+        """The event functions armed now (each falls through zero at its event) and their tags."""
+        tags = []
         ev = self.current()
         arm = self._force_tolerance() * 1e-3
         for i, c in enumerate(self.contacts):
             touching = c.corners if c is not None else frozenset()
-            for k in range(4):
-                if k in touching:
-                    continue
-                funcs.append(self._make_gap_event(i, k, hyst))
-                tags.append(("touch", i, k))
+            tags += [("touch", i, k) for k in range(4) if k not in touching]
             if c is None:
                 continue
             # A force or CoP event is armed only while its function is clearly positive: a
             # contact held at zero (see _change) must not fire again at once.
             if ev.reactions[i].normal > arm:
-                funcs.append(lambda t, y, i=i: self._evaluate_y(t, y).reactions[i].normal)
                 tags.append(("lift", i, None))
-            for k, margin in enumerate(ev.reactions[i].margins):
-                if margin <= arm:
-                    continue
-                funcs.append(lambda t, y, i=i, k=k: self._evaluate_y(t, y).reactions[i].margins[k])
-                tags.append(("cop", i, k))
-        for f in funcs:
-            f.terminal = True
-            f.direction = -1
-        return funcs, tags
+            tags += [("cop", i, k) for k, margin in enumerate(ev.reactions[i].margins) if margin > arm]
+        return [self._event_function(tag) for tag in tags], tags
+
+    def _event_function(self, tag):
+        kind, i, k = tag
+        if kind == "touch":
+            return self._make_gap_event(i, k, self.settings.gap_hysteresis)
+        if kind == "lift":
+            return lambda t, y: self._evaluate_y(t, y).reactions[i].normal
+        return lambda t, y: self._evaluate_y(t, y).reactions[i].margins[k]
 
     def _make_gap_event(self, i: int, k: int, hyst: float):
         def gap(t, y):
@@ -243,46 +292,65 @@ class Simulator:
                 stop: Callable[[Evaluation], float] | None = None) -> None:
         """Integrate from self.t to t_end across every event.
 
+        The integration runs on across t_end: a later call continues it (the state at t_end is
+        the dense output's), so advancing to t_end in pieces takes the same steps as one call.
+
         Args:
             t_end: final time (s).
             sample_times: times (s, increasing, in (t, t_end]) at which `on_sample(ev)` is called.
             on_sample: callback receiving the Evaluation at each sample time.
             stop: optional event function of the Evaluation; the run stops where it falls to zero.
+                A different stop function than the running integration's restarts it.
         """
         samples = [ts for ts in sample_times if self.t < ts <= t_end]
+
+        def emit(upto: float, seg: "_Segment") -> None:
+            while samples and samples[0] <= upto:
+                ts = samples.pop(0)
+                if on_sample is not None:
+                    q, v = self._split(seg.dense(ts))
+                    on_sample(self.evaluate(ts, q, v))
+
         while self.t < t_end and self.stop_reason is None:
             if len(self.events) > self.settings.max_events:
                 raise RuntimeError(f"more than {self.settings.max_events} events before t = {t_end} s "
                                    "(chattering contact?)")
-            self._settle()
-            funcs, tags = self._event_functions()
-            if stop is not None:
-                sf = lambda t, y: stop(self._evaluate_y(t, y))
-                sf.terminal, sf.direction = True, -1
-                funcs.append(sf)
-                tags.append(("stop", None, None))
-            y0 = np.concatenate([self.q, self.v])
-            s = self.settings
-            sol = solve_ivp(self._rhs, (self.t, t_end), y0, method="DOP853", rtol=s.rtol, atol=s.atol,
-                            max_step=s.max_step, events=funcs, dense_output=True)
-            if sol.status < 0:
-                raise RuntimeError(f"integration failed at t = {sol.t[-1]} s: {sol.message}")
-            t_stop = sol.t[-1]
-            while samples and samples[0] <= t_stop:
-                ts = samples.pop(0)
-                if on_sample is not None:
-                    q, v = self._split(sol.sol(ts))
-                    on_sample(self.evaluate(ts, q, v))
-            self.q, self.v = self._split(sol.y[:, -1])
-            self.t = float(t_stop)
-            if sol.status == 1:
-                fired = [(te[0], j) for j, te in enumerate(sol.t_events) if len(te)]
-                t_ev, j = min(fired)
+            seg = self._segment
+            if seg is not None and seg.stop is not stop:
+                seg = None
+            if seg is None:
+                seg = self._segment = self._restart(stop)
+            if seg.dense is None or seg.t <= self.t:  # the last step ends here: take the next
+                seg.step()
+                continue
+            if seg.hit is not None and seg.hit[0] <= t_end:
+                t_ev, j = seg.hit
+                emit(t_ev, seg)
                 self.t = float(t_ev)
-                self.q, self.v = self._split(sol.y_events[j][0])
-                self._handle(tags[j])
+                self.q, self.v = self._split(seg.dense(t_ev))
+                self._segment = None
+                self._handle(seg.tags[j])
                 self._stop_if_stuck()
-            self._cache.clear()
+                self._cache.clear()
+            elif seg.t >= t_end:
+                emit(t_end, seg)
+                self.q, self.v = self._split(seg.dense(t_end) if seg.t > t_end else seg.y)
+                self.t = float(t_end)
+            else:
+                emit(seg.t, seg)
+                self.q, self.v = self._split(seg.y)
+                self.t = float(seg.t)
+
+    def _restart(self, stop) -> "_Segment":
+        """A new integration from the current state: settle the contact set, arm the events."""
+        self._cache.clear()
+        self._settle()
+        funcs, tags = self._event_functions()
+        if stop is not None:
+            funcs.append(lambda t, y: stop(self._evaluate_y(t, y)))
+            tags.append(("stop", None, None))
+        horizon, self._horizon = self._horizon, np.inf
+        return _Segment(self, funcs, tags, stop, horizon if horizon > self.t else np.inf)
 
     STUCK_EVENTS = 12
 
@@ -497,6 +565,92 @@ class Simulator:
         self.impacts.append(ImpactRecord(self.t, dv, impulse_world, sole_impulses, P, energy_lost, ev.v, v_after))
         for i in impacting:
             self._log("impact", i, before[i], impulse=impulse_world.copy(), warnings=list(warnings))
+
+
+class _Segment:
+    """One integration between restarts: scipy's DOP853 stepped one step at a time, the event
+    functions (terminal, falling through zero) checked after every step and the earliest root
+    located on the step's dense output with brentq, as solve_ivp does (xtol = rtol = 4 eps).
+
+    `hit` is the earliest event (time, index) in the last step, or None; it is handled when the
+    simulation reaches it, which may be in a later call of advance."""
+
+    EPS = np.finfo(float).eps
+
+    def __init__(self, sim: Simulator, funcs, tags, stop, horizon: float, *, y0=None, t0=None):
+        s = sim.settings
+        self.sim, self.funcs, self.tags, self.stop = sim, funcs, tags, stop
+        t0 = sim.t if t0 is None else t0
+        y0 = np.concatenate([sim.q, sim.v]) if y0 is None else y0
+        self.solver = DOP853(sim._rhs, t0, y0, horizon, rtol=s.rtol, atol=s.atol, max_step=s.max_step)
+        self.g = [f(t0, self.solver.y) for f in funcs]
+        self.dense = None
+        self.hit = None
+
+    @property
+    def t(self) -> float:
+        return self.solver.t
+
+    @property
+    def y(self) -> np.ndarray:
+        return self.solver.y
+
+    def step(self) -> None:
+        sv = self.solver
+        if sv.status == "finished":  # reached its bound with the inputs held: go on
+            sv.t_bound, sv.status = np.inf, "running"
+        message = sv.step()
+        if sv.status == "failed":
+            raise RuntimeError(f"integration failed at t = {sv.t} s: {message}")
+        self.dense = sv.dense_output()
+        g_new = [f(sv.t, sv.y) for f in self.funcs]
+        roots = []
+        for j, (g0, g1) in enumerate(zip(self.g, g_new)):
+            if g0 >= 0 and g1 <= 0:  # direction -1, as find_active_events
+                te = brentq(lambda t, f=self.funcs[j]: f(t, self.dense(t)), sv.t_old, sv.t,
+                            xtol=4 * self.EPS, rtol=4 * self.EPS)
+                roots.append((te, j))
+        self.g = g_new
+        self.hit = min(roots) if roots else None
+
+    SOLVER_STATE = ("t", "y", "f", "h_abs", "t_old", "h_previous", "y_old", "status", "t_bound", "nfev")
+
+    def state(self) -> dict:
+        sv = self.solver
+        out = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k in self.SOLVER_STATE
+               for v in [getattr(sv, k)]}
+        return {"solver": out, "tags": list(self.tags), "g": list(self.g), "dense": self.dense, "hit": self.hit}
+
+    @classmethod
+    def restore(cls, sim: Simulator, state: dict) -> "_Segment":
+        """The segment of `state` (its stop function, never saved, is dropped)."""
+        funcs = [sim._event_function(tag) for tag in state["tags"] if tag[0] != "stop"]
+        tags = [tag for tag in state["tags"] if tag[0] != "stop"]
+        keep = [j for j, tag in enumerate(state["tags"]) if tag[0] != "stop"]
+        st = state["solver"]
+        seg = cls(sim, funcs, tags, None, st["t_bound"], y0=st["y"], t0=st["t"])
+        for k, v in st.items():
+            setattr(seg.solver, k, v.copy() if isinstance(v, np.ndarray) else v)
+        seg.g = [state["g"][j] for j in keep]
+        seg.dense = state["dense"]
+        hit = state["hit"]
+        seg.hit = None if hit is None or hit[1] not in keep else (hit[0], keep.index(hit[1]))
+        return seg
+
+
+def _same_kinematics(a, b, tol: float) -> bool:
+    return all(np.allclose(x, y, rtol=tol, atol=tol) for x, y in
+               ((a.p, b.p), (a.R, b.R), (a.v, b.v), (a.w, b.w), (a.a, b.a), (a.alpha, b.alpha)))
+
+
+def _same_reference(a: JointReference, b: JointReference) -> bool:
+    for x, y in zip((a.q_ref, a.dq_ref, a.tau_ff), (b.q_ref, b.dq_ref, b.tau_ff)):
+        if callable(x) or callable(y):
+            if x is not y:
+                return False
+        elif not np.array_equal(x, y):
+            return False
+    return True
 
 
 def consistent_corners(contact: SoleContact, normal: float, margins: np.ndarray, tol: float) -> frozenset[int]:
