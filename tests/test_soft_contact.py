@@ -1,0 +1,162 @@
+"""Soft (Hunt-Crossley) contact (issue 9) against the force law's analytic results.
+
+A box whose sole is compliant rests on its four corner spheres at the static solution of the
+law, a box hitting a free-falling deck rebounds with the law's coefficient of restitution, and
+the paper's humanoid falling from its drop height comes to rest lying on the ground, every
+body part held by its spheres.
+"""
+import math
+import time
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.optimize import brentq
+
+from flier_model.friction import Friction
+from flier_model.models import paper_humanoid, rigid_box
+from flier_model.models.paper_humanoid import DEMO_POSTURE
+from flier_model.objects import ContactObject, polynomial_motion
+from flier_model.simulator import Settings, Simulator, place_on_object
+from flier_model.soft_contact import SoftContact, SoftContactLaw
+from flier_model.spatial import GRAVITY as g
+from flier_model.zmp import total_reaction
+
+BOX = dict(length=0.3, width=0.2, height=0.1, mass=2.0)
+SOLE = frozenset({0})
+
+
+@pytest.mark.parametrize("law", [
+    SoftContactLaw(dissipation=20.0),                                # Hertz, p = 1.5
+    SoftContactLaw(stiffness=2.0e5, exponent=1.0, dissipation=20.0),  # linear spring
+], ids=["hertz", "linear"])
+def test_box_rests_on_its_corner_spheres_at_the_static_penetration(law):
+    """Each corner sphere carries m g / 4 at rest: delta = (m g / (4 k))^(1/p). The
+    dissipation alpha = 20 s/m (damping alpha k delta^p, a damping ratio ~0.3 for the
+    vertical and rocking modes of this box) lets it settle in ~0.3 s; the static solution
+    does not depend on alpha."""
+    box = rigid_box(**BOX)
+    soft = SoftContact.of_model(box, law)
+    obj = ContactObject.ground()
+    q, v = place_on_object(box, obj, height=0.0)
+    sim = Simulator(box, obj, q, v, soft=soft, compliant_soles=SOLE)
+    assert sim.contacts == [None]  # the compliant sole has no rigid contact
+    sim.advance(0.8)
+    ev = sim.current()
+    m = box.total_mass
+    delta = (m * g / (4 * law.stiffness)) ** (1 / law.exponent)
+    assert law.static_penetration(m * g / 4) == pytest.approx(delta, rel=1e-14)
+    # four touching points, the sole's corners, each delta deep: 1e-9 m (the oscillation has
+    # decayed by exp(-0.8 zeta omega) ~ 1e-30 of its 1e-4 m amplitude; what is left is the
+    # integrator's noise, measured ~1e-12 m)
+    assert ev.soft.points.shape == (4, 3)
+    assert np.max(np.abs(ev.soft.points[:, 2] + delta)) < 1e-9
+    assert abs(ev.soft.penetration - delta) < 1e-9
+    assert abs(ev.q[2] - (BOX["height"] / 2 - delta)) < 1e-9  # the box centre from the positions
+    # each sphere carries a quarter of the weight, straight up (no slip: no friction)
+    assert np.max(np.abs(ev.soft.forces[:, 2] - m * g / 4)) < 1e-6 * m * g
+    assert np.max(np.abs(ev.soft.forces[:, :2])) < 1e-6 * m * g
+    assert np.max(np.abs(ev.v)) < 1e-8
+
+
+def analytic_restitution(alpha: float, v_in: float) -> float:
+    """e = v_out / v_in from m v dv/d delta = -k delta^p (1 + alpha v): integrating in and out,
+    alpha v_in - ln(1 + alpha v_in) = -alpha v_out - ln(1 - alpha v_out) (independent of m, k, p)."""
+    x = alpha * v_in
+    y = brentq(lambda y: x - math.log1p(x) + y + math.log1p(-y), 0.0, 1.0 - 1e-15, xtol=1e-16, rtol=1e-15)
+    return y / x
+
+
+@pytest.mark.parametrize("v_in", [1.0, 0.3])
+def test_drop_on_free_falling_deck_rebounds_with_the_laws_restitution(v_in):
+    """The deck free-falls with the box, so gravity plays no part in their relative motion: the
+    box approaches at v_in, its four corner spheres hit at once (each carrying a quarter of the
+    mass, which drops out of e), and it leaves at v_out = e v_in."""
+    law = SoftContactLaw()  # alpha = 1 s/m
+    box = rigid_box(**BOX)
+    soft = SoftContact.of_model(box, law)
+    obj = ContactObject(polynomial_motion(acceleration=(0.0, 0.0, -g)))
+    gap = 1e-3
+    q, v = place_on_object(box, obj, height=gap)
+    v[2] -= v_in  # relative approach velocity (body axes = world axes)
+    sim = Simulator(box, obj, q, v, soft=soft, compliant_soles=SOLE)
+    t_end = gap / v_in + 0.05  # the contact lasts ~10 ms
+    samples = []
+    sim.advance(t_end, sample_times=np.linspace(0.001, t_end, 200),
+                on_sample=lambda ev: samples.append((ev.t, ev.soft.penetration, ev.v[2] - ev.obj.v[2],
+                                                     ev.q.copy())))
+    touching = [i for i, s in enumerate(samples) if s[1] > 0]
+    assert touching and touching[-1] < len(samples) - 10
+    after = samples[touching[-1] + 1:]
+    v_out = np.array([s[2] for s in after])
+    assert np.all(v_out > 0) and np.ptp(v_out) < 1e-12  # free again: constant relative velocity
+    for s in after:
+        assert np.max(np.abs(s[3][3:7] - q[3:7])) < 1e-12  # flat: the spheres hit and leave together
+    e = analytic_restitution(law.dissipation, v_in)
+    assert law.restitution(v_in) == pytest.approx(e, rel=1e-12)
+    # 1e-6 relative: the force k delta^p starts and ends with a delta^1.5 kink that is not an
+    # event (the soft contact has none), so the integrator steps across touch-down and
+    # separation with steps straddling them, which its error estimate underrates; measured
+    # 1e-9 (v_in = 1) and 3e-7 (v_in = 0.3) at rtol 1e-10.
+    assert v_out[0] / v_in == pytest.approx(e, rel=1e-6)
+
+
+class Crawl:
+    """A stop function that never stops the run but fails it, instead of letting it hang, when
+    the integration crawls (1000 accepted steps advancing less than 1e-5 s) or the wall time
+    exceeds a budget. It is called at every accepted step (and inside root finding)."""
+
+    def __init__(self, budget: float):
+        self.start = time.perf_counter()
+        self.budget = budget
+        self.mark, self.calls = -1.0, 0
+
+    def __call__(self, ev) -> float:
+        self.calls += 1
+        if ev.t > self.mark + 1e-5:
+            self.mark, self.calls = ev.t, 0
+        if self.calls > 1000:
+            raise AssertionError(f"the integration crawls at t = {ev.t:.9f} s (1000 steps within 1e-5 s); "
+                                 f"contacts {[(c.character.name, c.slip) if c else None for c in ev.contacts]}")
+        if time.perf_counter() - self.start > self.budget:
+            raise AssertionError(f"wall time budget {self.budget} s exceeded at t = {ev.t:.6f} s")
+        return 1.0
+
+
+def test_humanoid_fall_ends_lying_at_rest_on_its_spheres():
+    """The paper's humanoid in its demonstration posture dropped 0.1034 m with friction at the
+    soles and soft contact on every body part: it falls over and comes to rest lying down."""
+    model = paper_humanoid(q_reference=np.array(DEMO_POSTURE))
+    obj = ContactObject.ground()
+    q, v = place_on_object(model, obj, height=0.1034)
+    soft = SoftContact.of_model(model)
+    # rtol 1e-8 (the checks below are at 1e-3 and mm): a 3 s fall in about a minute or two
+    sim = Simulator(model, obj, q, v, soft=soft, friction=Friction(), settings=Settings(rtol=1e-8, atol=1e-9))
+    data = model.pin_model.createData()
+    scale = soft.penetration_scale()
+    worst = []
+
+    def check(ev):
+        pin.forwardKinematics(model.pin_model, data, ev.q)
+        centres = soft.sphere_centers(data)
+        below = -((centres - ev.obj.p) @ ev.obj.R[:, 2])  # depth of each centre below the surface
+        worst.append((float(np.max(below - soft.radius)), ev.t, soft.links[int(np.argmax(below - soft.radius))]))
+
+    t_end = 3.0
+    sim.advance(t_end, sample_times=np.arange(0.01, t_end + 1e-9, 0.01), on_sample=check, stop=Crawl(600.0))
+    assert sim.stop_reason is None and sim.t == t_end, sim.stop_reason
+    # no sphere centre ever deeper below the surface than its radius plus the law's scale (one
+    # sphere carrying the whole weight: 3.8 mm for 70.5 kg); the sole's own corner spheres
+    # included, so a rigid sole sinking without touching down would show too
+    assert max(worst)[0] < scale, (max(worst), scale)
+    ev = sim.current()
+    kinetic = 0.5 * ev.v @ ev.H @ ev.v
+    m = model.total_mass
+    assert kinetic < 1e-3 * m * g * 0.01, kinetic  # at rest: below the work of the weight over 10 um
+    pm = model.pin_model
+    pin.forwardKinematics(pm, data, ev.q)
+    torso_com = data.oMi[1].act(pm.inertias[1].lever)  # joint 1: the free flyer, the torso (trunk)
+    assert torso_com[2] < 0.3, torso_com  # lying
+    # at rest the reactions (rigid soles and soft spheres) carry the weight: 1e-3 relative
+    f, _ = total_reaction(ev, ev.obj.p)
+    assert np.linalg.norm(f - np.array([0.0, 0.0, m * g])) < 1e-3 * m * g, f
