@@ -33,6 +33,8 @@ def time_fmu(seconds: float, step: float = 1e-3) -> float:
     fmu.instantiate()
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
+    variables = {v.name: v.valueReference for v in md.modelVariables}
+    fmu.setInteger([variables["friction.model"]], [0])  # the paper's demonstration: no-slip soles
     fmu.exitInitializationMode()
     n = int(round(seconds / step))
     start = time.perf_counter()

@@ -195,10 +195,11 @@ class ShipDeck(PlatformCore):
         amp = np.sqrt(2 * jonswap(omega, v["Hs"], v["Tp"], v["gamma"]) * dw)
         phase = np.random.default_rng(int(v["seed"])).uniform(0, 2 * math.pi, n)
         k = omega ** 2 / GRAVITY  # deep-water wave number
-        # eta = Re(a e^{i(omega t + phase - k x')}) along the heading x': the slope d(eta)/dx' is
-        # Re(-i k a e^{...}), a quarter period ahead of the elevation. Bow up (slope along the
-        # ship rising forward) is negative pitch; port side up is positive roll.
-        slope = -1j * k * amp
+        # The waves come from the heading (0: head seas), travelling along -x' with x' pointing
+        # to where they come from: eta = Re(a e^{i(omega t + phase + k x')}), so the slope
+        # d(eta)/dx' is Re(i k a e^{...}), a quarter period ahead of the elevation. Bow up (slope
+        # along the ship rising forward) is negative pitch; port side up is positive roll.
+        slope = 1j * k * amp
         self._components = {
             "omega": omega, "phase": phase, "amp": amp,
             "heave": amp * second_order_response(omega, v["heave.period"], v["heave.damping"]),

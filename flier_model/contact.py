@@ -5,7 +5,7 @@ For a sole touching the object, the touching corners decide the contact characte
     corners touching   character     m   restricted coordinates s^c
     1                  CORNER        3   the corner's position in O (x, y, z)
     2 adjacent         EDGE          5   the edge midpoint's position in O (3) and the two
-                                         rotations about the sole axes normal to the edge
+                                         rotations normal to the edge: about n x e and n
     3 or 4             FULL          6   the sole centre's position in O (3) and the three
                                          rotations (sole axes)
 
@@ -167,7 +167,8 @@ def rotational_axes_in_sole(contact: SoleContact) -> np.ndarray:
 
 def constraint_rows(fk: FootKinematics, contact: SoleContact, obj: ObjectKinematics,
                     v: np.ndarray) -> ConstraintRows:
-    """J^c, A^c, s^c and s_dot^c of one sole contact (translations in O axes, rotations in S)."""
+    """J^c, A^c, s^c and s_dot^c of one sole contact (translations in O axes; rotations in sole
+    axes S for a FULL contact, about n x e and n for an EDGE contact, see _edge_rows)."""
     p, Jv, ap = constraint_point(fk, contact)
     RO = obj.R
     d = p - obj.p
@@ -183,23 +184,48 @@ def constraint_rows(fk: FootKinematics, contact: SoleContact, obj: ObjectKinemat
     RS = fk.R_S
     Jw = fk.J_center[3:]
     wL = Jw @ v
+    if contact.character == Character.EDGE:
+        return _edge_rows(contact, fk, obj, wL, J_t, A_t, s_t, sdot_t, p)
     J_r = sel @ RS.T @ Jw
     A_r = sel @ RS.T @ (fk.drift_center[3:] - obj.alpha + cross(wL, obj.w))
     sdot_r = sel @ RS.T @ (wL - obj.w)
     R_rel = RO.T @ RS
-    if contact.character == Character.FULL and contact.slip is None:
+    if contact.slip is None:
         s_r = pin.log3(contact.anchor_R.T @ R_rel)
-    elif contact.character == Character.FULL:
-        # slipping: the sole may turn about its normal; only its tilt from the anchor counts
+    else:  # slipping: the sole may turn about its normal; only its tilt from the anchor counts
         e_z = np.array([0.0, 0.0, 1.0])
         s_r = R_rel.T @ cross(contact.anchor_R @ e_z, R_rel @ e_z)
-    else:
-        # Small-angle error of the edge direction: e_anchor x e_now (O axes), in sole axes.
-        free_axis = np.setdiff1d(np.arange(3), np.nonzero(sel)[1])[0]
-        e_S = np.eye(3)[free_axis]
-        s_r = sel @ (R_rel.T @ cross(contact.anchor_R @ e_S, R_rel @ e_S))
     return ConstraintRows(np.vstack([J_t, J_r]), np.concatenate([A_t, A_r]), np.concatenate([s_t, s_r]),
                           np.concatenate([sdot_t, sdot_r]), p, (RS @ sel.T).T)
+
+
+def _edge_rows(contact, fk, obj, wL, J_t, A_t, s_t, sdot_t, p) -> ConstraintRows:
+    """The rows of an EDGE contact: its midpoint's translation (O axes) and the rotations about
+    a1 = n x e (tilting the edge out of the surface) and a2 = n (turning it in the surface),
+    world axes, n the surface normal and e the edge's direction: the two directions normal to
+    the edge, so that the rotation about a2 is the torsion a slipping edge is free to make
+    (friction.py) while a1 keeps the edge on the surface however far the sole has rolled about
+    it. With d/dt (a . w_rel) = a . (w_dot_L - alpha) + a_dot . w_rel, a2_dot = w x n and
+    a1_dot = (w x n) x e + n x (w_L x e)."""
+    free_axis = free_axis_of_edge(contact)
+    e_S = np.eye(3)[free_axis]
+    e = fk.R_S @ e_S
+    n = obj.R[:, 2]
+    a1 = cross(n, e)
+    a1 /= np.linalg.norm(a1)
+    axes = np.array([a1, n])
+    w_rel = wL - obj.w
+    wn = cross(obj.w, n)
+    a_dot = np.array([cross(wn, e) + cross(n, cross(wL, e)), wn])
+    Jw = fk.J_center[3:]
+    J_r = axes @ Jw
+    A_r = axes @ (fk.drift_center[3:] - obj.alpha) + a_dot @ w_rel
+    sdot_r = axes @ w_rel
+    R_rel = obj.R.T @ fk.R_S
+    # small-angle error of the edge direction: e_anchor x e_now (O axes), on the two axes
+    s_r = axes @ (obj.R @ cross(contact.anchor_R @ e_S, R_rel @ e_S))
+    return ConstraintRows(np.vstack([J_t, J_r]), np.concatenate([A_t, A_r]), np.concatenate([s_t, s_r]),
+                          np.concatenate([sdot_t, sdot_r]), p, axes)
 
 
 def new_contact(fk: FootKinematics, corners: frozenset[int], obj: ObjectKinematics) -> SoleContact:

@@ -20,8 +20,15 @@ from .model import FlierModel
 from .objects import ContactObject, SecondOrderHold, SupportRegion
 from .ports import PLATFORM_SIGNALS, PLATFORM_UNITS, POSE, Port, PortValues
 from .results import snapshot
+from .friction import Friction
 from .simulator import JointReference, Settings, Simulator, place_on_object, support_under_sole
+from .soft_contact import SoftContact, SoftContactLaw
+from .spatial import GRAVITY
 from .zmp import total_reaction
+
+
+MAX_FRICTION = 5.0  # a coefficient above this is a typing error, not a surface
+DEFAULT_SINK = SoftContactLaw().static_penetration(70.53 * GRAVITY)  # m: the paper humanoid's, 3.8 mm
 
 
 class CoSimFlier(PortValues):
@@ -63,6 +70,20 @@ class CoSimFlier(PortValues):
             Port("support", "integer", "parameter", "", "1: support under the first (right) sole only, 2: the second "
                  "(left) only, 3: every sole", support, min=1, max=3),
             Port("restitution", "real", "parameter", "", "normal restitution of impacts (0 = plastic)", 0.0, min=0.0, max=1.0),
+            Port("friction.model", "integer", "parameter", "", "1: Coulomb friction at the rigid soles (stick and "
+                 "slip), 0: no slip (the paper's durable contact)", 1, min=0, max=1),
+            Port("friction.static", "real", "parameter", "", "static Coulomb coefficient of the soles on the platform "
+                 "(>= friction.kinetic)", Friction.static, min=0.0, max=MAX_FRICTION),
+            Port("friction.kinetic", "real", "parameter", "", "kinetic Coulomb coefficient of the soles on the platform",
+                 Friction.kinetic, min=0.0, max=MAX_FRICTION),
+            Port("soft.sink", "real", "parameter", "m", "penetration at which one contact sphere carries the whole "
+                 "body's weight: sets the Hunt-Crossley stiffness k = m g / sink^1.5", DEFAULT_SINK, min=1e-6, max=0.1),
+            Port("soft.dissipation", "real", "parameter", "s/m", "Hunt-Crossley dissipation alpha (restitution "
+                 "0.58 at 1 m/s with 1)", SoftContactLaw.dissipation, min=0.0),
+            Port("soft.friction", "real", "parameter", "", "Coulomb coefficient of the body's contact spheres",
+                 SoftContactLaw.friction, min=0.0, max=MAX_FRICTION),
+            Port("soft.soles", "integer", "parameter", "", "1: the soles are soft too (spheres at their corners), "
+                 "0: rigid soles (the paper's contact)", 0, min=0, max=1),
         ]
         self.sim: Simulator | None = None
         super().__init__(ports + self._output_ports())
@@ -89,6 +110,10 @@ class CoSimFlier(PortValues):
             for name, unit in zip(("fx", "fy", "fz", "tx", "ty", "tz"), ("N",) * 3 + ("N.m",) * 3):
                 out.append(Port(f"{s}.{name}", "real", "output", unit, "reaction on the foot at the sole centre, platform axes"))
             out.append(Port(f"{s}.rotation", "real", "output", "rad", "free rotation about the edge (EDGE) or tilt (CORNER)"))
+            out.append(Port(f"{s}.slip", "integer", "output", "", "1 while the sole's contact slips, 0 while it sticks "
+                            "or is free"))
+            out.append(Port(f"{s}.slip_speed", "real", "output", "m/s", "slip speed of the sole's contact point "
+                            "relative to the platform"))
         out.append(Port("events", "integer", "output", "", "number of entries in the event log so far"))
         out.append(Port("event.time", "real", "output", "s", "time of the last event-log entry, located to 1e-9 s (NaN before)"))
         out.append(Port("impacts", "integer", "output", "", "number of impacts so far"))
@@ -100,6 +125,10 @@ class CoSimFlier(PortValues):
                             "wrench of the flier on the platform at the platform origin, world axes"))
         out.append(Port("energy.kinetic", "real", "output", "J", "kinetic energy, world frame"))
         out.append(Port("energy.potential", "real", "output", "J", "potential energy m g z_com"))
+        out.append(Port("fallen", "integer", "output", "", "1 while a body part other than the feet touches the "
+                        "platform, else 0"))
+        out.append(Port("soft.contacts", "integer", "output", "", "number of the body's contact spheres touching"))
+        out.append(Port("soft.penetration", "real", "output", "m", "deepest penetration of a contact sphere"))
         return out
 
     # -- values ----------------------------------------------------------------------------
@@ -117,8 +146,8 @@ class CoSimFlier(PortValues):
     # -- simulation ------------------------------------------------------------------------
     def initialize(self, t0: float) -> list[str]:
         """Build the initial state relative to the platform at t0 (inputs as set now)."""
-        if self.problems:
-            return list(self.problems.values())
+        if self.problems or self.consistency():
+            return list(self.problems.values()) + self.consistency()
         try:
             motion = self._platform_hold(t0)
             ground = ContactObject(motion)
@@ -128,13 +157,31 @@ class CoSimFlier(PortValues):
             code = int(self.values["support"])
             self.support = (SupportRegion.plane() if code == 3 or len(self.model.soles) < 2 else
                             support_under_sole(self.model, q, ground, self.model.soles[code - 1].name, t=t0))
-            settings = Settings(**{**self.settings.__dict__, "restitution": self.values["restitution"]})
-            self.sim = Simulator(self.model, ContactObject(motion, self.support), q, v, t=t0,
-                                 reference=self._reference(), k=self._vector("k"), b=self._vector("b"), settings=settings)
+            self.sim = self._simulator(ContactObject(motion, self.support), q, v, t0)
             self._update_outputs()
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
             self.sim = None
             return [f"initialisation failed: {exc}"]
+        return []
+
+    def _simulator(self, obj: ContactObject, q, v, t: float, contacts=None) -> Simulator:
+        """A simulator with the parameters as they are now (gains, restitution, friction, soft contact)."""
+        values = self.values
+        settings = Settings(**{**self.settings.__dict__, "restitution": values["restitution"]})
+        friction = Friction(values["friction.static"], values["friction.kinetic"]) if values["friction.model"] else None
+        law = SoftContactLaw.sinking(self.model.total_mass * GRAVITY, values["soft.sink"],
+                                     dissipation=values["soft.dissipation"], friction=values["soft.friction"])
+        compliant = frozenset(range(len(self.model.soles))) if values["soft.soles"] else frozenset()
+        return Simulator(self.model, obj, q, v, t=t, contacts=contacts, reference=self._reference(), k=self._vector("k"),
+                         b=self._vector("b"), settings=settings, soft=SoftContact.of_model(self.model, law),
+                         friction=friction, compliant_soles=compliant)
+
+    def consistency(self) -> list[str]:
+        """Problems between parameters that their bounds cannot state (checked at initialisation)."""
+        v = self.values
+        if v["friction.kinetic"] > v["friction.static"]:
+            return [f"friction.kinetic = {v['friction.kinetic']:g} exceeds friction.static = {v['friction.static']:g}; "
+                    "the kinetic coefficient must not exceed the static one"]
         return []
 
     def _reference(self) -> JointReference:
@@ -198,11 +245,7 @@ class CoSimFlier(PortValues):
         if state["sim"] is None:
             self.sim = None
         else:
-            if self.sim is None:  # a state taken after initialisation, restored into a fresh instance
-                self.sim = Simulator(self.model, ContactObject(self._platform_hold(state["sim"]["t"]), self.support),
-                                     state["sim"]["q"], state["sim"]["v"], t=state["sim"]["t"],
-                                     contacts=state["sim"]["contacts"], k=self._vector("k"), b=self._vector("b"),
-                                     settings=self.settings)
-            self.sim.set_state(state["sim"])
-            self.sim.k, self.sim.b = self._vector("k"), self._vector("b")
-            self.sim.settings = Settings(**{**self.sim.settings.__dict__, "restitution": self.values["restitution"]})
+            sim = state["sim"]  # the parameters may differ from those the current simulator was made with
+            self.sim = self._simulator(ContactObject(self._platform_hold(sim["t"]), self.support), sim["q"], sim["v"],
+                                       sim["t"], contacts=sim["contacts"])
+            self.sim.set_state(sim)

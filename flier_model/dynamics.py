@@ -20,6 +20,7 @@ from scipy.linalg import cho_factor, cho_solve
 from .contact import Character, ConstraintRows, FootKinematics, SoleContact, constraint_rows, corner_gaps, foot_kinematics
 from .model import FlierModel
 from .objects import ObjectKinematics
+from .friction import Friction, rows_in_mode
 from .soft_contact import SoftContact, SoftContactResult
 from .spatial import GRAVITY, cross
 
@@ -61,6 +62,7 @@ class Evaluation:
     reactions: list[SoleReaction | None]
     gaps: list[np.ndarray] = field(default_factory=list)
     soft: SoftContactResult | None = None  # the soft contact of the other body parts, if modelled
+    contacts: list = field(default_factory=list)  # the contact set it was solved for
 
 
 def mass_matrix_and_bias(model: FlierModel, data: pin.Data, q: np.ndarray, v: np.ndarray):
@@ -99,7 +101,8 @@ def kinematics(model: FlierModel, data: pin.Data, q: np.ndarray, v: np.ndarray) 
 
 def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.ndarray,
              obj: ObjectKinematics, tau: np.ndarray, contacts, *, omega: float, zeta: float,
-             soft: SoftContact | None = None) -> Evaluation:
+             soft: SoftContact | None = None, friction: Friction | None = None,
+             compliant_soles=frozenset()) -> Evaluation:
     """Solve the dynamics at one instant: free flier when no contact, else (17)+(18).
 
     Args:
@@ -108,14 +111,18 @@ def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.n
         omega, zeta: Baumgarte stabilisation frequency (rad/s) and damping ratio.
         soft: the soft contact of the other body parts (its forces are applied forces, known
             before the solve, like the joint torques).
+        friction: Coulomb friction of the rigid contacts (None: no slip, the paper's contact);
+            a contact whose `slip` is set takes its slip rows (friction.py).
+        compliant_soles: indices of the soles in compliant contact (their corner spheres act).
     """
     H, h_velocity = mass_matrix_and_velocity_bias(model, data, q, v)
     feet = kinematics(model, data, q, v)
     T = np.concatenate([np.zeros(6), tau])
-    soft_result = soft.evaluate(data, obj) if soft is not None else None
+    soft_result = soft.evaluate(data, obj, compliant_soles) if soft is not None else None
     if soft_result is not None:
         T = T + soft_result.generalized_force
-    rows = [constraint_rows(fk, c, obj, v) if c is not None else None for fk, c in zip(feet, contacts)]
+    rows = [rows_in_mode(c, constraint_rows(fk, c, obj, v), sole, friction) if c is not None else None
+            for fk, c, sole in zip(feet, contacts, model.soles)]
     active = [r for r in rows if r is not None]
     chol = cho_factor(H)
     a0 = gravity_acceleration(q, model.nv) + cho_solve(chol, T - h_velocity)
@@ -125,8 +132,7 @@ def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.n
         G = np.vstack([r.G for r in active])  # = J unless a contact slips (friction.py)
         rhs = -np.concatenate([r.A + 2 * zeta * omega * r.s_dot + omega ** 2 * r.s for r in active])
         MinvGT = cho_solve(chol, G.T)
-        F_all = np.linalg.solve(J @ MinvGT, rhs - J @ a0) if len(rhs) <= 6 else \
-            np.linalg.lstsq(J @ MinvGT, rhs - J @ a0, rcond=1e-12)[0]  # two soles may be redundant
+        F_all = solve_reactions(J @ MinvGT, rhs - J @ a0)
         a = a0 + MinvGT @ F_all
         k = 0
         for i, r in enumerate(rows):
@@ -139,7 +145,7 @@ def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.n
     else:
         a = a0
     gaps = [corner_gaps(fk, obj) for fk in feet]
-    return Evaluation(t, q, v, obj, tau, a, H, feet, rows, reactions, gaps, soft_result)
+    return Evaluation(t, q, v, obj, tau, a, H, feet, rows, reactions, gaps, soft_result, list(contacts))
 
 
 def wrench_from_rows(rows: ConstraintRows, obj: ObjectKinematics, F: np.ndarray, p_ref: np.ndarray):
@@ -190,6 +196,15 @@ def solve_impact(H: np.ndarray, J: np.ndarray, target_jump: np.ndarray, G: np.nd
     MinvGT = cho_solve(chol, (J if G is None else G).T)
     P = np.linalg.lstsq(J @ MinvGT, target_jump, rcond=None)[0]
     return MinvGT @ P, P
+
+
+def solve_reactions(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The multipliers of A F = b, A = J H^-1 G^T. Two soles can restrict the same freedom (the
+    Bioloid's legs have no hip yaw, so both soles' yaw rows fix the torso's yaw): A is then
+    nearly singular and the least-squares solution cuts its smallest singular values."""
+    if len(b) <= 6:
+        return np.linalg.solve(A, b)
+    return np.linalg.lstsq(A, b, rcond=1e-12)[0]
 
 
 def pd_torque(model: FlierModel, q: np.ndarray, v: np.ndarray, q_ref, dq_ref, tau_ff,

@@ -1,4 +1,4 @@
-"""Coulomb friction at the rigid sole contacts: the stick and slip modes (docs/method.md §8).
+"""Coulomb friction at the rigid sole contacts: the stick and slip modes (docs/method.md §9).
 
 A rigid contact's tangential motion is a discrete mode, as Simbody's stick/slip contact
 (its `SoleContact.slip`):
@@ -34,7 +34,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .contact import Character, ConstraintRows, SoleContact
+from .contact import Character, ConstraintRows, SoleContact, free_axis_of_edge, new_contact
+from .model import Sole
 
 NORMAL_ROW = 2
 
@@ -59,6 +60,11 @@ class Friction:
         if self.kinetic > self.static:
             raise ValueError(f"the kinetic friction coefficient ({self.kinetic}) must not exceed the static "
                              f"one ({self.static})")
+
+
+def normal_row(rows: ConstraintRows) -> int:
+    """Index of the normal row among a contact's rows in its mode."""
+    return NORMAL_ROW if rows.expand is None else int(np.nonzero(rows.expand[NORMAL_ROW])[0][0])
 
 
 def torsional_radius(character: Character, length: float, width: float) -> float:
@@ -127,6 +133,179 @@ def slip_direction(contact: SoleContact, rows_full: ConstraintRows, rho: float, 
     nonzero, else the direction stored in the contact when it began to slip."""
     w = tangential(contact, rows_full, rows_full.s_dot, rho)
     speed = float(np.linalg.norm(w))
-    if speed > speed_floor or contact.slip is None:
+    if contact.slip is None or (speed > speed_floor and w @ np.asarray(contact.slip) > 0):
         return (w / speed if speed > 0 else np.zeros_like(w)), speed
+    # nearly stopped, or reversed past the stop (an integrator stage beyond the "stick" event):
+    # the friction keeps opposing the stored slip, so the dynamics stay smooth up to the event
     return np.asarray(contact.slip, dtype=float), speed
+
+
+def contact_radius(contact: SoleContact, sole: Sole) -> float:
+    """The torsional radius rho (m) of one sole's contact in its current character."""
+    ch = contact.character
+    if ch == Character.EDGE:  # side edges run along the sole's x axis (its length)
+        return torsional_radius(ch, sole.length if free_axis_of_edge(contact) == 0 else sole.width, 0.0)
+    return torsional_radius(ch, sole.length, sole.width)
+
+
+def rows_in_mode(contact: SoleContact, rows: ConstraintRows, sole: Sole, friction: Friction | None) -> ConstraintRows:
+    """The rows of a contact in its friction mode: as they are while it sticks (or without
+    friction: the paper's no-slip contact), the slip rows while it slips."""
+    if contact.slip is None or friction is None:
+        return rows
+    rho = contact_radius(contact, sole)
+    direction, _ = slip_direction(contact, rows, rho)
+    return slip_rows(contact, rows, friction, rho, direction)
+
+
+class StickSlip:
+    """The friction automaton of the rigid sole contacts: the events it arms, what they do,
+    and which mode is consistent. The simulator asks it generically (its tags are kinds of
+    its own), so this mode adds no branch to the simulator's main loop.
+
+    Events (each a function falling through zero, located like every other):
+        "slip"   a sticking contact's tangential reaction reaches the cone: mu_s F_n - |f|;
+        "stick"  a slipping contact's slip velocity along its slip direction reaches zero:
+                 w . d + STOP_OFFSET (the offset keeps the function positive at the start of a
+                 slip from rest and delays the stop by STOP_OFFSET / deceleration, ~1e-12 s).
+    """
+
+    KINDS = ("slip", "stick")
+    STOP_OFFSET = 1e-12      # m/s
+    TURN_SPEED = 1e-6        # m/s: at a "stick" event faster than this the slip only turned
+
+    def __init__(self, model, friction: Friction):
+        self.model = model
+        self.friction = friction
+
+    def radius(self, contact: SoleContact, i: int) -> float:
+        return contact_radius(contact, self.model.soles[i])
+
+    def tangential_reaction(self, contact: SoleContact, i: int, ev) -> np.ndarray:
+        rho = self.radius(contact, i)
+        return tangential(contact, ev.rows[i].all_rows, ev.reactions[i].F, 1.0 / rho if rho > 0 else 0.0)
+
+    def tags(self, contacts, ev, arm: float) -> list[tuple]:
+        """The events armed now (only while their function is clearly positive)."""
+        out = []
+        for i, c in enumerate(contacts):
+            if c is None:
+                continue
+            kind = "slip" if c.slip is None else "stick"
+            if self.value((kind, i, None), ev) > (arm if kind == "slip" else 0.0):
+                out.append((kind, i, None))
+        return out
+
+    def value(self, tag, ev) -> float:
+        kind, i, _ = tag
+        c = ev.contacts[i]
+        if kind == "slip":
+            return stick_margin(c, ev.rows[i].all_rows, ev.reactions[i].F, self.friction, self.radius(c, i))
+        rows = ev.rows[i].all_rows
+        w = tangential(c, rows, rows.s_dot, self.radius(c, i))
+        return float(w @ np.asarray(c.slip)) + self.STOP_OFFSET
+
+    def slipping(self, contact: SoleContact, i: int, ev, reason: str) -> tuple[SoleContact, dict]:
+        """The contact sliding in the direction its tangential reaction would push it."""
+        f = self.tangential_reaction(contact, i, ev)
+        norm = float(np.linalg.norm(f))
+        d = -f / norm if norm > 0 else np.zeros_like(f)
+        normal = float(ev.reactions[i].F[NORMAL_ROW])
+        return replace(contact, slip=tuple(float(x) for x in d)), {
+            "reason": reason, "direction": d.round(6).tolist(),
+            "ratio": norm / normal if normal > 0 else math.inf}
+
+    def consistent(self, contact: SoleContact, i: int, ev, tol: float):
+        """(contact in its consistent mode, log detail) if a sticking contact's reaction lies
+        outside the cone, else None."""
+        if contact.slip is not None:
+            return None
+        if self.value(("slip", i, None), ev) < -tol:
+            return self.slipping(contact, i, ev, "the tangential reaction lies outside the friction cone")
+        return None
+
+    def slip_speed(self, contact: SoleContact, i: int, ev) -> tuple[np.ndarray, float]:
+        rows = ev.rows[i].all_rows
+        w = tangential(contact, rows, rows.s_dot, self.radius(contact, i))
+        return w, float(np.linalg.norm(w))
+
+    def moving(self, contact: SoleContact, i: int, ev):
+        """(the contact slipping, log detail) if a sticking contact's point already slides
+        relative to the object (an initial or restored state with a tangential velocity), else
+        None: it slips in the direction of its velocity instead of having it projected away."""
+        if contact.slip is not None:
+            return None
+        w, speed = self.slip_speed(contact, i, ev)
+        if speed <= self.TURN_SPEED:
+            return None
+        d = w / speed
+        return replace(contact, slip=tuple(float(x) for x in d)), {
+            "reason": "the contact point slides relative to the object", "direction": d.round(6).tolist(),
+            "speed": speed}
+
+    def normal_compliance(self, i: int, ev) -> float:
+        """J_n H^-1 G_n^T of a slipping contact's normal row: the normal acceleration per unit
+        normal force. Not positive: pushing harder accelerates the sole into the surface, no
+        normal force is consistent (Painleve's paradox)."""
+        rows = ev.rows[i]
+        n = normal_row(rows)
+        return float(rows.J[n] @ np.linalg.solve(ev.H, rows.G[n]))
+
+    # -- what the simulator asks of a contact mode (see Simulator: modes) --------------------
+    def on_event(self, tag, contact: SoleContact, ev):
+        """(the contact after this mode's event, the event-log kind or None, detail)."""
+        kind, i, _ = tag
+        if kind == "slip":
+            new, detail = self.slipping(contact, i, ev, "the tangential reaction reached the friction cone")
+            return new, "slip", detail
+        w, speed = self.slip_speed(contact, i, ev)
+        if speed > self.TURN_SPEED:  # only the slip's direction turned away from the stored one
+            return replace(contact, slip=tuple(float(x) for x in w / speed)), None, {}
+        return new_contact(ev.feet[i], contact.corners, ev.obj), "stick", {}  # sticks where it is
+
+    def refresh(self, contact: SoleContact, i: int, ev) -> SoleContact | None:
+        """A slipping contact's stored direction set to that of its slip velocity (so that the
+        'stick' event watches the slip as it is now), if they differ."""
+        if contact.slip is None:
+            return None
+        w, speed = self.slip_speed(contact, i, ev)
+        if speed <= self.TURN_SPEED:
+            return None
+        d = w / speed
+        return replace(contact, slip=tuple(float(x) for x in d)) if not np.allclose(d, contact.slip, atol=1e-9) else None
+
+    def paradox(self, contact: SoleContact, i: int, ev) -> str | None:
+        """Why a slipping contact has no consistent normal force (Painleve), or None."""
+        if contact.slip is None:
+            return None
+        compliance = self.normal_compliance(i, ev)
+        if compliance > 0:
+            return None
+        return (f"Painleve's paradox at {self.model.soles[i].name}: while it slips with mu_k = {self.friction.kinetic}, "
+                f"pushing on it accelerates it into the surface (normal compliance {compliance:.3g} <= 0), so no normal "
+                "force is consistent with rigid sliding")
+
+    def impulse_outside_cone(self, contact: SoleContact, i: int, rows_full: ConstraintRows, P: np.ndarray,
+                             tol: float) -> SoleContact | None:
+        """A sticking contact whose impact impulse P (its full rows) lies outside the static
+        cone slides through the impact instead: the friction impulse mu_k P_n against the
+        direction the sticking impulse would have pushed [choice]."""
+        if contact.slip is not None:
+            return None
+        rho = self.radius(contact, i)
+        if stick_margin(contact, rows_full, P, self.friction, rho) >= -tol:
+            return None
+        p_t = tangential(contact, rows_full, P, 1.0 / rho if rho > 0 else 0.0)
+        return replace(contact, slip=tuple(float(x) for x in -p_t / np.linalg.norm(p_t)))
+
+    @staticmethod
+    def carry(old: SoleContact | None, new: SoleContact | None) -> SoleContact | None:
+        """A contact that changes character while it slips goes on slipping the same way."""
+        if old is None or new is None or old.slip is None:
+            return new
+        d = np.zeros(3 if new.character in (Character.FULL, Character.EDGE) else 2)
+        d[:2] = old.slip[:2]
+        if len(old.slip) == 3 and len(d) == 3:
+            d[2] = old.slip[2]
+        norm = float(np.linalg.norm(d))
+        return replace(new, slip=tuple(float(x) for x in d / norm)) if norm > 0 else new

@@ -52,6 +52,14 @@ def free_rotation(contact, fk, obj) -> float:
     return float(sign * pin.log3(contact.anchor_R.T @ R_rel)[axis])
 
 
+def slip_speed(contact, rows) -> float:
+    """Speed (m/s) of a slipping contact's constraint point relative to the object; 0 else."""
+    if contact is None or contact.slip is None or rows is None:
+        return 0.0
+    s_dot = rows.all_rows.s_dot
+    return float(np.hypot(s_dot[0], s_dot[1]))
+
+
 def snapshot(model: FlierModel, data: pin.Data, ev: Evaluation, contacts) -> dict[str, float]:
     """Every output quantity at one instant, by name (see README for units and frames)."""
     pm = model.pin_model
@@ -72,7 +80,8 @@ def snapshot(model: FlierModel, data: pin.Data, ev: Evaluation, contacts) -> dic
     vcom = data.vcom[0]
     for key, val in zip(("x", "y", "z", "vx", "vy", "vz"), (*com, *vcom)):
         out[f"com.{key}"] = float(val)
-    in_contact = any(r is not None for r in ev.reactions)
+    soft = ev.soft
+    in_contact = any(r is not None for r in ev.reactions) or (soft is not None and soft.points.shape[0] > 0)
     p_zmp = zmp(model, data, ev) if in_contact else np.full(2, np.nan)
     p_cop = cop(ev) if in_contact else np.full(2, np.nan)
     out["zmp.x"], out["zmp.y"] = float(p_zmp[0]), float(p_zmp[1])
@@ -88,6 +97,13 @@ def snapshot(model: FlierModel, data: pin.Data, ev: Evaluation, contacts) -> dic
         for key, val in zip(("fx", "fy", "fz", "tx", "ty", "tz"), (*f, *tq)):
             out[f"{sole.name}.{key}"] = float(val)
         out[f"{sole.name}.rotation"] = free_rotation(c, ev.feet[i], ev.obj)
+        out[f"{sole.name}.slip"] = int(c is not None and c.slip is not None)
+        out[f"{sole.name}.slip_speed"] = slip_speed(c, ev.rows[i])
+    sole_links = {sole.link for sole in model.soles}
+    touching = soft.touching if soft is not None else ()
+    out["fallen"] = int(any(link not in sole_links for link in touching))
+    out["soft.contacts"] = int(soft.points.shape[0]) if soft is not None else 0
+    out["soft.penetration"] = float(soft.penetration) if soft is not None else 0.0
     out["energy.kinetic"] = float(0.5 * ev.v @ ev.H @ ev.v)
     out["energy.potential"] = float(-model.total_mass * pm.gravity.linear @ com)
     return out

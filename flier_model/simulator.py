@@ -43,6 +43,8 @@ from .dynamics import (
 )
 from .model import CORNER_NAMES, EDGE_NAMES, FlierModel
 from .objects import ContactObject, SupportRegion, rpy_to_matrix
+from .friction import Friction, StickSlip, rows_in_mode
+from .soft_contact import SoftContact
 from .spatial import GRAVITY, cross
 
 
@@ -125,15 +127,30 @@ class Simulator:
         reference: joint references (default: hold the model's reference posture).
         k, b: PD gains (default: the model's).
         settings: numerical settings.
+        soft: soft contact of the other body parts (soft_contact.py); None: soles only.
+        friction: Coulomb friction of the sole contacts (friction.py); None: no slip.
+        compliant_soles: indices of the soles whose contact is compliant (soft_contact.py)
+            instead of the paper's rigid contact.
     """
 
     def __init__(self, model: FlierModel, obj: ContactObject, q: np.ndarray, v: np.ndarray, *,
                  t: float = 0.0, contacts: Sequence[SoleContact | None] | None = None,
                  reference: JointReference | None = None, k=None, b=None,
-                 settings: Settings = Settings()):
+                 settings: Settings = Settings(), soft: SoftContact | None = None,
+                 friction: Friction | None = None, compliant_soles=frozenset()):
         self.model = model
         self.obj = obj
         self.settings = settings
+        self.soft = soft
+        self.friction = friction
+        # Contact modes beyond the paper's no-slip contact, each its own module; the loop below
+        # asks them generically for their events, their handling and their consistency.
+        self.modes = [StickSlip(model, friction)] if friction is not None else []
+        self._mode_of = {kind: mode for mode in self.modes for kind in mode.KINDS}
+        self.compliant = frozenset(compliant_soles)
+        self._bounced: frozenset[int] = frozenset()  # soles a bounce released at the last impact
+        if self.compliant and soft is None:
+            raise ValueError("compliant soles need the soft contact model (soft=SoftContact.of_model(model))")
         self.data = model.pin_model.createData()
         self._segment: _Segment | None = None
         self._horizon = np.inf
@@ -159,6 +176,7 @@ class Simulator:
         object, the joint reference); the gains are the owner's parameters (see cosim.py)."""
         return {"t": self.t, "q": self.q.copy(), "v": self.v.copy(), "contacts": list(self.contacts),
                 "events": list(self.events), "impacts": list(self.impacts), "stop_reason": self.stop_reason,
+                "compliant": self.compliant, "bounced": self._bounced,
                 "segment": self._segment.state() if self._segment is not None else None,
                 "obj": self.obj, "reference": self._reference, "horizon": self._horizon}
 
@@ -170,6 +188,8 @@ class Simulator:
         self.events = list(state["events"])
         self.impacts = list(state["impacts"])
         self.stop_reason = state["stop_reason"]
+        self.compliant = frozenset(state.get("compliant", self.compliant))
+        self._bounced = frozenset(state.get("bounced", ()))
         self._cache.clear()
         self._segment = None
         if "obj" in state:
@@ -227,7 +247,8 @@ class Simulator:
         contacts = self.contacts if contacts is None else contacts
         s = self.settings
         return evaluate(self.model, self.data, t, q, v, self.obj.motion.at(t), self.torque(t, q, v), contacts,
-                        omega=s.baumgarte_omega, zeta=s.baumgarte_zeta)
+                        omega=s.baumgarte_omega, zeta=s.baumgarte_zeta, soft=self.soft,
+                        friction=self.friction, compliant_soles=self.compliant)
 
     def current(self) -> Evaluation:
         return self.evaluate(self.t, self.q, self.v)
@@ -250,7 +271,11 @@ class Simulator:
         return q, y[nq:]
 
     def _rhs(self, t: float, y: np.ndarray) -> np.ndarray:
-        ev = self._evaluate_y(t, y)
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):
+                ev = self._evaluate_y(t, y)
+        except ValueError:  # non-finite forces at a trial stage thrown deep into a surface:
+            return np.full_like(y, np.nan)  # DOP853 rejects the step and retries a shorter one
         return np.concatenate([configuration_rate(ev.q, ev.v), ev.a])
 
     # -- events ----------------------------------------------------------------------------
@@ -261,7 +286,9 @@ class Simulator:
         arm = self._force_tolerance() * 1e-3
         for i, c in enumerate(self.contacts):
             touching = c.corners if c is not None else frozenset()
-            tags += [("touch", i, k) for k in range(4) if k not in touching]
+            if i not in self.compliant:
+                tags += [("touch", i, (k, self._touch_offset(ev.gaps[i][k]) if i in self._bounced else 0.0))
+                         for k in range(4) if k not in touching]
             if c is None:
                 continue
             # A force or CoP event is armed only while its function is clearly positive: a
@@ -269,15 +296,28 @@ class Simulator:
             if ev.reactions[i].normal > arm:
                 tags.append(("lift", i, None))
             tags += [("cop", i, k) for k, margin in enumerate(ev.reactions[i].margins) if margin > arm]
+        for mode in self.modes:
+            tags += mode.tags(self.contacts, ev, arm)
         return [self._event_function(tag) for tag in tags], tags
 
     def _event_function(self, tag):
         kind, i, k = tag
+        if kind in self._mode_of:
+            mode = self._mode_of[kind]
+            return lambda t, y: mode.value(tag, self._evaluate_y(t, y))
         if kind == "touch":
-            return self._make_gap_event(i, k, self.settings.gap_hysteresis)
+            corner, offset = k
+            return self._make_gap_event(i, corner, self.settings.gap_hysteresis + offset)
         if kind == "lift":
             return lambda t, y: self._evaluate_y(t, y).reactions[i].normal
         return lambda t, y: self._evaluate_y(t, y).reactions[i].margins[k]
+
+    def _touch_offset(self, gap: float) -> float:
+        """A corner that a bounce released where it touched (gap = -hysteresis; `_bounced`) may
+        sit a round-off below that; its touch function then starts at zero instead of just below
+        it, or the next touch-down would not be seen (a function must start >= 0 to fall through)."""
+        start = gap + self.settings.gap_hysteresis
+        return -float(start) if -self.settings.gap_hysteresis < start < 0 else 0.0
 
     def _make_gap_event(self, i: int, k: int, hyst: float):
         def gap(t, y):
@@ -320,6 +360,9 @@ class Simulator:
                 seg = None
             if seg is None:
                 seg = self._segment = self._restart(stop)
+                if self.stop_reason is not None:  # settling found no way on (Painleve, no soft contact)
+                    self._segment = None
+                    break
             if seg.dense is None or seg.t <= self.t:  # the last step ends here: take the next
                 seg.step()
                 continue
@@ -375,6 +418,11 @@ class Simulator:
             self._impact()
             return
         c = self.contacts[i]
+        if kind in self._mode_of:
+            self.contacts[i], logged, detail = self._mode_of[kind].on_event(tag, c, self.current())
+            if logged:
+                self._log(logged, i, c.character, **detail)
+            return
         if kind == "lift":
             self._change(i, frozenset(), "lift-off")
         elif c.character == Character.FULL:  # the CoP reached edge k
@@ -393,6 +441,8 @@ class Simulator:
         obj = ev.obj
         trial = list(self.contacts)
         trial[i] = new_contact(ev.feet[i], corners, obj) if corners else None
+        for mode in self.modes:
+            trial[i] = mode.carry(c, trial[i])
         released = (c.corners - corners) & self._corners_resting(ev, i) if c is not None and corners else frozenset()
         if released:
             ev_trial = self.evaluate(self.t, self.q, self.v, trial)
@@ -417,7 +467,7 @@ class Simulator:
         ev = self.evaluate(self.t, self.q, self.v, [None] * len(self.model.soles))
         out = []
         for i, fk in enumerate(ev.feet):
-            corners = self._corners_at_surface(ev, i)
+            corners = self._corners_at_surface(ev, i) if i not in self.compliant else frozenset()
             out.append(new_contact(fk, corners, ev.obj) if corners else None)
         return out
 
@@ -441,8 +491,11 @@ class Simulator:
         """Project drift away and make the contact set consistent at force level: release a
         pulling contact, turn a CoP outside the sole into an edge or corner contact, and add a
         corner at the surface that is pushed into it."""
+        seen = {self._configuration()}
+        self._slip_moving_contacts()
         for _ in range(12):
             self._project()
+            before = list(self.contacts)
             ev = self.current()
             changed = False
             tol = self._force_tolerance()
@@ -461,9 +514,72 @@ class Simulator:
                     joining = frozenset(k for k in joining if acc[k] < -1e-6)
                     if joining:
                         changed |= self._change(i, c.corners | joining, "settle")
+                        continue
+                changed |= self._settle_modes(i, c, ev, tol)
+                if self.stop_reason is not None:
+                    return
             if not changed:
                 return
+            if self._configuration() in seen:
+                # The changes go round in a cycle (EDGE -> CORNER because the CoP is beyond the
+                # edge's end, CORNER -> EDGE because the released corner is pushed back in):
+                # no set of these is consistent; keep the larger one and say so.
+                self.contacts = [max(pair, key=lambda x: len(x.corners) if x is not None else -1)
+                                 for pair in zip(self.contacts, before)]
+                self.events.append(EventRecord(self.t, "held", "", Character.NONE, Character.NONE,
+                                               {"reason": "the contact changes go round in a cycle; the larger "
+                                                "contact set is kept"}))
+                self._project()
+                return
+            seen.add(self._configuration())
         raise RuntimeError(f"no consistent contact set found at t = {self.t} s")
+
+    def _slip_moving_contacts(self) -> None:
+        """A sticking contact whose point slides (before the projection would zero it) slips."""
+        if not self.modes:
+            return
+        ev = self.current()
+        for i, c in enumerate(self.contacts):
+            for mode in self.modes:
+                got = mode.moving(c, i, ev) if c is not None else None
+                if got is not None:
+                    self.contacts[i], detail = got
+                    self._log("slip", i, c.character, **detail)
+
+    def _configuration(self):
+        return tuple((c.corners, c.slip is None) if c is not None else None for c in self.contacts)
+
+    def _settle_modes(self, i: int, c: SoleContact, ev: Evaluation, tol: float) -> bool:
+        """The contact modes' consistency (a sticking reaction outside the friction cone slips;
+        a slip's direction follows its velocity); a contact with no consistent mode at all
+        (Painleve) is handed to compliant contact [choice], which always has a solution."""
+        for mode in self.modes:
+            paradox = mode.paradox(c, i, ev)
+            if paradox is not None:
+                self._resolve_paradox(i, c, paradox)
+                return True
+            proposal = mode.consistent(c, i, ev, tol)
+            if proposal is not None:
+                self.contacts[i], detail = proposal
+                self._log("slip", i, c.character, **detail)
+                return True
+            turned = mode.refresh(c, i, ev)
+            if turned is not None:
+                self.contacts[i] = turned
+                return True
+        return False
+
+    def _resolve_paradox(self, i: int, c: SoleContact, message: str) -> None:
+        if self.soft is None:
+            self.stop_reason = message + "; give the simulator a soft contact model to go on"
+            self.events.append(EventRecord(self.t, "stop", self.model.soles[i].name, c.character, c.character,
+                                           {"reason": self.stop_reason}))
+            return
+        self.contacts[i] = None
+        self.compliant = self.compliant | {i}
+        self.events.append(EventRecord(self.t, "painleve", self.model.soles[i].name, c.character, Character.NONE,
+                                       {"reason": message, "resolution": "the sole goes on in compliant contact "
+                                        "(spheres at its corners, soft_contact.py)"}))
 
     def _project(self) -> None:
         """Newton projection of q onto s^c = 0 and H-metric projection of v onto s_dot^c = 0."""
@@ -473,7 +589,7 @@ class Simulator:
         obj = self.obj.motion.at(self.t)
         for _ in range(6):
             feet = kinematics(self.model, self.data, self.q, self.v)
-            rows = [constraint_rows(fk, c, obj, self.v) for fk, c in zip(feet, self.contacts) if c is not None]
+            rows = [r for r in self._mode_rows(feet, self.contacts, obj, self.v) if r is not None]
             err = np.concatenate([r.s for r in rows])
             if np.max(np.abs(err)) < 1e-14:
                 break
@@ -481,11 +597,16 @@ class Simulator:
             self.q = pin.integrate(pm, self.q, -np.linalg.lstsq(J, err, rcond=None)[0])
         H, _ = mass_matrix_and_bias(self.model, self.data, self.q, self.v)
         feet = kinematics(self.model, self.data, self.q, self.v)
-        rows = [constraint_rows(fk, c, obj, self.v) for fk, c in zip(feet, self.contacts) if c is not None]
+        rows = [r for r in self._mode_rows(feet, self.contacts, obj, self.v) if r is not None]
         J = np.vstack([r.J for r in rows])
         sdot = np.concatenate([r.s_dot for r in rows])
         dv, _ = solve_impact(H, J, -sdot)
         self.v = self.v + dv
+
+    def _mode_rows(self, feet, contacts, obj, v) -> list:
+        """Each contact's rows in its mode (the slip rows of a slipping contact), None if free."""
+        return [rows_in_mode(c, constraint_rows(fk, c, obj, v), sole, self.friction) if c is not None else None
+                for fk, c, sole in zip(feet, contacts, self.model.soles)]
 
     # -- impacts ---------------------------------------------------------------------------
     def _impact(self) -> None:
@@ -509,29 +630,35 @@ class Simulator:
             # region from the side. Side contact with the support is not modelled; go on.
             self.events.append(EventRecord(self.t, "side-entry", "", Character.NONE, Character.NONE))
             return
+        # [choice] Poisson's restitution on the whole impulse of the impacting soles: their
+        # restricted velocities all rebound by e (P = (1 + e) P_plastic), which can only lose
+        # energy (KE loss = (1 - e^2) times the plastic loss); below settle_speed the impact is
+        # plastic, so bounces end instead of going on for ever (Zeno).
+        e = s.restitution if approach >= s.settle_speed else 0.0
         tol = self._force_tolerance() * 1e-3
         warnings: list[str] = []
         for _ in range(12):
             warnings.clear()
-            rows = {i: constraint_rows(ev.feet[i], c, obj, ev.v) for i, c in enumerate(proposed) if c is not None}
+            rows = {i: r for i, r in enumerate(self._mode_rows(ev.feet, proposed, obj, ev.v)) if r is not None}
             order = sorted(rows)
             J = np.vstack([rows[i].J for i in order])
+            G = np.vstack([rows[i].G for i in order])
             target = []
             for i in order:
                 t_i = -rows[i].s_dot.copy()
                 if i in impacting:
-                    t_i[2] *= 1.0 + s.restitution
+                    t_i *= 1.0 + e
                 target.append(t_i)
-            dv, P = solve_impact(ev.H, J, np.concatenate(target))
+            dv, P = solve_impact(ev.H, J, np.concatenate(target), G)
             if approach < s.settle_speed:
                 break  # [choice] a slow slap ends rocking: keep the full set, no re-solve
             changed = False
             k = 0
             for i in order:
                 m = len(rows[i].A)
-                Pi = P[k:k + m]
+                Pi = rows[i].full_reaction(P[k:k + m])
                 k += m
-                margins = sole_reaction(self.model, i, ev.feet[i], proposed[i], rows[i], obj, Pi).margins
+                margins = sole_reaction(self.model, i, ev.feet[i], proposed[i], rows[i].all_rows, obj, Pi).margins
                 corners = consistent_corners(proposed[i], Pi[2], margins, tol)
                 if not corners and i in impacting:
                     # [choice] A sticking impact whose normal impulse pulls would need sliding,
@@ -542,6 +669,12 @@ class Simulator:
                 if corners != proposed[i].corners:
                     proposed[i] = new_contact(ev.feet[i], corners, obj) if corners else None
                     changed = True
+                    continue
+                for mode in self.modes:  # [choice] a sticking impulse outside the cone: a sliding impact
+                    sliding = mode.impulse_outside_cone(proposed[i], i, rows[i].all_rows, Pi, tol)
+                    if sliding is not None:
+                        proposed[i] = sliding
+                        changed = True
             if not changed:
                 break
         else:
@@ -551,17 +684,21 @@ class Simulator:
         impulse_world = np.zeros(3)
         sole_impulses = {}
         k = 0
+        full = []
         for i in order:
             m = len(rows[i].A)
-            f, tq = wrench_from_rows(rows[i], obj, P[k:k + m], ev.feet[i].p_center)
+            full.append(rows[i].full_reaction(P[k:k + m]))
+            f, tq = wrench_from_rows(rows[i].all_rows, obj, full[-1], ev.feet[i].p_center)
             k += m
             impulse_world += f
             sole_impulses[self.model.soles[i].name] = (obj.R.T @ f, obj.R.T @ tq)
+        P = np.concatenate(full)  # on every row of the sticking rows (a sliding contact's friction included)
         self.v = v_after
         self.contacts = proposed
-        if s.restitution > 0:
+        if e > 0:
             for i in impacting:
                 self.contacts[i] = None
+        self._bounced = frozenset(impacting) if e > 0 else frozenset()
         self.impacts.append(ImpactRecord(self.t, dv, impulse_world, sole_impulses, P, energy_lost, ev.v, v_after))
         for i in impacting:
             self._log("impact", i, before[i], impulse=impulse_world.copy(), warnings=list(warnings))

@@ -1,4 +1,4 @@
-"""Soft contact of every body part with the object's surface (docs/method.md §8).
+"""Soft contact of every body part with the object's surface (docs/method.md §9).
 
 The rigid contact of the paper (contact.py) is kept for the soles. Every other part of the
 body meets the object through compliant spheres fixed on its links: a box segment carries a
@@ -67,6 +67,12 @@ class SoftContactLaw:
             if not getattr(self, name) >= 0:
                 raise ValueError(f"soft contact {name} must be >= 0, got {getattr(self, name)}")
 
+    @classmethod
+    def sinking(cls, weight: float, sink: float, **kw) -> "SoftContactLaw":
+        """The law whose stiffness lets one sphere carry `weight` (N) at `sink` (m)."""
+        exponent = kw.pop("exponent", cls.exponent)
+        return cls(stiffness=weight / sink ** exponent, exponent=exponent, **kw)
+
     def normal_force(self, delta, delta_dot):
         """F_n (N) for penetration delta (m) and its rate (m/s); zero out of contact."""
         delta = np.maximum(delta, 0.0)
@@ -94,6 +100,7 @@ class ContactSphere:
     joint: int
     center: tuple[float, float, float]
     radius: float
+    sole: int | None = None   # a sole's corner sphere: active only while that sole is compliant
 
 
 @dataclass
@@ -130,43 +137,43 @@ class SoftContact:
         self.spheres = tuple(spheres)
         if not self.spheres:
             raise ValueError(f"model {model.name!r}: no soft contact spheres")
-        joints = sorted({s.joint for s in self.spheres})
-        # spheres grouped by joint, for one matrix product per joint
+        keys = sorted({(s.joint, -1 if s.sole is None else s.sole) for s in self.spheres})
+        # spheres grouped by joint (and sole), for one matrix product per group
         self._groups = []
-        for j in joints:
-            mine = [s for s in self.spheres if s.joint == j]
+        for j, sole in keys:
+            mine = [s for s in self.spheres if s.joint == j and (-1 if s.sole is None else s.sole) == sole]
             self._groups.append((j, np.array([s.center for s in mine]), np.array([s.radius for s in mine]),
-                                 tuple(s.link for s in mine)))
+                                 tuple(s.link for s in mine), None if sole < 0 else sole))
         self.radius = np.concatenate([g[2] for g in self._groups])
         self.links = tuple(name for g in self._groups for name in g[3])
+        self.sole_of = np.concatenate([[-1 if g[4] is None else g[4]] * len(g[2]) for g in self._groups])
 
     @classmethod
-    def of_model(cls, model: FlierModel, law: SoftContactLaw = SoftContactLaw(), *, soft_soles: bool = False,
+    def of_model(cls, model: FlierModel, law: SoftContactLaw = SoftContactLaw(), *,
                  radius: float = 0.02) -> "SoftContact":
         """Spheres from the model's segment solids (built-in models) or its URDF collision
-        geometry. The bottom corners of a foot carrying a rigid sole are left out (the sole
-        is there), unless `soft_soles`, when the sole's four corners get spheres instead."""
+        geometry. The feet's bottoms are left out (the rigid soles are there: see
+        _above_the_soles); each sole's four corners carry small spheres that act only while that
+        sole's contact is compliant (`evaluate(..., soft_soles=...)`: the elastic-layer support)."""
         if model.description is not None:
             spheres = _spheres_of_description(model, radius)
         elif model.urdf_text:
             spheres = _spheres_of_urdf(model, radius)
         else:
             raise ValueError(f"model {model.name!r} has neither segment solids nor URDF collision geometry")
-        spheres = [s for s in spheres if not _under_a_sole(model, s)]
-        if soft_soles:
-            spheres += _sole_spheres(model)
-        return cls(model, spheres, law)
+        return cls(model, _above_the_soles(model, spheres) + _sole_spheres(model), law)
 
     def sphere_centers(self, data: pin.Data) -> np.ndarray:
         """World centres (K x 3) of every sphere; needs forwardKinematics done."""
         out = []
-        for j, centers, _, _ in self._groups:
+        for j, centers, _, _, _ in self._groups:
             M = data.oMi[j]
             out.append(M.translation + centers @ M.rotation.T)
         return np.vstack(out)
 
-    def evaluate(self, data: pin.Data, obj: ObjectKinematics) -> SoftContactResult:
-        """Forces at the state of `data` (forwardKinematics(q, v) and computeJointJacobians done)."""
+    def evaluate(self, data: pin.Data, obj: ObjectKinematics, soft_soles=frozenset()) -> SoftContactResult:
+        """Forces at the state of `data` (forwardKinematics(q, v) and computeJointJacobians
+        done); the corner spheres of the soles in `soft_soles` take part."""
         pm = self.model.pin_model
         nv = self.model.nv
         n = obj.R[:, 2]
@@ -175,7 +182,9 @@ class SoftContact:
         points, forces, touching = [], [], []
         deepest = 0.0
         law = self.law
-        for j, centers, radii, links in self._groups:
+        for j, centers, radii, links, sole in self._groups:
+            if sole is not None and sole not in soft_soles:
+                continue
             M = data.oMi[j]
             P = M.translation + centers @ M.rotation.T
             delta = radii - (P - obj.p) @ n
@@ -302,33 +311,46 @@ def _spheres_from_inertias(model: FlierModel, radius: float) -> list[ContactSphe
         # box with principal moments I_a = m (b^2 + c^2) / 12: squares of the sides
         s = np.clip(6.0 / inertia.mass * (evals.sum() - 2 * evals), 0.0, None)
         size = np.sqrt(s)
+        link = next((f.name for f in pm.frames if f.type == pin.FrameType.BODY and f.parentJoint == jid), pm.names[jid])
         for c, r in _segment_spheres(radius, "box", size, inertia.lever, evecs):
-            out.append(ContactSphere(pm.names[jid], jid, tuple(float(x) for x in c), float(r)))
+            out.append(ContactSphere(link, jid, tuple(float(x) for x in c), float(r)))
     return out
 
 
-def _under_a_sole(model: FlierModel, sphere: ContactSphere) -> bool:
-    """A sphere on a sole's link whose centre is within one radius above the sole rectangle
-    (the foot's bottom corners): the rigid sole carries that part of the foot."""
+FOOT_CLEARANCE = 0.005  # m: spheres reaching this close to a sole's plane above it belong to the foot
+
+
+def _above_the_soles(model: FlierModel, spheres: list[ContactSphere]) -> list[ContactSphere]:
+    """The spheres that are not the feet's own bottoms: a sphere whose centre, in some sole's
+    frame (model's reference posture; a sole's own link moves with it, so for the foot this holds
+    in every posture), lies over that sole's rectangle (widened by the radius) and reaches within
+    FOOT_CLEARANCE of its plane or below is a foot box's corner or an ankle's bounding box, which
+    the rigid sole carries."""
     pm = model.pin_model
-    for sole, fid in zip(model.soles, model.sole_frame_ids):
-        frame = pm.frames[fid]
-        if int(frame.parentJoint) != sphere.joint:
-            continue
-        local = frame.placement.actInv(np.asarray(sphere.center))  # in the sole frame
-        if (local[2] <= sphere.radius * 1.5 and abs(local[0]) <= sole.length / 2 + 1e-9
-                and abs(local[1]) <= sole.width / 2 + 1e-9):
-            return True
-    return False
+    data = pm.createData()
+    pin.framesForwardKinematics(pm, data, model.neutral_q())
+    keep = []
+    for sph in spheres:
+        p = data.oMi[sph.joint].act(np.asarray(sph.center))
+        foot = False
+        for sole, fid in zip(model.soles, model.sole_frame_ids):
+            local = data.oMf[fid].actInv(p)
+            if (local[2] - sph.radius < FOOT_CLEARANCE and abs(local[0]) <= sole.length / 2 + sph.radius
+                    and abs(local[1]) <= sole.width / 2 + sph.radius):
+                foot = True
+                break
+        if not foot:
+            keep.append(sph)
+    return keep
 
 
 def _sole_spheres(model: FlierModel, radius: float = 0.005) -> list[ContactSphere]:
     """Small spheres at each sole's corners (the elastic-layer support), just above the sole."""
     pm = model.pin_model
     out = []
-    for sole, fid in zip(model.soles, model.sole_frame_ids):
+    for i, (sole, fid) in enumerate(zip(model.soles, model.sole_frame_ids)):
         frame = pm.frames[fid]
         for corner in sole.corners_in_sole():
             p = frame.placement.act(corner + np.array([0.0, 0.0, radius]))
-            out.append(ContactSphere(sole.link, int(frame.parentJoint), tuple(float(x) for x in p), radius))
+            out.append(ContactSphere(sole.link, int(frame.parentJoint), tuple(float(x) for x in p), radius, i))
     return out

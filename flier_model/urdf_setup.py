@@ -433,6 +433,8 @@ def standing_posture(model, joints: np.ndarray) -> np.ndarray:
                          f"them a residual of {np.max(np.abs(r)):.2e} (m or rad) is left; give the posture "
                          "(q_reference, or an SRDF group state)")
     change = q[7:] - q0[7:]
+    if change.size == 0:  # a single rigid body: nothing to change
+        return q[7:].copy()
     worst = int(np.argmax(np.abs(change)))
     if abs(change[worst]) > MAX_POSTURE_CHANGE:
         raise ValueError(f"the standing posture needs joint {model.joint_names[worst]!r} changed by "

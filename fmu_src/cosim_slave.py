@@ -69,6 +69,7 @@ class CoSimSlave(Fmi2Slave):
         super().__init__(**kwargs)
         self.start_time = 0.0
         self.mode = INSTANTIATED
+        self.refused_initialization = ""  # why the last fmi2ExitInitializationMode was refused
         self.messages: list[tuple[int, str, str]] = []
         self.core = self.make_core()
         for port in self.core.ports:
@@ -141,9 +142,10 @@ class CoSimSlave(Fmi2Slave):
         if refused is not None:
             return refused
         problems = self.core.initialize(self.start_time)
+        self.refused_initialization = "; ".join(problems)
         if problems:
             # Stay in initialisation mode: a valid value set now, then this call again, succeeds.
-            self.report(ERROR, "fmi2ExitInitializationMode refused: " + "; ".join(problems) + ". " + self._way_out())
+            self.report(ERROR, "fmi2ExitInitializationMode refused: " + self.refused_initialization + ". " + self._way_out())
             return ERROR
         self.mode = STEPPING
         return OK
@@ -153,12 +155,13 @@ class CoSimSlave(Fmi2Slave):
             names = ", ".join(sorted(self.core.problems))
             return (f"The FMU is still in initialisation mode: set a valid value of {names} and call "
                     f"fmi2ExitInitializationMode again, or call fmi2Reset and set up anew")
-        return "The FMU is still in initialisation mode: fix the parameters and call fmi2ExitInitializationMode again"
+        return ("The FMU is still in initialisation mode: set the parameters named to agree and call "
+                "fmi2ExitInitializationMode again, or call fmi2Reset and set up anew")
 
     def fmi_do_step(self, t: float, h: float, no_set_prior: int) -> int:
         if self.mode == INITIALIZATION:
-            why = ("; ".join(self.core.problems.values()) + ". " + self._way_out()) if self.core.problems else \
-                "call fmi2ExitInitializationMode first"
+            refused = "; ".join(self.core.problems.values()) or self.refused_initialization
+            why = (refused + ". " + self._way_out()) if refused else "call fmi2ExitInitializationMode first"
             return self.report(ERROR, f"fmi2DoStep refused: the FMU is not initialised: {why}")
         refused = self._wrong_state("fmi2DoStep", (STEPPING,), "initialise the FMU first "
                                     "(fmi2EnterInitializationMode, fmi2ExitInitializationMode)")
@@ -182,6 +185,7 @@ class CoSimSlave(Fmi2Slave):
         self.core = self.make_core()
         self.start_time = 0.0
         self.mode = INSTANTIATED
+        self.refused_initialization = ""
         return OK
 
     def fmi_free(self) -> int:

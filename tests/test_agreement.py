@@ -89,7 +89,9 @@ def test_the_fmu_through_fmpy_has_the_librarys_event_log(fmus, library):
     measured: equal to the bit)."""
     t_stop = library.events[-1].t  # the documented stop (the FMU has none: it goes on)
     log = [e for e in library.events if e.kind != "stop"]
-    s = Slave(fmus["Flier"], "flier").start()
+    s = Slave(fmus["Flier"], "flier")
+    s.set("friction.model", 0)  # the paper's no-slip contact, as the library's demonstration
+    s.start()
     n = int(math.ceil(t_stop / H))
     seen = []
     for k in range(n):
@@ -117,7 +119,7 @@ def test_the_fmu_core_event_log_does_not_depend_on_the_communication_step(librar
     points."""
     log = [(e.t, e.kind, e.sole, e.before, e.after) for e in library.events if e.kind != "stop"]
     t_stop = library.events[-1].t
-    core = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE), initial_height=DEMO_DROP_HEIGHT, support=1)
+    core = paper_demo_core()
     assert core.initialize(0.0) == []
     t = 0.0
     for h in np.random.default_rng(7).uniform(0.002, 0.03, size=120):
@@ -160,11 +162,19 @@ def exact():
     return [e.t for e in sim.events]
 
 
+def paper_demo_core() -> CoSimFlier:
+    """The FMU's core with the demonstration's defaults and the paper's no-slip contact."""
+    core = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE), initial_height=DEMO_DROP_HEIGHT, support=1)
+    assert core.set("friction.model", 0)
+    return core
+
+
 def fmu_events(fmus, h: float, t_end: float):
     """PlatformMotion.fmu -> Flier.fmu through fmpy (Jacobi, step h): the time of the impact
     that makes the sole FULL and of its change to EDGE, as the flier reports them."""
     deck = Slave(fmus["PlatformMotion"], "deck", **{"roll.amplitude": ROLL, "roll.period": PERIOD}).start()
     flier = Slave(fmus["Flier"], "flier")
+    flier.set("friction.model", 0)  # the paper's no-slip contact, as the library's run
     for name in PLATFORM_SIGNALS:
         flier.set(name, deck.get(name))
     flier.start()
@@ -211,7 +221,7 @@ def test_a_sampled_touch_down_is_off_by_the_holds_third_order_error(exact):
         deck.set("roll.amplitude", ROLL)
         deck.set("roll.period", PERIOD)
         assert deck.initialize(0.0) == []
-        core = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE), initial_height=DEMO_DROP_HEIGHT, support=1)
+        core = paper_demo_core()
         k = 0
         while not core.initialized or not core.events:
             for name in PLATFORM_SIGNALS:
@@ -239,7 +249,7 @@ def test_a_polynomial_platform_motion_is_held_across_communication_points():
         for name, value in {"x.ramp": 0.5, "z.ramp": 1.0, "yaw.ramp": 0.2}.items():
             deck.set(name, value)
         assert deck.initialize(0.0) == []
-        core = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE), initial_height=DEMO_DROP_HEIGHT, support=1)
+        core = paper_demo_core()
         t = 0.0
         for k, h in enumerate(steps):
             for name in PLATFORM_SIGNALS:

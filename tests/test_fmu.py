@@ -14,6 +14,7 @@ from flier_model.models import paper_humanoid
 from flier_model.models.paper_humanoid import DEMO_DROP_HEIGHT, DEMO_POSTURE
 
 FMUS = ("Flier", "Bioloid", "PlatformMotion", "ShipDeck", "Boat")
+PAPER_CONTACT = {"friction.model": 0}  # the paper's no-slip soles, as the library's demonstration
 
 
 class Slave:
@@ -98,7 +99,7 @@ def test_flier_interface_contract_names(fmus):
 
 def _drop_events(path, steps):
     """Run Flier.fmu through the steps; return the exact event times and the state at 0.5 and 1.0 s."""
-    s = Slave(path).init()
+    s = Slave(path).init(**PAPER_CONTACT)
     events, states, seen = [], {}, 0
     for h in steps:
         s.step(h)
@@ -140,8 +141,9 @@ def test_fmu_reproduces_the_library(fmus):
     from flier_model.scenarios import scenario
     library = scenario("paper-drop").run(dt=0.001, t_end=0.8, progress=False)
     core = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE), initial_height=DEMO_DROP_HEIGHT, support=1)
+    assert core.set("friction.model", 0)
     assert core.initialize(0.0) == []
-    s = Slave(fmus["Flier"]).init()
+    s = Slave(fmus["Flier"]).init(**PAPER_CONTACT)
     compared = 0
     for row in library.rows[1:]:
         assert core.step(s.t, 0.001) == []

@@ -18,7 +18,7 @@ import pytest
 
 from flier_model.ports import PLATFORM_SIGNALS
 from flier_model.scenarios import scenario
-from test_fmu import Slave, same
+from test_fmu import PAPER_CONTACT, Slave, same  # the paper demonstration with its no-slip soles
 
 DT = 1e-3
 T_CHANGE = 0.1    # the original input schedule: q_ref[5] (right hip pitch) + 0.05 rad from here on, held
@@ -56,7 +56,7 @@ def continue_run(s: Slave, steps: int = AFTER) -> list[dict]:
 @pytest.fixture(scope="module")
 def reference(fmus):
     """The uninterrupted run (no state calls): outputs at T_SAVE and after every later step."""
-    s = Slave(fmus["Flier"], "uninterrupted").init()
+    s = Slave(fmus["Flier"], "uninterrupted").init(**PAPER_CONTACT)
     while s.t < T_SAVE - 1e-9:
         original_step(s)
     at_save = s.outputs()
@@ -70,7 +70,7 @@ def reference(fmus):
 @pytest.fixture(scope="module")
 def saved(fmus, reference):
     """Another instance run the same way to T_SAVE, its state taken and serialised there."""
-    s = Slave(fmus["Flier"], "saved").init()
+    s = Slave(fmus["Flier"], "saved").init(**PAPER_CONTACT)
     hip = s.get(HIP)
     while s.t < T_SAVE - 1e-9:
         original_step(s)
@@ -191,7 +191,8 @@ T_LIBRARY = 0.3   # s: flight, the touch-down at 0.145 s and 155 ms of full-sole
 
 
 def test_fmu_from_its_packed_sources_in_another_process_reproduces_the_library(fmus, tmp_path):
-    """Flier.fmu with its default inputs (held: a still platform, the posture's references) run
+    """Flier.fmu with its default inputs (held: a still platform, the posture's references) and
+    the paper's no-slip contact (friction.model = 0, as the library's demonstration) run
     in a process that cannot import the project, against scenario("paper-drop") run by the
     library in this process, every output at every 1 ms for 0.3 s: bit-identical.
 
@@ -205,6 +206,7 @@ def test_fmu_from_its_packed_sources_in_another_process_reproduces_the_library(f
     result = run_child(fmus, tmp_path, f"""
 fmu.setupExperiment(startTime=0.0)
 fmu.enterInitializationMode()
+fmu.setInteger([var["friction.model"].valueReference], [0])
 fmu.exitInitializationMode()
 result = {{"rows": []}}
 for k in range({steps}):

@@ -255,3 +255,20 @@ def test_soak_200_instances_one_after_another_and_20_side_by_side(fmus):
     zs = out["parallel z"]
     assert len(zs) == 20 and max(zs) == min(zs)  # independent instances, same result
     assert zs[0] == pytest.approx(out["sequential z"] - 0.1034 + 0.2 + 9.81 * (0.001 ** 2 - 0.003 ** 2) / 2, abs=1e-9)
+
+
+def test_parameters_that_contradict_each_other_are_refused_at_exit_with_both_named(fmus):
+    """friction.kinetic > friction.static: each value is inside its own bounds, so the setters
+    take them; fmi2ExitInitializationMode refuses and every step says why until it is fixed."""
+    s = Recorder(fmus["Flier"])
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.enterInitializationMode()
+    assert s.set("friction.static", 0.3) == OK and s.set("friction.kinetic", 0.4) == OK
+    assert s.status(s.fmu.exitInitializationMode) == ERROR
+    assert "friction.kinetic = 0.4 exceeds friction.static = 0.3" in s.last() and "fmi2Reset" in s.last()
+    assert s.status(s.fmu.doStep, currentCommunicationPoint=0.0, communicationStepSize=1e-3) == ERROR
+    assert "friction.kinetic = 0.4 exceeds friction.static = 0.3" in s.last()
+    assert s.set("friction.kinetic", 0.25) == OK
+    assert s.status(s.fmu.exitInitializationMode) == OK
+    assert s.status(s.fmu.doStep, currentCommunicationPoint=0.0, communicationStepSize=1e-3) == OK
+    s.fmu.freeInstance()

@@ -36,13 +36,10 @@ VESSEL = {"heave.period": 8.0, "heave.damping": 0.3, "roll.period": 12.0, "roll.
 HEADINGS_DEG = (0.0, 45.0, 90.0, 135.0, 180.0, float(np.random.default_rng(8).uniform(0.0, 360.0)))
 TIMES = np.arange(1, 241) * 0.25  # s: 30 wave periods' worth of communication points
 
-# Phase of the slopes relative to the elevation. ShipDeck's waves travel toward the heading
-# (eta = a cos(w t + phase - k x'), x' along the heading): the slope is a quarter period
-# *behind* the elevation (SLOPE_PHASE = -pi/2). README and the code comment say "a quarter
-# period ahead" and "heading 0: head seas", i.e. waves coming from the heading (+pi/2): the
-# code and its documentation disagree by the sign of roll and pitch, reported in issue 8 and
-# pinned by the xfail test at the end. When one of them is fixed, set this constant to match.
-SLOPE_PHASE = -math.pi / 2
+# Phase of the slopes relative to the elevation. ShipDeck's waves come from the heading
+# (heading 0: head seas), eta = a cos(w t + phase + k x') with x' towards where they come from:
+# the slope leads the elevation by a quarter period, as README and the code say.
+SLOPE_PHASE = math.pi / 2
 
 
 def jonswap_density(w, hs, tp, gamma):
@@ -231,11 +228,8 @@ def test_boat_fmu_follows_the_analytic_step_response(fmus):
     check_boat(times, z, vz, az, F, params)
 
 
-# -- the documented convention, which ShipDeck does not follow (issue 8) --------------------------
+# -- the documented convention, written out on its own ----------------------------------------
 
-@pytest.mark.xfail(strict=True, reason="issue 8: ShipDeck's slopes lag the elevation by a quarter period "
-                   "(waves travelling toward the heading, heading 0 = following seas); README says a quarter "
-                   "period ahead and heading 0 = head seas, so roll and pitch have the wrong sign")
 def test_ship_deck_head_seas_as_documented():
     """Head seas (heading 0): the crest reaches the bow before the motion centre, so the slope
     along the ship leads the elevation by a quarter period and the bow rises (pitch < 0) before

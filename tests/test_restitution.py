@@ -235,22 +235,16 @@ def _bioloid_drop(e, _):
 
 
 # case: (factory, horizon in s). Horizons end before the bounces with e > 0 chatter (see the
-# xfail test below: they never end), so each run takes well under a second.
+# bouncing-box test below), so each run takes well under a second.
 ENERGY_CASES = {
     "flat_box": (lambda e, hum: flat_box(e), 0.38),
     "tilted_box": (_tilted_box, 0.45),
     "spinning_box": (_spinning_box, 0.45),
     "rocking_block": (lambda e, hum: rocking_block(e), 0.40),
     "paper_drop": (lambda e, hum: _paper_drop(e), 0.148),
-    "bioloid": (_bioloid_drop, 0.15),
+    "bioloid": (_bioloid_drop, 0.07),  # its bounces at e = 1 accumulate after ~0.07 s
 }
-ENERGY_GAIN = pytest.mark.xfail(strict=True, reason=(
-    "issue 8: restitution applied to the normal row only while the tangential (and rotational) rows "
-    "stick can create kinetic energy when the hitting point also moves tangentially: Simulator._impact, "
-    "target[2] *= 1 + e"))
-ENERGY_PARAMS = [pytest.param(case, e, marks=[ENERGY_GAIN] if (case, e) in
-                              {("tilted_box", 1.0), ("spinning_box", 1.0), ("rocking_block", 1.0), ("bioloid", 1.0)} else [])
-                 for case in ENERGY_CASES for e in (0.0, 0.3, 0.7, 1.0)]
+ENERGY_PARAMS = [(case, e) for case in ENERGY_CASES for e in (0.0, 0.3, 0.7, 1.0)]
 
 
 @pytest.mark.parametrize("case,e", ENERGY_PARAMS)
@@ -266,13 +260,8 @@ def test_kinetic_energy_never_grows_across_an_impact(case, e, humanoid, monkeypa
         assert imp.energy_lost == pytest.approx(before - after, abs=1e-9 * before)
 
 
-# -- what does not work yet (issue 8) --------------------------------------------------------------
+# -- bounces end ---------------------------------------------------------------------------------
 
-@pytest.mark.xfail(strict=True, reason=(
-    "issue 8: a corner released by a restitution bounce sits at gap = -hysteresis, so its touch function "
-    "restarts at ~0 (-6e-18 after round-off); when the first integration step is longer than the flight the "
-    "sign change is missed and the box falls through the support (after its 4th bounce, 0.39 s); and with "
-    "e > 0 the sole is released even below settle_speed, so the bounces would never end"))
 def test_bouncing_box_comes_to_rest_on_the_support():
     box, sim = flat_box(0.5)
     bottom = []

@@ -2,7 +2,7 @@
 
 Everything the paper leaves open is decided in this file, in the block ASSUMPTIONS below, and
 repeated in README.md ("Assumptions"). Masses and lengths are the paper's Table 2; gains are
-Table 3 (k1 = 1000, k2 = 2000 read from the garbled extraction, METHOD.md §6).
+Table 3 (k1 = 1000, k2 = 2000 read from the garbled extraction, docs/method.md §6).
 
 Reference posture (all joint angles 0): upright, legs straight, arms hanging, all link frames
 parallel to the world frame (x forward, y left, z up). Joint angles follow the right-hand rule
@@ -26,7 +26,7 @@ TRUNK_DEPTH = 0.20          # m, front-to-back size of the trunk and pelvis boxe
 SHOULDER_BELOW_TRUNK_TOP = 0.24  # m: shoulders 0.40 m above the pelvis (Table 2), trunk is 0.64
 THIGH_RADIUS, SHANK_RADIUS, ARM_RADIUS = 0.07, 0.05, 0.04  # m, uniform cylinders
 # Segments are uniform solids: trunk (with head) and pelvis boxes, limbs cylinders, feet boxes.
-# Joint order and axes, q1..q18 (METHOD.md §6):
+# Joint order and axes, q1..q18 (docs/method.md §6):
 #   q1 waist pitch, q2 waist roll (trunk relative to pelvis: the ZMP compensation joints);
 #   q3..q8 right leg: hip yaw, hip roll, hip pitch, knee, ankle pitch, ankle roll;
 #   q9..q14 left leg, same order; q15 right shoulder pitch, q16 right elbow,
