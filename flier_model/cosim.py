@@ -28,6 +28,9 @@ from .zmp import total_reaction
 
 
 MAX_FRICTION = 5.0  # a coefficient above this is a typing error, not a surface
+# The paper's no-slip contact stays the default while the stick/slip mode still crawls in some
+# runs (a body with swinging joints in full contact: stick/slip chatter); 1 turns friction on.
+DEFAULT_FRICTION_MODEL = 0
 DEFAULT_SINK = SoftContactLaw().static_penetration(70.53 * GRAVITY)  # m: the paper humanoid's, 3.8 mm
 
 
@@ -71,7 +74,7 @@ class CoSimFlier(PortValues):
                  "(left) only, 3: every sole", support, min=1, max=3),
             Port("restitution", "real", "parameter", "", "normal restitution of impacts (0 = plastic)", 0.0, min=0.0, max=1.0),
             Port("friction.model", "integer", "parameter", "", "1: Coulomb friction at the rigid soles (stick and "
-                 "slip), 0: no slip (the paper's durable contact)", 1, min=0, max=1),
+                 "slip), 0: no slip (the paper's durable contact)", DEFAULT_FRICTION_MODEL, min=0, max=1),
             Port("friction.static", "real", "parameter", "", "static Coulomb coefficient of the soles on the platform "
                  "(>= friction.kinetic)", Friction.static, min=0.0, max=MAX_FRICTION),
             Port("friction.kinetic", "real", "parameter", "", "kinetic Coulomb coefficient of the soles on the platform",

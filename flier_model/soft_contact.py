@@ -217,9 +217,17 @@ class SoftContact:
                                  np.vstack(forces) if forces else np.zeros((0, 3)), deepest)
 
     def penetration_scale(self) -> float:
-        """The penetration (m) at which one sphere carries the whole body's weight: the scale
-        of how far a body part may sink into the surface."""
+        """The penetration (m) at which one sphere carries the whole body's weight: how far a
+        body part resting on the surface may sink (at rest it is shared, so less)."""
         return self.law.static_penetration(self.model.total_mass * GRAVITY)
+
+    def impact_penetration_bound(self, drop: float) -> float:
+        """The penetration (m) at which one sphere has stored the whole body's potential energy
+        m g drop (without dissipation, k delta^(p+1) / (p+1)): no part of a body falling by
+        `drop` can sink deeper, however it lands."""
+        law = self.law
+        energy = self.model.total_mass * GRAVITY * drop
+        return ((law.exponent + 1) * energy / law.stiffness) ** (1.0 / (law.exponent + 1))
 
 
 # -- geometry ------------------------------------------------------------------------------------

@@ -11,8 +11,6 @@ import math
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
 
 from flier_model.cosim import CoSimFlier
 from flier_model.models import paper_humanoid
@@ -21,40 +19,7 @@ from flier_model.objects import ContactObject, ObjectKinematics, PrescribedMotio
 from flier_model.ports import PLATFORM_SIGNALS
 from flier_model.scenarios import scenario
 from flier_model.simulator import Simulator, place_on_object, support_under_sole
-
-
-class Slave:
-    """An FMU through fmpy, variables by name."""
-
-    def __init__(self, path, name, **params):
-        md = read_model_description(str(path))
-        self.vars = {v.name: v for v in md.modelVariables}
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-        self.fmu.instantiate()
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        for k, v in params.items():
-            self.set(k, v)
-
-    def start(self):
-        self.fmu.exitInitializationMode()
-        return self
-
-    def set(self, name, value):
-        v = self.vars[name]
-        if v.type == "Integer":
-            self.fmu.setInteger([v.valueReference], [int(value)])
-        else:
-            self.fmu.setReal([v.valueReference], [float(value)])
-
-    def get(self, name):
-        v = self.vars[name]
-        return (self.fmu.getInteger if v.type == "Integer" else self.fmu.getReal)([v.valueReference])[0]
-
-    def close(self):
-        self.fmu.terminate()
-        self.fmu.freeInstance()
+from test_fmu import Slave
 
 
 # -- 1. the demonstration: one event log -----------------------------------------------------
@@ -89,7 +54,7 @@ def test_the_fmu_through_fmpy_has_the_librarys_event_log(fmus, library):
     measured: equal to the bit)."""
     t_stop = library.events[-1].t  # the documented stop (the FMU has none: it goes on)
     log = [e for e in library.events if e.kind != "stop"]
-    s = Slave(fmus["Flier"], "flier")
+    s = Slave(fmus["Flier"], "flier").setup()
     s.set("friction.model", 0)  # the paper's no-slip contact, as the library's demonstration
     s.start()
     n = int(math.ceil(t_stop / H))
@@ -172,8 +137,8 @@ def paper_demo_core() -> CoSimFlier:
 def fmu_events(fmus, h: float, t_end: float):
     """PlatformMotion.fmu -> Flier.fmu through fmpy (Jacobi, step h): the time of the impact
     that makes the sole FULL and of its change to EDGE, as the flier reports them."""
-    deck = Slave(fmus["PlatformMotion"], "deck", **{"roll.amplitude": ROLL, "roll.period": PERIOD}).start()
-    flier = Slave(fmus["Flier"], "flier")
+    deck = Slave(fmus["PlatformMotion"], "deck").init(**{"roll.amplitude": ROLL, "roll.period": PERIOD})
+    flier = Slave(fmus["Flier"], "flier").setup()
     flier.set("friction.model", 0)  # the paper's no-slip contact, as the library's run
     for name in PLATFORM_SIGNALS:
         flier.set(name, deck.get(name))

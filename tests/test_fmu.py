@@ -30,14 +30,21 @@ class Slave:
         self.fmu.instantiate(loggingOn=True)
         self.t = 0.0
 
-    def init(self, **params):
+    def setup(self, **params):
+        """Into initialisation mode, with these parameters (and inputs) set."""
         self.fmu.setupExperiment(startTime=0.0)
         self.fmu.enterInitializationMode()
         for k, v in params.items():
             self.set(k, v)
+        return self
+
+    def start(self):
         self.fmu.exitInitializationMode()
         self.t = 0.0
         return self
+
+    def init(self, **params):
+        return self.setup(**params).start()
 
     def set(self, name, value):
         v = self.vars[name]

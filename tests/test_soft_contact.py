@@ -17,7 +17,7 @@ from flier_model.friction import Friction
 from flier_model.models import paper_humanoid, rigid_box
 from flier_model.models.paper_humanoid import DEMO_POSTURE
 from flier_model.objects import ContactObject, polynomial_motion
-from flier_model.simulator import Settings, Simulator, place_on_object
+from flier_model.simulator import Simulator, place_on_object
 from flier_model.soft_contact import SoftContact, SoftContactLaw
 from flier_model.spatial import GRAVITY as g
 from flier_model.zmp import total_reaction
@@ -130,8 +130,10 @@ def test_humanoid_fall_ends_lying_at_rest_on_its_spheres():
     obj = ContactObject.ground()
     q, v = place_on_object(model, obj, height=0.1034)
     soft = SoftContact.of_model(model)
-    # rtol 1e-8 (the checks below are at 1e-3 and mm): a 3 s fall in about a minute or two
-    sim = Simulator(model, obj, q, v, soft=soft, friction=Friction(), settings=Settings(rtol=1e-8, atol=1e-9))
+    # the default integrator accuracy (rtol 1e-10): at rtol 1e-8 the run stops at a stick/slip
+    # chatter (issue 9); a 3 s fall in about two minutes
+    sim = Simulator(model, obj, q, v, soft=soft, friction=Friction())
+    ev0_ground = obj.motion.at(0.0).p[2]
     data = model.pin_model.createData()
     scale = soft.penetration_scale()
     worst = []
@@ -145,10 +147,13 @@ def test_humanoid_fall_ends_lying_at_rest_on_its_spheres():
     t_end = 3.0
     sim.advance(t_end, sample_times=np.arange(0.01, t_end + 1e-9, 0.01), on_sample=check, stop=Crawl(600.0))
     assert sim.stop_reason is None and sim.t == t_end, sim.stop_reason
-    # no sphere centre ever deeper below the surface than its radius plus the law's scale (one
-    # sphere carrying the whole weight: 3.8 mm for 70.5 kg); the sole's own corner spheres
-    # included, so a rigid sole sinking without touching down would show too
-    assert max(worst)[0] < scale, (max(worst), scale)
+    # depths of every sphere, the soles' own corner spheres included (a rigid sole sinking
+    # without touching down would show too); while it falls: no deeper than one sphere storing the whole fall's energy (the mass
+    # centre's height above the support, at most, all into one sphere: 5 cm here; measured 9 mm)
+    com_height = pin.centerOfMass(model.pin_model, data, q)[2] - ev0_ground
+    assert max(worst)[0] < soft.impact_penetration_bound(com_height), (max(worst), soft.impact_penetration_bound(com_height))
+    # at rest: no deeper than one sphere carrying the whole weight (3.8 mm; measured 1.6 mm)
+    assert worst[-1][0] < scale, (worst[-1], scale)
     ev = sim.current()
     kinetic = 0.5 * ev.v @ ev.H @ ev.v
     m = model.total_mass

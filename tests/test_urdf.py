@@ -13,8 +13,6 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pinocchio as pin
 import pytest
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 from scipy.spatial import Delaunay
 
@@ -25,6 +23,7 @@ from flier_model.objects import ContactObject
 from flier_model.simulator import Simulator, place_on_object
 from flier_model.spatial import GRAVITY
 from flier_model.urdf_setup import KAPPA, UPRIGHT_TOLERANCE_DEG, ZETA
+from test_fmu import Slave
 
 TALOS = example_robot_data_file("talos_data/robots/talos_reduced.urdf")
 TALOS_BOX = example_robot_data_file("talos_data/robots/talos_reduced_box.urdf")
@@ -63,34 +62,9 @@ def com_over_support(model, q, margin=0.02):
     return Delaunay(shrunk).find_simplex(c) >= 0
 
 
-class Slave:
-    """A small fmpy co-simulation wrapper: variables by name."""
-
-    def __init__(self, path):
-        self.md = read_model_description(str(path))
-        self.vars = {v.name: v for v in self.md.modelVariables}
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=extract(str(path)),
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName="urdf")
-        self.fmu.instantiate()
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
-        self.t = 0.0
-
-    def get(self, name):
-        v = self.vars[name]
-        return (self.fmu.getInteger if v.type == "Integer" else self.fmu.getReal)([v.valueReference])[0]
-
-    def start(self, name):
-        return float(self.vars[name].start)
-
-    def step(self, h):
-        self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=h)
-        self.t += h
-
-    def close(self):
-        self.fmu.terminate()
-        self.fmu.freeInstance()
+def start_value(slave, name) -> float:
+    """The default of a variable as the FMU's model description declares it."""
+    return float(slave.vars[name].start)
 
 
 @pytest.fixture(scope="module")
@@ -157,14 +131,14 @@ def test_holding_gains_follow_the_documented_rule(tmp_path):
 
 def test_talos_fmu_from_the_cli_stands_two_seconds_through_fmpy(talos_fmu):
     assert validate_fmu(str(talos_fmu)) == []
-    s = Slave(talos_fmu)
+    s = Slave(talos_fmu, "urdf").init()
     half = srdf_state(TALOS_SRDF, "half_sitting")
     names = talos_reduced().joint_names
     for j, name in enumerate(names, start=1):  # the default posture is the SRDF's, made level
-        assert s.start(f"q_ref[{j}]") == pytest.approx(half.get(name, 0.0), abs=0.01)
-        assert s.start(f"initial.q[{j}]") == s.start(f"q_ref[{j}]")
+        assert start_value(s, f"q_ref[{j}]") == pytest.approx(half.get(name, 0.0), abs=0.01)
+        assert start_value(s, f"initial.q[{j}]") == start_value(s, f"q_ref[{j}]")
     knee = names.index("leg_right_4_joint") + 1
-    assert s.start(f"k[{knee}]") > 1000  # the holding gains, not the old 100 N m/rad
+    assert start_value(s, f"k[{knee}]") > 1000  # the holding gains, not the old 100 N m/rad
     com0 = np.array([s.get(f"com.{a}") for a in "xyz"])
     assert 0.8 < com0[2] < 0.95
     drift = 0.0
@@ -264,7 +238,7 @@ def test_link_frame_sole_of_a_y_up_model_is_refused(tmp_path):
                  "--sole", "left_foot:left_foot:0.25:0.1:0.07,-0.075,0:rpy=-1.5707963267948966,0,0", "--dest", tmp_path)
     assert proc.returncode == 0, proc.stderr
     path = tmp_path / "HumanBare.fmu"
-    s = Slave(path)
+    s = Slave(path, "urdf").init()
     assert 0.85 < s.get("com.z") < 1.15 and s.get("right_foot.contact") == 1 and s.get("left_foot.contact") == 1
     s.step(0.05)
     assert s.get("right_foot.contact") == 1 and s.get("left_foot.contact") == 1 and s.get("com.z") > 0.85
