@@ -16,16 +16,15 @@ import math
 
 import numpy as np
 
+from .friction import Friction
 from .model import FlierModel
 from .objects import ContactObject, SecondOrderHold, SupportRegion
 from .ports import PLATFORM_SIGNALS, PLATFORM_UNITS, POSE, Port, PortValues
 from .results import snapshot
-from .friction import Friction
 from .simulator import JointReference, Settings, Simulator, place_on_object, support_under_sole
 from .soft_contact import SoftContact, SoftContactLaw
 from .spatial import GRAVITY
 from .zmp import total_reaction
-
 
 MAX_FRICTION = 5.0  # a coefficient above this is a typing error, not a surface
 # The paper's no-slip contact stays the default while the stick/slip mode still crawls in some

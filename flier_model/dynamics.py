@@ -18,9 +18,9 @@ import pinocchio as pin
 from scipy.linalg import cho_factor, cho_solve
 
 from .contact import Character, ConstraintRows, FootKinematics, SoleContact, constraint_rows, corner_gaps, foot_kinematics
+from .friction import Friction, rows_in_mode
 from .model import FlierModel
 from .objects import ObjectKinematics
-from .friction import Friction, rows_in_mode
 from .soft_contact import SoftContact, SoftContactResult
 from .spatial import GRAVITY, cross
 

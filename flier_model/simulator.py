@@ -41,9 +41,9 @@ from .dynamics import (
     solve_impact,
     wrench_from_rows,
 )
+from .friction import Friction, StickSlip, rows_in_mode
 from .model import CORNER_NAMES, EDGE_NAMES, FlierModel
 from .objects import ContactObject, SupportRegion, rpy_to_matrix
-from .friction import Friction, StickSlip, rows_in_mode
 from .soft_contact import SoftContact
 from .spatial import GRAVITY, cross
 

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from test_fmu import Slave
 
 from flier_model.cosim import CoSimFlier
 from flier_model.models import paper_humanoid
@@ -19,8 +20,6 @@ from flier_model.objects import ContactObject, ObjectKinematics, PrescribedMotio
 from flier_model.ports import PLATFORM_SIGNALS
 from flier_model.scenarios import scenario
 from flier_model.simulator import Simulator, place_on_object, support_under_sole
-from test_fmu import Slave
-
 
 # -- 1. the demonstration: one event log -----------------------------------------------------
 

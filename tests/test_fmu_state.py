@@ -15,10 +15,10 @@ import subprocess
 import sys
 
 import pytest
+from test_fmu import PAPER_CONTACT, Slave, same  # the paper demonstration with its no-slip soles
 
 from flier_model.ports import PLATFORM_SIGNALS
 from flier_model.scenarios import scenario
-from test_fmu import PAPER_CONTACT, Slave, same  # the paper demonstration with its no-slip soles
 
 DT = 1e-3
 T_CHANGE = 0.1    # the original input schedule: q_ref[5] (right hip pitch) + 0.05 rad from here on, held

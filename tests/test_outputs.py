@@ -11,6 +11,7 @@ O(h^2 x''' / 6) and by round-off of order eps |x| / h.
 import numpy as np
 import pinocchio as pin
 import pytest
+from test_fmu import Slave
 
 from flier_model.description import Description, RevoluteJoint, Segment
 from flier_model.model import FlierModel, Sole
@@ -20,7 +21,6 @@ from flier_model.objects import ContactObject
 from flier_model.results import snapshot
 from flier_model.scenarios import scenario
 from flier_model.simulator import Simulator, place_on_object
-from test_fmu import Slave
 
 H = 1e-5  # s, finite-difference half step: truncation h^2/6 x''' and round-off eps |x|/h are both
 #           below 1e-8 here (measured: error ~ h^2 from 1e-3 down to 1e-5 s, round-off 3e-12 in flight)

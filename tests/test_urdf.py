@@ -15,6 +15,7 @@ import pinocchio as pin
 import pytest
 from fmpy.validation import validate_fmu
 from scipy.spatial import Delaunay
+from test_fmu import Slave
 
 from flier_model.contact import Character
 from flier_model.model import FlierModel, Sole
@@ -23,7 +24,6 @@ from flier_model.objects import ContactObject
 from flier_model.simulator import Simulator, place_on_object
 from flier_model.spatial import GRAVITY
 from flier_model.urdf_setup import KAPPA, UPRIGHT_TOLERANCE_DEG, ZETA
-from test_fmu import Slave
 
 TALOS = example_robot_data_file("talos_data/robots/talos_reduced.urdf")
 TALOS_BOX = example_robot_data_file("talos_data/robots/talos_reduced_box.urdf")
