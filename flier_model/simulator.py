@@ -559,6 +559,14 @@ class Simulator:
                 self._resolve_paradox(i, c, paradox)
                 return True
             proposal = mode.consistent(c, i, ev, tol)
+            if proposal is not None and self._just_stuck(i):
+                # it stuck a moment ago because its slip stopped at once, and sticking is
+                # inconsistent again: no slip direction the dynamics follow (stick/slip chatter)
+                self._resolve_paradox(i, c, f"no consistent friction mode at {self.model.soles[i].name}: it "
+                                      "sticks outside the friction cone, and a slip against the tangential "
+                                      "reaction stops at once (the slip direction the dynamics would follow "
+                                      "is not that one)")
+                return True
             if proposal is not None:
                 self.contacts[i], detail = proposal
                 self._log("slip", i, c.character, **detail)
@@ -568,6 +576,14 @@ class Simulator:
                 self.contacts[i] = turned
                 return True
         return False
+
+    CHATTER_TIME = 1e-6  # s: a slip that stops within this is one the dynamics do not follow
+
+    def _just_stuck(self, i: int) -> bool:
+        """Whether sole i's last two log entries are a slip and a stick within CHATTER_TIME."""
+        mine = [e for e in self.events[-6:] if e.sole == self.model.soles[i].name]
+        return (len(mine) >= 2 and mine[-1].kind == "stick" and mine[-2].kind == "slip"
+                and self.t - mine[-2].t < self.CHATTER_TIME)
 
     def _resolve_paradox(self, i: int, c: SoleContact, message: str) -> None:
         if self.soft is None:
