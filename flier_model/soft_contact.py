@@ -137,14 +137,16 @@ class SoftContact:
         self.spheres = tuple(spheres)
         if not self.spheres:
             raise ValueError(f"model {model.name!r}: no soft contact spheres")
-        # flat arrays, one row a sphere, for one vectorised pass over all of them
-        spheres = sorted(self.spheres, key=lambda sph: (sph.joint, -1 if sph.sole is None else sph.sole))
-        self._joints = [int(j) for j in sorted({sph.joint for sph in spheres})]
-        self._joint_index = np.searchsorted(np.array(self._joints), [sph.joint for sph in spheres])
-        self._centers = np.array([sph.center for sph in spheres], dtype=float)
-        self.radius = np.array([sph.radius for sph in spheres], dtype=float)
-        self.links = tuple(sph.link for sph in spheres)
-        self.sole_of = np.array([-1 if sph.sole is None else sph.sole for sph in spheres])
+        keys = sorted({(s.joint, -1 if s.sole is None else s.sole) for s in self.spheres})
+        # spheres grouped by joint (and sole), for one matrix product per group
+        self._groups = []
+        for j, sole in keys:
+            mine = [s for s in self.spheres if s.joint == j and (-1 if s.sole is None else s.sole) == sole]
+            self._groups.append((j, np.array([s.center for s in mine]), np.array([s.radius for s in mine]),
+                                 tuple(s.link for s in mine), None if sole < 0 else sole))
+        self.radius = np.concatenate([g[2] for g in self._groups])
+        self.links = tuple(name for g in self._groups for name in g[3])
+        self.sole_of = np.concatenate([[-1 if g[4] is None else g[4]] * len(g[2]) for g in self._groups])
 
     @classmethod
     def of_model(cls, model: FlierModel, law: SoftContactLaw = SoftContactLaw(), *,
@@ -161,54 +163,58 @@ class SoftContact:
             raise ValueError(f"model {model.name!r} has neither segment solids nor URDF collision geometry")
         return cls(model, _above_the_soles(model, spheres) + _sole_spheres(model), law)
 
-    def _placements(self, data: pin.Data):
-        R = np.array([data.oMi[j].rotation for j in self._joints])
-        T = np.array([data.oMi[j].translation for j in self._joints])
-        return R, T
-
     def sphere_centers(self, data: pin.Data) -> np.ndarray:
         """World centres (K x 3) of every sphere; needs forwardKinematics done."""
-        R, T = self._placements(data)
-        g = self._joint_index
-        return T[g] + np.einsum("kij,kj->ki", R[g], self._centers)
+        out = []
+        for j, centers, _, _, _ in self._groups:
+            M = data.oMi[j]
+            out.append(M.translation + centers @ M.rotation.T)
+        return np.vstack(out)
 
     def evaluate(self, data: pin.Data, obj: ObjectKinematics, soft_soles=frozenset()) -> SoftContactResult:
         """Forces at the state of `data` (forwardKinematics(q, v) and computeJointJacobians
         done); the corner spheres of the soles in `soft_soles` take part."""
         pm = self.model.pin_model
+        nv = self.model.nv
         n = obj.R[:, 2]
-        R, T = self._placements(data)
-        g = self._joint_index
-        P = T[g] + np.einsum("kij,kj->ki", R[g], self._centers)
-        delta = self.radius - (P - obj.p) @ n
-        active = delta > 0
-        if self.sole_of.max() >= 0:
-            active &= (self.sole_of < 0) | np.isin(self.sole_of, list(soft_soles))
-        hit = np.nonzero(active)[0]
-        tau = np.zeros(self.model.nv)
-        if hit.size == 0:
-            return SoftContactResult(tau, np.zeros(3), np.zeros(3), (), np.zeros((0, 3)), np.zeros((0, 3)), 0.0)
+        tau = np.zeros(nv)
+        force, torque = np.zeros(3), np.zeros(3)
+        points, forces, touching = [], [], []
+        deepest = 0.0
         law = self.law
-        C = P[hit] - np.outer(self.radius[hit], n)                # lowest points of the spheres
-        f_all = np.empty((hit.size, 3))
-        for jpos in np.unique(g[hit]):
-            rows = np.nonzero(g[hit] == jpos)[0]
-            j = self._joints[jpos]
+        for j, centers, radii, links, sole in self._groups:
+            if sole is not None and sole not in soft_soles:
+                continue
+            M = data.oMi[j]
+            P = M.translation + centers @ M.rotation.T
+            delta = radii - (P - obj.p) @ n
+            hit = np.nonzero(delta > 0)[0]
+            if hit.size == 0:
+                continue
             vj = pin.getVelocity(pm, data, j, LWA)
-            r = C[rows] - T[jpos]
-            u = vj.linear + np.cross(vj.angular, r) - (obj.v + np.cross(obj.w, C[rows] - obj.p))
+            C = P[hit] - np.outer(radii[hit], n)                  # lowest points of the spheres
+            r = C - M.translation
+            v_body = vj.linear + np.cross(vj.angular, r)
+            v_obj = obj.v + np.cross(obj.w, C - obj.p)
+            u = v_body - v_obj
             un = u @ n
-            fn = law.normal_force(delta[hit][rows], -un)
+            fn = law.normal_force(delta[hit], -un)
             ut = u - np.outer(un, n)
             ft = -(law.friction * fn / np.sqrt(np.einsum("ij,ij->i", ut, ut) + law.slip_speed ** 2))[:, None] * ut
             f = np.outer(fn, n) + ft
+            fsum = f.sum(axis=0)
+            msum = np.cross(r, f).sum(axis=0)                    # about the joint origin
             J = pin.getJointJacobian(pm, data, j, LWA)
-            tau += J[:3].T @ f.sum(axis=0) + J[3:].T @ np.cross(r, f).sum(axis=0)  # moments about the joint
-            f_all[rows] = f
-        force = f_all.sum(axis=0)
-        torque = np.cross(C - obj.p, f_all).sum(axis=0)
-        touching = tuple(dict.fromkeys(self.links[k] for k in hit))
-        return SoftContactResult(tau, force, torque, touching, C, f_all, float(delta[hit].max()))
+            tau += J[:3].T @ fsum + J[3:].T @ msum
+            force += fsum
+            torque += np.cross(C - obj.p, f).sum(axis=0)
+            points.append(C)
+            forces.append(f)
+            touching.extend(links[i] for i in hit)
+            deepest = max(deepest, float(delta[hit].max()))
+        return SoftContactResult(tau, force, torque, tuple(dict.fromkeys(touching)),
+                                 np.vstack(points) if points else np.zeros((0, 3)),
+                                 np.vstack(forces) if forces else np.zeros((0, 3)), deepest)
 
     def penetration_scale(self) -> float:
         """The penetration (m) at which one sphere carries the whole body's weight: how far a
