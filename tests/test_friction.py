@@ -365,3 +365,40 @@ def test_zmp_equals_cop_while_sticking_and_slipping(ramp):
         assert np.linalg.norm(p_zmp - p_cop) < 1e-9, (t, p_zmp, p_cop)
         modes.add(slipping)
     assert modes == {True, False}
+
+
+# -- through an FMU ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("model", [0, 1])
+def test_fmu_friction_model_decides_whether_a_box_slides_on_an_accelerating_deck(model, tmp_path):
+    """A box URDF FMU resting on a deck accelerating at 2 m/s^2 with mu_s = 0.1 (the cone holds
+    only up to 0.98 m/s^2): with friction.model = 1 its sole slips, relative to the deck at
+    (a - mu_k g) t; with 0 (no slip) it is carried along and never slips."""
+    import subprocess
+    import sys
+
+    from test_fmu import Slave
+    from test_restitution import BOX_URDF
+    urdf = tmp_path / "box.urdf"
+    urdf.write_text(BOX_URDF)
+    proc = subprocess.run([sys.executable, "-m", "flier_model.cli", "build", "--urdf", str(urdf), "--dest",
+                           str(tmp_path), "--sole", "bottom:box:0.3:0.2:0,0,-0.2", "--height", "0"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    a, mu_s, mu_k, h = 2.0, 0.1, 0.08, 0.01
+    s = Slave(tmp_path / "Box.fmu").setup(**{"friction.model": model, "friction.static": mu_s,
+                                             "friction.kinetic": mu_k, "platform.ax": a}).start()
+    for k in range(20):  # the deck's motion x = a t^2 / 2, as a platform FMU would give it
+        t = k * h
+        s.set("platform.x", a * t * t / 2)
+        s.set("platform.vx", a * t)
+        s.step(h)
+    t = 20 * h
+    if model:
+        assert s.get("bottom.slip") == 1
+        # the box's own acceleration is mu_k g, the deck's a: the slip speed is (a - mu_k g) t
+        assert s.get("bottom.slip_speed") == pytest.approx((a - mu_k * g) * t, rel=1e-6)
+    else:
+        assert s.get("bottom.slip") == 0 and s.get("bottom.slip_speed") == 0.0
+        assert s.get("com.vx") == pytest.approx(a * t, rel=1e-6)  # carried with the deck
+    s.close()

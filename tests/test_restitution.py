@@ -320,9 +320,6 @@ def test_box_fmu_bounces_to_e2_times_the_drop_height(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "flier_model.cli", "build", "--urdf", str(urdf), "--dest",
                            str(tmp_path), "--sole", "bottom:box:0.3:0.2:0,0,-0.2", "--height", str(DROP)],
                           capture_output=True, text=True, timeout=300)
-    if proc.returncode != 0 and "argmax of an empty sequence" in proc.stderr:
-        pytest.xfail("issue 8: a URDF without joints cannot be built since 38c4f26 (urdf_setup.standing_posture "
-                     "takes np.argmax of the empty joint change)")
     assert proc.returncode == 0, proc.stderr
     e = 0.5
     s = Slave(tmp_path / "Box.fmu").init(restitution=e)
