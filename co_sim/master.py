@@ -570,7 +570,8 @@ def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir
                 for inst in instances.values():
                     inst.fmu.doStep(currentCommunicationPoint=float(t), communicationStepSize=float(t_next - t))
             except FMICallException:
-                bad = [f"{i.name}: {m}" for i in instances.values() for s, m in i.messages if s in ("ERROR", "FATAL")]
+                bad = [f"{i.name}: {m}" for i in instances.values() for s, m in i.messages
+                       if s in ("DISCARD", "ERROR", "FATAL")]  # a refused step says why with Discard
                 completed, message = False, f"stopped at t = {t:.6f} s: " + ("; ".join(bad[-3:]) or "an FMU refused the step")
                 break
             rows.append([float(t_next)] + _all_outputs(instances))

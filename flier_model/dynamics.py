@@ -102,7 +102,7 @@ def kinematics(model: FlierModel, data: pin.Data, q: np.ndarray, v: np.ndarray) 
 def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.ndarray,
              obj: ObjectKinematics, tau: np.ndarray, contacts, *, omega: float, zeta: float,
              soft: SoftContact | None = None, friction: Friction | None = None,
-             compliant_soles=frozenset()) -> Evaluation:
+             compliant_soles=frozenset(), walls=()) -> Evaluation:
     """Solve the dynamics at one instant: free flier when no contact, else (17)+(18).
 
     Args:
@@ -114,11 +114,12 @@ def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.n
         friction: Coulomb friction of the rigid contacts (None: no slip, the paper's contact);
             a contact whose `slip` is set takes its slip rows (friction.py).
         compliant_soles: indices of the soles in compliant contact (their corner spheres act).
+        walls: the object's walls (objects.Wall), met by the soft contact.
     """
     H, h_velocity = mass_matrix_and_velocity_bias(model, data, q, v)
     feet = kinematics(model, data, q, v)
     T = np.concatenate([np.zeros(6), tau])
-    soft_result = soft.evaluate(data, obj, compliant_soles) if soft is not None else None
+    soft_result = soft.evaluate(data, obj, compliant_soles, walls) if soft is not None else None
     if soft_result is not None:
         T = T + soft_result.generalized_force
     rows = [rows_in_mode(c, constraint_rows(fk, c, obj, v), sole, friction) if c is not None else None

@@ -36,6 +36,7 @@ import numpy as np
 
 from .contact import Character, ConstraintRows, SoleContact, free_axis_of_edge, new_contact
 from .model import Sole
+from .spatial import GRAVITY
 
 NORMAL_ROW = 2
 
@@ -229,14 +230,20 @@ class StickSlip:
         w = tangential(contact, rows, rows.s_dot, self.radius(contact, i))
         return w, float(np.linalg.norm(w))
 
-    def moving(self, contact: SoleContact, i: int, ev):
+    def absorbable_speed(self, step: float) -> float:
+        """The slip speed (m/s) friction can take from a sticking contact within `step` (s):
+        mu_s g step, the jump of an object's velocity at new inputs that it absorbs."""
+        return self.friction.static * GRAVITY * step
+
+    def moving(self, contact: SoleContact, i: int, ev, absorbed: float = 0.0):
         """(the contact slipping, log detail) if a sticking contact's point already slides
-        relative to the object (an initial or restored state with a tangential velocity), else
-        None: it slips in the direction of its velocity instead of having it projected away."""
+        relative to the object (an initial or restored state with a tangential velocity) faster
+        than `absorbed` (m/s), else None: it slips in the direction of its velocity instead of
+        having it projected away."""
         if contact.slip is not None:
             return None
         w, speed = self.slip_speed(contact, i, ev)
-        if speed <= self.TURN_SPEED:
+        if speed <= max(self.TURN_SPEED, absorbed):
             return None
         d = w / speed
         return replace(contact, slip=tuple(float(x) for x in d)), {

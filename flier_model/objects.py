@@ -139,11 +139,31 @@ class SupportRegion:
 
 
 @dataclass(frozen=True)
+class Wall:
+    """A further surface of the object, met by the soft contact only (a wall a ladder leans on,
+    a bulkhead): the plane through `point` with unit outward `normal` (object coordinates, m),
+    the whole plane [choice, as for the support surface], with its own Coulomb coefficient
+    (None: the soft law's)."""
+
+    point: tuple[float, float, float]
+    normal: tuple[float, float, float]
+    friction: float | None = None
+
+    def __post_init__(self):
+        n = np.asarray(self.normal, dtype=float)
+        if n.shape != (3,) or not np.all(np.isfinite(n)) or abs(np.linalg.norm(n) - 1.0) > 1e-12:
+            raise ValueError(f"wall normal must be a unit 3-vector, got {self.normal}")
+        if self.friction is not None and not self.friction >= 0:
+            raise ValueError(f"wall friction must be >= 0, got {self.friction}")
+
+
+@dataclass(frozen=True)
 class ContactObject:
-    """An object the flier can touch: its motion and its support region."""
+    """An object the flier can touch: its motion, its support region and its walls."""
 
     motion: ObjectMotion
     support: SupportRegion = SupportRegion()
+    walls: tuple[Wall, ...] = ()
 
     @classmethod
     def ground(cls) -> "ContactObject":

@@ -228,7 +228,7 @@ class Simulator:
         degree <= 2 about a fixed axis. Otherwise the integration restarts here, its first
         segment bounded by `until` (the next inputs will likely differ again). Returns whether
         the inputs were held."""
-        held = (_same_reference(reference, self._reference) and obj.support == self.obj.support
+        held = (_same_reference(reference, self._reference) and (obj.support, obj.walls) == (self.obj.support, self.obj.walls)
                 and all(_same_kinematics(obj.motion.at(t), self.obj.motion.at(t), self.INPUT_TOLERANCE)
                         for t in (self.t, until)))
         if held:
@@ -248,7 +248,7 @@ class Simulator:
         s = self.settings
         return evaluate(self.model, self.data, t, q, v, self.obj.motion.at(t), self.torque(t, q, v), contacts,
                         omega=s.baumgarte_omega, zeta=s.baumgarte_zeta, soft=self.soft,
-                        friction=self.friction, compliant_soles=self.compliant)
+                        friction=self.friction, compliant_soles=self.compliant, walls=self.obj.walls)
 
     def current(self) -> Evaluation:
         return self.evaluate(self.t, self.q, self.v)
@@ -535,13 +535,19 @@ class Simulator:
         raise RuntimeError(f"no consistent contact set found at t = {self.t} s")
 
     def _slip_moving_contacts(self) -> None:
-        """A sticking contact whose point slides (before the projection would zero it) slips."""
+        """A sticking contact whose point slides (before the projection would zero it) slips.
+
+        At new inputs (a co-simulation step's hold, `set_inputs`) the object's velocity jumps by
+        the old hold's error, O(h^2) for a second-order hold: a sticking contact absorbs the jump
+        (the projection) when friction could have given it over the step, a slip speed up to
+        mu_s g h [choice], instead of slipping at every communication point."""
         if not self.modes:
             return
         ev = self.current()
+        step = self._horizon - self.t if np.isfinite(self._horizon) else 0.0
         for i, c in enumerate(self.contacts):
             for mode in self.modes:
-                got = mode.moving(c, i, ev) if c is not None else None
+                got = mode.moving(c, i, ev, absorbed=mode.absorbable_speed(step)) if c is not None else None
                 if got is not None:
                     self.contacts[i], detail = got
                     self._log("slip", i, c.character, **detail)

@@ -28,6 +28,7 @@ spheres, J_i the Jacobian of the material point c_i.
 """
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -171,23 +172,27 @@ class SoftContact:
             out.append(M.translation + centers @ M.rotation.T)
         return np.vstack(out)
 
-    def evaluate(self, data: pin.Data, obj: ObjectKinematics, soft_soles=frozenset()) -> SoftContactResult:
+    def evaluate(self, data: pin.Data, obj: ObjectKinematics, soft_soles=frozenset(), walls=()) -> SoftContactResult:
         """Forces at the state of `data` (forwardKinematics(q, v) and computeJointJacobians
-        done); the corner spheres of the soles in `soft_soles` take part."""
+        done); the corner spheres of the soles in `soft_soles` take part; `walls` (objects.Wall)
+        are met as the support surface is."""
         pm = self.model.pin_model
         nv = self.model.nv
-        n = obj.R[:, 2]
+        # (a point of the plane, its normal, mu) in world: the support surface z_O = 0, then the walls
+        surfaces = [(obj.p, obj.R[:, 2], self.law.friction)]
+        surfaces += [(obj.to_world(np.asarray(w.point, dtype=float)), obj.R @ np.asarray(w.normal, dtype=float),
+                      self.law.friction if w.friction is None else w.friction) for w in walls]
         tau = np.zeros(nv)
         force, torque = np.zeros(3), np.zeros(3)
         points, forces, touching = [], [], []
         deepest = 0.0
         law = self.law
-        for j, centers, radii, links, sole in self._groups:
+        for (j, centers, radii, links, sole), (p0, n, mu) in itertools.product(self._groups, surfaces):
             if sole is not None and sole not in soft_soles:
                 continue
             M = data.oMi[j]
             P = M.translation + centers @ M.rotation.T
-            delta = radii - (P - obj.p) @ n
+            delta = radii - (P - p0) @ n
             hit = np.nonzero(delta > 0)[0]
             if hit.size == 0:
                 continue
@@ -200,7 +205,7 @@ class SoftContact:
             un = u @ n
             fn = law.normal_force(delta[hit], -un)
             ut = u - np.outer(un, n)
-            ft = -(law.friction * fn / np.sqrt(np.einsum("ij,ij->i", ut, ut) + law.slip_speed ** 2))[:, None] * ut
+            ft = -(mu * fn / np.sqrt(np.einsum("ij,ij->i", ut, ut) + law.slip_speed ** 2))[:, None] * ut
             f = np.outer(fn, n) + ft
             fsum = f.sum(axis=0)
             msum = np.cross(r, f).sum(axis=0)                    # about the joint origin

@@ -17,8 +17,10 @@ from scipy.optimize import brentq
 
 from flier_model.contact import Character
 from flier_model.friction import Friction
+from flier_model.description import Description, Segment
+from flier_model.model import FlierModel, Sole
 from flier_model.models import rigid_box
-from flier_model.objects import ContactObject, ObjectKinematics, PrescribedMotion, polynomial_motion, rpy_to_matrix
+from flier_model.objects import ContactObject, ObjectKinematics, PrescribedMotion, Wall, polynomial_motion, rpy_to_matrix
 from flier_model.simulator import Simulator, place_on_object
 from flier_model.soft_contact import SoftContact
 from flier_model.spatial import GRAVITY as g
@@ -402,3 +404,68 @@ def test_fmu_friction_model_decides_whether_a_box_slides_on_an_accelerating_deck
         assert s.get("bottom.slip") == 0 and s.get("bottom.slip_speed") == 0.0
         assert s.get("com.vx") == pytest.approx(a * t, rel=1e-6)  # carried with the deck
     s.close()
+
+
+# -- a ladder against a wall ------------------------------------------------------------------
+LADDER = dict(length=3.0, width=0.4, height=0.04, mass=10.0)
+
+
+def leaning_ladder(alpha: float, mu_s: float):
+    """A uniform ladder (a thin box, 3 m long) at alpha to the floor, its rear bottom edge on the
+    floor (rigid EDGE contact with friction) and its top end's spheres pressed into a
+    frictionless wall (soft contact, objects.Wall) by their static penetration: it starts in
+    equilibrium whenever the floor's friction can hold the wall's push. Returns the simulator
+    and mu_c, the friction the statics of this very geometry need: about the floor edge A,
+    W (x_G - x_A) = N_w z_B (N_w horizontal at the spheres' contact height z_B), and the floor
+    must give the horizontal N_w = mu_c W."""
+    L, w, h = LADDER["length"], LADDER["width"], LADDER["height"]
+    foot = 0.04  # the rigid sole: the bottom face's last 4 cm (the rest of the ladder is soft spheres)
+    ladder = FlierModel.from_description(
+        Description("ladder", [Segment("ladder", LADDER["mass"], "box", (L, w, h), (0, 0, 0))]),
+        soles=[Sole("foot", "ladder", (-(L - foot) / 2, 0, -h / 2), foot, w)])
+    ground = ContactObject.ground()
+    q, v = place_on_object(ladder, ground, orientation=(0.0, -alpha, 0.0))
+    soft = SoftContact.of_model(ladder, radius=0.01)
+    data = ladder.pin_model.createData()
+    pin.forwardKinematics(ladder.pin_model, data, q)
+    centres = np.where((soft.sole_of < 0)[:, None], soft.sphere_centers(data), -np.inf)  # the body's spheres
+    top = np.nonzero(centres[:, 0] > centres[:, 0].max() - 1e-9)[0]  # the two nearest the wall
+    assert len(top) == 2
+    x_A = data.oMi[1].act(np.array([-L / 2, 0.0, -h / 2]))[0]  # the rear bottom edge
+    x_G, z_B = q[0], centres[top[0], 2]
+    weight = LADDER["mass"] * g
+    mu_c = (x_G - x_A) / z_B
+    depth = soft.law.static_penetration(mu_c * weight / 2)  # two spheres share N_w
+    wall = Wall(point=(centres[top[0], 0] + soft.radius[top[0]] - depth, 0.0, 0.0), normal=(-1.0, 0.0, 0.0),
+                friction=0.0)
+    obj = ContactObject(ground.motion, walls=(wall,))
+    sim = Simulator(ladder, obj, q, v, friction=Friction(mu_s, 0.8 * mu_s), soft=soft)
+    assert sim.contacts[0].character == Character.EDGE
+    return sim, mu_c
+
+
+@pytest.mark.parametrize("alpha", [1.0, 1.2])
+def test_ladder_against_a_frictionless_wall_slips_when_tan_alpha_is_below_one_over_2_mu(alpha):
+    """The classic ladder: with friction mu at the floor only it slips when
+    tan(alpha) < 1 / (2 mu) (a line ladder). For this ladder, h = 4 cm thick with spheres of
+    r = 1 cm at the wall, the same statics about the floor edge give
+    mu_c = (L/2 cos - h/2 sin) / ((L - r) sin + r cos), which tends to 1 / (2 tan alpha) as h, r -> 0.
+    The test takes mu 1e-6 relative above and below mu_c: the rigid floor contact and the wall's
+    spheres at their static penetration are in equilibrium to round-off, so the reactions are
+    the statics' to ~1e-12 relative and the cone test decides at 1e-6."""
+    _, mu_c = leaning_ladder(alpha, 1.0)
+    L, h, r = LADDER["length"], LADDER["height"], 0.01
+    c, s = math.cos(alpha), math.sin(alpha)
+    assert mu_c == pytest.approx((L / 2 * c - h / 2 * s) / ((L - r) * s + r * c), rel=1e-12)
+    holding, _ = leaning_ladder(alpha, mu_c * (1 + 1e-6))
+    holding.advance(0.3)
+    assert [e.kind for e in holding.events] == [], [e.describe() for e in holding.events]
+    assert np.max(np.abs(holding.v)) < 1e-9  # still at rest
+    slipping, _ = leaning_ladder(alpha, mu_c * (1 - 1e-6))
+    q0 = slipping.q.copy()
+    slipping.advance(0.3)
+    first = slipping.events[0]
+    assert (first.kind, first.t) == ("slip", 0.0), [e.describe() for e in slipping.events]
+    assert first.detail["direction"][0] == pytest.approx(-1.0)  # the foot slides away from the wall
+    assert slipping.q[0] < q0[0] - 1e-3  # and the ladder slides down the wall
+    assert slipping.q[2] < q0[2] - 1e-3
