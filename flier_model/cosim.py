@@ -216,7 +216,7 @@ class CoSimFlier(PortValues):
     def _update_outputs(self) -> None:
         sim = self.sim
         ev = sim.current()
-        snap = snapshot(self.model, self._data, ev, sim.contacts)
+        snap = snapshot(self.model, self._data, ev, sim.contacts, sim.soft)
         for name, value in snap.items():
             if name in self.port:
                 self.values[name] = value

@@ -20,7 +20,7 @@ from scipy.linalg import cho_factor, cho_solve
 from .contact import Character, ConstraintRows, FootKinematics, SoleContact, constraint_rows, corner_gaps, foot_kinematics
 from .friction import Friction, rows_in_mode
 from .model import FlierModel
-from .objects import ObjectKinematics
+from .objects import ObjectKinematics, SupportRegion
 from .soft_contact import SoftContact, SoftContactResult
 from .spatial import GRAVITY, cross
 
@@ -63,6 +63,7 @@ class Evaluation:
     gaps: list[np.ndarray] = field(default_factory=list)
     soft: SoftContactResult | None = None  # the soft contact of the other body parts, if modelled
     contacts: list = field(default_factory=list)  # the contact set it was solved for
+    compliant: frozenset = frozenset()  # the soles in compliant contact (their corner spheres act)
 
 
 def mass_matrix_and_bias(model: FlierModel, data: pin.Data, q: np.ndarray, v: np.ndarray):
@@ -102,7 +103,7 @@ def kinematics(model: FlierModel, data: pin.Data, q: np.ndarray, v: np.ndarray) 
 def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.ndarray,
              obj: ObjectKinematics, tau: np.ndarray, contacts, *, omega: float, zeta: float,
              soft: SoftContact | None = None, friction: Friction | None = None,
-             compliant_soles=frozenset(), walls=()) -> Evaluation:
+             compliant_soles=frozenset(), walls=(), support: SupportRegion = SupportRegion.plane()) -> Evaluation:
     """Solve the dynamics at one instant: free flier when no contact, else (17)+(18).
 
     Args:
@@ -114,12 +115,12 @@ def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.n
         friction: Coulomb friction of the rigid contacts (None: no slip, the paper's contact);
             a contact whose `slip` is set takes its slip rows (friction.py).
         compliant_soles: indices of the soles in compliant contact (their corner spheres act).
-        walls: the object's walls (objects.Wall), met by the soft contact.
+        walls, support: the object's walls (objects.Wall) and support region, for the soft contact.
     """
     H, h_velocity = mass_matrix_and_velocity_bias(model, data, q, v)
     feet = kinematics(model, data, q, v)
     T = np.concatenate([np.zeros(6), tau])
-    soft_result = soft.evaluate(data, obj, compliant_soles, walls) if soft is not None else None
+    soft_result = soft.evaluate(data, obj, compliant_soles, walls, support) if soft is not None else None
     if soft_result is not None:
         T = T + soft_result.generalized_force
     rows = [rows_in_mode(c, constraint_rows(fk, c, obj, v), sole, friction) if c is not None else None
@@ -146,7 +147,8 @@ def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.n
     else:
         a = a0
     gaps = [corner_gaps(fk, obj) for fk in feet]
-    return Evaluation(t, q, v, obj, tau, a, H, feet, rows, reactions, gaps, soft_result, list(contacts))
+    return Evaluation(t, q, v, obj, tau, a, H, feet, rows, reactions, gaps, soft_result, list(contacts),
+                      frozenset(compliant_soles))
 
 
 def wrench_from_rows(rows: ConstraintRows, obj: ObjectKinematics, F: np.ndarray, p_ref: np.ndarray):

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .contact import Character, free_axis_of_edge
+from .contact import Character, character_of, free_axis_of_edge
 from .dynamics import Evaluation
 from .model import FlierModel
 from .objects import matrix_to_rpy
@@ -60,8 +60,10 @@ def slip_speed(contact, rows) -> float:
     return float(np.hypot(s_dot[0], s_dot[1]))
 
 
-def snapshot(model: FlierModel, data: pin.Data, ev: Evaluation, contacts) -> dict[str, float]:
-    """Every output quantity at one instant, by name (see README for units and frames)."""
+def snapshot(model: FlierModel, data: pin.Data, ev: Evaluation, contacts, soft_contact=None) -> dict[str, float]:
+    """Every output quantity at one instant, by name (see README for units and frames);
+    `soft_contact` (the run's SoftContact) reports a compliant sole's contact from its corner
+    spheres."""
     pm = model.pin_model
     out: dict[str, float] = {"t": float(ev.t)}
     pin.forwardKinematics(pm, data, ev.q, ev.v)
@@ -99,6 +101,8 @@ def snapshot(model: FlierModel, data: pin.Data, ev: Evaluation, contacts) -> dic
         out[f"{sole.name}.rotation"] = free_rotation(c, ev.feet[i], ev.obj)
         out[f"{sole.name}.slip"] = int(c is not None and c.slip is not None)
         out[f"{sole.name}.slip_speed"] = slip_speed(c, ev.rows[i])
+        if i in ev.compliant and soft_contact is not None and ev.soft is not None:
+            out.update(compliant_sole_report(soft_contact, ev, i))
     sole_links = {sole.link for sole in model.soles}
     touching = soft.touching if soft is not None else ()
     out["fallen"] = int(any(link not in sole_links for link in touching))
@@ -106,6 +110,26 @@ def snapshot(model: FlierModel, data: pin.Data, ev: Evaluation, contacts) -> dic
     out["soft.penetration"] = float(soft.penetration) if soft is not None else 0.0
     out["energy.kinetic"] = float(0.5 * ev.v @ ev.H @ ev.v)
     out["energy.potential"] = float(-model.total_mass * pm.gravity.linear @ com)
+    return out
+
+
+def compliant_sole_report(soft, ev: Evaluation, i: int) -> dict[str, float]:
+    """A compliant sole's outputs from its corner spheres: the character of the corners that
+    touch (as a rigid sole's), their total force and torque about the sole centre (platform
+    axes), and their mean slip speed; it slips while that is above the soft law's v_s (where
+    its friction has reached the cone)."""
+    name = soft.model.soles[i].name
+    corners, rows = soft.sole_touch(ev.soft, i)
+    ch = character_of(corners)
+    f = ev.soft.forces[rows]
+    force = f.sum(axis=0)
+    torque = np.cross(ev.soft.points[rows] - ev.feet[i].p_center, f).sum(axis=0)
+    speed = float(np.linalg.norm(ev.soft.velocities[rows], axis=1).mean()) if len(rows) else 0.0
+    RO = ev.obj.R
+    out = {f"{name}.contact": int(ch), f"{name}.m": ch.m, f"{name}.slip": int(speed > soft.law.slip_speed),
+           f"{name}.slip_speed": speed}
+    for key, val in zip(("fx", "fy", "fz", "tx", "ty", "tz"), (*(RO.T @ force), *(RO.T @ torque))):
+        out[f"{name}.{key}"] = float(val)
     return out
 
 
@@ -178,8 +202,11 @@ class Progress:
 
 
 def run_and_record(sim, t_end: float, *, dt: float = 1e-3, progress: bool | None = None, stop=None,
-                   extra=None) -> RunResult:
-    """Run a Simulator to t_end, sampling every `dt` seconds (and at t0) into a RunResult."""
+                   extra=None, past_stop=None) -> RunResult:
+    """Run a Simulator to t_end, sampling every `dt` seconds (and at t0) into a RunResult.
+
+    `past_stop(sim)`, if given, is called where `stop` ends the run; the run then goes on (from
+    that event, which stays in the log) to t_end."""
     if not (np.isfinite(t_end) and t_end > sim.t):
         raise ValueError(f"t_end must be finite and after the start time {sim.t} s, got {t_end}")
     if not (np.isfinite(dt) and dt > 0):
@@ -190,7 +217,7 @@ def run_and_record(sim, t_end: float, *, dt: float = 1e-3, progress: bool | None
     t0 = sim.t
 
     def record(ev):
-        row = snapshot(sim.model, data, ev, sim.contacts)
+        row = snapshot(sim.model, data, ev, sim.contacts, sim.soft)
         if extra is not None:
             row.update(extra(sim.model, data, ev))
         result.rows.append(row)
@@ -198,7 +225,12 @@ def run_and_record(sim, t_end: float, *, dt: float = 1e-3, progress: bool | None
 
     record(sim.current())
     n = int(np.floor((t_end - t0) / dt + 1e-9))
-    sim.advance(t_end, sample_times=t0 + dt * np.arange(1, n + 1), on_sample=record, stop=stop)
+    samples = t0 + dt * np.arange(1, n + 1)
+    sim.advance(t_end, sample_times=samples, on_sample=record, stop=stop)
+    if past_stop is not None and sim.stop_reason == "stop condition":
+        past_stop(sim)
+        sim.stop_reason = None
+        sim.advance(t_end, sample_times=samples, on_sample=record)
     bar.close()
     result.events, result.impacts = list(sim.events), list(sim.impacts)
     result.stop_reason = sim.stop_reason or "end time reached"

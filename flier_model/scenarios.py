@@ -5,7 +5,7 @@ place, so the CLI, the tests and the FMU reference results run exactly the same 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -13,9 +13,11 @@ import pinocchio as pin
 
 from .model import FlierModel
 from .models import bioloid, named, paper_humanoid
-from .models.paper_humanoid import DEMO_DROP_HEIGHT, DEMO_END_TIME, DEMO_POSTURE, DEMO_SUPPORT_MARGIN
+from .models.paper_humanoid import (DEMO_DROP_HEIGHT, DEMO_END_TIME, DEMO_FALL_END_TIME, DEMO_POSTURE,
+                                    DEMO_SUPPORT_MARGIN)
 from .objects import ContactObject
 from .results import RunResult, run_and_record
+from .soft_contact import SoftContact
 from .simulator import JointReference, Settings, Simulator, place_on_object, support_under_sole
 
 
@@ -32,13 +34,14 @@ class Scenario:
     stop_description: str = ""
     reference: JointReference | None = None
     extra: Callable | None = None  # (model, data, ev) -> {name: value}, more output columns
+    past_stop: Callable | None = None  # (simulator) -> None: what changes where `stop` fires; the run goes on
 
     def simulator(self, settings: Settings = Settings()) -> Simulator:
         return Simulator(self.model, self.obj, self.q, self.v, settings=settings, reference=self.reference)
 
     def run(self, *, dt: float = 1e-3, t_end: float | None = None, progress: bool | None = None) -> RunResult:
         result = run_and_record(self.simulator(), self.t_end if t_end is None else t_end, dt=dt,
-                                progress=progress, stop=self.stop, extra=self.extra)
+                                progress=progress, stop=self.stop, extra=self.extra, past_stop=self.past_stop)
         result.meta = {"scenario": self.name, "model": self.model.name, "object_still": self.obj.motion.is_still(),
                        "soles": [s.name for s in self.model.soles], "stop": self.stop_description}
         return result
@@ -59,6 +62,21 @@ def paper_drop() -> Scenario:
     return Scenario("paper-drop", model, obj, q, v, DEMO_END_TIME, paper_drop.__doc__, stop,
                     f"the torso mass centre falls below {fallen:.3f} m (the body would hit the support "
                     f"with links that carry no contact model), or t = {DEMO_END_TIME} s")
+
+
+def paper_fall() -> Scenario:
+    """Sec. 7 run on past its documented stop: the same drop, the same run to that stop; from
+    there the support's plane is soft floor for every body part (soft_contact.py, the soles'
+    corner spheres outside the sole's support region) until the humanoid lies at rest on it."""
+    drop = paper_drop()
+    soft = SoftContact.of_model(drop.model)
+
+    def on_the_floor(sim: Simulator) -> None:
+        sim.set_soft(soft)
+
+    return replace(drop, name="paper-fall", t_end=DEMO_FALL_END_TIME, description=paper_fall.__doc__,
+                   stop_description=f"the documented stop ({drop.stop_description.split(',')[0]}), then on "
+                   f"with soft contact to t = {DEMO_FALL_END_TIME} s", past_stop=on_the_floor)
 
 
 def bioloid_stand() -> Scenario:
@@ -100,7 +118,7 @@ def bioloid_squat() -> Scenario:
                     reference=reference, extra=hip_midpoint)
 
 
-SCENARIOS = {"paper-drop": paper_drop, "bioloid-stand": bioloid_stand, "bioloid-squat": bioloid_squat}
+SCENARIOS = {"paper-drop": paper_drop, "paper-fall": paper_fall, "bioloid-stand": bioloid_stand, "bioloid-squat": bioloid_squat}
 
 
 def scenario(name: str) -> Scenario:

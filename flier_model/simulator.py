@@ -204,6 +204,14 @@ class Simulator:
         self._cache.clear()
         self._segment = None
 
+    def set_soft(self, soft: SoftContact | None) -> None:
+        """Give the body soft contact (or take it away) from now on; the integration restarts."""
+        if soft is None and self.compliant:
+            raise ValueError("compliant soles need the soft contact model")
+        self.soft = soft
+        self._cache.clear()
+        self._segment = None
+
     @property
     def reference(self) -> JointReference:
         return self._reference
@@ -248,7 +256,8 @@ class Simulator:
         s = self.settings
         return evaluate(self.model, self.data, t, q, v, self.obj.motion.at(t), self.torque(t, q, v), contacts,
                         omega=s.baumgarte_omega, zeta=s.baumgarte_zeta, soft=self.soft,
-                        friction=self.friction, compliant_soles=self.compliant, walls=self.obj.walls)
+                        friction=self.friction, compliant_soles=self.compliant, walls=self.obj.walls,
+                        support=self.obj.support)
 
     def current(self) -> Evaluation:
         return self.evaluate(self.t, self.q, self.v)
@@ -433,8 +442,9 @@ class Simulator:
 
     def _change(self, i: int, corners: frozenset[int], kind: str, **detail) -> bool:
         """Give sole i the corner set `corners`, unless a corner it releases would be pushed into
-        the surface at once (then the change needs sliding, which is not modelled, and the
-        contact is held). Returns whether the change was made."""
+        the surface at once (without friction the change would need sliding; with it, that mode
+        of the smaller set is not consistent either): the contact is then held. Returns whether
+        the change was made."""
         c = self.contacts[i]
         before = c.character if c is not None else Character.NONE
         ev = self.current()
@@ -448,9 +458,11 @@ class Simulator:
             ev_trial = self.evaluate(self.t, self.q, self.v, trial)
             acc = corner_normal_accelerations(ev_trial.feet[i], obj, ev_trial.v, ev_trial.a)
             if min(acc[k] for k in released) < -1e-6:
+                why = ("needs sliding, which the no-slip contact does not model" if self.friction is None else
+                       "no contact set with that corner released is consistent in the contact's friction mode")
                 self.events.append(EventRecord(self.t, "held", self.model.soles[i].name, before, before,
                                                {"instead_of": kind, "reason": "a released corner would be pushed "
-                                                "into the surface (needs sliding, not modelled)", **detail}))
+                                                f"into the surface ({why})", **detail}))
                 return False
         self.contacts[i] = trial[i]
         self._log(kind, i, before, **detail)

@@ -30,14 +30,14 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 from scipy.optimize import brentq
 
 from .model import FlierModel
-from .objects import ObjectKinematics
+from .objects import ObjectKinematics, SupportRegion
 from .spatial import GRAVITY
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -121,6 +121,8 @@ class SoftContactResult:
     points: np.ndarray
     forces: np.ndarray
     penetration: float
+    spheres: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # index of each touching sphere
+    velocities: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # their slip velocities u (world)
 
 
 class SoftContact:
@@ -145,6 +147,7 @@ class SoftContact:
             mine = [s for s in self.spheres if s.joint == j and (-1 if s.sole is None else s.sole) == sole]
             self._groups.append((j, np.array([s.center for s in mine]), np.array([s.radius for s in mine]),
                                  tuple(s.link for s in mine), None if sole < 0 else sole))
+        self._first = np.cumsum([0] + [len(g[2]) for g in self._groups])[:-1]  # each group's first sphere
         self.radius = np.concatenate([g[2] for g in self._groups])
         self.links = tuple(name for g in self._groups for name in g[3])
         self.sole_of = np.concatenate([[-1 if g[4] is None else g[4]] * len(g[2]) for g in self._groups])
@@ -172,27 +175,37 @@ class SoftContact:
             out.append(M.translation + centers @ M.rotation.T)
         return np.vstack(out)
 
-    def evaluate(self, data: pin.Data, obj: ObjectKinematics, soft_soles=frozenset(), walls=()) -> SoftContactResult:
+    def evaluate(self, data: pin.Data, obj: ObjectKinematics, soft_soles=frozenset(), walls=(),
+                 support: SupportRegion = SupportRegion.plane()) -> SoftContactResult:
         """Forces at the state of `data` (forwardKinematics(q, v) and computeJointJacobians
-        done); the corner spheres of the soles in `soft_soles` take part; `walls` (objects.Wall)
-        are met as the support surface is."""
+        done); `walls` (objects.Wall) are met as the support surface is.
+
+        A sole's corner spheres act where its rigid contact does not: everywhere for the soles
+        in `soft_soles` (compliant), and for the others on the walls and outside the `support`
+        region, so that no part of a foot passes through the surface where it cannot stand."""
         pm = self.model.pin_model
         nv = self.model.nv
         # (a point of the plane, its normal, mu) in world: the support surface z_O = 0, then the walls
         surfaces = [(obj.p, obj.R[:, 2], self.law.friction)]
         surfaces += [(obj.to_world(np.asarray(w.point, dtype=float)), obj.R @ np.asarray(w.normal, dtype=float),
                       self.law.friction if w.friction is None else w.friction) for w in walls]
+        everywhere = support == SupportRegion.plane()
         tau = np.zeros(nv)
         force, torque = np.zeros(3), np.zeros(3)
         points, forces, touching = [], [], []
         deepest = 0.0
         law = self.law
-        for (j, centers, radii, links, sole), (p0, n, mu) in itertools.product(self._groups, surfaces):
-            if sole is not None and sole not in soft_soles:
+        indices, slips = [], []
+        for (g, (j, centers, radii, links, sole)), (k, (p0, n, mu)) in itertools.product(enumerate(self._groups),
+                                                                                          enumerate(surfaces)):
+            rigid_sole = sole is not None and sole not in soft_soles
+            if rigid_sole and k == 0 and everywhere:
                 continue
             M = data.oMi[j]
             P = M.translation + centers @ M.rotation.T
             delta = radii - (P - p0) @ n
+            if rigid_sole and k == 0:  # only where the rigid sole cannot stand
+                delta[[support.contains(obj.to_object(c)) for c in P]] = 0.0
             hit = np.nonzero(delta > 0)[0]
             if hit.size == 0:
                 continue
@@ -216,10 +229,22 @@ class SoftContact:
             points.append(C)
             forces.append(f)
             touching.extend(links[i] for i in hit)
+            indices.append(self._first[g] + hit)
+            slips.append(ut)
             deepest = max(deepest, float(delta[hit].max()))
         return SoftContactResult(tau, force, torque, tuple(dict.fromkeys(touching)),
                                  np.vstack(points) if points else np.zeros((0, 3)),
-                                 np.vstack(forces) if forces else np.zeros((0, 3)), deepest)
+                                 np.vstack(forces) if forces else np.zeros((0, 3)), deepest,
+                                 np.concatenate(indices) if indices else np.zeros(0, dtype=int),
+                                 np.vstack(slips) if slips else np.zeros((0, 3)))
+
+    def sole_touch(self, result: SoftContactResult, i: int) -> tuple[frozenset[int], np.ndarray]:
+        """Sole i's corner spheres in `result`: (the corners they touch at, numbered as the
+        sole's corners; the rows of `result.points`/`forces`/`velocities` that are theirs)."""
+        mine = np.nonzero(self.sole_of == i)[0]  # its four corner spheres, in corner order
+        rows = np.nonzero(np.isin(result.spheres, mine))[0]
+        corners = frozenset(int(np.searchsorted(mine, result.spheres[r])) for r in rows)
+        return corners, rows
 
     def penetration_scale(self) -> float:
         """The penetration (m) at which one sphere carries the whole body's weight: how far a

@@ -17,6 +17,7 @@ from flier_model.friction import Friction
 from flier_model.models import paper_humanoid, rigid_box
 from flier_model.models.paper_humanoid import DEMO_POSTURE
 from flier_model.objects import ContactObject, polynomial_motion
+from flier_model.results import run_and_record
 from flier_model.simulator import Simulator, place_on_object
 from flier_model.soft_contact import SoftContact, SoftContactLaw
 from flier_model.spatial import GRAVITY as g
@@ -99,6 +100,34 @@ def test_drop_on_free_falling_deck_rebounds_with_the_laws_restitution(v_in):
     # separation with steps straddling them, which its error estimate underrates; measured
     # 1e-9 (v_in = 1) and 3e-7 (v_in = 0.3) at rtol 1e-10.
     assert v_out[0] / v_in == pytest.approx(e, rel=1e-6)
+
+
+def test_a_compliant_sole_reports_its_contact_force_and_slip():
+    """A box on its compliant sole, launched at 1 m/s along x: its outputs say FULL contact
+    (four corner spheres), slipping while its speed is above the law's v_s = 0.01 m/s, with the
+    friction force mu F_n (regularised: mu u / sqrt(u^2 + v_s^2), 5e-5 below mu at 1 m/s) and
+    the speed of the box (it barely pitches: 1e-3); at rest the normal force is the weight.
+    (Dissipation 20 s/m, as above: with the default 1 s/m the 2 kg box rattles on its spheres
+    at 50 Hz for seconds.)"""
+    box = rigid_box(**BOX)
+    soft = SoftContact.of_model(box, SoftContactLaw(dissipation=20.0))
+    obj = ContactObject.ground()
+    q, v = place_on_object(box, obj, height=0.0)
+    v[0] = 1.0
+    sim = Simulator(box, obj, q, v, soft=soft, compliant_soles=SOLE)
+    rows = run_and_record(sim, 0.5, dt=0.01, progress=False).rows
+    mu = soft.law.friction
+    sliding = [r for r in rows if 0.02 <= r["t"] <= 0.1]  # settled into the surface, still fast
+    for r in sliding:
+        assert (r["bottom.contact"], r["bottom.m"], r["bottom.slip"]) == (1, 6, 1), r["t"]
+        assert r["bottom.slip_speed"] == pytest.approx(r["base.vx"], rel=1e-3)
+        assert r["bottom.fx"] / r["bottom.fz"] == pytest.approx(-mu, rel=1e-3)
+    at_rest = rows[-1]
+    assert (at_rest["bottom.contact"], at_rest["bottom.slip"]) == (1, 0)
+    assert at_rest["bottom.slip_speed"] < 1e-6
+    assert at_rest["bottom.fz"] == pytest.approx(BOX["mass"] * g, rel=1e-6)
+    # the box slid about v0^2 / (2 mu g) = 8.5 cm (a little more: the friction fades below v_s)
+    assert 0.085 < at_rest["base.x"] - q[0] < 0.09
 
 
 class Crawl:

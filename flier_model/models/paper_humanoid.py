@@ -42,6 +42,7 @@ THIGH_RADIUS, SHANK_RADIUS, ARM_RADIUS = 0.07, 0.05, 0.04  # m, uniform cylinder
 DEMO_DROP_HEIGHT = 0.1034    # m, sole above the support (Sec. 7)
 DEMO_SUPPORT_MARGIN = 0.001  # m: the support ends this far beyond the right sole's left edge
 DEMO_END_TIME = 2.0          # s
+DEMO_FALL_END_TIME = 3.5     # s: the demonstration run on until the body lies at rest (paper-fall)
 DEMO_POSTURE = (
     0.10, 0.0,                                  # q1 waist pitch, q2 waist roll
     0.0, 0.03, -0.075, 0.15, -0.105, -0.03,     # q3..q8 right leg
