@@ -22,6 +22,9 @@ demo: $(STAMP)
 	$(VENV)/bin/flier verify --out results/verify
 	$(VENV)/bin/flier plot results/paper-drop
 	$(VENV)/bin/flier report results/paper-drop
+	$(VENV)/bin/flier simulate paper-fall --out results/paper-fall
+	$(VENV)/bin/flier plot results/paper-fall
+	$(VENV)/bin/flier report results/paper-fall
 
 # The report test opens the HTML report in Debian's chromium: `chromium` installs it when it is
 # missing (as root or with sudo), or stops at once with the command that does. It comes first,

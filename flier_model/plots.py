@@ -164,12 +164,16 @@ def filmstrip(result: Result, model, *, frames: int = 8):
     """Fig. 8: the body at the event instants and between, front (y-z) and side (x-z) views."""
     plt = _pyplot()
     t = result.t
-    marks = sorted({float(e["t"]) for e in result.events if e["kind"] not in ("settle",)} | {float(t[0]), float(t[-1])})
-    while len(marks) < frames:  # fill the longest gaps
-        gaps = np.diff(marks)
-        i = int(np.argmax(gaps))
-        marks.insert(i + 1, marks[i] + gaps[i] / 2)
-    idx = sorted({int(np.argmin(np.abs(t - m))) for m in marks})[:frames]  # one frame per sample
+    events = sorted({float(e["t"]) for e in result.events if e["kind"] not in ("settle",)})
+    # frames spread over the whole run, first and last sample included, each moved to an event
+    # instant within half a spacing (a fall's end is shown however many events its start has)
+    targets = np.linspace(float(t[0]), float(t[-1]), frames)
+    half = (targets[1] - targets[0]) / 2 if frames > 1 else np.inf
+    marks = [targets[0], targets[-1]]
+    for target in targets[1:-1]:
+        near = [e for e in events if abs(e - target) < half]
+        marks.append(min(near, key=lambda e: abs(e - target)) if near else target)
+    idx = sorted({int(np.argmin(np.abs(t - m))) for m in marks})  # one frame per sample
     fig, axes = plt.subplots(2, len(idx), figsize=(1.6 * len(idx) + 1, 6), squeeze=False)
     size = _body_size(result)
     for col, k in enumerate(idx):
@@ -338,14 +342,19 @@ def _png_data_uri(fig) -> str:
 
 
 def report(result: Result, path: str | Path | None = None) -> Path:
-    """One self-contained HTML page: event table, Table 1, every figure, the animation."""
+    """One self-contained HTML page: the animation and every figure first, then the event
+    table and Table 1."""
     plt = _pyplot()
     path = Path(path) if path else result.path / "report.html"
     gif = animation(result, result.path / "animation.gif")
     gif_uri = "data:image/gif;base64," + base64.b64encode(gif.read_bytes()).decode()
     parts = [f"<h1>{html.escape(result.meta.get('scenario', result.path.name))}</h1>",
              f"<p>model: {html.escape(result.meta.get('model', '?'))}; stop: {html.escape(result.meta.get('stop_reason', ''))}</p>",
-             "<h2>Event log</h2><table><tr><th>t (s)</th><th>event</th><th>sole</th><th>before</th><th>after</th></tr>"]
+             f'<h2>Animation</h2><img class="figure" alt="animation" src="{gif_uri}">']
+    for name, fig in figures(result).items():
+        parts.append(f'<h2>{html.escape(name)}</h2><img class="figure" alt="{html.escape(name)}" src="{_png_data_uri(fig)}">')
+        plt.close(fig)
+    parts.append("<h2>Event log</h2><table><tr><th>t (s)</th><th>event</th><th>sole</th><th>before</th><th>after</th></tr>")
     for e in result.events:
         parts.append("<tr>" + "".join(f"<td>{html.escape(str(e[k]))}</td>" for k in ("t", "kind", "sole", "before", "after")) + "</tr>")
     parts.append("</table>")
@@ -357,10 +366,6 @@ def report(result: Result, path: str | Path | None = None) -> Path:
         parts.append("</table><table><tr><th>velocity jump</th><th>value</th></tr>")
         parts += [f"<tr><td>{html.escape(a)}</td><td>{b:.4f}</td></tr>" for a, b in t1["velocity_jump"]]
         parts.append(f"</table><p>kinetic energy lost: {t1['energy_lost']:.4f} J</p>")
-    parts.append(f'<h2>Animation</h2><img class="figure" alt="animation" src="{gif_uri}">')
-    for name, fig in figures(result).items():
-        parts.append(f'<h2>{html.escape(name)}</h2><img class="figure" alt="{html.escape(name)}" src="{_png_data_uri(fig)}">')
-        plt.close(fig)
     page = ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>flier report</title><style>"
             "body{font-family:sans-serif;max-width:1200px;margin:auto}table{border-collapse:collapse;margin:8px 0}"
             "td,th{border:1px solid #ccc;padding:2px 6px;font-size:13px}img.figure{max-width:100%}</style></head><body>"

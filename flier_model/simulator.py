@@ -407,15 +407,19 @@ class Simulator:
     STUCK_EVENTS = 12
 
     def _stop_if_stuck(self) -> None:
-        """Stop when contact changes repeat at one instant: release and re-touch alternate
-        because the contact would have to slide (a tangential reaction without a normal one),
-        and sliding is not modelled. The log says so."""
+        """Contact changes that repeat at one instant (release and re-touch alternate: without
+        friction the contact would have to slide, a tangential reaction without a normal one;
+        with it, no mode of the rigid contact is consistent): the sole goes on in compliant
+        contact when the body has soft contact [choice, as for Painleve's paradox], else the
+        run stops. The log says which."""
         recent = self.events[-self.STUCK_EVENTS:]
-        if len(recent) == self.STUCK_EVENTS and recent[-1].t - recent[0].t < 1e-9:
-            self.stop_reason = ("contact cannot continue without sliding (tangential reaction with zero normal "
-                                "reaction); sliding is not modelled")
-            self.events.append(EventRecord(self.t, "stop", recent[-1].sole, recent[-1].after, recent[-1].after,
-                                           {"reason": self.stop_reason}))
+        if not (len(recent) == self.STUCK_EVENTS and recent[-1].t - recent[0].t < 1e-9):
+            return
+        why = ("contact cannot continue without sliding (tangential reaction with zero normal reaction), "
+               "which the no-slip contact does not model" if self.friction is None else
+               "no consistent rigid contact: release and re-touch alternate at one instant")
+        i = self.model.sole_index[recent[-1].sole]
+        self._resolve_paradox(i, self.contacts[i], why, kind="compliant")
 
     def _handle(self, tag) -> None:
         kind, i, k = tag
@@ -603,15 +607,18 @@ class Simulator:
         return (len(mine) >= 2 and mine[-1].kind == "stick" and mine[-2].kind == "slip"
                 and self.t - mine[-2].t < self.CHATTER_TIME)
 
-    def _resolve_paradox(self, i: int, c: SoleContact, message: str) -> None:
+    def _resolve_paradox(self, i: int, c: SoleContact | None, message: str, kind: str = "painleve") -> None:
+        """Sole i has no consistent rigid contact: it goes on in compliant contact when the body
+        has soft contact (an event of `kind`), else the run stops; the log says which and why."""
+        before = c.character if c is not None else Character.NONE
         if self.soft is None:
             self.stop_reason = message + "; give the simulator a soft contact model to go on"
-            self.events.append(EventRecord(self.t, "stop", self.model.soles[i].name, c.character, c.character,
+            self.events.append(EventRecord(self.t, "stop", self.model.soles[i].name, before, before,
                                            {"reason": self.stop_reason}))
             return
         self.contacts[i] = None
         self.compliant = self.compliant | {i}
-        self.events.append(EventRecord(self.t, "painleve", self.model.soles[i].name, c.character, Character.NONE,
+        self.events.append(EventRecord(self.t, kind, self.model.soles[i].name, before, Character.NONE,
                                        {"reason": message, "resolution": "the sole goes on in compliant contact "
                                         "(spheres at its corners, soft_contact.py)"}))
 

@@ -139,6 +139,8 @@ def test_figures_shade_the_phases_of_the_event_log_and_table1_is_the_impact(demo
     values = [float(cells[(k, 1)].get_text().get_text()) for k in range(1, 7)]
     want = imp["sole_impulses"]["right_foot"]["force"] + imp["sole_impulses"]["right_foot"]["torque"]
     assert np.allclose(values, want, atol=1e-4)
+    titles = [ax.get_title() for ax in figs["fig08_filmstrip"].axes if ax.get_title()]
+    assert titles[0] == f"t = {result.t[0]:.3f} s" and titles[-1] == f"t = {result.t[-1]:.3f} s"  # the whole run
     for fig in figs.values():
         _pyplot().close(fig)
     paths = write_figures(result)
@@ -159,6 +161,7 @@ def test_report_is_self_contained_and_loads_in_headless_chromium(demo_dir):
     page = path.read_text()
     assert "http://" not in page and "https://" not in page and "src=\"data:image/gif;base64," in page
     assert page.count("<tr>") > 20 and "Table 1" in page
+    assert page.index("<img ") < page.index("<table>")  # users look before they read
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     assert chromium, "Debian's chromium is needed for this test: apt-get install chromium (make test installs it: .ci/ensure-chromium)"
     proc = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",

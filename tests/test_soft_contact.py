@@ -194,3 +194,31 @@ def test_humanoid_fall_ends_lying_at_rest_on_its_spheres():
     # at rest the reactions (rigid soles and soft spheres) carry the weight: 1e-3 relative
     f, _ = total_reaction(ev, ev.obj.p)
     assert np.linalg.norm(f - np.array([0.0, 0.0, m * g])) < 1e-3 * m * g, f
+
+
+def test_the_papers_demonstration_runs_on_past_its_stop_to_lying_at_rest():
+    """paper-fall: the demonstration's run, the same to its documented stop (every event of the
+    pinned reference to 1e-9 s), then on with soft contact: it lands, lies at rest on the
+    support, and no sample has a sphere deeper than one sphere storing the whole fall's energy
+    (`impact_penetration_bound`, the mass centre's height: 5.4 cm; measured 3.0 cm at landing),
+    or, at rest, deeper than one sphere carrying the whole weight (3.8 mm; measured 1.6 mm)."""
+    from flier_model import reference
+    from flier_model.scenarios import scenario
+
+    fall = scenario("paper-fall")
+    result = fall.run(dt=0.01, progress=False)
+    assert result.stop_reason == "end time reached", result.stop_reason
+    pinned = [p for p in reference.read(reference.path_of("paper_drop")) if p.quantity.startswith("event[")]
+    assert [round(e.t, 9) for e in result.events[:len(pinned)]] == [round(p.value, 9) for p in pinned]
+    assert result.events[len(pinned) - 1].kind == "stop"  # the documented stop, logged; the run goes on
+    soft = SoftContact.of_model(fall.model)
+    pm = fall.model.pin_model
+    com_height = pin.centerOfMass(pm, pm.createData(), fall.q)[2]
+    bound = soft.impact_penetration_bound(com_height)
+    deepest = max(r["soft.penetration"] for r in result.rows)
+    assert 0.01 < deepest < bound, (deepest, bound)  # it did land on its spheres
+    last = result.rows[-1]
+    assert last["soft.penetration"] < soft.penetration_scale()
+    assert last["fallen"] == 1 and last["com.z"] < 0.3   # lying
+    m = fall.model.total_mass
+    assert last["energy.kinetic"] < 1e-3 * m * g * 0.01   # at rest: below the weight's work over 10 um
