@@ -1,0 +1,642 @@
+"""The speed benchmark of issue 10 (a script, never a timed test): targets B1-B4 as ratios
+measured side by side in one run, best of N repetitions (the machine is shared: timings are
+noisy, so every target is a ratio of two things measured in the same run, interleaved).
+
+    make bench                                   # installs mujoco, builds the FMUs, runs this
+    python benchmarks/bench.py [--quick] [--only B1,B3] [--repeat N] [--b2-seconds S]
+
+The FMUs are built from this tree into a temporary folder first (`fmu_src/build.py`), so the
+FMU and the library run the same code (`--fmu-dir DIR` uses FMUs built already).
+
+B1  The paper demonstration (`co_sim/cases/paper_drop.toml`: Flier.fmu with friction.model = 0,
+    the paper's no-slip soles, its stop time 1.2 s) through fmpy at 1 ms communication steps
+    (one doStep per step, no getReal: MuJoCo's side reads nothing either), wall time per
+    simulated second, against MuJoCo stepping the same humanoid at a 1 ms time step (one
+    mj_step call per step from Python, as a master steps). MuJoCo is made fair thus
+    (benchmarks/mujoco_humanoid.py): the same model (the URDF the flier exports, loaded by
+    MuJoCo's URDF importer, free joint on the trunk, the massless inter-axis links bounded to
+    1e-6 kg); the same initial state (the scenario's q, v, mapped joint by joint by name: the
+    drop of 0.1034 m, the demonstration posture); the same PD law (22) as one position
+    actuator per joint with kp = k, kv = b (Table 3 gains, ctrl = q_ref, no limits); a box of
+    the sole's size (0.24 x 0.10 m, lower face on the sole) on the right foot on a plane (the
+    demonstration's support is under the right sole only; every other geom is dropped); the
+    same duration; gravity 9.81; integrator implicitfast (MuJoCo's advice for velocity-dependent
+    actuator forces; Euler is printed beside it). Ratio = flier / MuJoCo, target <= 1.5
+    (moonshot <= 1).
+B2  The humanoid standing on ShipDeck.fmu in sea state 5 (`co_sim/cases/ship_sea_state_5.toml`)
+    at 10 ms communication steps, friction.model = 1 (stick/slip soles) and the FMU's soft
+    contact (Hunt-Crossley spheres on every link, always on in the FMU), through the project's
+    master (`co_sim.master.run_case`, outputs of every FMU read at every step, results.csv
+    written), shortened to --b2-seconds. Real-time factor = simulated s / wall s of the
+    stepping: (T - h) / (wall(T) - wall(h)), the run of one step h taking the instantiation
+    and initialisation away; the whole run's T / wall(T) is printed beside it. Target >= 20
+    (moonshot 50).
+B3  Work-precision: (i) the free-fall touch-down instant of the demonstration's drop against
+    sqrt(2 h / g) (h = 0.1034 m, the right sole level; runs of 0.15 s, i.e. with the impact and
+    5 ms of contact); (ii) the energy drift over 1 s of flight (10 m above the ground, gravity
+    on) with the joints swinging (1 rad/s alternating signs at the start) on conservative
+    springs (the PD law with b = 0, k = Table 3, about the demonstration posture): error =
+    max |E(t) - E(0)| / E_swing over 100 samples, E = kinetic + m g z_com + sum k/2 (q -
+    q_ref)^2, E_swing = E_kin(0) (24.9 J; the fall exchanges about 3.4 kJ of potential energy,
+    so an integrator that is not exact for a free fall shows it). The flier: the library's
+    Simulator at Settings.rtol from 1e-3 to 1e-12 (atol = rtol / 10). MuJoCo: time steps from
+    2 ms down to 1 us for Euler, implicitfast and RK4; its touch-down instant is the first step
+    end at which the sole's lowest corner is at or below the plane ("step"), or linearly
+    interpolated between the two step ends around it ("interp", a post-processing MuJoCo does
+    not do itself); energy from MuJoCo's own data.energy (joint springs as joint stiffness).
+    For each error level 1e-3, 1e-4, 1e-6: the wall time of the cheapest setting in the sweep
+    that reaches it ("not reached" when none does); MuJoCo timed by mj_step with nstep (its
+    cheapest way), the flier by one Simulator.advance call (accuracy and timing in separate
+    runs, so sampling is not timed on either side). A method's sweep stops once it has reached
+    1e-6 (after at least 3 settings). No target: informative.
+B4  The FMU's cost over the bare library on the same case: the FMU timing of B1 against
+    `scenario("paper-drop").run(dt=1e-3, t_end=1.2)` (the library recording every output at
+    every 1 ms, as the FMU computes its outputs at every step). Target <= 1.1.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+# the flier's package first, from this tree (a loaded FMU then uses the same modules)
+import flier_model  # noqa: E402
+from flier_model.spatial import GRAVITY  # noqa: E402
+
+try:
+    from tqdm import tqdm
+except ImportError:  # `make bench` installs tqdm; without it, no progress bars
+    class tqdm:  # noqa: N801 - the same interface, silent
+        def __init__(self, iterable=None, **_):
+            self.iterable = iterable
+
+        def __iter__(self):
+            return iter(self.iterable)
+
+        def update(self, n=1):
+            pass
+
+        def close(self):
+            pass
+
+PAPER_CASE = ROOT / "co_sim" / "cases" / "paper_drop.toml"
+SHIP_CASE = ROOT / "co_sim" / "cases" / "ship_sea_state_5.toml"
+LEVELS = (1e-3, 1e-4, 1e-6)
+TARGETS = {"B1": ("<=", 1.5, 1.0), "B2": (">=", 20.0, 50.0), "B4": ("<=", 1.1, None)}
+
+
+def progress(iterable=None, **kw):
+    kw.setdefault("leave", False)
+    kw.setdefault("file", sys.stderr)
+    kw.setdefault("mininterval", 0.5)
+    kw.setdefault("dynamic_ncols", True)
+    kw.setdefault("disable", not sys.stderr.isatty())
+    return tqdm(iterable, **kw)
+
+
+def note(text: str) -> None:
+    print(text, flush=True)
+
+
+# -- the machine -------------------------------------------------------------------------------
+def machine() -> list[str]:
+    cpu = platform.processor() or "?"
+    try:
+        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    try:
+        load = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        load = "?"
+    versions = [f"Python {platform.python_version()}"]
+    for mod in ("numpy", "scipy", "pinocchio", "fmpy", "pythonfmu", "mujoco"):
+        try:
+            versions.append(f"{mod} {__import__(mod).__version__}")
+        except Exception:  # noqa: BLE001 - a missing package is reported, not fatal
+            versions.append(f"{mod} (not installed)")
+    try:
+        commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True).stdout.strip()
+        commit += " (with uncommitted changes)" if dirty else ""
+    except (OSError, subprocess.CalledProcessError):
+        commit = "?"
+    return [f"machine: {cpu}, {os.cpu_count()} cores, load average {load} ({platform.system()} {platform.machine()})",
+            "versions: " + ", ".join(versions),
+            f"flier: {ROOT} at {commit}"]
+
+
+def have_mujoco() -> bool:
+    try:
+        import mujoco  # noqa: F401
+        return True
+    except ImportError:
+        return False
+
+
+# -- FMUs ---------------------------------------------------------------------------------------
+def build_fmus(dest: Path) -> Path:
+    from fmu_src.build import build_all
+    build_all(dest)
+    return dest
+
+
+class Slave:
+    """An FMU instance through fmpy, parameters set by name (scalars of a case file)."""
+
+    def __init__(self, path: Path, parameters: dict, stop: float):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+
+        md = read_model_description(str(path))
+        self.unzip = extract(str(path))
+        self.vars = {v.name: v for v in md.modelVariables}
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                             instanceName="bench")
+        self.fmu.instantiate()
+        self.fmu.setupExperiment(startTime=0.0, stopTime=stop)
+        self.fmu.enterInitializationMode()
+        for name, value in parameters.items():
+            v = self.vars[name]
+            if v.type == "Real":
+                self.fmu.setReal([v.valueReference], [float(value)])
+            else:
+                self.fmu.setInteger([v.valueReference], [int(value)])
+        self.fmu.exitInitializationMode()
+
+    def real(self, name: str) -> float:
+        return self.fmu.getReal([self.vars[name].valueReference])[0]
+
+    def integer(self, name: str) -> int:
+        return self.fmu.getInteger([self.vars[name].valueReference])[0]
+
+    def close(self) -> None:
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+        shutil.rmtree(self.unzip, ignore_errors=True)
+
+
+def paper_case() -> dict:
+    case = tomllib.loads(PAPER_CASE.read_text())
+    (flier,) = [f for f in case["fmu"] if Path(f["path"]).stem == "Flier"]
+    params = dict(flier.get("parameters", {}))
+    assert all(isinstance(v, (int, float)) for v in params.values()), "the paper case has scalar parameters"
+    return {"stop": float(case["stop_time"]), "step": float(case["step"]), "parameters": params}
+
+
+# -- B1 / B4 --------------------------------------------------------------------------------------
+def time_fmu_paper_drop(fmu_dir: Path, seconds: float, step: float, parameters: dict) -> tuple[float, dict]:
+    slave = Slave(fmu_dir / "Flier.fmu", parameters, seconds)
+    n = int(round(seconds / step))
+    do_step = slave.fmu.doStep
+    bar = progress(total=n, desc="B1 Flier.fmu", unit="step")
+    start = time.perf_counter()
+    for k in range(n):
+        do_step(currentCommunicationPoint=k * step, communicationStepSize=step)
+        if k % 50 == 49:
+            bar.update(50)
+    wall = time.perf_counter() - start
+    bar.close()
+    info = {"impacts": slave.integer("impacts"), "events": slave.integer("events"), "z": slave.real("base.z"),
+            "first_impact": None}
+    slave.close()
+    return wall / seconds, info
+
+
+def time_library_paper_drop(seconds: float, step: float) -> tuple[float, dict]:
+    from flier_model.scenarios import scenario
+
+    s = scenario("paper-drop")
+    start = time.perf_counter()
+    result = s.run(dt=step, t_end=seconds, progress=False)
+    wall = time.perf_counter() - start
+    impacts = [e for e in result.events if e.kind == "impact"]
+    z = result.column("base.z")[-1] if hasattr(result, "column") else float("nan")
+    return wall / seconds, {"impacts": len(result.impacts), "events": len(result.events), "z": float(z),
+                            "first_impact": impacts[0].t if impacts else None}
+
+
+def mujoco_paper_drop(seconds: float, step: float, integrator: str) -> tuple[float, dict]:
+    from flier_model.scenarios import scenario
+    from mujoco_humanoid import MujocoHumanoid
+
+    s = scenario("paper-drop")
+    h = MujocoHumanoid(s.model, timestep=step, integrator=integrator, colliding_soles=["right_foot"])
+    h.set_state(s.q, s.v)
+    mj, model, data = h.mj, h.model, h.data
+    n = int(round(seconds / step))
+    start = time.perf_counter()
+    for _ in range(n):
+        mj.mj_step(model, data)
+    wall = time.perf_counter() - start
+    # the torso mass centre's height, as the flier's base.z output
+    mj.mj_kinematics(model, data)
+    z = float(data.xipos[model.body("trunk").id][2])
+    return wall / seconds, {"z": z}
+
+
+def bench_b1_b4(fmu_dir: Path, seconds: float, repeat: int, parts: set, mujoco_ok: bool) -> dict:
+    case = paper_case()
+    seconds = min(seconds, case["stop"])
+    step = case["step"]
+    runs: dict[str, list] = {"fmu": [], "lib": [], "mj": [], "mj_euler": []}
+    infos: dict[str, dict] = {}
+    for _ in progress(range(repeat), desc="B1/B4 repetitions"):  # interleaved: each repetition runs every side
+        value, infos["fmu"] = time_fmu_paper_drop(fmu_dir, seconds, step, case["parameters"])
+        runs["fmu"].append(value)
+        if "B4" in parts:
+            value, infos["lib"] = time_library_paper_drop(seconds, step)
+            runs["lib"].append(value)
+        if "B1" in parts and mujoco_ok:
+            value, infos["mj"] = mujoco_paper_drop(seconds, step, "implicitfast")
+            runs["mj"].append(value)
+            value, infos["mj_euler"] = mujoco_paper_drop(seconds, step, "Euler")
+            runs["mj_euler"].append(value)
+    best = {k: min(v) for k, v in runs.items() if v}
+    note(f"\nB1/B4: the paper demonstration, {seconds:g} s simulated at {step * 1e3:g} ms steps, best of {repeat} "
+         "(wall s per simulated s; all runs: " + "; ".join(f"{k} " + " ".join(f"{x:.4g}" for x in v)
+                                                         for k, v in runs.items() if v) + ")")
+    f = infos["fmu"]
+    note(f"  Flier.fmu via fmpy       {best['fmu']:10.4f}   {f['impacts']} impacts, {f['events']} events, "
+         f"torso CoM z at the end {f['z']:.4f} m")
+    if "lib" in best:
+        lib = infos["lib"]
+        note(f"  library run(dt=1e-3)     {best['lib']:10.4f}   {lib['impacts']} impacts, {lib['events']} events, "
+             f"first impact {lib['first_impact']:.9f} s, torso CoM z at the end {lib['z']:.4f} m")
+    if "mj" in best:
+        note(f"  MuJoCo implicitfast 1 ms {best['mj']:10.5f}   torso CoM z at the end {infos['mj']['z']:.4f} m")
+        note(f"  MuJoCo Euler 1 ms        {best['mj_euler']:10.5f}   torso CoM z at the end {infos['mj_euler']['z']:.4f} m")
+    elif "B1" in parts:
+        note("  MuJoCo is not installed (pip install 'mujoco>=3.2'): B1 not measured")
+    return {"best": best, "seconds": seconds}
+
+
+# -- B2 -------------------------------------------------------------------------------------------
+def ship_case(fmu_dir: Path, step: float) -> dict:
+    case = tomllib.loads(SHIP_CASE.read_text())
+    case["step"] = step
+    for spec in case["fmu"]:
+        spec["path"] = str(fmu_dir / Path(spec["path"]).name)
+        if Path(spec["path"]).stem == "Flier":
+            spec.setdefault("parameters", {})["friction.model"] = 1
+    case["_file"] = str(SHIP_CASE)
+    return case
+
+
+def bench_b2(fmu_dir: Path, seconds: float, repeat: int, step: float = 0.01) -> dict:
+    from co_sim.master import run_case
+
+    case = ship_case(fmu_dir, step)
+    full, short, last = [], [], None
+    with tempfile.TemporaryDirectory(prefix="flier_bench_b2_") as out:
+        for r in progress(range(repeat), desc="B2 repetitions"):
+            start = time.perf_counter()
+            run_case(case, stop_time=step, out_dir=Path(out) / f"short{r}", progress=False)
+            short.append(time.perf_counter() - start)
+            start = time.perf_counter()
+            last = run_case(case, stop_time=seconds, out_dir=Path(out) / f"full{r}", progress=sys.stderr.isatty())
+            full.append(time.perf_counter() - start)
+    reached = last.rows[-1][0]
+    col = {name: i for i, name in enumerate(last.columns)}
+
+    def final(name):
+        return last.rows[-1][col[name]] if name in col else float("nan")
+
+    slipping = sum(1 for row in last.rows if any(row[col[c]] for c in col if c.endswith(".slip")))
+    steady = (reached - step) / max(min(full) - min(short), 1e-9)
+    whole = reached / min(full)
+    note(f"\nB2: standing on ShipDeck.fmu, sea state 5, {step * 1e3:g} ms steps, friction.model = 1, soft contact on, "
+         f"through co_sim.master.run_case, {seconds:g} s, best of {repeat}")
+    note(f"  wall {min(full):.2f} s for the run (all: {' '.join(f'{x:.2f}' for x in full)}), "
+         f"{min(short):.2f} s for one step (instantiation and initialisation)")
+    note(f"  {'completed' if last.completed else 'NOT completed'}: {last.message}; reached t = {reached:g} s; "
+         f"{int(final('flier.events'))} events, {int(final('flier.impacts'))} impacts, rows with a slipping sole "
+         f"{slipping}/{len(last.rows)}, fallen {int(final('flier.fallen'))}, soft contacts {int(final('flier.soft.contacts'))}")
+    note(f"  real-time factor of the stepping {steady:.4f}x (whole run {whole:.4f}x); "
+         f"wall per simulated s {1 / steady:.2f} s")
+    return {"rtf": steady, "whole": whole, "completed": last.completed, "reached": reached}
+
+
+# -- B3 -------------------------------------------------------------------------------------------
+@dataclass
+class Point:
+    setting: str
+    error: float
+    wall: float
+
+
+@dataclass
+class Method:
+    name: str
+    points: list = field(default_factory=list)
+
+    def reach(self, level: float):
+        for p in self.points:  # the sweeps go from cheap to expensive
+            if p.error <= level:
+                return p
+        return None
+
+
+def _timed(fn, repeat: int, enough: float = 3.0) -> float:
+    """Best of `repeat` runs, fewer once `enough` seconds are spent (a long run is less noisy)."""
+    best, spent = math.inf, 0.0
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        took = time.perf_counter() - start
+        best, spent = min(best, took), spent + took
+        if spent > enough:
+            break
+    return best
+
+
+def _sweep(method: Method, settings, run, label: str) -> Method:
+    for i, setting in enumerate(progress(settings, desc=f"B3 {label}")):
+        point = run(setting)
+        method.points.append(point)
+        if i >= 2 and point.error <= min(LEVELS):
+            break
+    return method
+
+
+TOUCH_SPAN = 0.15  # s simulated in the touch-down runs (touch-down at 0.1452 s)
+FLIGHT_SPAN = 1.0  # s of flight in the energy runs
+
+
+def flier_rtols(quick: bool):
+    return [1e-4, 1e-8] if quick else [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-12]
+
+
+def mujoco_steps(quick: bool):
+    return [1e-3, 1e-4] if quick else [2e-3, 1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5, 5e-6, 2e-6, 1e-6]
+
+
+def touchdown_setup():
+    from flier_model.scenarios import scenario
+    from flier_model.models.paper_humanoid import DEMO_DROP_HEIGHT
+
+    s = scenario("paper-drop")
+    return s, math.sqrt(2 * DEMO_DROP_HEIGHT / GRAVITY)
+
+
+def b3_touchdown(quick: bool, repeat: int, mujoco_ok: bool) -> list[Method]:
+    from flier_model.simulator import Settings, Simulator
+
+    s, exact = touchdown_setup()
+
+    def flier(rtol):
+        settings = Settings(rtol=rtol, atol=rtol / 10)
+
+        def run():
+            sim = Simulator(s.model, s.obj, s.q, s.v, reference=s.reference, settings=settings)
+            sim.advance(TOUCH_SPAN)
+            return sim
+        wall, sim = math.inf, None
+        for _ in range(repeat):  # the timed run is the accuracy run: nothing is sampled
+            start = time.perf_counter()
+            sim = run()
+            wall = min(wall, time.perf_counter() - start)
+        error = abs(sim.impacts[0].t - exact) if sim.impacts else math.inf
+        return Point(f"rtol {rtol:.0e}", error, wall)
+
+    methods = [_sweep(Method("flier (DOP853, events)"), flier_rtols(quick), flier, "touch-down, flier")]
+    if not mujoco_ok:
+        return methods
+    from mujoco_humanoid import MujocoHumanoid
+
+    for integrator in ("Euler", "implicitfast", "RK4"):
+        step_m, interp_m = Method(f"MuJoCo {integrator}, step"), Method(f"MuJoCo {integrator}, interp")
+        for i, dt in enumerate(progress(mujoco_steps(quick), desc=f"B3 touch-down, MuJoCo {integrator}")):
+            h = MujocoHumanoid(s.model, timestep=dt, integrator=integrator, colliding_soles=["right_foot"])
+            n = int(round(TOUCH_SPAN / dt))
+            h.set_state(s.q, s.v)
+            wall = _timed(lambda: (h.set_state(s.q, s.v), h.step(n)), repeat)
+            # accuracy (untimed): step ends around the touch-down, the sole's height at each
+            h.set_state(s.q, s.v)
+            mj, model, data = h.mj, h.model, h.data
+            skip = max(int((exact - 0.005) / dt), 0)
+            h.step(skip)
+            mj.mj_kinematics(model, data)
+            z_prev, t_prev = h.sole_lowest_z("right_foot"), data.time
+            t_step = t_interp = math.inf
+            for _ in range(n - skip):
+                mj.mj_step(model, data)
+                mj.mj_kinematics(model, data)
+                z = h.sole_lowest_z("right_foot")
+                if z <= 0.0:
+                    t_step = data.time
+                    t_interp = t_prev + (data.time - t_prev) * z_prev / (z_prev - z)
+                    break
+                z_prev, t_prev = z, data.time
+            step_m.points.append(Point(f"dt {dt:.0e}", abs(t_step - exact), wall))
+            interp_m.points.append(Point(f"dt {dt:.0e}", abs(t_interp - exact), wall))
+            if i >= 2 and step_m.points[-1].error <= min(LEVELS):
+                break
+        methods += [step_m, interp_m]
+    return methods
+
+
+def flight_setup():
+    from flier_model.models import paper_humanoid
+    from flier_model.models.paper_humanoid import DEMO_POSTURE
+    from flier_model.objects import ContactObject
+    from flier_model.simulator import place_on_object
+
+    model = paper_humanoid(q_reference=DEMO_POSTURE)
+    obj = ContactObject.ground()
+    dq = np.array([(-1.0) ** i for i in range(model.n)])  # rad/s: every joint swings, alternating
+    q, v = place_on_object(model, obj, height=10.0, dq=dq)
+    return model, obj, q, v
+
+
+def b3_energy(quick: bool, repeat: int, mujoco_ok: bool) -> list[Method]:
+    import pinocchio as pin
+
+    from flier_model.simulator import Settings, Simulator
+
+    model, obj, q0, v0 = flight_setup()
+    span = 0.2 if quick else FLIGHT_SPAN
+    pm = model.pin_model
+    data = pm.createData()
+    k, q_ref = np.asarray(model.k, dtype=float), np.asarray(model.q_reference, dtype=float)
+
+    def energy(q, v):
+        return (pin.computeKineticEnergy(pm, data, q, v) + pin.computePotentialEnergy(pm, data, q)
+                + 0.5 * float(np.sum(k * (q[7:] - q_ref) ** 2)))
+
+    e0 = energy(q0, v0)
+    e_swing = pin.computeKineticEnergy(pm, data, q0, v0) + 0.5 * float(np.sum(k * (q0[7:] - q_ref) ** 2))
+    samples = np.linspace(0, span, 101)[1:]
+
+    def flier(rtol):
+        settings = Settings(rtol=rtol, atol=rtol / 10)
+
+        def make():
+            return Simulator(model, obj, q0, v0, b=np.zeros(model.n), settings=settings)
+        sim, states = make(), []
+        sim.advance(span, sample_times=samples, on_sample=lambda ev: states.append((ev.q.copy(), ev.v.copy())))
+        error = max(abs(energy(q, v) - e0) for q, v in states) / e_swing
+        wall = _timed(lambda: make().advance(span), repeat)
+        return Point(f"rtol {rtol:.0e}", error, wall)
+
+    methods = [_sweep(Method("flier (DOP853)"), flier_rtols(quick), flier, "energy, flier")]
+    if not mujoco_ok:
+        return methods, f"E(0) = {e0:.3f} J, E_swing = {e_swing:.3f} J"
+    from mujoco_humanoid import MujocoHumanoid
+
+    for integrator in ("Euler", "implicitfast", "RK4"):
+        def run(dt, integrator=integrator):
+            h = MujocoHumanoid(model, timestep=dt, integrator=integrator, b=np.zeros(model.n), spring=True,
+                               floor=False, energy=True)
+            n = int(round(span / dt))
+            wall = _timed(lambda: (h.set_state(q0, v0), h.step(n)), repeat)
+            h.set_state(q0, v0)
+            mj, m, d = h.mj, h.model, h.data
+            start = float(d.energy.sum())
+            chunk = max(int(round(span / 100 / dt)), 1)
+            worst, done = 0.0, 0
+            while done < n:
+                h.step(min(chunk, n - done))
+                done += min(chunk, n - done)
+                mj.mj_forward(m, d)  # energy of the state reached (mj_step leaves the previous one's)
+                worst = max(worst, abs(float(d.energy.sum()) - start))
+            return Point(f"dt {dt:.0e}", worst / e_swing, wall)
+        methods.append(_sweep(Method(f"MuJoCo {integrator}"), mujoco_steps(quick), run, f"energy, MuJoCo {integrator}"))
+    return methods, f"E(0) = {e0:.3f} J, E_swing = {e_swing:.3f} J"
+
+
+
+def print_sweeps(title: str, methods: list[Method]) -> None:
+    note(f"\n{title}")
+    note(f"  {'method':28s} " + "  ".join(f"{'wall to ' + format(x, '.0e'):>26s}" for x in LEVELS))
+    for m in methods:
+        cells = []
+        for level in LEVELS:
+            p = m.reach(level)
+            cells.append(f"{'not reached':>26s}" if p is None else f"{p.wall:9.4f} s ({p.setting:>10s})".rjust(26))
+        note(f"  {m.name:28s} " + "  ".join(cells))
+    note("  sweep (setting: error / wall s):")
+    for m in methods:
+        note(f"    {m.name:28s} " + ", ".join(f"{p.setting.split()[-1]}: {p.error:.1e}/{p.wall:.3g}" for p in m.points))
+
+
+def best_mujoco(methods: list[Method], level: float):
+    found = [(p.wall, m.name, p) for m in methods if m.name.startswith("MuJoCo") for p in [m.reach(level)] if p]
+    return min(found, key=lambda x: x[0]) if found else None
+
+
+# -- the table -----------------------------------------------------------------------------------
+def verdict(kind: str, value: float, target: float) -> str:
+    ok = value <= target if kind == "<=" else value >= target
+    return "met" if ok else "NOT met"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="short runs, one repetition: a smoke check, not a measurement")
+    parser.add_argument("--only", default="B1,B2,B3,B4", help="comma-separated targets (default: all)")
+    parser.add_argument("--repeat", type=int, default=None, help="repetitions, best taken (default 3; B2 2; quick 1)")
+    parser.add_argument("--b2-seconds", type=float, default=None, help="simulated seconds of B2 (default 2; quick 0.05)")
+    parser.add_argument("--b1-seconds", type=float, default=None,
+                        help="simulated seconds of B1/B4 (default the case's 1.2; quick 0.2)")
+    parser.add_argument("--fmu-dir", type=Path, default=None, help="use the FMUs in this folder instead of building them")
+    args = parser.parse_args(argv)
+    parts = {p.strip().upper() for p in args.only.split(",") if p.strip()}
+    unknown = parts - {"B1", "B2", "B3", "B4"}
+    if unknown:
+        parser.error(f"unknown targets {sorted(unknown)}; choose from B1, B2, B3, B4")
+    repeat = args.repeat or (1 if args.quick else 3)
+    repeat_b2 = args.repeat or (1 if args.quick else 2)
+    b1_seconds = args.b1_seconds or (0.2 if args.quick else 1.2)
+    b2_seconds = args.b2_seconds or (0.05 if args.quick else 2.0)
+    mujoco_ok = have_mujoco()
+
+    for line in machine():
+        note(line)
+    note(f"mode: {'QUICK (a smoke check: short runs, numbers not meaningful)' if args.quick else 'full'}; "
+         f"targets {', '.join(sorted(parts))}; best of {repeat} (B2: {repeat_b2})")
+    rows = []  # (target, what, measured, reference, ratio, target text, met)
+    tmp = None
+    try:
+        fmu_dir = args.fmu_dir
+        if fmu_dir is None and parts & {"B1", "B2", "B4"}:
+            tmp = tempfile.mkdtemp(prefix="flier_bench_fmus_")
+            start = time.perf_counter()
+            fmu_dir = build_fmus(Path(tmp))
+            note(f"FMUs built from this tree into {fmu_dir} in {time.perf_counter() - start:.1f} s")
+
+        if parts & {"B1", "B4"}:
+            r = bench_b1_b4(fmu_dir, b1_seconds, repeat, parts, mujoco_ok)["best"]
+            if "B1" in parts:
+                if "mj" in r:
+                    ratio = r["fmu"] / r["mj"]
+                    rows.append(("B1", "paper drop: Flier.fmu/fmpy 1 ms vs MuJoCo 1 ms", f"{r['fmu']:.4f} s/s",
+                                 f"{r['mj']:.5f} s/s", f"{ratio:.1f}", "<= 1.5 (moon 1)", verdict("<=", ratio, 1.5)))
+                else:
+                    rows.append(("B1", "paper drop: Flier.fmu/fmpy 1 ms vs MuJoCo 1 ms", f"{r['fmu']:.4f} s/s",
+                                 "no MuJoCo", "-", "<= 1.5 (moon 1)", "not measured"))
+            if "B4" in parts:
+                ratio = r["fmu"] / r["lib"]
+                rows.append(("B4", "paper drop: Flier.fmu/fmpy 1 ms vs library", f"{r['fmu']:.4f} s/s",
+                             f"{r['lib']:.4f} s/s", f"{ratio:.3f}", "<= 1.1", verdict("<=", ratio, 1.1)))
+
+        if "B2" in parts:
+            r = bench_b2(fmu_dir, b2_seconds, repeat_b2)
+            rows.append(("B2", "ship SS5, master, 10 ms, friction+soft", f"{r['rtf']:.4f}x RT",
+                         "real time 1x", f"{r['rtf']:.4f}", ">= 20 (moon 50)", verdict(">=", r["rtf"], 20.0)
+                         + ("" if r["completed"] else f" (stopped at {r['reached']:g} s)")))
+
+        if "B3" in parts:
+            if not mujoco_ok:
+                note("\nB3: MuJoCo is not installed (pip install 'mujoco>=3.2'): the flier's side only")
+            touch = b3_touchdown(args.quick, repeat, mujoco_ok)
+            print_sweeps(f"B3 (i): free-fall touch-down instant vs sqrt(2h/g) = {touchdown_setup()[1]:.12f} s "
+                         f"(error in s; wall s of a {TOUCH_SPAN:g} s run)", touch)
+            energy, scale = b3_energy(args.quick, repeat, mujoco_ok)
+            print_sweeps(f"B3 (ii): energy drift over {0.2 if args.quick else FLIGHT_SPAN:g} s of flight, swinging "
+                         f"joints on springs (relative to E_swing; {scale}; wall s of the run)", energy)
+            for label, methods in (("touch-down", touch), ("energy", energy)):
+                flier = methods[0]
+                for level in LEVELS:
+                    p = flier.reach(level)
+                    mj = best_mujoco(methods, level)
+                    measured = "not reached" if p is None else f"{p.wall:.4f} s"
+                    ref = ("no MuJoCo" if not mujoco_ok else "not reached" if mj is None
+                           else f"{mj[0]:.4f} s {mj[1].replace('MuJoCo ', '')} {mj[2].setting.split()[-1]}")
+                    ratio = f"{p.wall / mj[0]:.2f}" if p is not None and mj is not None else "-"
+                    rows.append(("B3", f"{label} error {level:.0e}: flier vs best MuJoCo", measured, ref, ratio,
+                                 "(none)", "info"))
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+    note("\nSummary (ratio = flier / reference; for B2 the real-time factor)")
+    header = ("target", "what", "measured", "reference", "ratio", "target", "met")
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
+    line = "  ".join("{:<%d}" % w for w in widths)
+    note(line.format(*header))
+    note(line.format(*("-" * w for w in widths)))
+    for r in rows:
+        note(line.format(*r))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
