@@ -25,7 +25,8 @@ B1  The paper demonstration (`co_sim/cases/paper_drop.toml`: Flier.fmu with fric
     (moonshot <= 1).
 B2  The humanoid standing on ShipDeck.fmu in sea state 5 (`co_sim/cases/ship_sea_state_5.toml`)
     at 10 ms communication steps, friction.model = 1 (stick/slip soles) and the FMU's soft
-    contact (Hunt-Crossley spheres on every link, always on in the FMU), through the project's
+    contact (Hunt-Crossley spheres on every link, always on in the FMU; soft.soles = 0, its
+    default: the soles stay rigid, with Coulomb friction), through the project's
     master (`co_sim.master.run_case`, outputs of every FMU read at every step, results.csv
     written), shortened to --b2-seconds. Real-time factor = simulated s / wall s of the
     stepping: (T - h) / (wall(T) - wall(h)), the run of one step h taking the instantiation
@@ -252,10 +253,22 @@ def mujoco_paper_drop(seconds: float, step: float, integrator: str) -> tuple[flo
     return wall / seconds, {"z": z}
 
 
+def warm_up() -> float:
+    """An untimed short demonstration (flight, impact, contact) through the library: imports,
+    and whatever the code builds or caches on first use (a compiled kernel, say), happen here
+    and not inside the first timed run."""
+    from flier_model.scenarios import scenario
+
+    start = time.perf_counter()
+    scenario("paper-drop").run(dt=1e-3, t_end=0.16, progress=False)
+    return time.perf_counter() - start
+
+
 def bench_b1_b4(fmu_dir: Path, seconds: float, repeat: int, parts: set, mujoco_ok: bool) -> dict:
     case = paper_case()
     seconds = min(seconds, case["stop"])
     step = case["step"]
+    note(f"\nwarm-up (untimed): 0.16 s of the demonstration through the library in {warm_up():.2f} s")
     runs: dict[str, list] = {"fmu": [], "lib": [], "mj": [], "mj_euler": []}
     infos: dict[str, dict] = {}
     for _ in progress(range(repeat), desc="B1/B4 repetitions"):  # interleaved: each repetition runs every side
@@ -279,7 +292,7 @@ def bench_b1_b4(fmu_dir: Path, seconds: float, repeat: int, parts: set, mujoco_o
     if "lib" in best:
         lib = infos["lib"]
         note(f"  library run(dt=1e-3)     {best['lib']:10.4f}   {lib['impacts']} impacts, {lib['events']} events, "
-             f"first impact {lib['first_impact']:.9f} s, torso CoM z at the end {lib['z']:.4f} m")
+             f"first impact {'none' if lib['first_impact'] is None else format(lib['first_impact'], '.9f')} s, torso CoM z at the end {lib['z']:.4f} m")
     if "mj" in best:
         note(f"  MuJoCo implicitfast 1 ms {best['mj']:10.5f}   torso CoM z at the end {infos['mj']['z']:.4f} m")
         note(f"  MuJoCo Euler 1 ms        {best['mj_euler']:10.5f}   torso CoM z at the end {infos['mj_euler']['z']:.4f} m")
@@ -306,6 +319,7 @@ def bench_b2(fmu_dir: Path, seconds: float, repeat: int, step: float = 0.01) -> 
     case = ship_case(fmu_dir, step)
     full, short, last = [], [], None
     with tempfile.TemporaryDirectory(prefix="flier_bench_b2_") as out:
+        run_case(case, stop_time=step, progress=False)  # warm-up, untimed (first-use builds and caches)
         for r in progress(range(repeat), desc="B2 repetitions"):
             start = time.perf_counter()
             run_case(case, stop_time=step, out_dir=Path(out) / f"short{r}", progress=False)
