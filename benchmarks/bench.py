@@ -264,11 +264,28 @@ def warm_up() -> float:
     return time.perf_counter() - start
 
 
+def kernel_state() -> str:
+    """Whether the flier runs a compiled kernel (flier_model.kernel, issue 10) or pure Python."""
+    try:
+        from flier_model import kernel
+    except ImportError:
+        return "pure Python (no flier_model.kernel)"
+    from flier_model.simulator import Settings
+
+    setting = getattr(Settings(), "kernel", "?")
+    try:
+        path = kernel.load_library()
+    except Exception as exc:  # noqa: BLE001 - reported, the reference then runs
+        return f"compiled kernel unavailable, the Python reference runs (Settings.kernel = {setting!r}; {exc})"
+    return f"compiled kernel loaded (Settings.kernel = {setting!r}{'; ' + str(path) if path else ''})"
+
+
 def bench_b1_b4(fmu_dir: Path, seconds: float, repeat: int, parts: set, mujoco_ok: bool) -> dict:
     case = paper_case()
     seconds = min(seconds, case["stop"])
     step = case["step"]
-    note(f"\nwarm-up (untimed): 0.16 s of the demonstration through the library in {warm_up():.2f} s")
+    note(f"\nwarm-up (untimed): 0.16 s of the demonstration through the library in {warm_up():.2f} s; "
+         f"flier evaluation: {kernel_state()}")
     runs: dict[str, list] = {"fmu": [], "lib": [], "mj": [], "mj_euler": []}
     infos: dict[str, dict] = {}
     for _ in progress(range(repeat), desc="B1/B4 repetitions"):  # interleaved: each repetition runs every side
