@@ -33,8 +33,9 @@ B2  The humanoid standing on ShipDeck.fmu in sea state 5 (`co_sim/cases/ship_sea
     and initialisation away; the whole run's T / wall(T) is printed beside it. Target >= 20
     (moonshot 50).
 B3  Work-precision: (i) the free-fall touch-down instant of the demonstration's drop against
-    sqrt(2 h / g) (h = 0.1034 m, the right sole level; runs of 0.15 s, i.e. with the impact and
-    5 ms of contact); (ii) the energy drift over 1 s of flight (10 m above the ground, gravity
+    sqrt(2 h / g) = 0.1452 s (h = 0.1034 m, the right sole level; each side simulates to 2 ms
+    past it, the least that shows MuJoCo's 2 ms step its contact, so the flier's impact and 2 ms
+    of contact are in its time); (ii) the energy drift over 1 s of flight (10 m above the ground, gravity
     on) with the joints swinging (1 rad/s alternating signs at the start) on conservative
     springs (the PD law with b = 0, k = Table 3, about the demonstration posture): error =
     max |E(t) - E(0)| / E_swing over 100 samples, E = kinetic + m g z_com + sum k/2 (q -
@@ -65,24 +66,24 @@ import subprocess
 import sys
 import tempfile
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import tomllib
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 # the flier's package first, from this tree (a loaded FMU then uses the same modules)
-import flier_model  # noqa: E402
-from flier_model.spatial import GRAVITY  # noqa: E402
+import flier_model  # noqa: F401 - first, from this tree
+from flier_model.spatial import GRAVITY
 
 try:
     from tqdm import tqdm
 except ImportError:  # `make bench` installs tqdm; without it, no progress bars
-    class tqdm:  # noqa: N801 - the same interface, silent
+    class tqdm:  # the same interface, silent
         def __init__(self, iterable=None, **_):
             self.iterable = iterable
 
@@ -118,7 +119,8 @@ def note(text: str) -> None:
 def machine() -> list[str]:
     cpu = platform.processor() or "?"
     try:
-        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
+        with open("/proc/cpuinfo") as fh:
+            cpu = next(line.split(":", 1)[1].strip() for line in fh if line.startswith("model name"))
     except (OSError, StopIteration):
         pass
     try:
@@ -135,7 +137,7 @@ def machine() -> list[str]:
         commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
                                 text=True, check=True).stdout.strip()
         dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True).stdout.strip()
+                               capture_output=True, text=True, check=False).stdout.strip()
         commit += " (with uncommitted changes)" if dirty else ""
     except (OSError, subprocess.CalledProcessError):
         commit = "?"
@@ -205,20 +207,29 @@ def paper_case() -> dict:
 # -- B1 / B4 --------------------------------------------------------------------------------------
 def time_fmu_paper_drop(fmu_dir: Path, seconds: float, step: float, parameters: dict) -> tuple[float, dict]:
     slave = Slave(fmu_dir / "Flier.fmu", parameters, seconds)
-    n = int(round(seconds / step))
+    n = round(seconds / step)
     do_step = slave.fmu.doStep
     bar = progress(total=n, desc="B1 Flier.fmu", unit="step")
+    from fmpy.fmi1 import FMICallException
+
+    reached, stopped = seconds, None
     start = time.perf_counter()
     for k in range(n):
-        do_step(currentCommunicationPoint=k * step, communicationStepSize=step)
+        try:
+            do_step(currentCommunicationPoint=k * step, communicationStepSize=step)
+        except FMICallException as exc:  # a refused step: time what was simulated, and say so
+            reached, stopped = k * step, str(exc)
+            break
         if k % 50 == 49:
             bar.update(50)
     wall = time.perf_counter() - start
     bar.close()
     info = {"impacts": slave.integer("impacts"), "events": slave.integer("events"), "z": slave.real("base.z"),
-            "first_impact": None}
+            "stopped": stopped and f"the FMU refused the step at t = {reached:g} s ({stopped})"}
     slave.close()
-    return wall / seconds, info
+    if reached <= 0:
+        raise RuntimeError(info["stopped"])
+    return wall / reached, info
 
 
 def time_library_paper_drop(seconds: float, step: float) -> tuple[float, dict]:
@@ -235,14 +246,15 @@ def time_library_paper_drop(seconds: float, step: float) -> tuple[float, dict]:
 
 
 def mujoco_paper_drop(seconds: float, step: float, integrator: str) -> tuple[float, dict]:
-    from flier_model.scenarios import scenario
     from mujoco_humanoid import MujocoHumanoid
+
+    from flier_model.scenarios import scenario
 
     s = scenario("paper-drop")
     h = MujocoHumanoid(s.model, timestep=step, integrator=integrator, colliding_soles=["right_foot"])
     h.set_state(s.q, s.v)
     mj, model, data = h.mj, h.model, h.data
-    n = int(round(seconds / step))
+    n = round(seconds / step)
     start = time.perf_counter()
     for _ in range(n):
         mj.mj_step(model, data)
@@ -305,7 +317,7 @@ def bench_b1_b4(fmu_dir: Path, seconds: float, repeat: int, parts: set, mujoco_o
                                                          for k, v in runs.items() if v) + ")")
     f = infos["fmu"]
     note(f"  Flier.fmu via fmpy       {best['fmu']:10.4f}   {f['impacts']} impacts, {f['events']} events, "
-         f"torso CoM z at the end {f['z']:.4f} m")
+         f"torso CoM z at the end {f['z']:.4f} m" + (f"; {f['stopped']}" if f["stopped"] else ""))
     if "lib" in best:
         lib = infos["lib"]
         note(f"  library run(dt=1e-3)     {best['lib']:10.4f}   {lib['impacts']} impacts, {lib['events']} events, "
@@ -407,7 +419,7 @@ def _sweep(method: Method, settings, run, label: str) -> Method:
     return method
 
 
-TOUCH_SPAN = 0.15  # s simulated in the touch-down runs (touch-down at 0.1452 s)
+TOUCH_MARGIN = 0.002  # s simulated past the analytic touch-down (0.1452 s): MuJoCo's largest step
 FLIGHT_SPAN = 1.0  # s of flight in the energy runs
 
 
@@ -420,8 +432,8 @@ def mujoco_steps(quick: bool):
 
 
 def touchdown_setup():
-    from flier_model.scenarios import scenario
     from flier_model.models.paper_humanoid import DEMO_DROP_HEIGHT
+    from flier_model.scenarios import scenario
 
     s = scenario("paper-drop")
     return s, math.sqrt(2 * DEMO_DROP_HEIGHT / GRAVITY)
@@ -431,13 +443,14 @@ def b3_touchdown(quick: bool, repeat: int, mujoco_ok: bool) -> list[Method]:
     from flier_model.simulator import Settings, Simulator
 
     s, exact = touchdown_setup()
+    span = exact + TOUCH_MARGIN
 
     def flier(rtol):
         settings = Settings(rtol=rtol, atol=rtol / 10)
 
         def run():
             sim = Simulator(s.model, s.obj, s.q, s.v, reference=s.reference, settings=settings)
-            sim.advance(TOUCH_SPAN)
+            sim.advance(span)
             return sim
         wall, sim = math.inf, None
         for _ in range(repeat):  # the timed run is the accuracy run: nothing is sampled
@@ -456,9 +469,9 @@ def b3_touchdown(quick: bool, repeat: int, mujoco_ok: bool) -> list[Method]:
         step_m, interp_m = Method(f"MuJoCo {integrator}, step"), Method(f"MuJoCo {integrator}, interp")
         for i, dt in enumerate(progress(mujoco_steps(quick), desc=f"B3 touch-down, MuJoCo {integrator}")):
             h = MujocoHumanoid(s.model, timestep=dt, integrator=integrator, colliding_soles=["right_foot"])
-            n = int(round(TOUCH_SPAN / dt))
+            n = math.ceil(span / dt - 1e-9)
             h.set_state(s.q, s.v)
-            wall = _timed(lambda: (h.set_state(s.q, s.v), h.step(n)), repeat)
+            wall = _timed(lambda h=h, n=n: (h.set_state(s.q, s.v), h.step(n)), repeat)
             # accuracy (untimed): step ends around the touch-down, the sole's height at each
             h.set_state(s.q, s.v)
             mj, model, data = h.mj, h.model, h.data
@@ -536,12 +549,12 @@ def b3_energy(quick: bool, repeat: int, mujoco_ok: bool) -> list[Method]:
         def run(dt, integrator=integrator):
             h = MujocoHumanoid(model, timestep=dt, integrator=integrator, b=np.zeros(model.n), spring=True,
                                floor=False, energy=True)
-            n = int(round(span / dt))
+            n = round(span / dt)
             wall = _timed(lambda: (h.set_state(q0, v0), h.step(n)), repeat)
             h.set_state(q0, v0)
             mj, m, d = h.mj, h.model, h.data
             start = float(d.energy.sum())
-            chunk = max(int(round(span / 100 / dt)), 1)
+            chunk = max(round(span / 100 / dt), 1)
             worst, done = 0.0, 0
             while done < n:
                 h.step(min(chunk, n - done))
@@ -619,7 +632,7 @@ def main(argv=None) -> int:
                 if "mj" in r:
                     ratio = r["fmu"] / r["mj"]
                     rows.append(("B1", "paper drop: Flier.fmu/fmpy 1 ms vs MuJoCo 1 ms", f"{r['fmu']:.4f} s/s",
-                                 f"{r['mj']:.5f} s/s", f"{ratio:.1f}", "<= 1.5 (moon 1)", verdict("<=", ratio, 1.5)))
+                                 f"{r['mj']:.5f} s/s implicitfast", f"{ratio:.1f}", "<= 1.5 (moon 1)", verdict("<=", ratio, 1.5)))
                 else:
                     rows.append(("B1", "paper drop: Flier.fmu/fmpy 1 ms vs MuJoCo 1 ms", f"{r['fmu']:.4f} s/s",
                                  "no MuJoCo", "-", "<= 1.5 (moon 1)", "not measured"))
@@ -639,7 +652,7 @@ def main(argv=None) -> int:
                 note("\nB3: MuJoCo is not installed (pip install 'mujoco>=3.2'): the flier's side only")
             touch = b3_touchdown(args.quick, repeat, mujoco_ok)
             print_sweeps(f"B3 (i): free-fall touch-down instant vs sqrt(2h/g) = {touchdown_setup()[1]:.12f} s "
-                         f"(error in s; wall s of a {TOUCH_SPAN:g} s run)", touch)
+                         f"(error in s; wall s of a run to {TOUCH_MARGIN * 1e3:g} ms past it)", touch)
             energy, scale = b3_energy(args.quick, repeat, mujoco_ok)
             print_sweeps(f"B3 (ii): energy drift over {0.2 if args.quick else FLIGHT_SPAN:g} s of flight, swinging "
                          f"joints on springs (relative to E_swing; {scale}; wall s of the run)", energy)
@@ -661,7 +674,7 @@ def main(argv=None) -> int:
     note("\nSummary (ratio = flier / reference; for B2 the real-time factor)")
     header = ("target", "what", "measured", "reference", "ratio", "target", "met")
     widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
-    line = "  ".join("{:<%d}" % w for w in widths)
+    line = "  ".join(f"{{:<{w}}}" for w in widths)
     note(line.format(*header))
     note(line.format(*("-" * w for w in widths)))
     for r in rows:

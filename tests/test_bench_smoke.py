@@ -11,7 +11,7 @@ ROOT = Path(__file__).resolve().parent.parent
 def test_bench_quick_prints_the_table():
     run = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench.py"), "--quick", "--only", "B2,B4",
                           "--b1-seconds", "0.05", "--b2-seconds", "0.03"],
-                         capture_output=True, text=True, timeout=120, cwd=ROOT)
+                         check=False, capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert run.returncode == 0, run.stderr[-3000:]
     out = run.stdout
     assert "machine:" in out and "versions:" in out
