@@ -228,11 +228,25 @@ def _edge_rows(contact, fk, obj, wL, J_t, A_t, s_t, sdot_t, p) -> ConstraintRows
                           np.concatenate([sdot_t, sdot_r]), p, axes)
 
 
+ON_SURFACE = 1e-9  # m: a constraint point this close to the surface is anchored on it
+
+
 def new_contact(fk: FootKinematics, corners: frozenset[int], obj: ObjectKinematics) -> SoleContact:
-    """A contact anchored at the current pose of the sole."""
+    """A contact anchored at the current pose of the sole, its constraint point on the surface.
+
+    On, not where it is: a corner touches at gap = -hysteresis (simulator.Settings), and a
+    contact anchored there would hold its corners there, so that at a lift-off their touch
+    functions (gap + hysteresis) would start at round-off of either sign, and a negative one
+    would let the corner sink through the support unseen. Anchored on the surface (the
+    projection lifts the sole by the hysteresis, 1e-12 m), released corners start at +hysteresis.
+    A contact made away from the surface (more than ON_SURFACE: an imposed motion, a given
+    initial contact) keeps its anchor where it is."""
     probe = SoleContact(frozenset(corners), np.zeros(3), np.eye(3))
     p, _, _ = constraint_point(fk, probe)
-    return replace(probe, anchor_p=obj.to_object(p), anchor_R=obj.R.T @ fk.R_S)
+    anchor = obj.to_object(p)
+    if abs(anchor[2]) <= ON_SURFACE:
+        anchor[2] = 0.0
+    return replace(probe, anchor_p=anchor, anchor_R=obj.R.T @ fk.R_S)
 
 
 def corner_gaps(fk: FootKinematics, obj: ObjectKinematics) -> np.ndarray:

@@ -120,7 +120,8 @@ def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.n
     H, h_velocity = mass_matrix_and_velocity_bias(model, data, q, v)
     feet = kinematics(model, data, q, v)
     T = np.concatenate([np.zeros(6), tau])
-    soft_result = soft.evaluate(data, obj, compliant_soles, walls, support) if soft is not None else None
+    held = {i: c.corners for i, c in enumerate(contacts) if c is not None}
+    soft_result = soft.evaluate(data, obj, compliant_soles, walls, support, held) if soft is not None else None
     if soft_result is not None:
         T = T + soft_result.generalized_force
     rows = [rows_in_mode(c, constraint_rows(fk, c, obj, v), sole, friction) if c is not None else None

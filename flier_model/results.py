@@ -11,12 +11,12 @@ from __future__ import annotations
 import csv
 import json
 import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from tqdm import tqdm
 
 from .contact import Character, character_of, free_axis_of_edge
 from .dynamics import Evaluation
@@ -177,36 +177,27 @@ class RunResult:
 
 
 class Progress:
-    """A one-line progress bar on stderr for long runs (silent when not a terminal unless forced)."""
+    """A progress bar (tqdm) over simulated time on stderr, shown when stderr is a terminal
+    unless forced; `update` takes the time reached (s), not an increment."""
 
     def __init__(self, total: float, *, label: str = "simulating", enabled: bool | None = None):
-        self.total, self.label = total, label
-        self.enabled = sys.stderr.isatty() if enabled is None else enabled
-        self.start = time.monotonic()
-        self._last = -1
+        self.bar = tqdm(total=float(total), desc=label, unit="s", disable=not (sys.stderr.isatty() if enabled is None
+                                                                               else enabled),
+                        bar_format="{desc} {bar} {percentage:3.0f}%  t = {n:.3f} of {total:.3f} s  ({elapsed} wall)")
 
     def update(self, value: float) -> None:
-        if not self.enabled:
-            return
-        pct = int(100 * value / self.total) if self.total > 0 else 100
-        if pct == self._last:
-            return
-        self._last = pct
-        bar = "#" * (pct // 4) + "-" * (25 - pct // 4)
-        sys.stderr.write(f"\r{self.label} [{bar}] {pct:3d}%  t = {value:.3f} s  ({time.monotonic() - self.start:.1f} s wall)")
-        sys.stderr.flush()
+        self.bar.update(float(value) - self.bar.n)
 
     def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
+        self.bar.close()
 
 
 def run_and_record(sim, t_end: float, *, dt: float = 1e-3, progress: bool | None = None, stop=None,
                    extra=None, past_stop=None) -> RunResult:
     """Run a Simulator to t_end, sampling every `dt` seconds (and at t0) into a RunResult.
 
-    `past_stop(sim)`, if given, is called where `stop` ends the run; the run then goes on (from
-    that event, which stays in the log) to t_end."""
+    `past_stop(sim)`, if given, is called where the run stops before t_end (`stop`, or a contact
+    the model cannot continue); the run then goes on (the stop stays in the log) to t_end."""
     if not (np.isfinite(t_end) and t_end > sim.t):
         raise ValueError(f"t_end must be finite and after the start time {sim.t} s, got {t_end}")
     if not (np.isfinite(dt) and dt > 0):
@@ -227,7 +218,7 @@ def run_and_record(sim, t_end: float, *, dt: float = 1e-3, progress: bool | None
     n = int(np.floor((t_end - t0) / dt + 1e-9))
     samples = t0 + dt * np.arange(1, n + 1)
     sim.advance(t_end, sample_times=samples, on_sample=record, stop=stop)
-    if past_stop is not None and sim.stop_reason == "stop condition":
+    if past_stop is not None and sim.stop_reason is not None:
         past_stop(sim)
         sim.stop_reason = None
         sim.advance(t_end, sample_times=samples, on_sample=record)

@@ -34,7 +34,7 @@ class Scenario:
     stop_description: str = ""
     reference: JointReference | None = None
     extra: Callable | None = None  # (model, data, ev) -> {name: value}, more output columns
-    past_stop: Callable | None = None  # (simulator) -> None: what changes where `stop` fires; the run goes on
+    past_stop: Callable | None = None  # (simulator) -> None: what changes where the run stops; it goes on
 
     def simulator(self, settings: Settings = Settings()) -> Simulator:
         return Simulator(self.model, self.obj, self.q, self.v, settings=settings, reference=self.reference)
@@ -56,18 +56,19 @@ def paper_drop() -> Scenario:
     obj = ContactObject(ground.motion, support_under_sole(model, q, ground, "right_foot", margin=DEMO_SUPPORT_MARGIN))
     fallen = 0.5 * (q[2] - DEMO_DROP_HEIGHT)
 
-    def stop(ev):  # documented stop: the torso mass centre is down to half its standing height
+    def stop(ev):  # the torso mass centre is down to half its standing height
         return ev.q[2] - fallen
 
     return Scenario("paper-drop", model, obj, q, v, DEMO_END_TIME, paper_drop.__doc__, stop,
-                    f"the torso mass centre falls below {fallen:.3f} m (the body would hit the support "
-                    f"with links that carry no contact model), or t = {DEMO_END_TIME} s")
+                    f"the torso mass centre falls below {fallen:.3f} m (the body has fallen), or t = "
+                    f"{DEMO_END_TIME} s, or the no-slip sole cannot go on")
 
 
 def paper_fall() -> Scenario:
-    """Sec. 7 run on past its documented stop: the same drop, the same run to that stop; from
+    """Sec. 7 run on past its end: the same drop, the same run to where paper-drop stops; from
     there the support's plane is soft floor for every body part (soft_contact.py, the soles'
-    corner spheres outside the sole's support region) until the humanoid lies at rest on it."""
+    corner spheres outside the sole's support region, and a sole whose rigid contact cannot go
+    on compliant) until the humanoid lies at rest on it."""
     drop = paper_drop()
     soft = SoftContact.of_model(drop.model)
 
@@ -75,8 +76,8 @@ def paper_fall() -> Scenario:
         sim.set_soft(soft)
 
     return replace(drop, name="paper-fall", t_end=DEMO_FALL_END_TIME, description=paper_fall.__doc__,
-                   stop_description=f"the documented stop ({drop.stop_description.split(',')[0]}), then on "
-                   f"with soft contact to t = {DEMO_FALL_END_TIME} s", past_stop=on_the_floor)
+                   stop_description=f"where paper-drop stops, then on with soft contact to t = "
+                   f"{DEMO_FALL_END_TIME} s", past_stop=on_the_floor)
 
 
 def bioloid_stand() -> Scenario:

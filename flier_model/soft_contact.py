@@ -148,6 +148,9 @@ class SoftContact:
             self._groups.append((j, np.array([s.center for s in mine]), np.array([s.radius for s in mine]),
                                  tuple(s.link for s in mine), None if sole < 0 else sole))
         self._first = np.cumsum([0] + [len(g[2]) for g in self._groups])[:-1]  # each group's first sphere
+        # a sole's corner spheres sit one radius above its corners: the sole normal in joint axes
+        self._sole_normal = {i: model.pin_model.frames[fid].placement.rotation[:, 2]
+                             for i, fid in enumerate(model.sole_frame_ids)}
         self.radius = np.concatenate([g[2] for g in self._groups])
         self.links = tuple(name for g in self._groups for name in g[3])
         self.sole_of = np.concatenate([[-1 if g[4] is None else g[4]] * len(g[2]) for g in self._groups])
@@ -176,13 +179,15 @@ class SoftContact:
         return np.vstack(out)
 
     def evaluate(self, data: pin.Data, obj: ObjectKinematics, soft_soles=frozenset(), walls=(),
-                 support: SupportRegion = SupportRegion.plane()) -> SoftContactResult:
+                 support: SupportRegion = SupportRegion.plane(), held=None) -> SoftContactResult:
         """Forces at the state of `data` (forwardKinematics(q, v) and computeJointJacobians
         done); `walls` (objects.Wall) are met as the support surface is.
 
         A sole's corner spheres act where its rigid contact does not: everywhere for the soles
         in `soft_soles` (compliant), and for the others on the walls and outside the `support`
-        region, so that no part of a foot passes through the surface where it cannot stand."""
+        region, so that no part of a foot passes through the surface where it cannot stand;
+        never at the corners a rigid contact holds (`held`: sole -> its contact's corners)."""
+        held = held or {}
         pm = self.model.pin_model
         nv = self.model.nv
         # (a point of the plane, its normal, mu) in world: the support surface z_O = 0, then the walls
@@ -204,8 +209,10 @@ class SoftContact:
             M = data.oMi[j]
             P = M.translation + centers @ M.rotation.T
             delta = radii - (P - p0) @ n
-            if rigid_sole and k == 0:  # only where the rigid sole cannot stand
-                delta[[support.contains(obj.to_object(c)) for c in P]] = 0.0
+            if rigid_sole and k == 0:  # only where the rigid sole cannot stand: its corners outside
+                corners = P - np.outer(radii, M.rotation @ self._sole_normal[sole])
+                delta[[support.contains(obj.to_object(c)) for c in corners]] = 0.0
+                delta[sorted(held.get(sole, ()))] = 0.0  # its spheres are in corner order
             hit = np.nonzero(delta > 0)[0]
             if hit.size == 0:
                 continue

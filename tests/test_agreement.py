@@ -18,8 +18,11 @@ from flier_model.models import paper_humanoid
 from flier_model.models.paper_humanoid import DEMO_DROP_HEIGHT, DEMO_POSTURE
 from flier_model.objects import ContactObject, ObjectKinematics, PrescribedMotion, rpy_to_matrix
 from flier_model.ports import PLATFORM_SIGNALS
+from flier_model.results import run_and_record
 from flier_model.scenarios import scenario
 from flier_model.simulator import Simulator, place_on_object, support_under_sole
+from flier_model.soft_contact import SoftContact, SoftContactLaw
+from flier_model.spatial import GRAVITY
 
 # -- 1. the demonstration: one event log -----------------------------------------------------
 
@@ -33,30 +36,43 @@ def library():
 
 def test_the_demo_has_the_documented_event_log(library):
     log = [(e.kind, e.sole, e.before.name, e.after.name) for e in library.events]
-    assert log == [("impact", "right_foot", "NONE", "FULL"), ("to-edge", "right_foot", "FULL", "EDGE"),
-                   ("to-corner", "right_foot", "EDGE", "CORNER"),
-                   ("impact", "right_foot", "CORNER", "CORNER"), ("lift-off", "right_foot", "CORNER", "NONE"),
-                   ("impact", "right_foot", "NONE", "EDGE"), ("settle", "right_foot", "EDGE", "CORNER"),
-                   ("impact", "right_foot", "CORNER", "CORNER"), ("lift-off", "right_foot", "CORNER", "NONE"),
-                   ("stop", "", "NONE", "NONE")]
+    rocking = [("impact", "right_foot", "CORNER", "CORNER"), ("lift-off", "right_foot", "CORNER", "NONE"),
+               ("impact", "right_foot", "NONE", "EDGE"), ("settle", "right_foot", "EDGE", "CORNER")]
+    assert log[:15] == [("impact", "right_foot", "NONE", "FULL"), ("to-edge", "right_foot", "FULL", "EDGE"),
+                        ("to-corner", "right_foot", "EDGE", "CORNER")] + rocking * 3
+    # then the sole, pivoting on its corner, is dragged along the support: lift-off and re-touch
+    # alternate within microseconds until the run stops (the no-slip contact cannot slide)
+    drag = log[15:-1]
+    assert drag[0][0] == "lift-off" and {k for k, *_ in drag} == {"lift-off", "impact"}
+    assert log[-1][0] == "stop" and library.events[-1].t - library.events[15].t < 1e-5
     times = [e.t for e in library.events]
-    for t, documented in zip(times[:3] + times[7:], (0.145191357, 0.710068615, 1.122672665, 1.129176731,
-                                                     1.129176731, 1.305915615)):
-        assert abs(t - documented) < 1e-9
-    assert len(library.impacts) == 4
+    for k, documented in ((0, 0.145191357), (1, 0.710068615), (2, 1.122672665), (15, 1.310902743)):
+        assert abs(times[k] - documented) < 1e-9
+    assert len(library.impacts) == 1 + 2 * 3 + len([k for k, *_ in drag if k == "impact"])  # a tap: two instants
 
 
-def test_the_fmu_through_fmpy_has_the_librarys_event_log(fmus, library):
-    """Flier.fmu at 1 ms steps up to the library's documented stop: after every step, the number
-    of events and impacts, the time of the last event and of the last impact, and both soles'
-    contact characters equal what the library's log says for that instant (times to 1e-12 s;
-    measured: equal to the bit)."""
-    t_stop = library.events[-1].t  # the documented stop (the FMU has none: it goes on)
-    log = [e for e in library.events if e.kind != "stop"]
+@pytest.fixture(scope="module")
+def library_soft():
+    """The demonstration as the FMU runs it: the same, with the soft contact of every body part
+    (the FMU always has it); to 1.35 s, past where the rigid sole goes compliant."""
+    sc = scenario("paper-drop")
+    sink = CoSimFlier(sc.model).values["soft.sink"]  # the FMU's default law
+    law = SoftContactLaw.sinking(sc.model.total_mass * GRAVITY, sink)
+    sim = Simulator(sc.model, sc.obj, sc.q, sc.v, soft=SoftContact.of_model(sc.model, law))
+    return run_and_record(sim, 1.35, dt=H, progress=False)
+
+
+def test_the_fmu_through_fmpy_has_the_librarys_event_log(fmus, library_soft):
+    """Flier.fmu at 1 ms steps to 1.35 s: after every step, the number of events and impacts, the
+    time of the last event and of the last impact, and both soles' contact characters equal
+    what the library's log says for that instant (times to 1e-12 s; measured: equal to the bit)."""
+    library = library_soft
+    t_stop = 1.35
+    log = list(library.events)
     s = Slave(fmus["Flier"], "flier").setup()
     s.set("friction.model", 0)  # the paper's no-slip contact, as the library's demonstration
     s.start()
-    n = int(math.ceil(t_stop / H))
+    n = int(round(t_stop / H))
     seen = []
     for k in range(n):
         s.fmu.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
@@ -71,18 +87,20 @@ def test_the_fmu_through_fmpy_has_the_librarys_event_log(fmus, library):
         assert abs(s.get("impact.time") - impacts[-1].t) <= 1e-12
         for sole in ("right_foot", "left_foot"):
             last = [e for e in upto if e.sole == sole]
+            if last and last[-1].kind == "compliant":
+                continue  # a compliant sole reports what its corner spheres touch, not the rigid log
             assert s.get(f"{sole}.contact") == (int(last[-1].after) if last else 0), (t, sole)
         seen.append((s.get("events"), s.get("event.time")))
     s.close()
     assert seen[-1] == (len(log), log[-1].t)  # every event of the log was seen, the last lift-off too
 
 
-def test_the_fmu_core_event_log_does_not_depend_on_the_communication_step(library):
+def test_the_fmu_core_event_log_does_not_depend_on_the_communication_step(library_soft):
     """The FMU's own event log (kinds, soles, characters, times) at irregular steps of 2 to 30 ms
     equals the library's: with held inputs the integration does not restart at communication
     points."""
-    log = [(e.t, e.kind, e.sole, e.before, e.after) for e in library.events if e.kind != "stop"]
-    t_stop = library.events[-1].t
+    log = [(e.t, e.kind, e.sole, e.before, e.after) for e in library_soft.events]
+    t_stop = 1.35
     core = paper_demo_core()
     assert core.initialize(0.0) == []
     t = 0.0
@@ -92,7 +110,7 @@ def test_the_fmu_core_event_log_does_not_depend_on_the_communication_step(librar
         if t > t_stop:
             break
     assert t > t_stop
-    assert [(e.t, e.kind, e.sole, e.before, e.after) for e in core.events] == log
+    assert [(e.t, e.kind, e.sole, e.before, e.after) for e in core.events if e.t <= t_stop] == log
 
 
 # -- 2. a sampled platform motion: convergence with the step ---------------------------------

@@ -24,7 +24,10 @@ def test_demo_goes_through_the_papers_phase_sequence(demo):
     assert (third.kind, third.after.name, third.detail["corner"]) == ("to-corner", "CORNER", "front_left")
     assert not [e for e in demo.events if e.t < third.t and e not in (first, second, third)]
     assert not [e for e in demo.events if e.sole == "left_foot"]  # no support under the left foot
-    assert demo.stop_reason == "stop condition"  # the documented stop: the body has fallen
+    # the end: pivoting on its front-left corner, the sole is dragged along the support, which the
+    # paper's no-slip contact cannot do (paper-fall goes on from there with soft contact)
+    assert demo.stop_reason.startswith("contact cannot continue without sliding"), demo.stop_reason
+    assert demo.events[-1].kind == "stop" and demo.events[-1].before.name == "CORNER"
 
 
 def test_demo_full_sole_phase_zmp_equals_cop_and_moves(demo):
