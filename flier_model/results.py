@@ -193,11 +193,8 @@ class Progress:
 
 
 def run_and_record(sim, t_end: float, *, dt: float = 1e-3, progress: bool | None = None, stop=None,
-                   extra=None, past_stop=None) -> RunResult:
-    """Run a Simulator to t_end, sampling every `dt` seconds (and at t0) into a RunResult.
-
-    `past_stop(sim)`, if given, is called where the run stops before t_end (`stop`, or a contact
-    the model cannot continue); the run then goes on (the stop stays in the log) to t_end."""
+                   extra=None) -> RunResult:
+    """Run a Simulator to t_end, sampling every `dt` seconds (and at t0) into a RunResult."""
     if not (np.isfinite(t_end) and t_end > sim.t):
         raise ValueError(f"t_end must be finite and after the start time {sim.t} s, got {t_end}")
     if not (np.isfinite(dt) and dt > 0):
@@ -216,12 +213,7 @@ def run_and_record(sim, t_end: float, *, dt: float = 1e-3, progress: bool | None
 
     record(sim.current())
     n = int(np.floor((t_end - t0) / dt + 1e-9))
-    samples = t0 + dt * np.arange(1, n + 1)
-    sim.advance(t_end, sample_times=samples, on_sample=record, stop=stop)
-    if past_stop is not None and sim.stop_reason is not None:
-        past_stop(sim)
-        sim.stop_reason = None
-        sim.advance(t_end, sample_times=samples, on_sample=record)
+    sim.advance(t_end, sample_times=t0 + dt * np.arange(1, n + 1), on_sample=record, stop=stop)
     bar.close()
     result.events, result.impacts = list(sim.events), list(sim.impacts)
     result.stop_reason = sim.stop_reason or "end time reached"

@@ -34,14 +34,15 @@ class Scenario:
     stop_description: str = ""
     reference: JointReference | None = None
     extra: Callable | None = None  # (model, data, ev) -> {name: value}, more output columns
-    past_stop: Callable | None = None  # (simulator) -> None: what changes where the run stops; it goes on
+    soft: SoftContact | None = None  # the soft contact of every body part (None: the rigid soles only)
 
     def simulator(self, settings: Settings = Settings()) -> Simulator:
-        return Simulator(self.model, self.obj, self.q, self.v, settings=settings, reference=self.reference)
+        return Simulator(self.model, self.obj, self.q, self.v, settings=settings, reference=self.reference,
+                         soft=self.soft)
 
     def run(self, *, dt: float = 1e-3, t_end: float | None = None, progress: bool | None = None) -> RunResult:
         result = run_and_record(self.simulator(), self.t_end if t_end is None else t_end, dt=dt,
-                                progress=progress, stop=self.stop, extra=self.extra, past_stop=self.past_stop)
+                                progress=progress, stop=self.stop, extra=self.extra)
         result.meta = {"scenario": self.name, "model": self.model.name, "object_still": self.obj.motion.is_still(),
                        "soles": [s.name for s in self.model.soles], "stop": self.stop_description}
         return result
@@ -65,19 +66,13 @@ def paper_drop() -> Scenario:
 
 
 def paper_fall() -> Scenario:
-    """Sec. 7 run on past its end: the same drop, the same run to where paper-drop stops; from
-    there the support's plane is soft floor for every body part (soft_contact.py, the soles'
-    corner spheres outside the sole's support region, and a sole whose rigid contact cannot go
-    on compliant) until the humanoid lies at rest on it."""
+    """Sec. 7 run on past its end: the same drop with soft contact for every body part on the
+    support's plane (soft_contact.py: the soles' corner spheres where the rigid sole cannot
+    stand, and a sole whose rigid contact cannot go on turned compliant), until the humanoid
+    lies at rest. Its log is paper-drop's until a sphere first touches (1.138 s)."""
     drop = paper_drop()
-    soft = SoftContact.of_model(drop.model)
-
-    def on_the_floor(sim: Simulator) -> None:
-        sim.set_soft(soft)
-
-    return replace(drop, name="paper-fall", t_end=DEMO_FALL_END_TIME, description=paper_fall.__doc__,
-                   stop_description=f"where paper-drop stops, then on with soft contact to t = "
-                   f"{DEMO_FALL_END_TIME} s", past_stop=on_the_floor)
+    return replace(drop, name="paper-fall", t_end=DEMO_FALL_END_TIME, description=paper_fall.__doc__, stop=None,
+                   stop_description=f"t = {DEMO_FALL_END_TIME} s", soft=SoftContact.of_model(drop.model))
 
 
 def bioloid_stand() -> Scenario:

@@ -204,14 +204,6 @@ class Simulator:
         self._cache.clear()
         self._segment = None
 
-    def set_soft(self, soft: SoftContact | None) -> None:
-        """Give the body soft contact (or take it away) from now on; the integration restarts."""
-        if soft is None and self.compliant:
-            raise ValueError("compliant soles need the soft contact model")
-        self.soft = soft
-        self._cache.clear()
-        self._segment = None
-
     @property
     def reference(self) -> JointReference:
         return self._reference
@@ -392,6 +384,22 @@ class Simulator:
                 emit(seg.t, seg)
                 self.q, self.v = self._split(seg.y)
                 self.t = float(seg.t)
+                if seg.crawling:
+                    self._stop_crawling()
+
+    def _stop_crawling(self) -> None:
+        """The integration crawls (CRAWL_STEPS accepted steps within CRAWL_SPAN) while rigid
+        contacts slip: a slip whose direction the coupled dynamics do not follow (the stored
+        direction against a velocity that nears zero sideways; docs/method.md §9). Those soles go
+        on in compliant contact when the body has soft contact [choice, as for a chatter]; a
+        crawl without a slipping contact is left to run (stiff soft contact is slow, not wrong)."""
+        slipping = [i for i, c in enumerate(self.contacts) if c is not None and c.slip is not None]
+        for i in slipping:
+            self._resolve_paradox(i, self.contacts[i], f"the integration crawls ({_Segment.CRAWL_STEPS} steps "
+                                  f"within {_Segment.CRAWL_SPAN} s) while the sole slips: no slip direction the "
+                                  "dynamics follow", kind="compliant")
+        if slipping:
+            self._segment = None
 
     def _restart(self, stop) -> "_Segment":
         """A new integration from the current state: settle the contact set, arm the events."""
@@ -756,6 +764,7 @@ class _Segment:
     simulation reaches it, which may be in a later call of advance."""
 
     EPS = np.finfo(float).eps
+    CRAWL_STEPS, CRAWL_SPAN = 200, 1e-6  # accepted steps, s: steps below 5e-9 s are a crawl
 
     def __init__(self, sim: Simulator, funcs, tags, stop, horizon: float, *, y0=None, t0=None):
         s = sim.settings
@@ -766,6 +775,7 @@ class _Segment:
         self.g = [f(t0, self.solver.y) for f in funcs]
         self.dense = None
         self.hit = None
+        self.crawl = (t0, 0)  # (time of the last mark, accepted steps since)
 
     @property
     def t(self) -> float:
@@ -792,6 +802,12 @@ class _Segment:
                 roots.append((te, j))
         self.g = g_new
         self.hit = min(roots) if roots else None
+        mark, steps = self.crawl
+        self.crawl = (sv.t, 0) if sv.t - mark > self.CRAWL_SPAN else (mark, steps + 1)
+
+    @property
+    def crawling(self) -> bool:
+        return self.crawl[1] > self.CRAWL_STEPS
 
     SOLVER_STATE = ("t", "y", "f", "h_abs", "t_old", "h_previous", "y_old", "status", "t_bound", "nfev")
 
@@ -799,7 +815,8 @@ class _Segment:
         sv = self.solver
         out = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k in self.SOLVER_STATE
                for v in [getattr(sv, k)]}
-        return {"solver": out, "tags": list(self.tags), "g": list(self.g), "dense": self.dense, "hit": self.hit}
+        return {"solver": out, "tags": list(self.tags), "g": list(self.g), "dense": self.dense, "hit": self.hit,
+                "crawl": self.crawl}
 
     @classmethod
     def restore(cls, sim: Simulator, state: dict) -> "_Segment":
@@ -815,6 +832,7 @@ class _Segment:
         seg.dense = state["dense"]
         hit = state["hit"]
         seg.hit = None if hit is None or hit[1] not in keep else (hit[0], keep.index(hit[1]))
+        seg.crawl = state.get("crawl", (st["t"], 0))
         return seg
 
 

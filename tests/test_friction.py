@@ -352,8 +352,11 @@ def test_ramping_deck_events_are_frame_invariant(ramp):
     assert [e.kind for e in sim.events] == [e.kind for e in sim_ref.events] == ["slip", "stick"]
     for a, b, exact in zip(sim.events, sim_ref.events, (T_SLIP, T_RESTICK)):
         assert abs(a.t - b.t) < 1e-9, (a.kind, a.t - exact, b.t - exact)
+    # the relative accelerations to 1e-7 m/s^2: a contact is anchored on the surface
+    # (contact.new_contact), and the Baumgarte term omega^2 s then acts on each frame's own
+    # integration drift of the normal gap (rtol 1e-10: s ~ 1e-10 m, 20^2 1e-10 = 4e-8 m/s^2)
     for (t, rel, *_), (t_ref, rel_ref, *_) in zip(samples, samples_ref):
-        assert t == t_ref and np.max(np.abs(rel - rel_ref)) < 1e-8
+        assert t == t_ref and np.max(np.abs(rel - rel_ref)) < 1e-7
 
 
 def test_zmp_equals_cop_while_sticking_and_slipping(ramp):

@@ -160,7 +160,7 @@ def test_humanoid_fall_ends_lying_at_rest_on_its_spheres():
     q, v = place_on_object(model, obj, height=0.1034)
     soft = SoftContact.of_model(model)
     # the default integrator accuracy (rtol 1e-10): at rtol 1e-8 the run stops at a stick/slip
-    # chatter (issue 9); a 3 s fall in about two minutes
+    # chatter (issue 9); a 3.5 s fall in about three minutes
     sim = Simulator(model, obj, q, v, soft=soft, friction=Friction())
     ev0_ground = obj.motion.at(0.0).p[2]
     data = model.pin_model.createData()
@@ -173,7 +173,7 @@ def test_humanoid_fall_ends_lying_at_rest_on_its_spheres():
         below = -((centres - ev.obj.p) @ ev.obj.R[:, 2])  # depth of each centre below the surface
         worst.append((float(np.max(below - soft.radius)), ev.t, soft.links[int(np.argmax(below - soft.radius))]))
 
-    t_end = 3.0
+    t_end = 3.5  # the creep of regularised friction has settled (at 3 s the reactions are 1.4e-3 off the weight)
     sim.advance(t_end, sample_times=np.arange(0.01, t_end + 1e-9, 0.01), on_sample=check, stop=Crawl(600.0))
     assert sim.stop_reason is None and sim.t == t_end, sim.stop_reason
     # depths of every sphere, the soles' own corner spheres included (a rigid sole sinking
@@ -196,27 +196,28 @@ def test_humanoid_fall_ends_lying_at_rest_on_its_spheres():
     assert np.linalg.norm(f - np.array([0.0, 0.0, m * g])) < 1e-3 * m * g, f
 
 
-def test_the_papers_demonstration_runs_on_past_its_stop_to_lying_at_rest():
-    """paper-fall: the demonstration's run, the same to its documented stop (every event of the
-    pinned reference to 1e-9 s), then on with soft contact: it lands, lies at rest on the
-    support, and no sample has a sphere deeper than one sphere storing the whole fall's energy
-    (`impact_penetration_bound`, the mass centre's height: 5.4 cm; measured 3.0 cm at landing),
-    or, at rest, deeper than one sphere carrying the whole weight (3.8 mm; measured 1.6 mm)."""
+def test_the_papers_demonstration_runs_on_past_its_end_to_lying_at_rest():
+    """paper-fall: the demonstration with soft contact for every body part: the same log as
+    paper-drop's pinned one until a sphere first touches (1.138 s; to 1e-9 s), then on: it lands,
+    lies at rest on the support, and no sample has a sphere deeper than one sphere storing the
+    whole fall's energy (`impact_penetration_bound`, the mass centre's height: 5.4 cm), or, at
+    rest, deeper than one sphere carrying the whole weight (3.8 mm)."""
     from flier_model import reference
     from flier_model.scenarios import scenario
 
     fall = scenario("paper-fall")
     result = fall.run(dt=0.01, progress=False)
     assert result.stop_reason == "end time reached", result.stop_reason
-    pinned = [p for p in reference.read(reference.path_of("paper_drop")) if p.quantity.startswith("event[")]
+    pinned = [p for p in reference.read(reference.path_of("paper-drop"))
+              if p.quantity.startswith("event[") and p.value < 1.135]
+    assert len(pinned) == 15
     assert [round(e.t, 9) for e in result.events[:len(pinned)]] == [round(p.value, 9) for p in pinned]
-    assert result.events[len(pinned) - 1].kind == "stop"  # the documented stop, logged; the run goes on
-    soft = SoftContact.of_model(fall.model)
+    soft = fall.soft
     pm = fall.model.pin_model
     com_height = pin.centerOfMass(pm, pm.createData(), fall.q)[2]
     bound = soft.impact_penetration_bound(com_height)
     deepest = max(r["soft.penetration"] for r in result.rows)
-    assert 0.01 < deepest < bound, (deepest, bound)  # it did land on its spheres
+    assert 0.005 < deepest < bound, (deepest, bound)  # it did land on its spheres
     last = result.rows[-1]
     assert last["soft.penetration"] < soft.penetration_scale()
     assert last["fallen"] == 1 and last["com.z"] < 0.3   # lying
