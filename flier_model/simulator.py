@@ -42,6 +42,7 @@ from .dynamics import (
     wrench_from_rows,
 )
 from .friction import Friction, StickSlip, rows_in_mode
+from .kernel import kernel_evaluate
 from .model import CORNER_NAMES, EDGE_NAMES, FlierModel
 from .objects import ContactObject, SupportRegion, rpy_to_matrix
 from .soft_contact import SoftContact
@@ -63,6 +64,8 @@ class Settings:
     settle_speed: float = 1e-4      # m/s: an impact slower than this ends rocking (flat contact)
     restitution: float = 0.0        # normal restitution of impacts (0: the paper's plastic impact)
     max_events: int = 10000
+    kernel: str = "auto"            # "auto": the compiled kernel where it applies (flier_model/kernel),
+    #                                 else the Python reference; "python": always the reference
 
 
 @dataclass
@@ -258,7 +261,9 @@ class Simulator:
         ev = self._cache.get(key)
         if ev is None:
             q, v = self._split(y)
-            ev = self.evaluate(t, q, v)
+            ev = kernel_evaluate(self, t, q, v)  # None: the kernel does not apply; the reference does
+            if ev is None:
+                ev = self.evaluate(t, q, v)
             if len(self._cache) > 16:
                 self._cache.clear()
             self._cache[key] = ev

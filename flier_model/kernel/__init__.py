@@ -1,0 +1,400 @@
+"""The compiled evaluation kernel: `dynamics.evaluate` in one native call (issue 10).
+
+The pure-Python `dynamics.evaluate` is the reference implementation; this package computes the
+same `Evaluation` in C++ against Pinocchio's C++ API (kernel.cpp, a line-by-line transcription)
+for the contact sets it covers: every sole NONE, FULL, EDGE or CORNER with its no-slip rows
+(the paper's contact, and a sticking contact under friction), several soles, the soft-contact
+spheres (`SoftContact`) including the corner spheres of compliant soles, Baumgarte terms. A
+contact that slips (`SoleContact.slip` set) is evaluated by the Python reference entirely.
+
+Everything an `Evaluation` holds is computed by the kernel (a, H, feet, rows, reactions, gaps,
+soft); the numpy views on its output buffer are made on first access. An attribute the kernel
+does not provide falls back to the Python reference, evaluated lazily then.
+
+Interface: ctypes with raw double pointers (no new dependency, no Python headers): one input
+buffer (q, v, tau, the object's kinematics, the contact set, omega, zeta) and one output buffer
+per call. The model goes to C++ once, through Pinocchio's own binary serialization of the very
+`pin.Model` Python uses (sole and corner frames included), so the two are the same model to the
+bit; its nq, nv, joints and frames are checked against Python's.
+
+`Settings.kernel`: "auto" (the kernel where it applies and can be built, else Python, with one
+warning), "python" (always the reference), "native" (the kernel, an error if it cannot be built).
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+import tempfile
+import warnings
+
+import numpy as np
+
+from ..contact import Character, ConstraintRows, FootKinematics, free_axis_of_edge
+from ..dynamics import Evaluation, SoleReaction, evaluate
+from ..soft_contact import SoftContactResult
+
+__all__ = ["KernelUnavailable", "NativeKernel", "kernel_evaluate", "load_library"]
+
+
+class KernelUnavailable(RuntimeError):
+    """The kernel cannot be used here (not built, or the model does not fit it), and why."""
+
+
+_LIB = None
+_LIB_ERROR: str | None = None
+_WARNED: set[str] = set()
+
+
+def load_library():
+    """The kernel library (ctypes), built at first use; raises KernelUnavailable if it cannot be."""
+    global _LIB, _LIB_ERROR
+    if _LIB is not None:
+        return _LIB
+    if _LIB_ERROR is not None:
+        raise KernelUnavailable(_LIB_ERROR)
+    from .build import KernelBuildError, compile_kernel
+
+    try:
+        path = compile_kernel()
+        lib = ctypes.CDLL(str(path))
+    except (KernelBuildError, OSError) as exc:
+        _LIB_ERROR = f"the compiled kernel is not available ({exc}); the Python reference evaluates instead"
+        raise KernelUnavailable(_LIB_ERROR) from exc
+    P, I, D, C = ctypes.c_void_p, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double), ctypes.c_char_p
+    lib.flier_kernel_create.restype = P
+    lib.flier_kernel_create.argtypes = [C, I, I, D, I, D, D, ctypes.c_char_p, ctypes.c_int]
+    lib.flier_kernel_info.argtypes = [P, I]
+    lib.flier_kernel_joint_name.argtypes = [P, ctypes.c_int, ctypes.c_char_p, ctypes.c_int]
+    lib.flier_kernel_evaluate.restype = ctypes.c_int
+    lib.flier_kernel_evaluate.argtypes = [P, ctypes.c_void_p, ctypes.c_void_p]
+    lib.flier_kernel_destroy.argtypes = [P]
+    _LIB = lib
+    return lib
+
+
+def _ints(values) -> ctypes.Array:
+    values = [int(x) for x in values]
+    return (ctypes.c_int * max(len(values), 1))(*values)
+
+
+def _doubles(values) -> ctypes.Array:
+    values = [float(x) for x in values]
+    return (ctypes.c_double * max(len(values), 1))(*values)
+
+
+def _layout(nv: int, nsoles: int, nspheres: int) -> dict:
+    """Offsets in the output buffer, as kernel.cpp's Layout::make."""
+    sole = {}
+    k = 0
+    for name, size in (("R_S", 9), ("p_center", 3), ("J_center", 6 * nv), ("drift_center", 6), ("p_corners", 12),
+                       ("J_corners", 12 * nv), ("drift_corners", 12), ("gaps", 4), ("m", 1), ("J", 6 * nv),
+                       ("A", 6), ("s", 6), ("s_dot", 6), ("p_point", 3), ("rot_axes", 9), ("F", 6), ("force", 3),
+                       ("torque", 3), ("normal", 1), ("cop", 2), ("margins", 4)):
+        sole[name] = k
+        k += size
+    out = {"a": 0, "H": nv, "soles": nv + nv * nv, "sole_size": k, "sole": sole}
+    k = out["soles"] + nsoles * k
+    for name, size in (("gen", nv), ("force", 3), ("torque", 3), ("depth", 1), ("hit", nspheres),
+                       ("C", 3 * nspheres), ("f", 3 * nspheres)):
+        out["soft_" + name] = k
+        k += size
+    out["size"] = k
+    return out
+
+
+class NativeKernel:
+    """The kernel for one model and soft contact (one Pinocchio Data: not for several threads).
+
+    Raises:
+        KernelUnavailable: the library cannot be built or loaded, or the C++ model differs from
+            the Python one (nq, nv, joint order, frames).
+    """
+
+    def __init__(self, model, soft=None):
+        lib = load_library()
+        self.lib = lib
+        self.model = model
+        self.soft = soft
+        pm = model.pin_model_no_gravity
+        ns = len(model.soles)
+        sole_ints = []
+        for fid, corners in zip(model.sole_frame_ids, model.corner_frame_ids):
+            sole_ints += [fid, *corners]
+        dims = [x for s in model.soles for x in (s.length, s.width)]
+        group_ints, sphere_dbls = [], []
+        nspheres = 0
+        law = [0.0] * 5
+        if soft is not None:
+            for j, centers, radii, _, sole in soft._groups:
+                group_ints += [int(j), -1 if sole is None else int(sole), len(radii)]
+                for c, r in zip(centers, radii):
+                    sphere_dbls += [*c, r]
+                nspheres += len(radii)
+            lw = soft.law
+            law = [lw.stiffness, lw.exponent, lw.dissipation, lw.friction, lw.slip_speed]
+        fd, path = tempfile.mkstemp(suffix=".pinmodel")
+        os.close(fd)
+        err = ctypes.create_string_buffer(512)
+        try:
+            pm.saveToBinary(path)
+            handle = lib.flier_kernel_create(path.encode(), _ints([ns, nspheres, len(group_ints) // 3]),
+                                             _ints(sole_ints), _doubles(dims), _ints(group_ints),
+                                             _doubles(sphere_dbls), _doubles(law), err, len(err))
+        finally:
+            os.unlink(path)
+        if not handle:
+            raise KernelUnavailable(f"model {model.name!r}: the kernel cannot load it: {err.value.decode()}")
+        self.handle = handle
+        info = (ctypes.c_int * 5)()
+        lib.flier_kernel_info(handle, info)
+        names = []
+        buf = ctypes.create_string_buffer(256)
+        for i in range(info[2]):
+            lib.flier_kernel_joint_name(handle, i, buf, len(buf))
+            names.append(buf.value.decode())
+        got = (info[0], info[1], info[2], info[3], names)
+        want = (pm.nq, pm.nv, pm.njoints, pm.nframes, list(pm.names))
+        if got != want:
+            self.close()
+            raise KernelUnavailable(f"model {model.name!r}: the kernel's C++ model differs from the Python one "
+                                    f"(nq, nv, njoints, nframes, joints: {got[:4]} {got[4]} against "
+                                    f"{want[:4]} {want[4]}); the Python reference evaluates instead")
+        self.nq, self.nv, self.nsoles, self.nspheres = pm.nq, pm.nv, ns, nspheres
+        self.L = _layout(pm.nv, ns, nspheres)
+        if self.L["size"] != info[4]:
+            self.close()
+            raise KernelUnavailable("the kernel's output layout differs from the adapter's (stale library?)")
+        n = pm.nv - 6
+        self._o_obj = pm.nq + pm.nv + n
+        self._o_contacts = self._o_obj + 24
+        self._o_tail = self._o_contacts + 18 * ns
+        self._in = np.zeros(self._o_tail + 3)
+        self._in_ptr = self._in.ctypes.data
+        self._contact_key = None
+        self._contact_ref = None
+        self._obj = None
+        if soft is not None:
+            self._links = np.array(soft.links, dtype=object)
+
+    def close(self) -> None:
+        if getattr(self, "handle", None):
+            self.lib.flier_kernel_destroy(self.handle)
+            self.handle = None
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    @staticmethod
+    def supports(contacts) -> bool:
+        """Whether the kernel covers this contact set (no slipping contact)."""
+        return all(c is None or c.slip is None for c in contacts)
+
+    def _pack_contacts(self, contacts, compliant) -> None:
+        key = (tuple(id(c) for c in contacts), compliant)
+        if key == self._contact_key:
+            return
+        block = np.zeros((self.nsoles, 18))
+        for i, c in enumerate(contacts):
+            block[i, 5] = 1.0 if i in compliant else 0.0
+            if c is None:
+                continue
+            ch = c.character
+            block[i, 0] = int(ch)
+            if ch == Character.CORNER:
+                idx = sorted(c.corners)
+            elif ch == Character.EDGE:
+                idx = list(c.edge_corners())
+                block[i, 4] = free_axis_of_edge(c)
+            else:
+                idx = []
+            block[i, 1] = len(idx)
+            block[i, 2:2 + len(idx)] = idx
+            block[i, 6:9] = c.anchor_p
+            block[i, 9:18] = np.asarray(c.anchor_R, dtype=float).reshape(9)
+        self._in[self._o_contacts:self._o_tail] = block.reshape(-1)
+        self._contact_key = key
+        self._contact_ref = (list(contacts), compliant)  # keeps the ids of the key alive
+
+    def evaluate(self, t, q, v, obj, tau, contacts, *, omega, zeta, compliant=frozenset(), python=None):
+        """The Evaluation (a KernelEvaluation), or None where the kernel does not apply (a
+        slipping contact) or fails (non-finite input, H not positive definite): the caller then
+        takes the Python reference, which raises what it raises."""
+        if not self.supports(contacts):
+            return None
+        buf = self._in
+        nq, nv = self.nq, self.nv
+        buf[:nq] = q
+        buf[nq:nq + nv] = v
+        buf[nq + nv:self._o_obj] = tau
+        if obj is not self._obj:
+            o = self._o_obj
+            buf[o:o + 3] = obj.p
+            buf[o + 3:o + 12] = obj.R.reshape(9)
+            buf[o + 12:o + 15] = obj.v
+            buf[o + 15:o + 18] = obj.w
+            buf[o + 18:o + 21] = obj.a
+            buf[o + 21:o + 24] = obj.alpha
+            self._obj = obj
+        compliant = frozenset(compliant)
+        self._pack_contacts(contacts, compliant)
+        tail = self._o_tail
+        buf[tail] = omega
+        buf[tail + 1] = zeta
+        buf[tail + 2] = 1.0 if self.soft is not None else 0.0
+        out = np.empty(self.L["size"])
+        status = self.lib.flier_kernel_evaluate(self.handle, self._in_ptr, out.ctypes.data)
+        if status != 0:
+            return None
+        return KernelEvaluation(self, out, t, q, v, obj, tau, list(contacts), python)
+
+
+class KernelEvaluation(Evaluation):
+    """An Evaluation whose fields are views on the kernel's output, made on first access.
+
+    An attribute that is not among them is taken from the Python reference, evaluated then."""
+
+    def __init__(self, kernel: NativeKernel, out: np.ndarray, t, q, v, obj, tau, contacts, python):
+        d = self.__dict__
+        d["t"], d["q"], d["v"], d["obj"], d["tau"], d["contacts"] = t, q, v, obj, tau, contacts
+        d["a"] = out[:kernel.nv]
+        d["_kernel"], d["_out"], d["_python"] = kernel, out, python
+
+    def _sole(self, i: int, name: str, size: int) -> np.ndarray:
+        L = self._kernel.L
+        o = L["soles"] + i * L["sole_size"] + L["sole"][name]
+        return self._out[o:o + size]
+
+    @property
+    def H(self) -> np.ndarray:
+        d = self.__dict__
+        if "H" not in d:
+            nv = self._kernel.nv
+            d["H"] = self._out[nv:nv + nv * nv].reshape(nv, nv)
+        return d["H"]
+
+    @property
+    def feet(self) -> list[FootKinematics]:
+        d = self.__dict__
+        if "feet" not in d:
+            nv = self._kernel.nv
+            s = self._sole
+            d["feet"] = [FootKinematics(s(i, "R_S", 9).reshape(3, 3), s(i, "p_center", 3),
+                                        s(i, "J_center", 6 * nv).reshape(6, nv), s(i, "drift_center", 6),
+                                        s(i, "p_corners", 12).reshape(4, 3), s(i, "J_corners", 12 * nv).reshape(4, 3, nv),
+                                        s(i, "drift_corners", 12).reshape(4, 3))
+                         for i in range(self._kernel.nsoles)]
+        return d["feet"]
+
+    @property
+    def gaps(self) -> list[np.ndarray]:
+        d = self.__dict__
+        if "gaps" not in d:
+            d["gaps"] = [self._sole(i, "gaps", 4) for i in range(self._kernel.nsoles)]
+        return d["gaps"]
+
+    @property
+    def rows(self) -> list[ConstraintRows | None]:
+        d = self.__dict__
+        if "rows" not in d:
+            nv = self._kernel.nv
+            out = []
+            for i, c in enumerate(self.contacts):
+                if c is None:
+                    out.append(None)
+                    continue
+                m = c.character.m
+                k = m - 3
+                s = self._sole
+                out.append(ConstraintRows(s(i, "J", m * nv).reshape(m, nv), s(i, "A", m), s(i, "s", m),
+                                          s(i, "s_dot", m), s(i, "p_point", 3), s(i, "rot_axes", 3 * k).reshape(k, 3)))
+            d["rows"] = out
+        return d["rows"]
+
+    @property
+    def reactions(self) -> list[SoleReaction | None]:
+        d = self.__dict__
+        if "reactions" not in d:
+            out = []
+            s = self._sole
+            for i, c in enumerate(self.contacts):
+                if c is None:
+                    out.append(None)
+                    continue
+                ch = c.character
+                nm = {Character.FULL: 4, Character.EDGE: 2}.get(ch, 0)
+                ncop = {Character.FULL: 2, Character.EDGE: 1}.get(ch, 0)
+                out.append(SoleReaction(ch, s(i, "F", ch.m), s(i, "force", 3), s(i, "torque", 3),
+                                        float(s(i, "normal", 1)[0]), s(i, "cop", ncop), s(i, "margins", nm)))
+            d["reactions"] = out
+        return d["reactions"]
+
+    @property
+    def soft(self) -> SoftContactResult | None:
+        d = self.__dict__
+        if "soft" not in d:
+            K = self._kernel
+            if K.soft is None:
+                d["soft"] = None
+            else:
+                L, out, ns = K.L, self._out, K.nspheres
+                hit = np.nonzero(out[L["soft_hit"]:L["soft_hit"] + ns])[0]
+                C = out[L["soft_C"]:L["soft_C"] + 3 * ns].reshape(ns, 3)[hit]
+                f = out[L["soft_f"]:L["soft_f"] + 3 * ns].reshape(ns, 3)[hit]
+                nv = K.nv
+                d["soft"] = SoftContactResult(out[L["soft_gen"]:L["soft_gen"] + nv],
+                                              out[L["soft_force"]:L["soft_force"] + 3],
+                                              out[L["soft_torque"]:L["soft_torque"] + 3],
+                                              tuple(dict.fromkeys(K.soft.links[i] for i in hit)), C, f,
+                                              float(out[L["soft_depth"]]))
+        return d["soft"]
+
+    def reference(self) -> Evaluation:
+        """The Python reference's Evaluation of the same instant (computed once, then kept)."""
+        d = self.__dict__
+        if "_reference" not in d:
+            if self._python is None:
+                raise AttributeError("no Python reference to fall back to")
+            d["_reference"] = self._python()
+        return d["_reference"]
+
+    def __getattr__(self, name):  # only for attributes not found otherwise: the Python reference's
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return getattr(self.reference(), name)
+
+
+def kernel_evaluate(sim, t: float, q: np.ndarray, v: np.ndarray):
+    """`sim.evaluate(t, q, v)` by the kernel where it applies (Settings.kernel), else None."""
+    mode = getattr(sim.settings, "kernel", "auto")
+    if mode == "python" or not NativeKernel.supports(sim.contacts):
+        return None
+    kern = sim.__dict__.get("_native_kernel")
+    if kern is None:
+        try:
+            kern = NativeKernel(sim.model, sim.soft)
+        except KernelUnavailable as exc:
+            if mode == "native":
+                raise
+            msg = str(exc)
+            if msg not in _WARNED:
+                _WARNED.add(msg)
+                warnings.warn(msg, RuntimeWarning, stacklevel=3)
+            sim.__dict__["_native_kernel"] = False
+            return None
+        sim.__dict__["_native_kernel"] = kern
+    elif kern is False:
+        return None
+    s = sim.settings
+    obj = sim.obj.motion.at(t)
+    tau = sim.torque(t, q, v)
+    contacts = sim.contacts
+
+    def python():
+        return evaluate(sim.model, sim.data, t, q, v, obj, tau, contacts, omega=s.baumgarte_omega,
+                        zeta=s.baumgarte_zeta, soft=sim.soft, friction=sim.friction, compliant_soles=sim.compliant)
+
+    return kern.evaluate(t, q, v, obj, tau, contacts, omega=s.baumgarte_omega, zeta=s.baumgarte_zeta,
+                         compliant=sim.compliant, python=python)

@@ -1,0 +1,577 @@
+// The compiled evaluation kernel: dynamics.evaluate of a contact set without slipping contacts,
+// in one call (see flier_model/kernel/__init__.py for the buffer layouts and the fallbacks).
+//
+// Every formula mirrors the Python reference line by line (dynamics.py, contact.py,
+// soft_contact.py): same frames, same sign conventions, the same order of operations where it
+// costs nothing, so the two agree to round-off. Python stays the reference; this file is a
+// transcription of it, not a second model.
+//
+// C interface (ctypes, raw double pointers; no Python headers needed):
+//   flier_kernel_create(model_file, sizes, sole_ints, sole_dims, sphere_ints, sphere_dbls, law, err)
+//   flier_kernel_info(k, out_ints)   nq, nv, njoints, nframes of the loaded model
+//   flier_kernel_joint_name(k, i, buf, len)
+//   flier_kernel_evaluate(k, in, out) -> 0 ok, 1 non-finite input, 2 H not positive definite
+//   flier_kernel_destroy(k)
+#include <pinocchio/multibody.hpp>
+#include <pinocchio/spatial.hpp>
+#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/serialization.hpp>
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+#include <Eigen/SVD>
+
+#include <cmath>
+#include <cstring>
+#include <exception>
+#include <string>
+#include <vector>
+
+namespace {
+
+using Eigen::Index;
+using Eigen::Map;
+using Eigen::Matrix3d;
+using Eigen::MatrixXd;
+using Eigen::Vector3d;
+using Eigen::VectorXd;
+typedef Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> RowMat;
+typedef Eigen::Matrix<double, 3, 3, Eigen::RowMajor> RowMat3;
+typedef Eigen::Matrix<double, 6, Eigen::Dynamic> Matrix6x;
+const auto LWA = pinocchio::LOCAL_WORLD_ALIGNED;
+const double GRAVITY = 9.81;  // spatial.GRAVITY
+
+enum { NONE = 0, FULL = 1, EDGE = 2, CORNER = 3 };
+
+inline Vector3d cross(const Vector3d & a, const Vector3d & b)
+{  // spatial.cross, term by term
+  return Vector3d(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]);
+}
+
+struct Group
+{
+  int joint;
+  int sole;  // -1: always active; else only while that sole is compliant
+  int first;  // index of its first sphere in the output
+  std::vector<Vector3d> centers;
+  std::vector<double> radii;
+};
+
+// Output layout (doubles); __init__.py's _layout computes the same offsets.
+struct Layout
+{
+  Index a, H, soles, sole_size, soft, size;
+  // offsets inside one sole's block
+  Index R_S, p_center, J_center, drift_center, p_corners, J_corners, drift_corners, gaps, m, J, A, s, s_dot,
+    p_point, rot_axes, F, force, torque, normal, cop, margins;
+  Index gen, sforce, storque, depth, hit, C, f;
+  void make(Index nv, Index nsoles, Index nspheres)
+  {
+    Index k = 0;
+    R_S = k; k += 9; p_center = k; k += 3; J_center = k; k += 6 * nv; drift_center = k; k += 6;
+    p_corners = k; k += 12; J_corners = k; k += 12 * nv; drift_corners = k; k += 12; gaps = k; k += 4;
+    m = k; k += 1; J = k; k += 6 * nv; A = k; k += 6; s = k; k += 6; s_dot = k; k += 6; p_point = k; k += 3;
+    rot_axes = k; k += 9; F = k; k += 6; force = k; k += 3; torque = k; k += 3; normal = k; k += 1;
+    cop = k; k += 2; margins = k; k += 4;
+    sole_size = k;
+    a = 0; H = nv; soles = H + nv * nv; soft = soles + nsoles * sole_size;
+    k = soft; gen = k; k += nv; sforce = k; k += 3; storque = k; k += 3; depth = k; k += 1;
+    hit = k; k += nspheres; C = k; k += 3 * nspheres; f = k; k += 3 * nspheres;
+    size = k;
+  }
+};
+
+struct Foot
+{
+  Matrix3d R_S;
+  Vector3d p_center;
+  Matrix6x J_center;
+  Eigen::Matrix<double, 6, 1> drift_center;
+  Vector3d p_corners[4];
+  Eigen::Matrix<double, 3, Eigen::Dynamic> J_corners[4];
+  Vector3d drift_corners[4];
+};
+
+struct Rows
+{
+  int m = 0, k = 0;  // rows, rotational rows
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic> J;
+  VectorXd A, s, s_dot;
+  Vector3d p_point;
+  Eigen::Matrix<double, Eigen::Dynamic, 3> axes;  // k x 3
+};
+
+struct Kernel
+{
+  pinocchio::Model model;
+  pinocchio::Data data;
+  int nq = 0, nv = 0, nsoles = 0, nspheres = 0;
+  std::vector<int> sole_fid;
+  std::vector<std::array<int, 4>> corner_fid;
+  std::vector<double> half_l, half_w;
+  std::vector<Group> groups;
+  double k_law = 0, p_law = 0, alpha_law = 0, mu_law = 0, vs_law = 0;
+  Layout L;
+  // work space
+  std::vector<Foot> feet;
+  std::vector<Rows> rows;
+  Matrix6x Jtmp;
+};
+
+void foot_kinematics(Kernel & K, int i, Foot & fk)
+{
+  auto & model = K.model;
+  auto & data = K.data;
+  const int fid = K.sole_fid[i];
+  fk.J_center.setZero(6, K.nv);
+  pinocchio::getFrameJacobian(model, data, fid, LWA, fk.J_center);
+  fk.drift_center = pinocchio::getFrameClassicalAcceleration(model, data, fid, LWA).toVector();
+  for (int c = 0; c < 4; ++c)
+  {
+    const int cid = K.corner_fid[i][c];
+    fk.p_corners[c] = data.oMf[cid].translation();
+    K.Jtmp.setZero();
+    pinocchio::getFrameJacobian(model, data, cid, LWA, K.Jtmp);
+    fk.J_corners[c] = K.Jtmp.topRows<3>();
+    fk.drift_corners[c] = pinocchio::getFrameClassicalAcceleration(model, data, cid, LWA).linear();
+  }
+  fk.R_S = data.oMf[fid].rotation();
+  fk.p_center = data.oMf[fid].translation();
+}
+
+struct Obj
+{
+  Vector3d p, v, w, a, alpha;
+  Matrix3d R;
+};
+
+// contact.constraint_rows for a sticking contact (contact.slip None).
+void constraint_rows(const Foot & fk, int ch, const int * idx, int free_axis, const Vector3d & anchor_p,
+                     const Matrix3d & anchor_R, const Obj & obj, const VectorXd & v, int nv, Rows & r)
+{
+  Vector3d p, ap;
+  Eigen::Matrix<double, 3, Eigen::Dynamic> Jv(3, nv);
+  if (ch == FULL)
+  {
+    p = fk.p_center;
+    Jv = fk.J_center.topRows<3>();
+    ap = fk.drift_center.head<3>();
+  }
+  else if (ch == CORNER)
+  {  // mean of one row: itself
+    p = fk.p_corners[idx[0]];
+    Jv = fk.J_corners[idx[0]];
+    ap = fk.drift_corners[idx[0]];
+  }
+  else
+  {  // np.mean over the edge's two corners: (x_a + x_b) / 2
+    p = (fk.p_corners[idx[0]] + fk.p_corners[idx[1]]) / 2.0;
+    Jv = (fk.J_corners[idx[0]] + fk.J_corners[idx[1]]) / 2.0;
+    ap = (fk.drift_corners[idx[0]] + fk.drift_corners[idx[1]]) / 2.0;
+  }
+  const Matrix3d & RO = obj.R;
+  const Vector3d d = p - obj.p;
+  const Vector3d vP = Jv * v;
+  const Vector3d u = vP - obj.v - cross(obj.w, d);
+  const int k = ch == FULL ? 3 : ch == EDGE ? 2 : 0;
+  const int m = 3 + k;
+  r.m = m;
+  r.k = k;
+  r.J.resize(m, nv);
+  r.A.resize(m);
+  r.s.resize(m);
+  r.s_dot.resize(m);
+  r.axes.resize(k, 3);
+  r.p_point = p;
+  r.J.topRows<3>() = RO.transpose() * Jv;
+  r.A.head<3>() = RO.transpose() * (ap - obj.a - cross(obj.alpha, d) - 2.0 * cross(obj.w, u) -
+                                     cross(obj.w, cross(obj.w, d)));
+  r.s.head<3>() = RO.transpose() * d - anchor_p;
+  r.s_dot.head<3>() = RO.transpose() * u;
+  if (k == 0)
+    return;
+  const Matrix3d & RS = fk.R_S;
+  const auto Jw = fk.J_center.bottomRows<3>();
+  const Vector3d wL = Jw * v;
+  const Vector3d drift_w = fk.drift_center.tail<3>();
+  if (ch == FULL)
+  {
+    r.J.bottomRows<3>() = RS.transpose() * Jw;
+    r.A.tail<3>() = RS.transpose() * (drift_w - obj.alpha + cross(wL, obj.w));
+    r.s_dot.tail<3>() = RS.transpose() * (wL - obj.w);
+    const Matrix3d R_rel = RO.transpose() * RS;
+    const Matrix3d E = anchor_R.transpose() * R_rel;
+    r.s.tail<3>() = pinocchio::log3(E);
+    r.axes = RS.transpose();  // rows: the sole's axes in world
+    return;
+  }
+  // _edge_rows
+  const Vector3d e = RS.col(free_axis);
+  const Vector3d n = RO.col(2);
+  Vector3d a1 = cross(n, e);
+  a1 /= a1.norm();
+  r.axes.row(0) = a1.transpose();
+  r.axes.row(1) = n.transpose();
+  const Vector3d w_rel = wL - obj.w;
+  const Vector3d wn = cross(obj.w, n);
+  const Vector3d adot0 = cross(wn, e) + cross(n, cross(wL, e));
+  const Vector3d & adot1 = wn;
+  r.J.bottomRows<2>() = r.axes * Jw;
+  const Vector3d dw = drift_w - obj.alpha;
+  r.A[3] = a1.dot(dw) + adot0.dot(w_rel);
+  r.A[4] = n.dot(dw) + adot1.dot(w_rel);
+  r.s_dot[3] = a1.dot(w_rel);
+  r.s_dot[4] = n.dot(w_rel);
+  const Matrix3d R_rel = RO.transpose() * RS;
+  const Vector3d err = RO * cross(anchor_R.col(free_axis), R_rel.col(free_axis));
+  r.s[3] = a1.dot(err);
+  r.s[4] = n.dot(err);
+}
+
+template<typename M>
+void put_row_major(double * out, const Eigen::MatrixBase<M> & X)
+{
+  Map<RowMat>(out, X.rows(), X.cols()) = X;
+}
+
+int evaluate(Kernel & K, const double * in, double * out)
+{
+  const int nq = K.nq, nv = K.nv, n = nv - 6, ns = K.nsoles;
+  const Map<const VectorXd> q(in, nq);
+  const VectorXd v = Map<const VectorXd>(in + nq, nv);
+  const Map<const VectorXd> tau(in + nq + nv, n);
+  const double * o = in + nq + nv + n;
+  if (!q.allFinite() || !v.allFinite() || !tau.allFinite())
+    return 1;
+  Obj obj;
+  obj.p = Map<const Vector3d>(o);
+  obj.R = Map<const RowMat3>(o + 3);
+  obj.v = Map<const Vector3d>(o + 12);
+  obj.w = Map<const Vector3d>(o + 15);
+  obj.a = Map<const Vector3d>(o + 18);
+  obj.alpha = Map<const Vector3d>(o + 21);
+  const double * cin = o + 24;  // 18 per sole
+  const double * tail = cin + 18 * ns;
+  const double omega = tail[0], zeta = tail[1];
+  const bool soft_on = tail[2] != 0.0;
+
+  auto & model = K.model;
+  auto & data = K.data;
+  const Layout & L = K.L;
+  std::memset(out, 0, sizeof(double) * L.size);
+
+  // mass_matrix_and_velocity_bias
+  pinocchio::crba(model, data, q);
+  MatrixXd H = data.M.triangularView<Eigen::Upper>();
+  H.triangularView<Eigen::StrictlyLower>() = data.M.transpose().triangularView<Eigen::StrictlyLower>();
+  const VectorXd h_velocity = pinocchio::nonLinearEffects(model, data, q, v);
+  // kinematics
+  pinocchio::forwardKinematics(model, data, q, v, VectorXd::Zero(nv));
+  pinocchio::computeJointJacobians(model, data, q);
+  pinocchio::updateFramePlacements(model, data);
+  for (int i = 0; i < ns; ++i)
+    foot_kinematics(K, i, K.feet[i]);
+
+  VectorXd T = VectorXd::Zero(nv);
+  T.tail(n) = tau;
+  // soft contact (SoftContact.evaluate)
+  if (soft_on)
+  {
+    const Vector3d nrm = obj.R.col(2);
+    VectorXd gen = VectorXd::Zero(nv);
+    Vector3d force = Vector3d::Zero(), torque = Vector3d::Zero();
+    double deepest = 0.0;
+    for (const Group & g : K.groups)
+    {
+      if (g.sole >= 0 && cin[18 * g.sole + 5] == 0.0)
+        continue;
+      const pinocchio::SE3 & M = data.oMi[g.joint];
+      bool any = false;
+      pinocchio::Motion vj;
+      Vector3d fsum = Vector3d::Zero(), msum = Vector3d::Zero(), tsum = Vector3d::Zero();
+      for (size_t s = 0; s < g.radii.size(); ++s)
+      {
+        const Vector3d P = M.translation() + M.rotation() * g.centers[s];
+        const double delta = g.radii[s] - (P - obj.p).dot(nrm);
+        if (!(delta > 0))
+          continue;
+        if (!any)
+        {
+          vj = pinocchio::getVelocity(model, data, g.joint, LWA);
+          any = true;
+        }
+        const Vector3d C = P - g.radii[s] * nrm;
+        const Vector3d r = C - M.translation();
+        const Vector3d v_body = vj.linear() + cross(vj.angular(), r);
+        const Vector3d v_obj = obj.v + cross(obj.w, C - obj.p);
+        const Vector3d u = v_body - v_obj;
+        const double un = u.dot(nrm);
+        const double fn = K.k_law * std::pow(std::max(delta, 0.0), K.p_law) *
+                          std::max(1.0 + K.alpha_law * -un, 0.0);
+        const Vector3d ut = u - un * nrm;
+        const Vector3d ft = -(K.mu_law * fn / std::sqrt(ut.dot(ut) + K.vs_law * K.vs_law)) * ut;
+        const Vector3d f = fn * nrm + ft;
+        fsum += f;
+        msum += cross(r, f);
+        tsum += cross(C - obj.p, f);
+        const int idx = g.first + (int)s;
+        out[L.hit + idx] = 1.0;
+        Map<Vector3d>(out + L.C + 3 * idx) = C;
+        Map<Vector3d>(out + L.f + 3 * idx) = f;
+        deepest = std::max(deepest, delta);
+      }
+      if (!any)
+        continue;
+      K.Jtmp.setZero();
+      pinocchio::getJointJacobian(model, data, g.joint, LWA, K.Jtmp);
+      gen += K.Jtmp.topRows<3>().transpose() * fsum + K.Jtmp.bottomRows<3>().transpose() * msum;
+      force += fsum;
+      torque += tsum;
+    }
+    T += gen;
+    Map<VectorXd>(out + L.gen, nv) = gen;
+    Map<Vector3d>(out + L.sforce) = force;
+    Map<Vector3d>(out + L.storque) = torque;
+    out[L.depth] = deepest;
+  }
+
+  // rows of the contacts
+  int mtot = 0;
+  for (int i = 0; i < ns; ++i)
+  {
+    const double * c = cin + 18 * i;
+    const int ch = (int)c[0];
+    Rows & r = K.rows[i];
+    r.m = 0;
+    if (ch == NONE)
+      continue;
+    const int idx[2] = {(int)c[2], (int)c[3]};
+    const Vector3d anchor_p = Map<const Vector3d>(c + 6);
+    const Matrix3d anchor_R = Map<const RowMat3>(c + 9);
+    constraint_rows(K.feet[i], ch, idx, (int)c[4], anchor_p, anchor_R, obj, v, nv, r);
+    mtot += r.m;
+  }
+
+  Eigen::LLT<MatrixXd> chol(H);
+  if (chol.info() != Eigen::Success)
+    return 2;
+  // gravity_acceleration: R^T (0, 0, -g) on the basic body's linear rows
+  const Eigen::Quaterniond quat(q[6], q[3], q[4], q[5]);
+  const Matrix3d Rb = quat.toRotationMatrix();
+  VectorXd a = chol.solve(T - h_velocity);
+  for (int j = 0; j < 3; ++j)
+    a[j] = Rb(2, j) * -GRAVITY + a[j];
+  if (mtot > 0)
+  {
+    MatrixXd J(mtot, nv);
+    VectorXd rhs(mtot);
+    int k = 0;
+    for (int i = 0; i < ns; ++i)
+    {
+      const Rows & r = K.rows[i];
+      if (r.m == 0)
+        continue;
+      J.middleRows(k, r.m) = r.J;
+      rhs.segment(k, r.m) = -(r.A + 2 * zeta * omega * r.s_dot + omega * omega * r.s);
+      k += r.m;
+    }
+    const MatrixXd MinvGT = chol.solve(J.transpose());
+    const MatrixXd S = J * MinvGT;
+    const VectorXd b = rhs - J * a;
+    VectorXd F;
+    if (mtot <= 6)
+      F = S.partialPivLu().solve(b);
+    else
+    {  // np.linalg.lstsq(S, b, rcond=1e-12): singular values below 1e-12 sigma_max cut
+      Eigen::JacobiSVD<MatrixXd> svd(S, Eigen::ComputeThinU | Eigen::ComputeThinV);
+      svd.setThreshold(1e-12);
+      F = svd.solve(b);
+    }
+    a += MinvGT * F;
+    k = 0;
+    for (int i = 0; i < ns; ++i)
+    {
+      const Rows & r = K.rows[i];
+      if (r.m == 0)
+        continue;
+      double * so = out + L.soles + i * L.sole_size;
+      const VectorXd Fi = F.segment(k, r.m);
+      k += r.m;
+      const Foot & fk = K.feet[i];
+      // sole_reaction / wrench_from_rows
+      const Vector3d force = obj.R * Fi.head<3>();
+      Vector3d torque = cross(r.p_point - fk.p_center, force);
+      if (r.k > 0)
+        torque = r.axes.transpose() * Fi.tail(r.k) + torque;
+      const double normal = Fi[2];
+      const int ch = (int)cin[18 * i];
+      if (ch == FULL)
+      {
+        const Vector3d xS = fk.R_S.col(0), yS = fk.R_S.col(1), zS = fk.R_S.col(2);
+        const double fn = zS.dot(force);
+        const double tx = xS.dot(torque), ty = yS.dot(torque);
+        const double hl = K.half_l[i], hw = K.half_w[i];
+        so[L.margins + 0] = hl * fn + ty;
+        so[L.margins + 1] = hw * fn + tx;
+        so[L.margins + 2] = hl * fn - ty;
+        so[L.margins + 3] = hw * fn - tx;
+        so[L.cop + 0] = fn != 0 ? -ty / fn : NAN;
+        so[L.cop + 1] = fn != 0 ? tx / fn : NAN;
+      }
+      else if (ch == EDGE)
+      {
+        const int ia = (int)cin[18 * i + 2], ib = (int)cin[18 * i + 3];
+        Vector3d e = fk.p_corners[ib] - fk.p_corners[ia];
+        const double half = e.norm() / 2;
+        e /= 2 * half;
+        const Vector3d nrm = obj.R.col(2);
+        const Vector3d torque_mid = torque + cross(fk.p_center - r.p_point, force);
+        const double lever = torque_mid.dot(cross(nrm, e));
+        so[L.margins + 0] = half * normal + lever;
+        so[L.margins + 1] = half * normal - lever;
+        so[L.cop] = normal != 0 ? -lever / normal : NAN;
+      }
+      so[L.m] = r.m;
+      put_row_major(so + L.J, r.J);
+      Map<VectorXd>(so + L.A, r.m) = r.A;
+      Map<VectorXd>(so + L.s, r.m) = r.s;
+      Map<VectorXd>(so + L.s_dot, r.m) = r.s_dot;
+      Map<Vector3d>(so + L.p_point) = r.p_point;
+      if (r.k > 0)
+        put_row_major(so + L.rot_axes, r.axes);
+      Map<VectorXd>(so + L.F, r.m) = Fi;
+      Map<Vector3d>(so + L.force) = force;
+      Map<Vector3d>(so + L.torque) = torque;
+      so[L.normal] = normal;
+    }
+  }
+  Map<VectorXd>(out + L.a, nv) = a;
+  Map<MatrixXd>(out + L.H, nv, nv) = H;
+  for (int i = 0; i < ns; ++i)
+  {
+    double * so = out + L.soles + i * L.sole_size;
+    const Foot & fk = K.feet[i];
+    put_row_major(so + L.R_S, fk.R_S);
+    Map<Vector3d>(so + L.p_center) = fk.p_center;
+    put_row_major(so + L.J_center, fk.J_center);
+    Map<Eigen::Matrix<double, 6, 1>>(so + L.drift_center) = fk.drift_center;
+    for (int c = 0; c < 4; ++c)
+    {
+      Map<Vector3d>(so + L.p_corners + 3 * c) = fk.p_corners[c];
+      put_row_major(so + L.J_corners + 3 * nv * c, fk.J_corners[c]);
+      Map<Vector3d>(so + L.drift_corners + 3 * c) = fk.drift_corners[c];
+      // corner_gaps: (p_corner - p_O) . n
+      so[L.gaps + c] = (fk.p_corners[c] - obj.p).dot(obj.R.col(2));
+    }
+  }
+  return 0;
+}
+
+}  // namespace
+
+extern "C" {
+
+__attribute__((visibility("default"))) void * flier_kernel_create(
+  const char * model_file, const int * sizes, const int * sole_ints, const double * sole_dims,
+  const int * sphere_ints, const double * sphere_dbls, const double * law, char * err, int errlen)
+{
+  try
+  {
+    Kernel * K = new Kernel();
+    K->model.loadFromBinary(std::string(model_file));
+    K->model.gravity.setZero();  // gravity is added after the solve (dynamics.gravity_acceleration)
+    K->data = pinocchio::Data(K->model);
+    K->nq = K->model.nq;
+    K->nv = K->model.nv;
+    K->nsoles = sizes[0];
+    K->nspheres = sizes[1];
+    const int ngroups = sizes[2];
+    for (int i = 0; i < K->nsoles; ++i)
+    {
+      K->sole_fid.push_back(sole_ints[5 * i]);
+      K->corner_fid.push_back({sole_ints[5 * i + 1], sole_ints[5 * i + 2], sole_ints[5 * i + 3], sole_ints[5 * i + 4]});
+      K->half_l.push_back(sole_dims[2 * i] / 2);
+      K->half_w.push_back(sole_dims[2 * i + 1] / 2);
+      for (int j = 0; j < 5; ++j)
+        if (sole_ints[5 * i + j] < 0 || sole_ints[5 * i + j] >= (int)K->model.nframes)
+          throw std::runtime_error("sole frame index out of range of the loaded model");
+    }
+    // spheres: per group (joint, sole, count), then per sphere (cx, cy, cz, r)
+    int s = 0;
+    for (int g = 0; g < ngroups; ++g)
+    {
+      Group grp;
+      grp.joint = sphere_ints[3 * g];
+      grp.sole = sphere_ints[3 * g + 1];
+      grp.first = s;
+      if (grp.joint <= 0 || grp.joint >= (int)K->model.njoints)
+        throw std::runtime_error("sphere joint index out of range of the loaded model");
+      for (int j = 0; j < sphere_ints[3 * g + 2]; ++j, ++s)
+      {
+        grp.centers.push_back(Vector3d(sphere_dbls[4 * s], sphere_dbls[4 * s + 1], sphere_dbls[4 * s + 2]));
+        grp.radii.push_back(sphere_dbls[4 * s + 3]);
+      }
+      K->groups.push_back(grp);
+    }
+    if (s != K->nspheres)
+      throw std::runtime_error("sphere count mismatch");
+    K->k_law = law[0];
+    K->p_law = law[1];
+    K->alpha_law = law[2];
+    K->mu_law = law[3];
+    K->vs_law = law[4];
+    K->L.make(K->nv, K->nsoles, K->nspheres);
+    K->feet.resize(K->nsoles);
+    K->rows.resize(K->nsoles);
+    K->Jtmp.setZero(6, K->nv);
+    return K;
+  }
+  catch (const std::exception & e)
+  {
+    std::strncpy(err, e.what(), errlen - 1);
+    err[errlen - 1] = 0;
+    return nullptr;
+  }
+}
+
+__attribute__((visibility("default"))) void flier_kernel_info(void * k, int * out)
+{
+  Kernel * K = static_cast<Kernel *>(k);
+  out[0] = K->model.nq;
+  out[1] = K->model.nv;
+  out[2] = (int)K->model.njoints;
+  out[3] = (int)K->model.nframes;
+  out[4] = (int)K->L.size;
+}
+
+__attribute__((visibility("default"))) int flier_kernel_joint_name(void * k, int i, char * buf, int len)
+{
+  Kernel * K = static_cast<Kernel *>(k);
+  if (i < 0 || i >= (int)K->model.njoints)
+    return -1;
+  std::strncpy(buf, K->model.names[i].c_str(), len - 1);
+  buf[len - 1] = 0;
+  return 0;
+}
+
+__attribute__((visibility("default"))) int flier_kernel_evaluate(void * k, const double * in, double * out)
+{
+  try
+  {
+    return evaluate(*static_cast<Kernel *>(k), in, out);
+  }
+  catch (const std::exception &)
+  {
+    return 3;
+  }
+}
+
+__attribute__((visibility("default"))) void flier_kernel_destroy(void * k)
+{
+  delete static_cast<Kernel *>(k);
+}
+}
