@@ -102,6 +102,15 @@ def _layout(nv: int, nsoles: int, nspheres: int) -> dict:
     return out
 
 
+def check_same_model(name: str, got: tuple, pm) -> None:
+    """Refuse a C++ model (nq, nv, njoints, nframes, joint names) that is not the Python one."""
+    want = (pm.nq, pm.nv, pm.njoints, pm.nframes, list(pm.names))
+    if tuple(got) != want:
+        raise KernelUnavailable(f"model {name!r}: the kernel's C++ model differs from the Python one "
+                                f"(nq, nv, njoints, nframes, joints: {tuple(got[:4])} {list(got[4])} against "
+                                f"{want[:4]} {want[4]}); the Python reference evaluates instead")
+
+
 class NativeKernel:
     """The kernel for one model and soft contact (one Pinocchio Data: not for several threads).
 
@@ -152,13 +161,11 @@ class NativeKernel:
         for i in range(info[2]):
             lib.flier_kernel_joint_name(handle, i, buf, len(buf))
             names.append(buf.value.decode())
-        got = (info[0], info[1], info[2], info[3], names)
-        want = (pm.nq, pm.nv, pm.njoints, pm.nframes, list(pm.names))
-        if got != want:
+        try:
+            check_same_model(model.name, (info[0], info[1], info[2], info[3], names), pm)
+        except KernelUnavailable:
             self.close()
-            raise KernelUnavailable(f"model {model.name!r}: the kernel's C++ model differs from the Python one "
-                                    f"(nq, nv, njoints, nframes, joints: {got[:4]} {got[4]} against "
-                                    f"{want[:4]} {want[4]}); the Python reference evaluates instead")
+            raise
         self.nq, self.nv, self.nsoles, self.nspheres = pm.nq, pm.nv, ns, nspheres
         self.L = _layout(pm.nv, ns, nspheres)
         if self.L["size"] != info[4]:

@@ -1,0 +1,321 @@
+"""The compiled evaluation kernel (flier_model/kernel) against the Python reference
+(dynamics.evaluate) at random states of every built-in model and every contact mode, and the
+paper demonstration's event log run by each.
+
+Tolerance [choice]: 1e-12 relative to the scale of each quantity (its largest magnitude in the
+reference, e.g. max |a_i| for a; for the reactions F, force, torque and normal force the largest
+multiplier of the contact set; for the margins the largest margin; for positions and gaps 1 m
+plus the largest coordinate, so a gap of 0 is held to 1e-12 m). Relative to a scale and not per
+entry because the two implementations do the same operations in a different order (Eigen
+against numpy/BLAS/LAPACK, LLT against dpotrf, partial-pivot LU against dgesv, Jacobi SVD
+against dgelsd): each result differs by round-off of the largest terms that went into it, and
+an entry small by cancellation (a margin near zero, a joint at rest) carries that round-off.
+Where the problem itself is ill-conditioned (the Bioloid's light servo links make cond(H) large,
+and its double support nearly singular), no two correct implementations agree to 1e-12: there
+the tolerance is 64 times the round-off floor of that state, never below 1e-12: the larger
+difference between the reference and itself (a) with its Cholesky solves replaced by LU solves
+and its least squares by a pseudo-inverse (the same mathematics in another order) and (b) at
+q, v, tau changed in their last bit (the problem's own sensitivity to round-off). The Bioloid in
+double support is held to 1e-11 at least: its legs have no hip yaw, so both soles' yaw rows fix
+the torso's yaw (dynamics.solve_reactions), the reaction system is singular and its reactions
+are the least-squares solution with the singular directions cut, whose round-off the two SVDs
+(Jacobi, divide and conquer) leave at up to 1.5e-12 of the reaction scale in these states.
+Every state of the humanoid, Talos and the box is held to 1e-12 itself.
+"""
+from __future__ import annotations
+
+import zlib
+from contextlib import contextmanager
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from flier_model.contact import SoleContact, new_contact
+from flier_model.dynamics import evaluate, kinematics
+from flier_model.kernel import KernelUnavailable, NativeKernel
+from flier_model.models import bioloid, paper_humanoid, rigid_box, talos_reduced
+from flier_model.objects import ObjectKinematics, rpy_to_matrix
+from flier_model.soft_contact import SoftContact
+
+TOL = 1e-12
+OMEGA, ZETA = 20.0, 1.0
+
+FACTORIES = {
+    "paper_humanoid": paper_humanoid,
+    "bioloid": bioloid,
+    "talos_reduced": talos_reduced,
+    "rigid_box": lambda: rigid_box(length=0.3, width=0.2, height=0.1, mass=5.0),
+}
+
+# Contact modes: per sole a corner set (None: free); the second entry is the compliant soles.
+SINGLE = {"none": [None], "full": [frozenset(range(4))]}
+SINGLE.update({f"edge{k}": [frozenset([k, (k + 1) % 4])] for k in range(4)})
+SINGLE.update({f"corner{k}": [frozenset([k])] for k in range(4)})
+SINGLE.update({"full3": [frozenset([0, 1, 2])]})  # three corners: FULL
+DOUBLE = {
+    "full+full": [frozenset(range(4)), frozenset(range(4))],
+    "full+edge": [frozenset(range(4)), frozenset([3, 0])],
+    "edge+corner": [frozenset([1, 2]), frozenset([2])],
+    "corner+corner": [frozenset([0]), frozenset([3])],
+    "edge+edge": [frozenset([0, 1]), frozenset([2, 3])],
+}
+
+
+@pytest.fixture(scope="module")
+def models():
+    out = {}
+    for name, factory in FACTORIES.items():
+        model = factory()
+        out[name] = (model, SoftContact.of_model(model))
+    return out
+
+
+@pytest.fixture(scope="module")
+def kernels(models):
+    try:
+        return {name: NativeKernel(model, soft) for name, (model, soft) in models.items()}
+    except KernelUnavailable as exc:
+        pytest.fail(f"the kernel must build on a machine that runs the suite: {exc}")
+
+
+def random_state(model, soft, rng, *, moving: bool, depth: float = 0.003):
+    """A random (q, v, tau, obj): joints about the reference posture, a random orientation, the
+    object's plane tilted and placed so the lowest soft sphere sinks `depth` into it."""
+    q = model.neutral_q()
+    q[:3] = rng.normal(size=3) * 0.1
+    quat = rng.normal(size=4)
+    q[3:7] = quat / np.linalg.norm(quat)
+    q[7:] += rng.normal(size=model.n) * 0.3
+    v = rng.normal(size=model.nv) * 0.5
+    tau = rng.normal(size=model.n) * 5.0
+    R = rpy_to_matrix(*(rng.normal(size=3) * 0.2))
+    n = R[:, 2]
+    data = model.pin_model.createData()
+    pin.forwardKinematics(model.pin_model, data, q)
+    heights = (soft.sphere_centers(data) @ n - soft.radius)[soft.sole_of < 0]  # not a sole's own spheres
+    p = n * (heights.min() + depth) + R @ np.array([*rng.normal(size=2) * 0.1, 0.0])
+    z = np.zeros(3)
+    if moving:
+        obj = ObjectKinematics(p, R, rng.normal(size=3), rng.normal(size=3), rng.normal(size=3) * 3, rng.normal(size=3) * 3)
+    else:
+        obj = ObjectKinematics(p, R, z, z, z, z)
+    return q, v, tau, obj
+
+
+def make_contacts(model, q, v, obj, corner_sets, rng):
+    """Contacts anchored near the current pose (anchors moved a little, so that the Baumgarte
+    terms s are nonzero)."""
+    data = model.pin_model.createData()
+    feet = kinematics(model, data, q, v)
+    out = []
+    for i in range(len(model.soles)):
+        corners = corner_sets[i] if i < len(corner_sets) else None
+        if corners is None:
+            out.append(None)
+            continue
+        c = new_contact(feet[i], corners, obj)
+        out.append(SoleContact(c.corners, c.anchor_p + rng.normal(size=3) * 1e-3,
+                               c.anchor_R @ pin.exp3(rng.normal(size=3) * 1e-2)))
+    return out
+
+
+def _err(x, y, scale):
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    assert x.shape == y.shape
+    return float(np.max(np.abs(x - y))) / scale if x.size else 0.0
+
+
+def compare(model, soft, kernel, q, v, tau, obj, contacts, compliant=frozenset()):
+    """The largest scaled difference of each quantity, and the tolerance of each."""
+    data = model.pin_model.createData()
+    ref = evaluate(model, data, 0.0, q, v, obj, tau, contacts, omega=OMEGA, zeta=ZETA, soft=soft,
+                   compliant_soles=compliant)
+    got = kernel.evaluate(0.0, q, v, obj, tau, contacts, omega=OMEGA, zeta=ZETA, compliant=compliant)
+    assert got is not None
+    with _lu_solves():
+        alt = evaluate(model, data, 0.0, q, v, obj, tau, contacts, omega=OMEGA, zeta=ZETA, soft=soft,
+                       compliant_soles=compliant)
+    rng = np.random.default_rng(0)
+    bump = lambda x: x * (1 + np.finfo(float).eps * rng.uniform(-1, 1, size=np.shape(x)))
+    floor = _errors(alt, ref, obj)
+    for _ in range(4):
+        nudged = evaluate(model, data, 0.0, bump(q), bump(v), obj, bump(tau), contacts, omega=OMEGA, zeta=ZETA,
+                          soft=soft, compliant_soles=compliant)
+        floor = {k: max(x, y) for (k, x), y in zip(floor.items(), _errors(nudged, ref, obj).values())}
+    errs = _errors(got, ref, obj)
+    tol = {k: max(TOL, 64 * floor[k]) for k in errs}
+    return errs, tol, ref, got
+
+
+@contextmanager
+def _lu_solves():
+    """dynamics.evaluate with LU solves in place of its Cholesky ones and a pseudo-inverse in
+    place of its least squares: the same mathematics in another order (the round-off floor)."""
+    import flier_model.dynamics as dyn
+
+    saved = dyn.cho_factor, dyn.cho_solve, dyn.solve_reactions
+    dyn.cho_factor, dyn.cho_solve = (lambda H: H), (lambda H, b: np.linalg.solve(H, b))
+    # the reactions' least squares (more than 6 rows) by the pseudo-inverse, the same cut
+    dyn.solve_reactions = lambda A, b: saved[2](A, b) if len(b) <= 6 else np.linalg.pinv(A, rcond=1e-12) @ b
+    try:
+        yield
+    finally:
+        dyn.cho_factor, dyn.cho_solve, dyn.solve_reactions = saved
+
+
+def _errors(got, ref, obj):
+    pos = 1.0 + max(float(np.max(np.abs(f.p_corners))) for f in ref.feet) + float(np.max(np.abs(obj.p)))
+    errs = {"a": _err(got.a, ref.a, np.max(np.abs(ref.a))), "H": _err(got.H, ref.H, np.max(np.abs(ref.H)))}
+    F_scale = max([np.max(np.abs(r.F)) for r in ref.reactions if r is not None], default=1.0)
+    m_scale = max([np.max(np.abs(r.margins)) for r in ref.reactions if r is not None and r.margins.size], default=1.0)
+    for i, (rr, rk) in enumerate(zip(ref.reactions, got.reactions)):
+        assert (rr is None) == (rk is None)
+        errs[f"gaps{i}"] = _err(got.gaps[i], ref.gaps[i], pos)
+        errs[f"corners{i}"] = _err(got.feet[i].p_corners, ref.feet[i].p_corners, pos)
+        errs[f"J_corners{i}"] = _err(got.feet[i].J_corners, ref.feet[i].J_corners, pos)
+        if rr is None:
+            continue
+        assert rk.character == rr.character
+        errs[f"F{i}"] = _err(rk.F, rr.F, F_scale)
+        errs[f"normal{i}"] = abs(rk.normal - rr.normal) / F_scale
+        errs[f"force{i}"] = _err(rk.force, rr.force, F_scale)
+        errs[f"torque{i}"] = _err(rk.torque, rr.torque, F_scale)
+        errs[f"margins{i}"] = _err(rk.margins, rr.margins, m_scale)
+        for name in ("J", "A", "s", "s_dot", "p_point", "rot_axes"):
+            x, y = getattr(ref.rows[i], name), getattr(got.rows[i], name)
+            errs[f"rows{i}.{name}"] = _err(y, x, max(1.0, float(np.max(np.abs(x))) if x.size else 1.0))
+    sr, sk = ref.soft, got.soft
+    gen_scale = max(1.0, float(np.max(np.abs(sr.generalized_force))))
+    errs["soft.gen"] = _err(sk.generalized_force, sr.generalized_force, gen_scale)
+    errs["soft.force"] = _err(sk.force, sr.force, gen_scale)
+    errs["soft.torque"] = _err(sk.torque, sr.torque, gen_scale)
+    errs["soft.forces"] = _err(sk.forces, sr.forces, gen_scale)
+    errs["soft.points"] = _err(sk.points, sr.points, pos)
+    errs["soft.penetration"] = abs(sk.penetration - sr.penetration) / pos
+    assert sk.touching == sr.touching
+    return errs
+
+
+def _check(errs, tol, what):
+    bad = {k: (v, tol[k]) for k, v in errs.items() if not v <= tol[k]}
+    assert not bad, f"{what}: kernel differs from the reference beyond the tolerance (error, tolerance): {bad}"
+
+
+@pytest.mark.parametrize("moving", [False, True], ids=["still", "moving"])
+@pytest.mark.parametrize("mode", sorted(SINGLE))
+@pytest.mark.parametrize("name", sorted(FACTORIES))
+def test_single_sole_modes(models, kernels, name, mode, moving):
+    model, soft = models[name]
+    rng = np.random.default_rng(zlib.crc32(f"{name} {mode} {moving}".encode()))
+    for _ in range(3):
+        q, v, tau, obj = random_state(model, soft, rng, moving=moving)
+        contacts = make_contacts(model, q, v, obj, SINGLE[mode], rng)
+        errs, tol, ref, _ = compare(model, soft, kernels[name], q, v, tau, obj, contacts)
+        assert ref.soft.points.shape[0] > 0  # the soft spheres take part
+        _check(errs, tol, f"{name} {mode}")
+
+
+@pytest.mark.parametrize("mode", sorted(DOUBLE))
+@pytest.mark.parametrize("name", ["paper_humanoid", "bioloid", "talos_reduced"])
+def test_double_support(models, kernels, name, mode):
+    model, soft = models[name]
+    rng = np.random.default_rng(zlib.crc32(f"{name} {mode}".encode()))
+    for _ in range(3):
+        q, v, tau, obj = random_state(model, soft, rng, moving=True)
+        contacts = make_contacts(model, q, v, obj, DOUBLE[mode], rng)
+        errs, tol, _, _ = compare(model, soft, kernels[name], q, v, tau, obj, contacts)
+        if name == "bioloid":  # singular reaction system: see the module's docstring
+            tol = {k: max(x, 1e-11) for k, x in tol.items()}
+        _check(errs, tol, f"{name} {mode}")
+
+
+@pytest.mark.parametrize("name", ["paper_humanoid", "bioloid", "talos_reduced"])
+def test_compliant_soles(models, kernels, name):
+    """A compliant sole's corner spheres act (placed to sink into the surface), beside a rigid
+    contact of the other sole; and both soles compliant."""
+    model, soft = models[name]
+    rng = np.random.default_rng(7)
+    for compliant, sets in ((frozenset([0]), [None, frozenset(range(4))]), (frozenset([0, 1]), [None, None])):
+        for _ in range(3):
+            q, v, tau, obj = random_state(model, soft, rng, moving=True)
+            data = model.pin_model.createData()
+            feet = kinematics(model, data, q, v)
+            n = obj.R[:, 2]
+            lowest = min(float(np.min(feet[i].p_corners @ n)) for i in compliant)
+            obj = ObjectKinematics(obj.p + n * ((lowest - obj.p @ n) + 0.004), obj.R, obj.v, obj.w, obj.a, obj.alpha)
+            contacts = make_contacts(model, q, v, obj, sets, rng)
+            errs, tol, ref, _ = compare(model, soft, kernels[name], q, v, tau, obj, contacts, compliant)
+            sole_spheres = {s.link for s in soft.spheres if s.sole in compliant}
+            assert sole_spheres & set(ref.soft.touching)  # a sole's corner sphere acts
+            _check(errs, tol, f"{name} compliant {sorted(compliant)}")
+
+
+def test_no_soft_contact_and_free_flight(models):
+    """Without a soft contact (the paper's flier) the kernel gives the same, soft left None."""
+    model, soft = models["paper_humanoid"]
+    kernel = NativeKernel(model, None)
+    rng = np.random.default_rng(3)
+    data = model.pin_model.createData()
+    for sets in ([None, None], [frozenset(range(4)), None], [frozenset([0, 1]), frozenset([2])]):
+        q, v, tau, obj = random_state(model, soft, rng, moving=True)
+        contacts = make_contacts(model, q, v, obj, sets, rng)
+        ref = evaluate(model, data, 0.0, q, v, obj, tau, contacts, omega=OMEGA, zeta=ZETA)
+        got = kernel.evaluate(0.0, q, v, obj, tau, contacts, omega=OMEGA, zeta=ZETA)
+        assert got.soft is None and ref.soft is None
+        assert _err(got.a, ref.a, np.max(np.abs(ref.a))) <= TOL
+
+
+def test_slipping_contacts_and_unknown_fields_fall_back(models, kernels):
+    """A slipping contact is left to the Python reference (None); a field the kernel does not
+    provide comes from the reference, evaluated on access."""
+    model, soft = models["paper_humanoid"]
+    rng = np.random.default_rng(5)
+    q, v, tau, obj = random_state(model, soft, rng, moving=False)
+    contacts = make_contacts(model, q, v, obj, [frozenset(range(4)), None], rng)
+    slipping = [SoleContact(contacts[0].corners, contacts[0].anchor_p, contacts[0].anchor_R, slip=(1.0, 0.0, 0.0)), None]
+    assert kernels["paper_humanoid"].evaluate(0.0, q, v, obj, tau, slipping, omega=OMEGA, zeta=ZETA) is None
+    calls = []
+
+    def python():
+        calls.append(1)
+        return evaluate(model, model.pin_model.createData(), 0.0, q, v, obj, tau, contacts, omega=OMEGA, zeta=ZETA,
+                        soft=soft)
+
+    got = kernels["paper_humanoid"].evaluate(0.0, q, v, obj, tau, contacts, omega=OMEGA, zeta=ZETA, python=python)
+    got.a, got.reactions, got.gaps, got.soft, got.feet, got.rows, got.H
+    assert not calls  # everything above is the kernel's
+    assert got.reference() is got.reference() and calls == [1]
+
+
+def test_model_check_refuses_a_different_model(models):
+    """The kernel's C++ model is checked against the Python one (nq, nv, joints in order,
+    frames), and one that differs is refused with what differs."""
+    from flier_model.kernel import check_same_model
+
+    pm = models["bioloid"][0].pin_model_no_gravity
+    same = (pm.nq, pm.nv, pm.njoints, pm.nframes, list(pm.names))
+    check_same_model("bioloid", same, pm)
+    names = list(pm.names)
+    names[2], names[3] = names[3], names[2]
+    for wrong in ((pm.nq + 1, *same[1:]), (*same[:3], pm.nframes - 1, same[4]), (*same[:4], names)):
+        with pytest.raises(KernelUnavailable, match="differs from the Python one"):
+            check_same_model("bioloid", wrong, pm)
+
+
+def test_paper_demo_event_log_kernel_against_reference():
+    """The paper demonstration with the kernel gives the reference's event log (kinds, soles,
+    characters, and times to 1e-9 s)."""
+    from flier_model.scenarios import scenario
+    from flier_model.simulator import Settings
+
+    logs = {}
+    for mode in ("python", "auto"):
+        sc = scenario("paper-drop")
+        make = sc.simulator
+        sc.simulator = lambda settings=Settings(kernel=mode), make=make: make(settings)
+        result = sc.run(dt=1e-3, progress=False)
+        logs[mode] = [(e.t, e.kind, e.sole, e.before, e.after) for e in result.events]
+    ref, got = logs["python"], logs["auto"]
+    assert [e[1:] for e in got] == [e[1:] for e in ref]
+    assert max(abs(a[0] - b[0]) for a, b in zip(got, ref)) < 1e-9
