@@ -34,7 +34,29 @@ def _build(script: Path, dest: Path, project_files: list[Path], requirements: st
         req.write_text(requirements)
         fmu = Path(FmuBuilder.build_FMU(script, dest=dest, project_files=[*project_files, req], **STATE_OPTIONS))
     install_export_library(fmu, library)  # our FMI layer in place of pythonfmu's (see export_library.py)
+    if requirements == FLIER_REQUIREMENTS:
+        install_kernel(fmu)
     return fmu
+
+
+def install_kernel(fmu: Path) -> None:
+    """Put the compiled evaluation kernel (flier_model/kernel) into the FMU, beside its source, as
+    resources/flier_model/kernel/prebuilt/<hash>.so: the host (which has the same pin installed)
+    loads it without compiling; a host with another Pinocchio compiles its own at first use (or,
+    without a compiler, runs the Python reference). Left out, with a warning, where it cannot be
+    built here."""
+    import warnings
+    import zipfile
+
+    from flier_model.kernel.build import KernelBuildError, compile_kernel
+
+    try:
+        kernel = compile_kernel()
+    except KernelBuildError as exc:
+        warnings.warn(f"{fmu.name}: built without the compiled kernel ({exc})", RuntimeWarning)
+        return
+    with zipfile.ZipFile(fmu, "a", zipfile.ZIP_DEFLATED) as z:
+        z.write(kernel, f"resources/flier_model/kernel/prebuilt/{kernel.name}")
 
 
 def build_all(dest: Path = BUILD) -> list[Path]:
