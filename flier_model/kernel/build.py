@@ -26,7 +26,9 @@ DEFINES = ["BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", "BOOST_MPL_LIMIT_LIST_SIZE=3
            "BOOST_FUSION_INVOKE_MAX_ARITY=12", "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION"]
 # -O2 without -march=native and without FMA contraction: the round-off of a generic x86-64
 # build, like the wheel's own, so the kernel stays as close as it can to the Python reference.
-FLAGS = ["-std=c++17", "-O2", "-ffp-contract=off", "-shared", "-fPIC", "-fvisibility=hidden", "-w"]
+# NDEBUG as in the wheel's own build: without it Eigen's and Pinocchio's asserts (model.check(data)
+# in every frame call) cost more than the dynamics.
+FLAGS = ["-std=c++17", "-O2", "-DNDEBUG", "-ffp-contract=off", "-shared", "-fPIC", "-fvisibility=hidden", "-w"]
 
 
 class KernelBuildError(RuntimeError):

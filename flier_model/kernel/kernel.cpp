@@ -23,7 +23,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
-#include <Eigen/SVD>
+#include <Eigen/Eigenvalues>
 
 #include <cmath>
 #include <cstring>
@@ -120,6 +120,7 @@ struct Kernel
   std::vector<Foot> feet;
   std::vector<Rows> rows;
   Matrix6x Jtmp;
+  Eigen::SelfAdjointEigenSolver<MatrixXd> eig;
 };
 
 void foot_kinematics(Kernel & K, int i, Foot & fk)
@@ -129,7 +130,7 @@ void foot_kinematics(Kernel & K, int i, Foot & fk)
   const int fid = K.sole_fid[i];
   fk.J_center.setZero(6, K.nv);
   pinocchio::getFrameJacobian(model, data, fid, LWA, fk.J_center);
-  fk.drift_center = pinocchio::getFrameClassicalAcceleration(model, data, fid, LWA).toVector();
+  fk.drift_center = pinocchio::getFrameClassicalAcceleration(model, data, fid, LWA).toVector();  // frames.hpp
   for (int c = 0; c < 4; ++c)
   {
     const int cid = K.corner_fid[i][c];
@@ -386,10 +387,20 @@ int evaluate(Kernel & K, const double * in, double * out)
     if (mtot <= 6)
       F = S.partialPivLu().solve(b);
     else
-    {  // np.linalg.lstsq(S, b, rcond=1e-12): singular values below 1e-12 sigma_max cut
-      Eigen::JacobiSVD<MatrixXd> svd(S, Eigen::ComputeThinU | Eigen::ComputeThinV);
-      svd.setThreshold(1e-12);
-      F = svd.solve(b);
+    {  // np.linalg.lstsq(S, b, rcond=1e-12): the minimum-norm least squares with the singular
+      // values s <= 1e-12 s_max cut. S = J H^-1 J^T is symmetric positive semi-definite, so its
+      // singular values are its eigenvalues' magnitudes and its eigenvectors its singular
+      // vectors: the same solution from the symmetric eigensolver, several times cheaper than an SVD.
+      K.eig.compute(S);
+      const VectorXd & lam = K.eig.eigenvalues();
+      const MatrixXd & V = K.eig.eigenvectors();
+      const double cut = 1e-12 * lam.cwiseAbs().maxCoeff();
+      const VectorXd Vb = V.transpose() * b;
+      VectorXd y = VectorXd::Zero(mtot);
+      for (int j = 0; j < mtot; ++j)
+        if (std::abs(lam[j]) > cut)
+          y[j] = Vb[j] / lam[j];
+      F = V * y;
     }
     a += MinvGT * F;
     k = 0;
