@@ -19,6 +19,7 @@ bit; its nq, nv, joints and frames are checked against Python's.
 
 `Settings.kernel`: "auto" (the kernel where it applies and can be built, else Python, with one
 warning), "python" (always the reference), "native" (the kernel, an error if it cannot be built).
+The environment variable FLIER_KERNEL (python or native) decides what "auto" means.
 """
 from __future__ import annotations
 
@@ -376,6 +377,8 @@ class KernelEvaluation(Evaluation):
 def kernel_evaluate(sim, t: float, q: np.ndarray, v: np.ndarray):
     """`sim.evaluate(t, q, v)` by the kernel where it applies (Settings.kernel), else None."""
     mode = getattr(sim.settings, "kernel", "auto")
+    if mode == "auto":  # FLIER_KERNEL=python (or native) decides "auto" for a whole run, e.g. a test suite
+        mode = os.environ.get("FLIER_KERNEL", "auto")
     if mode == "python" or not NativeKernel.supports(sim.contacts):
         return None
     kern = sim.__dict__.get("_native_kernel")
