@@ -292,7 +292,7 @@ class Simulator:
         for i, c in enumerate(self.contacts):
             touching = c.corners if c is not None else frozenset()
             if i not in self.compliant:
-                tags += [("touch", i, (k, self._touch_offset(ev.gaps[i][k])))
+                tags += [("touch", i, (k, self._touch_offset(ev.gaps[i][k]) if i in self._bounced else 0.0))
                          for k in range(4) if k not in touching]
             if c is None:
                 continue
@@ -318,11 +318,9 @@ class Simulator:
         return lambda t, y: self._evaluate_y(t, y).reactions[i].margins[k]
 
     def _touch_offset(self, gap: float) -> float:
-        """A corner that a bounce or a lift-off released where it touched (gap = -hysteresis) may
+        """A corner that a bounce released where it touched (gap = -hysteresis; `_bounced`) may
         sit a round-off below that; its touch function then starts at zero instead of just below
-        it, or the next touch-down would not be seen (a function must start >= 0 to fall through).
-        Not only after a bounce: a lift-off at the surface leaves its corners at +-round-off too,
-        and whether the sole then goes through the support unseen was decided by that sign."""
+        it, or the next touch-down would not be seen (a function must start >= 0 to fall through)."""
         start = gap + self.settings.gap_hysteresis
         return -float(start) if -self.settings.gap_hysteresis < start < 0 else 0.0
 
