@@ -351,3 +351,27 @@ def test_paper_demo_whole_event_log_kernel_against_reference(demo_logs):
     ref, got = demo_logs
     assert [e[1:] for e in got] == [e[1:] for e in ref]
     assert max(abs(a[0] - b[0]) for a, b in zip(got, ref)) < 1e-9
+
+
+def test_without_a_compiler_the_reference_runs_with_one_warning(monkeypatch):
+    """No compiler and no built library: the simulator runs on the Python reference, warning once."""
+    import warnings
+
+    import flier_model.kernel as fk
+    import flier_model.kernel.build as kb
+    from flier_model.scenarios import scenario
+
+    monkeypatch.setattr(fk, "_LIB", None)
+    monkeypatch.setattr(fk, "_LIB_ERROR", None)
+    monkeypatch.setattr(fk, "_WARNED", set())
+    monkeypatch.setattr(kb, "find_library", lambda: None)
+    monkeypatch.setattr(kb, "_compiler", lambda: None)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for _ in range(2):
+            sim = scenario("paper-drop").simulator()
+            sim.advance(0.15)
+    msgs = [str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)]
+    assert len(msgs) == 1 and "no C++ compiler" in msgs[0], msgs
+    assert sim.__dict__.get("_native_kernel") is False
+    assert [e.kind for e in sim.events] == ["impact"]
