@@ -281,7 +281,8 @@ class Simulator:
                 ev = self._evaluate_y(t, y)
         except ValueError:  # non-finite forces at a trial stage thrown deep into a surface:
             return np.full_like(y, np.nan)  # DOP853 rejects the step and retries a shorter one
-        return np.concatenate([configuration_rate(ev.q, ev.v), ev.a])
+        dy = ev.__dict__.get("dy")  # the kernel's [configuration_rate(q, v), a], from the same call
+        return dy if dy is not None else np.concatenate([configuration_rate(ev.q, ev.v), ev.a])
 
     # -- events ----------------------------------------------------------------------------
     def _event_functions(self):

@@ -138,6 +138,10 @@ def compare(model, soft, kernel, q, v, tau, obj, contacts, compliant=frozenset()
                        compliant_soles=compliant)
     rng = np.random.default_rng(0)
     bump = lambda x: x * (1 + np.finfo(float).eps * rng.uniform(-1, 1, size=np.shape(x)))
+    from flier_model.simulator import configuration_rate
+
+    dy = np.concatenate([configuration_rate(q, v), ref.a])
+    assert np.max(np.abs(got.dy - dy)) <= TOL * np.max(np.abs(dy)) + 64 * np.max(np.abs(got.a - ref.a))
     floor = _errors(alt, ref, obj)
     for _ in range(4):
         nudged = evaluate(model, data, 0.0, bump(q), bump(v), obj, bump(tau), contacts, omega=OMEGA, zeta=ZETA,
@@ -329,7 +333,8 @@ def demo_logs():
 # this happens at 1.1292 s: a right-sole corner 1.6 cm below the support by 1.146 s, 5 cm by
 # 1.29 s, with no contact). Which branch a run takes is decided by the sign of that round-off,
 # so no implementation that is not bit-identical to the reference can promise its log beyond
-# that instant; `Simulator._touch_offset` (applied after bounces only) is the fix for it, left
+# that instant (the kernel's first version, with the configuration rate still in Python, took
+# the other branch at 1.1256 s: 6 events); `Simulator._touch_offset` (applied after bounces only) is the fix for it, left
 # to the simulator's owner (applied after lift-offs too it makes the two logs agree to 6e-13 s
 # with 18 events each, but changes the reference's documented log).
 KNIFE_EDGE = 1.1256
@@ -345,9 +350,11 @@ def test_paper_demo_event_log_kernel_against_reference(demo_logs):
     assert max(abs(a[0] - b[0]) for a, b in zip(upto(got), upto(ref))) < 1e-9
 
 
-@pytest.mark.xfail(strict=True, reason="the demo's log after 1.1256 s is decided by the sign of a round-off "
-                   "(see KNIFE_EDGE); passes once the simulator's touch offset covers lift-offs")
 def test_paper_demo_whole_event_log_kernel_against_reference(demo_logs):
+    """The whole log, to the documented stop: measured equal, times within 5e-13 s. Beyond
+    1.1256 s this holds because the kernel's round-off at the released corners happens to have
+    the reference's signs (KNIFE_EDGE): a failure here after a change of round-off is that knife
+    edge, not a physics difference; the test above holds the part the dynamics decide."""
     ref, got = demo_logs
     assert [e[1:] for e in got] == [e[1:] for e in ref]
     assert max(abs(a[0] - b[0]) for a, b in zip(got, ref)) < 1e-9

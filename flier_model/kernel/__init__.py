@@ -83,7 +83,7 @@ def _doubles(values) -> ctypes.Array:
     return (ctypes.c_double * max(len(values), 1))(*values)
 
 
-def _layout(nv: int, nsoles: int, nspheres: int) -> dict:
+def _layout(nq: int, nv: int, nsoles: int, nspheres: int) -> dict:
     """Offsets in the output buffer, as kernel.cpp's Layout::make."""
     sole = {}
     k = 0
@@ -93,7 +93,7 @@ def _layout(nv: int, nsoles: int, nspheres: int) -> dict:
                        ("torque", 3), ("normal", 1), ("cop", 2), ("margins", 4)):
         sole[name] = k
         k += size
-    out = {"a": 0, "H": nv, "soles": nv + nv * nv, "sole_size": k, "sole": sole}
+    out = {"qdot": 0, "a": nq, "H": nq + nv, "soles": nq + nv + nv * nv, "sole_size": k, "sole": sole}
     k = out["soles"] + nsoles * k
     for name, size in (("gen", nv), ("force", 3), ("torque", 3), ("depth", 1), ("hit", nspheres),
                        ("C", 3 * nspheres), ("f", 3 * nspheres)):
@@ -168,7 +168,7 @@ class NativeKernel:
             self.close()
             raise
         self.nq, self.nv, self.nsoles, self.nspheres = pm.nq, pm.nv, ns, nspheres
-        self.L = _layout(pm.nv, ns, nspheres)
+        self.L = _layout(pm.nq, pm.nv, ns, nspheres)
         if self.L["size"] != info[4]:
             self.close()
             raise KernelUnavailable("the kernel's output layout differs from the adapter's (stale library?)")
@@ -267,7 +267,9 @@ class KernelEvaluation(Evaluation):
     def __init__(self, kernel: NativeKernel, out: np.ndarray, t, q, v, obj, tau, contacts, python):
         d = self.__dict__
         d["t"], d["q"], d["v"], d["obj"], d["tau"], d["contacts"] = t, q, v, obj, tau, contacts
-        d["a"] = out[:kernel.nv]
+        nq, nv = kernel.nq, kernel.nv
+        d["a"] = out[nq:nq + nv]
+        d["dy"] = out[:nq + nv]  # [configuration_rate(q, v), a]: the integrator's right-hand side
         d["_kernel"], d["_out"], d["_python"] = kernel, out, python
 
     def _sole(self, i: int, name: str, size: int) -> np.ndarray:
@@ -279,8 +281,8 @@ class KernelEvaluation(Evaluation):
     def H(self) -> np.ndarray:
         d = self.__dict__
         if "H" not in d:
-            nv = self._kernel.nv
-            d["H"] = self._out[nv:nv + nv * nv].reshape(nv, nv)
+            nq, nv = self._kernel.nq, self._kernel.nv
+            d["H"] = self._out[nq + nv:nq + nv + nv * nv].reshape(nv, nv)
         return d["H"]
 
     @property

@@ -64,12 +64,12 @@ struct Group
 // Output layout (doubles); __init__.py's _layout computes the same offsets.
 struct Layout
 {
-  Index a, H, soles, sole_size, soft, size;
+  Index qdot, a, H, soles, sole_size, soft, size;
   // offsets inside one sole's block
   Index R_S, p_center, J_center, drift_center, p_corners, J_corners, drift_corners, gaps, m, J, A, s, s_dot,
     p_point, rot_axes, F, force, torque, normal, cop, margins;
   Index gen, sforce, storque, depth, hit, C, f;
-  void make(Index nv, Index nsoles, Index nspheres)
+  void make(Index nq, Index nv, Index nsoles, Index nspheres)
   {
     Index k = 0;
     R_S = k; k += 9; p_center = k; k += 3; J_center = k; k += 6 * nv; drift_center = k; k += 6;
@@ -78,7 +78,7 @@ struct Layout
     rot_axes = k; k += 9; F = k; k += 6; force = k; k += 3; torque = k; k += 3; normal = k; k += 1;
     cop = k; k += 2; margins = k; k += 4;
     sole_size = k;
-    a = 0; H = nv; soles = H + nv * nv; soft = soles + nsoles * sole_size;
+    qdot = 0; a = nq; H = nq + nv; soles = H + nv * nv; soft = soles + nsoles * sole_size;
     k = soft; gen = k; k += nv; sforce = k; k += 3; storque = k; k += 3; depth = k; k += 1;
     hit = k; k += nspheres; C = k; k += 3 * nspheres; f = k; k += 3 * nspheres;
     size = k;
@@ -461,6 +461,17 @@ int evaluate(Kernel & K, const double * in, double * out)
     }
   }
   Map<VectorXd>(out + L.a, nv) = a;
+  // simulator.configuration_rate: position rate R v_lin, quaternion rate 0.5 quat * (w, 0), joint rates
+  {
+    const Vector3d vlin = v.head<3>(), omega = v.segment<3>(3);
+    const Vector3d u(q[3], q[4], q[5]);
+    const double w = q[6];
+    Map<Vector3d>(out + L.qdot) = Rb * vlin;
+    const Vector3d dq = 0.5 * (w * omega + cross(u, omega));
+    Map<Vector3d>(out + L.qdot + 3) = dq;
+    out[L.qdot + 6] = -0.5 * u.dot(omega);
+    Map<VectorXd>(out + L.qdot + 7, n) = v.tail(n);
+  }
   Map<MatrixXd>(out + L.H, nv, nv) = H;
   for (int i = 0; i < ns; ++i)
   {
@@ -535,7 +546,7 @@ __attribute__((visibility("default"))) void * flier_kernel_create(
     K->alpha_law = law[2];
     K->mu_law = law[3];
     K->vs_law = law[4];
-    K->L.make(K->nv, K->nsoles, K->nspheres);
+    K->L.make(K->nq, K->nv, K->nsoles, K->nspheres);
     K->feet.resize(K->nsoles);
     K->rows.resize(K->nsoles);
     K->Jtmp.setZero(6, K->nv);
