@@ -289,11 +289,14 @@ class Simulator:
         """The event functions armed now (each falls through zero at its event) and their tags."""
         tags = []
         ev = self.current()
+        # the touch offsets from the evaluation the segment's functions start from (with the
+        # compiled kernel that is not `current()` to the bit, and an offset is meant to start at 0)
+        ev0 = ev if self.settings.kernel == "python" else self._evaluate_y(self.t, np.concatenate([self.q, self.v]))
         arm = self._force_tolerance() * 1e-3
         for i, c in enumerate(self.contacts):
             touching = c.corners if c is not None else frozenset()
             if i not in self.compliant:
-                tags += [("touch", i, (k, self._touch_offset(ev.gaps[i][k]) if i in self._bounced else 0.0))
+                tags += [("touch", i, (k, self._touch_offset(ev0.gaps[i][k]) if i in self._bounced else 0.0))
                          for k in range(4) if k not in touching]
             if c is None:
                 continue
@@ -321,9 +324,12 @@ class Simulator:
     def _touch_offset(self, gap: float) -> float:
         """A corner that a bounce released where it touched (gap = -hysteresis; `_bounced`) may
         sit a round-off below that; its touch function then starts at zero instead of just below
-        it, or the next touch-down would not be seen (a function must start >= 0 to fall through)."""
+        it, or the next touch-down would not be seen (a function must start >= 0 to fall through).
+        It starts a hair above zero (1e-18 m), not at zero: brentq returns a root at the step's
+        start where the function is exactly 0 there, i.e. an impact at once of a corner that first
+        lifts and only comes down later in the step (the rocking block's pivot after its slap)."""
         start = gap + self.settings.gap_hysteresis
-        return -float(start) if -self.settings.gap_hysteresis < start < 0 else 0.0
+        return 1e-18 - float(start) if -self.settings.gap_hysteresis < start < 0 else 0.0
 
     def _make_gap_event(self, i: int, k: int, hyst: float):
         def gap(t, y):
