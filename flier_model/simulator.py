@@ -291,7 +291,8 @@ class Simulator:
         ev = self.current()
         # the touch offsets from the evaluation the segment's functions start from (with the
         # compiled kernel that is not `current()` to the bit, and an offset is meant to start at 0)
-        ev0 = ev if self.settings.kernel == "python" else self._evaluate_y(self.t, np.concatenate([self.q, self.v]))
+        ev0 = self._evaluate_y(self.t, np.concatenate([self.q, self.v]))
+        ev0 = ev0 if "dy" in ev0.__dict__ else ev  # the reference's: current(), as it always was
         arm = self._force_tolerance() * 1e-3
         for i, c in enumerate(self.contacts):
             touching = c.corners if c is not None else frozenset()
