@@ -368,6 +368,7 @@ def test_without_a_compiler_the_reference_runs_with_one_warning(monkeypatch):
     import flier_model.kernel.build as kb
     from flier_model.scenarios import scenario
 
+    monkeypatch.delenv("FLIER_KERNEL", raising=False)
     monkeypatch.setattr(fk, "_LIB", None)
     monkeypatch.setattr(fk, "_LIB_ERROR", None)
     monkeypatch.setattr(fk, "_WARNED", set())
