@@ -379,12 +379,17 @@ class KernelEvaluation(Evaluation):
 def kernel_evaluate(sim, t: float, q: np.ndarray, v: np.ndarray):
     """`sim.evaluate(t, q, v)` by the kernel where it applies (Settings.kernel), else None."""
     mode = getattr(sim.settings, "kernel", "auto")
-    if mode == "auto":  # FLIER_KERNEL=python (or native) decides "auto" for a whole run, e.g. a test suite
-        mode = os.environ.get("FLIER_KERNEL", "auto")
     if mode == "python" or not NativeKernel.supports(sim.contacts):
         return None
     kern = sim.__dict__.get("_native_kernel")
+    if kern is False:
+        return None
     if kern is None:
+        if mode == "auto":  # FLIER_KERNEL=python (or native) decides "auto", e.g. for a test suite
+            mode = os.environ.get("FLIER_KERNEL", "auto")
+        if mode == "python":
+            sim.__dict__["_native_kernel"] = False
+            return None
         try:
             kern = NativeKernel(sim.model, sim.soft)
         except KernelUnavailable as exc:
@@ -397,8 +402,6 @@ def kernel_evaluate(sim, t: float, q: np.ndarray, v: np.ndarray):
             sim.__dict__["_native_kernel"] = False
             return None
         sim.__dict__["_native_kernel"] = kern
-    elif kern is False:
-        return None
     s = sim.settings
     obj = sim.obj.motion.at(t)
     tau = sim.torque(t, q, v)
