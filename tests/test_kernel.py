@@ -287,7 +287,7 @@ def test_slipping_contacts_and_unknown_fields_fall_back(models, kernels):
                         soft=soft)
 
     got = kernels["paper_humanoid"].evaluate(0.0, q, v, obj, tau, contacts, omega=OMEGA, zeta=ZETA, python=python)
-    got.a, got.reactions, got.gaps, got.soft, got.feet, got.rows, got.H
+    _ = (got.a, got.reactions, got.gaps, got.soft, got.feet, got.rows, got.H)
     assert not calls  # everything above is the kernel's
     assert got.reference() is got.reference() and calls == [1]
 
@@ -314,8 +314,8 @@ def _demo_logs():
     logs = {}
     for mode in ("python", "auto"):
         sc = scenario("paper-drop")
-        make = sc.simulator
-        sc.simulator = lambda settings=Settings(kernel=mode), make=make: make(settings)
+        make, settings = sc.simulator, Settings(kernel=mode)
+        sc.simulator = lambda settings=settings, make=make: make(settings)
         result = sc.run(dt=1e-3, progress=False)
         logs[mode] = [(e.t, e.kind, e.sole, e.before, e.after) for e in result.events]
     return logs["python"], logs["auto"]

@@ -24,6 +24,7 @@ The environment variable FLIER_KERNEL (python or native) decides what "auto" mea
 from __future__ import annotations
 
 import ctypes
+import inspect
 import os
 import tempfile
 import warnings
@@ -31,8 +32,8 @@ import warnings
 import numpy as np
 
 from ..contact import Character, ConstraintRows, FootKinematics, free_axis_of_edge
-from ..dynamics import Evaluation, SoleReaction, evaluate
-from ..soft_contact import SoftContactResult
+from ..dynamics import Evaluation, SoleReaction
+from ..soft_contact import SoftContact, SoftContactResult
 
 __all__ = ["KernelUnavailable", "NativeKernel", "kernel_evaluate", "load_library"]
 
@@ -190,10 +191,7 @@ class NativeKernel:
             self.handle = None
 
     def __del__(self):
-        try:
-            self.close()
-        except Exception:
-            pass
+        self.close()
 
     @staticmethod
     def supports(contacts) -> bool:
@@ -256,7 +254,7 @@ class NativeKernel:
         status = self.lib.flier_kernel_evaluate(self.handle, self._in_ptr, out.ctypes.data)
         if status != 0:
             return None
-        return KernelEvaluation(self, out, t, q, v, obj, tau, list(contacts), python)
+        return KernelEvaluation(self, out, t, q, v, obj, tau, list(contacts), python, compliant)
 
 
 class KernelEvaluation(Evaluation):
@@ -264,9 +262,11 @@ class KernelEvaluation(Evaluation):
 
     An attribute that is not among them is taken from the Python reference, evaluated then."""
 
-    def __init__(self, kernel: NativeKernel, out: np.ndarray, t, q, v, obj, tau, contacts, python):
+    def __init__(self, kernel: NativeKernel, out: np.ndarray, t, q, v, obj, tau, contacts, python,
+                 compliant=frozenset()):
         d = self.__dict__
         d["t"], d["q"], d["v"], d["obj"], d["tau"], d["contacts"] = t, q, v, obj, tau, contacts
+        d["compliant"] = compliant  # the soles in compliant contact
         nq, nv = kernel.nq, kernel.nv
         d["a"] = out[nq:nq + nv]
         d["dy"] = out[:nq + nv]  # [configuration_rate(q, v), a]: the integrator's right-hand side
@@ -376,10 +376,20 @@ class KernelEvaluation(Evaluation):
         return getattr(self.reference(), name)
 
 
+# kernel.cpp's soft pass transcribes SoftContact.evaluate(data, obj, soft_soles): the spheres on
+# the support plane, a sole's corner spheres only while it is compliant. A reference soft contact
+# that takes more (walls, the support region, held corners) computes other forces than the
+# kernel would: the Python reference then evaluates whenever soft contact is on, until the
+# kernel's soft pass is brought to it.
+_SOFT_MIRRORED = set(inspect.signature(SoftContact.evaluate).parameters) <= {"self", "data", "obj", "soft_soles"}
+
+
 def kernel_evaluate(sim, t: float, q: np.ndarray, v: np.ndarray):
     """`sim.evaluate(t, q, v)` by the kernel where it applies (Settings.kernel), else None."""
     mode = getattr(sim.settings, "kernel", "auto")
     if mode == "python" or not NativeKernel.supports(sim.contacts):
+        return None
+    if sim.soft is not None and not _SOFT_MIRRORED:
         return None
     kern = sim.__dict__.get("_native_kernel")
     if kern is False:
@@ -407,9 +417,8 @@ def kernel_evaluate(sim, t: float, q: np.ndarray, v: np.ndarray):
     tau = sim.torque(t, q, v)
     contacts = sim.contacts
 
-    def python():
-        return evaluate(sim.model, sim.data, t, q, v, obj, tau, contacts, omega=s.baumgarte_omega,
-                        zeta=s.baumgarte_zeta, soft=sim.soft, friction=sim.friction, compliant_soles=sim.compliant)
+    def python():  # the simulator's own call of the reference, whatever it passes
+        return sim.evaluate(t, q, v, contacts)
 
     return kern.evaluate(t, q, v, obj, tau, contacts, omega=s.baumgarte_omega, zeta=s.baumgarte_zeta,
                          compliant=sim.compliant, python=python)

@@ -123,7 +123,7 @@ def compile_kernel(dest: Path | None = None) -> Path:
         except OSError as exc:
             errors.append(f"{d}: {exc}")
             continue
-        run = subprocess.run([*cmd, "-o", str(partial)], capture_output=True, text=True)
+        run = subprocess.run([*cmd, "-o", str(partial)], check=False, capture_output=True, text=True)
         if run.returncode != 0:
             partial.unlink(missing_ok=True)
             raise KernelBuildError(f"compiling the kernel failed ({' '.join(cmd)}):\n{run.stderr[-4000:]}")
