@@ -42,6 +42,7 @@ from .dynamics import (
     wrench_from_rows,
 )
 from .friction import Friction, StickSlip, rows_in_mode
+from .kernel import kernel_evaluate
 from .model import CORNER_NAMES, EDGE_NAMES, FlierModel
 from .objects import ContactObject, SupportRegion, rpy_to_matrix
 from .soft_contact import SoftContact
@@ -63,6 +64,8 @@ class Settings:
     settle_speed: float = 1e-4      # m/s: an impact slower than this ends rocking (flat contact)
     restitution: float = 0.0        # normal restitution of impacts (0: the paper's plastic impact)
     max_events: int = 10000
+    kernel: str = "auto"            # "auto": the compiled kernel where it applies (flier_model/kernel),
+    #                                 else the Python reference; "python": always the reference
 
 
 @dataclass
@@ -259,7 +262,9 @@ class Simulator:
         ev = self._cache.get(key)
         if ev is None:
             q, v = self._split(y)
-            ev = self.evaluate(t, q, v)
+            ev = kernel_evaluate(self, t, q, v)  # None: the kernel does not apply; the reference does
+            if ev is None:
+                ev = self.evaluate(t, q, v)
             if len(self._cache) > 16:
                 self._cache.clear()
             self._cache[key] = ev
@@ -277,18 +282,23 @@ class Simulator:
                 ev = self._evaluate_y(t, y)
         except ValueError:  # non-finite forces at a trial stage thrown deep into a surface:
             return np.full_like(y, np.nan)  # DOP853 rejects the step and retries a shorter one
-        return np.concatenate([configuration_rate(ev.q, ev.v), ev.a])
+        dy = ev.__dict__.get("dy")  # the kernel's [configuration_rate(q, v), a], from the same call
+        return dy if dy is not None else np.concatenate([configuration_rate(ev.q, ev.v), ev.a])
 
     # -- events ----------------------------------------------------------------------------
     def _event_functions(self):
         """The event functions armed now (each falls through zero at its event) and their tags."""
         tags = []
         ev = self.current()
+        # the touch offsets from the evaluation the segment's functions start from (with the
+        # compiled kernel that is not `current()` to the bit, and an offset is meant to start at 0)
+        ev0 = self._evaluate_y(self.t, np.concatenate([self.q, self.v]))
+        ev0 = ev0 if "dy" in ev0.__dict__ else ev  # the reference's: current(), as it always was
         arm = self._force_tolerance() * 1e-3
         for i, c in enumerate(self.contacts):
             touching = c.corners if c is not None else frozenset()
             if i not in self.compliant:
-                tags += [("touch", i, (k, self._touch_offset(ev.gaps[i][k]) if i in self._bounced else 0.0))
+                tags += [("touch", i, (k, self._touch_offset(ev0.gaps[i][k]) if i in self._bounced else 0.0))
                          for k in range(4) if k not in touching]
             if c is None:
                 continue
@@ -316,9 +326,12 @@ class Simulator:
     def _touch_offset(self, gap: float) -> float:
         """A corner that a bounce released where it touched (gap = -hysteresis; `_bounced`) may
         sit a round-off below that; its touch function then starts at zero instead of just below
-        it, or the next touch-down would not be seen (a function must start >= 0 to fall through)."""
+        it, or the next touch-down would not be seen (a function must start >= 0 to fall through).
+        It starts a hair above zero (1e-18 m), not at zero: brentq returns a root at the step's
+        start where the function is exactly 0 there, i.e. an impact at once of a corner that first
+        lifts and only comes down later in the step (the rocking block's pivot after its slap)."""
         start = gap + self.settings.gap_hysteresis
-        return -float(start) if -self.settings.gap_hysteresis < start < 0 else 0.0
+        return 1e-18 - float(start) if -self.settings.gap_hysteresis < start < 0 else 0.0
 
     def _make_gap_event(self, i: int, k: int, hyst: float):
         def gap(t, y):
