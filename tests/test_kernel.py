@@ -35,7 +35,7 @@ from flier_model.contact import SoleContact, new_contact
 from flier_model.dynamics import evaluate, kinematics
 from flier_model.kernel import KernelUnavailable, NativeKernel
 from flier_model.models import bioloid, paper_humanoid, rigid_box, talos_reduced
-from flier_model.objects import ObjectKinematics, rpy_to_matrix
+from flier_model.objects import ObjectKinematics, SupportRegion, rpy_to_matrix
 from flier_model.soft_contact import SoftContact
 
 TOL = 1e-12
@@ -126,16 +126,17 @@ def _err(x, y, scale):
     return float(np.max(np.abs(x - y))) / scale if x.size else 0.0
 
 
-def compare(model, soft, kernel, q, v, tau, obj, contacts, compliant=frozenset()):
+def compare(model, soft, kernel, q, v, tau, obj, contacts, compliant=frozenset(), support=SupportRegion.plane()):
     """The largest scaled difference of each quantity, and the tolerance of each."""
     data = model.pin_model.createData()
     ref = evaluate(model, data, 0.0, q, v, obj, tau, contacts, omega=OMEGA, zeta=ZETA, soft=soft,
-                   compliant_soles=compliant)
-    got = kernel.evaluate(0.0, q, v, obj, tau, contacts, omega=OMEGA, zeta=ZETA, compliant=compliant)
+                   compliant_soles=compliant, support=support)
+    got = kernel.evaluate(0.0, q, v, obj, tau, contacts, omega=OMEGA, zeta=ZETA, compliant=compliant,
+                          support=support)
     assert got is not None
     with _lu_solves():
         alt = evaluate(model, data, 0.0, q, v, obj, tau, contacts, omega=OMEGA, zeta=ZETA, soft=soft,
-                       compliant_soles=compliant)
+                       compliant_soles=compliant, support=support)
     rng = np.random.default_rng(0)
     bump = lambda x: x * (1 + np.finfo(float).eps * rng.uniform(-1, 1, size=np.shape(x)))
     from flier_model.simulator import configuration_rate
@@ -145,7 +146,7 @@ def compare(model, soft, kernel, q, v, tau, obj, contacts, compliant=frozenset()
     floor = _errors(alt, ref, obj)
     for _ in range(4):
         nudged = evaluate(model, data, 0.0, bump(q), bump(v), obj, bump(tau), contacts, omega=OMEGA, zeta=ZETA,
-                          soft=soft, compliant_soles=compliant)
+                          soft=soft, compliant_soles=compliant, support=support)
         floor = {k: max(x, y) for (k, x), y in zip(floor.items(), _errors(nudged, ref, obj).values())}
     errs = _errors(got, ref, obj)
     tol = {k: max(TOL, 64 * floor[k]) for k in errs}
@@ -253,6 +254,33 @@ def test_compliant_soles(models, kernels, name):
             sole_spheres = {s.link for s in soft.spheres if s.sole in compliant}
             assert sole_spheres & set(ref.soft.touching)  # a sole's corner sphere acts
             _check(errs, tol, f"{name} compliant {sorted(compliant)}")
+
+
+@pytest.mark.parametrize("name", ["paper_humanoid", "bioloid"])
+def test_rigid_soles_corner_spheres_outside_the_support_region(models, kernels, name):
+    """A support region (a half plane through the soles, and a rectangle) with both soles sunk
+    4 mm: sole 0 in rigid contact (its held corners' spheres stand aside), the spheres of its
+    free corners and of sole 1 act where their corners lie outside the region."""
+    model, soft = models[name]
+    rng = np.random.default_rng(11)
+    acting = 0
+    for sets in ([frozenset(range(4)), None], [frozenset([0, 1]), None], [None, None]):
+        for _ in range(3):
+            q, v, tau, obj = random_state(model, soft, rng, moving=True)
+            data = model.pin_model.createData()
+            feet = kinematics(model, data, q, v)
+            n = obj.R[:, 2]
+            lowest = min(float(np.min(f.p_corners @ n)) for f in feet)
+            obj = ObjectKinematics(obj.p + n * ((lowest - obj.p @ n) + 0.004), obj.R, obj.v, obj.w, obj.a, obj.alpha)
+            corners_O = np.array([obj.to_object(p) for f in feet for p in f.p_corners])
+            mid = np.median(corners_O[:, 0])
+            for support in (SupportRegion(half_plane=(1.0, 0.0, float(mid))),
+                            SupportRegion(x_min=float(mid), y_max=float(np.median(corners_O[:, 1])))):
+                contacts = make_contacts(model, q, v, obj, sets, rng)
+                errs, tol, ref, _ = compare(model, soft, kernels[name], q, v, tau, obj, contacts, support=support)
+                _check(errs, tol, f"{name} {support}")
+                acting += int(np.sum(soft.sole_of[ref.soft.spheres] >= 0))
+    assert acting > 0  # corner spheres of rigid soles did act (the comparison covers them)
 
 
 def test_no_soft_contact_and_free_flight(models):

@@ -177,11 +177,12 @@ class NativeKernel:
         self._o_obj = pm.nq + pm.nv + n
         self._o_contacts = self._o_obj + 24
         self._o_tail = self._o_contacts + 18 * ns
-        self._in = np.zeros(self._o_tail + 3)
+        self._in = np.zeros(self._o_tail + 12 + 4 * ns)  # see kernel.cpp: evaluate's tail
         self._in_ptr = self._in.ctypes.data
         self._contact_key = None
         self._contact_ref = None
         self._obj = None
+        self._support = None
         if soft is not None:
             self._links = np.array(soft.links, dtype=object)
 
@@ -221,10 +222,16 @@ class NativeKernel:
             block[i, 6:9] = c.anchor_p
             block[i, 9:18] = np.asarray(c.anchor_R, dtype=float).reshape(9)
         self._in[self._o_contacts:self._o_tail] = block.reshape(-1)
+        held = np.zeros((self.nsoles, 4))  # the corners each rigid contact holds (its spheres stand aside)
+        for i, c in enumerate(contacts):
+            if c is not None:
+                held[i, sorted(c.corners)] = 1.0
+        self._in[self._o_tail + 12:] = held.reshape(-1)
         self._contact_key = key
         self._contact_ref = (list(contacts), compliant)  # keeps the ids of the key alive
 
-    def evaluate(self, t, q, v, obj, tau, contacts, *, omega, zeta, compliant=frozenset(), python=None):
+    def evaluate(self, t, q, v, obj, tau, contacts, *, omega, zeta, compliant=frozenset(), python=None,
+                 support: SupportRegion = SupportRegion.plane()):
         """The Evaluation (a KernelEvaluation), or None where the kernel does not apply (a
         slipping contact) or fails (non-finite input, H not positive definite): the caller then
         takes the Python reference, which raises what it raises."""
@@ -250,6 +257,12 @@ class NativeKernel:
         buf[tail] = omega
         buf[tail + 1] = zeta
         buf[tail + 2] = 1.0 if self.soft is not None else 0.0
+        if support is not self._support:
+            half = support.half_plane
+            buf[tail + 3:tail + 12] = (float(support != SupportRegion.plane()), support.x_min, support.x_max,
+                                       support.y_min, support.y_max, float(half is not None),
+                                       *(half if half is not None else (0.0, 0.0, 0.0)))
+            self._support = support
         out = np.empty(self.L["size"])
         status = self.lib.flier_kernel_evaluate(self.handle, self._in_ptr, out.ctypes.data)
         if status != 0:
@@ -379,12 +392,10 @@ class KernelEvaluation(Evaluation):
         return getattr(self.reference(), name)
 
 
-# kernel.cpp's soft pass transcribes SoftContact.evaluate on the whole support plane without
-# walls: the body's spheres, a sole's corner spheres only while it is compliant. With walls or a
-# support region the reference's soft contact does more (corner spheres of rigid soles outside
-# the region, held corners, walls): the Python reference evaluates those runs.
+# kernel.cpp's soft pass transcribes SoftContact.evaluate on the support plane with its support
+# region and held corners, not walls: with walls the Python reference evaluates.
 def _soft_mirrored(sim) -> bool:
-    return not sim.obj.walls and sim.obj.support == SupportRegion.plane()
+    return not sim.obj.walls
 
 
 def kernel_evaluate(sim, t: float, q: np.ndarray, v: np.ndarray):
@@ -424,4 +435,4 @@ def kernel_evaluate(sim, t: float, q: np.ndarray, v: np.ndarray):
         return sim.evaluate(t, q, v, contacts)
 
     return kern.evaluate(t, q, v, obj, tau, contacts, omega=s.baumgarte_omega, zeta=s.baumgarte_zeta,
-                         compliant=sim.compliant, python=python)
+                         compliant=sim.compliant, python=python, support=sim.obj.support)

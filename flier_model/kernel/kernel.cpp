@@ -259,6 +259,20 @@ int evaluate(Kernel & K, const double * in, double * out)
   const double * tail = cin + 18 * ns;
   const double omega = tail[0], zeta = tail[1];
   const bool soft_on = tail[2] != 0.0;
+  // the support region (SupportRegion: a rectangle cut by a half plane) and, per sole, the
+  // corners its rigid contact holds: a rigid sole's corner spheres act at its free corners
+  // outside the region (SoftContact.evaluate)
+  const bool region_on = tail[3] != 0.0;
+  const double x_min = tail[4], x_max = tail[5], y_min = tail[6], y_max = tail[7];
+  const bool half_on = tail[8] != 0.0;
+  const double hp_nx = tail[9], hp_ny = tail[10], hp_c = tail[11];
+  const double * held = tail + 12;  // 4 per sole
+  auto contains = [&](const Vector3d & p_O) {
+    bool inside = x_min <= p_O[0] && p_O[0] <= x_max && y_min <= p_O[1] && p_O[1] <= y_max;
+    if (inside && half_on)
+      inside = hp_nx * p_O[0] + hp_ny * p_O[1] <= hp_c;
+    return inside;
+  };
 
   auto & model = K.model;
   auto & data = K.data;
@@ -288,9 +302,13 @@ int evaluate(Kernel & K, const double * in, double * out)
     double deepest = 0.0;
     for (const Group & g : K.groups)
     {
-      if (g.sole >= 0 && cin[18 * g.sole + 5] == 0.0)
+      const bool rigid_sole = g.sole >= 0 && cin[18 * g.sole + 5] == 0.0;
+      if (rigid_sole && !region_on)
         continue;
       const pinocchio::SE3 & M = data.oMi[g.joint];
+      // a sole's corner spheres sit one radius above its corners, along the sole normal
+      const Vector3d sole_normal = rigid_sole ? Vector3d(M.rotation() *
+          model.frames[K.sole_fid[g.sole]].placement.rotation().col(2)) : Vector3d::Zero();
       bool any = false;
       pinocchio::Motion vj;
       Vector3d fsum = Vector3d::Zero(), msum = Vector3d::Zero(), tsum = Vector3d::Zero();
@@ -299,6 +317,9 @@ int evaluate(Kernel & K, const double * in, double * out)
         const Vector3d P = M.translation() + M.rotation() * g.centers[s];
         const double delta = g.radii[s] - (P - obj.p).dot(nrm);
         if (!(delta > 0))
+          continue;
+        if (rigid_sole && (held[4 * g.sole + s] != 0.0 ||
+                           contains(obj.R.transpose() * (P - g.radii[s] * sole_normal - obj.p))))
           continue;
         if (!any)
         {
