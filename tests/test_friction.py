@@ -21,7 +21,7 @@ from flier_model.description import Description, Segment
 from flier_model.model import FlierModel, Sole
 from flier_model.models import rigid_box
 from flier_model.objects import ContactObject, ObjectKinematics, PrescribedMotion, Wall, polynomial_motion, rpy_to_matrix
-from flier_model.simulator import Simulator, place_on_object
+from flier_model.simulator import Settings, Simulator, place_on_object
 from flier_model.soft_contact import SoftContact
 from flier_model.spatial import GRAVITY as g
 from flier_model.zmp import cop, zmp
@@ -68,7 +68,9 @@ def run_ramp(rpy=(0.0, 0.0, 0.0), position=(0.0, 0.0, 0.0), sample_times=()):
     deck = polynomial_motion(position=position, jerk=R @ np.array([C, 0.0, 0.0]), rpy=rpy)
     obj = ContactObject(deck)
     q, v = place_on_object(box, obj, height=0.0)
-    sim = Simulator(box, obj, q, v, friction=Friction(MU_S, MU_K))
+    # rtol 1e-11: the relative velocity after re-sticking is held to 1e-9 m/s at a 9 m/s deck, the
+    # integration's own global error at rtol 1e-10 (measured 1e-10 to 2e-8 m/s, by round-off)
+    sim = Simulator(box, obj, q, v, friction=Friction(MU_S, MU_K), settings=Settings(rtol=1e-11))
     data = box.pin_model.createData()
     samples = []
 
