@@ -215,7 +215,7 @@ class CoSimFlier(PortValues):
 
     def _update_outputs(self) -> None:
         sim = self.sim
-        ev = sim.current()
+        ev = sim.reached()
         snap = snapshot(self.model, self._data, ev, sim.contacts, sim.soft)
         for name, value in snap.items():
             if name in self.port:

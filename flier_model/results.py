@@ -211,7 +211,7 @@ def run_and_record(sim, t_end: float, *, dt: float = 1e-3, progress: bool | None
         result.rows.append(row)
         bar.update(ev.t - t0)
 
-    record(sim.current())
+    record(sim.reached())
     n = int(np.floor((t_end - t0) / dt + 1e-9))
     sim.advance(t_end, sample_times=t0 + dt * np.arange(1, n + 1), on_sample=record, stop=stop)
     bar.close()

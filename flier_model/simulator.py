@@ -257,6 +257,13 @@ class Simulator:
     def current(self) -> Evaluation:
         return self.evaluate(self.t, self.q, self.v)
 
+    def reached(self) -> Evaluation:
+        """The evaluation at the state reached, for outputs and samples: the kernel's where it
+        applies (as the integrator's own), else the reference's. A compliant sole's outputs need
+        its spheres' slip velocities, which only the reference returns."""
+        ev = kernel_evaluate(self, self.t, self.q, self.v) if not self.compliant else None
+        return ev if ev is not None else self.current()
+
     def _evaluate_y(self, t: float, y: np.ndarray) -> Evaluation:
         key = (t, y.tobytes())
         ev = self._cache.get(key)
@@ -363,7 +370,8 @@ class Simulator:
                 ts = samples.pop(0)
                 if on_sample is not None:
                     q, v = self._split(seg.dense(ts))
-                    on_sample(self.evaluate(ts, q, v))
+                    ev = kernel_evaluate(self, ts, q, v) if not self.compliant else None
+                    on_sample(ev if ev is not None else self.evaluate(ts, q, v))
 
         while self.t < t_end and self.stop_reason is None:
             if len(self.events) > self.settings.max_events:
