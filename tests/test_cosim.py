@@ -161,3 +161,19 @@ def test_export_urdf_round_trip(tmp_path):
     H = pin.crba(pm, pm.createData(), q)
     H0 = pin.crba(ours, ours.createData(), pin.neutral(ours))
     assert np.allclose(np.triu(H)[:6, :6], np.triu(H0)[:6, :6], atol=1e-9)
+
+
+def test_the_slippery_rolling_deck_case_shows_a_sole_sliding(fmus, tmp_path):
+    """rolling_deck_slippery.toml (roll 0.25 rad / 8 s, mu 0.2 / 0.15) through the master: the body
+    tips onto its soles' edges and a sole slides (its `slip` output goes to 1 with a slip speed),
+    never through the deck (no sole corner, no sphere deeper than the soft penetration scale)."""
+    result = run_case("co_sim/cases/rolling_deck_slippery.toml", stop_time=0.6, out_dir=tmp_path, progress=False)
+    assert result.completed, result.message
+    col = {name: k for k, name in enumerate(result.columns)}
+    slipping = [r for r in result.rows if r[col["flier.left_foot.slip"]] == 1 or r[col["flier.right_foot.slip"]] == 1]
+    assert slipping, "no sole slid"
+    speeds = [max(r[col["flier.left_foot.slip_speed"]], r[col["flier.right_foot.slip_speed"]]) for r in slipping]
+    assert max(speeds) > 1e-3
+    edges = [r for r in result.rows if 2 in (r[col["flier.left_foot.contact"]], r[col["flier.right_foot.contact"]])]
+    assert edges and edges[0][0] < slipping[0][0]  # it tipped onto an edge first
+    assert max(r[col["flier.soft.penetration"]] for r in result.rows) < 0.0038
