@@ -437,18 +437,17 @@ class Simulator:
     STUCK_TIME = 1e-5  # s: a corner dragged on the surface by a no-slip contact re-touches every 2e-7 s
 
     def _stop_if_stuck(self) -> None:
-        """Contact changes that repeat at one instant or nearly (STUCK_EVENTS within STUCK_TIME:
-        release and re-touch alternate: without
-        friction the contact would have to slide, a tangential reaction without a normal one;
-        with it, no mode of the rigid contact is consistent): the sole goes on in compliant
-        contact when the body has soft contact [choice, as for Painleve's paradox], else the
-        run stops. The log says which."""
+        """Contact changes that repeat at one instant or nearly (STUCK_EVENTS within STUCK_TIME),
+        release and re-touch alternating: without friction the contact would have to slide (a
+        tangential reaction without a normal one), with it no mode of the rigid contact is
+        consistent. The sole goes on in compliant contact when the body has soft contact
+        [choice, as for Painleve's paradox], else the run stops. The log says which."""
         recent = self.events[-self.STUCK_EVENTS:]
         if not (len(recent) == self.STUCK_EVENTS and recent[-1].t - recent[0].t < self.STUCK_TIME):
             return
         why = ("contact cannot continue without sliding (tangential reaction with zero normal reaction), "
                "which the no-slip contact does not model" if self.friction is None else
-               "no consistent rigid contact: release and re-touch alternate at one instant")
+               f"no consistent rigid contact: release and re-touch alternate within {self.STUCK_TIME} s")
         i = self.model.sole_index[recent[-1].sole]
         self._resolve_paradox(i, self.contacts[i], why, kind="compliant")
 

@@ -474,3 +474,11 @@ def test_ladder_against_a_frictionless_wall_slips_when_tan_alpha_is_below_one_ov
     assert first.detail["direction"][0] == pytest.approx(-1.0)  # the foot slides away from the wall
     assert slipping.q[0] < q0[0] - 1e-3  # and the ladder slides down the wall
     assert slipping.q[2] < q0[2] - 1e-3
+
+
+@pytest.mark.parametrize("kw, says", [({"normal": (1.0, 1.0, 0.0)}, "unit 3-vector"),
+                                      ({"normal": (float("nan"), 0.0, 1.0)}, "unit 3-vector"),
+                                      ({"normal": (1.0, 0.0, 0.0), "friction": -0.1}, "friction must be >= 0")])
+def test_a_bad_wall_is_refused_with_what_is_wrong(kw, says):
+    with pytest.raises(ValueError, match=says):
+        Wall(point=(0.0, 0.0, 0.0), **kw)
