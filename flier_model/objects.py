@@ -202,8 +202,21 @@ class SecondOrderHold(ObjectMotion):
         self.p0, self.v0, self.a0 = (np.array(x, dtype=float) for x in (position, velocity, acceleration))
         self.w0, self.alpha0 = np.array(angular_velocity, dtype=float), np.array(angular_acceleration, dtype=float)
         self.R0 = rpy_to_matrix(*rpy)
+        # the kinematics last asked for: the same instant is asked for many times (the dynamics,
+        # the kernel, the events), and a still hold's are constant (what the formulas give to
+        # the bit at every s: the identity times R0, p0 plus zeros)
+        zero = np.zeros(3)
+        self._last = (None, ObjectKinematics(self.p0, self.R0, zero, zero, zero, zero)) if self.is_still() else None
 
     def at(self, t: float) -> ObjectKinematics:
+        last = self._last
+        if last is not None and (last[0] is None or last[0] == t):
+            return last[1]
+        kin = self._at(t)
+        self._last = (t, kin)
+        return kin
+
+    def _at(self, t: float) -> ObjectKinematics:
         s = t - self.t0
         phi = self.w0 * s + 0.5 * self.alpha0 * s * s
         dphi = self.w0 + self.alpha0 * s

@@ -857,7 +857,9 @@ class _Segment:
 
 
 def _same_kinematics(a, b, tol: float) -> bool:
-    return all(np.allclose(x, y, rtol=tol, atol=tol) for x, y in
+    if a is b:
+        return True
+    return all(np.all(np.abs(x - y) <= tol * (1.0 + np.abs(y))) for x, y in  # np.allclose's test, cheaper
                ((a.p, b.p), (a.R, b.R), (a.v, b.v), (a.w, b.w), (a.a, b.a), (a.alpha, b.alpha)))
 
 

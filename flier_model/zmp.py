@@ -30,8 +30,16 @@ def point_of_zero_tangential_moment(force: np.ndarray, moment_o: np.ndarray, obj
 
 def multibody_gravito_inertial_wrench(model: FlierModel, data: pin.Data, q, v, a, point: np.ndarray):
     """F = sum m_i (p_ddot_i - g) and n(point) = sum (p_i - point) x m_i (p_ddot_i - g)
-    + sum (I_i w_dot_i + w_i x I_i w_i), over every link of the flier, world axes."""
-    return gravito_inertial_wrench(model.pin_model, data, q, v, a, point)
+    + sum (I_i w_dot_i + w_i x I_i w_i), over every link of the flier, world axes.
+
+    For a floating base that sum is what Pinocchio's RNEA asks of the free-flyer joint (its
+    first six torques: the force and the moment about the basic body's origin, body axes), in
+    C++ and 100 times faster than the link-by-link sum `gravito_inertial_wrench` (which a test
+    holds it to, and which the fixed-base Sec. 6 verification uses)."""
+    tau = pin.rnea(model.pin_model, data, q, v, a)
+    R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()  # the basic body's, from q (x, y, z, w)
+    F = R @ tau[:3]
+    return F, R @ tau[3:6] + cross(q[:3] - point, F)
 
 
 def gravito_inertial_wrench(pm: pin.Model, data: pin.Data, q, v, a, point: np.ndarray, *, include_universe: bool = False):

@@ -192,3 +192,24 @@ def test_urdf_humanoid_stands_in_double_support_with_zmp_equal_to_cop():
                 on_sample=lambda ev: diffs.append(np.linalg.norm(zmp(model, data, ev) - cop(ev))))
     assert len(diffs) == 3 and max(diffs) < 1e-9
     assert [c.character for c in sim.contacts] == [Character.FULL, Character.FULL]
+
+
+@pytest.mark.parametrize("factory", ["paper_humanoid", "bioloid", "talos_reduced"])
+def test_gravito_inertial_wrench_by_rnea_equals_the_link_by_link_sum(factory):
+    """The ZMP's gravito-inertial wrench from Pinocchio's RNEA (the free-flyer joint's torques)
+    equals the link-by-link sum of docs/method.md §4 at random states (1e-12 relative: two
+    orderings of the same sums)."""
+    import flier_model.models as models
+    from flier_model.zmp import gravito_inertial_wrench, multibody_gravito_inertial_wrench
+
+    model = getattr(models, factory)()
+    pm = model.pin_model
+    data = pm.createData()
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        q = pin.randomConfiguration(pm, -np.ones(pm.nq), np.ones(pm.nq))
+        v, a, point = rng.normal(size=pm.nv), rng.normal(size=pm.nv), rng.normal(size=3)
+        F, n = multibody_gravito_inertial_wrench(model, data, q, v, a, point)
+        F_ref, n_ref = gravito_inertial_wrench(pm, data, q, v, a, point)
+        assert np.max(np.abs(F - F_ref)) < 1e-12 * np.max(np.abs(F_ref))
+        assert np.max(np.abs(n - n_ref)) < 1e-12 * np.max(np.abs(n_ref))
