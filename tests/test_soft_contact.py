@@ -130,6 +130,33 @@ def test_a_compliant_sole_reports_its_contact_force_and_slip():
     assert 0.085 < at_rest["base.x"] - q[0] < 0.09
 
 
+def test_soft_contact_is_frame_invariant():
+    """The compliant box launched at 1 m/s, on still ground and on a deck yawed by 0.6 rad,
+    translated and moving uniformly at (0.3, -0.2, 0) m/s with the same relative start: the same
+    motion relative to the deck (1e-9 m over 0.3 s of sliding to rest; soft contact has no events
+    whose times could differ, so the states are compared)."""
+    box = rigid_box(**BOX)
+    law = SoftContactLaw(dissipation=20.0)
+
+    def relative_path(motion):
+        obj = ContactObject(motion)
+        q, v = place_on_object(box, obj, height=0.0)
+        R = pin.Quaternion(q[6], *q[3:6]).toRotationMatrix()
+        k = obj.motion.at(0.0)
+        v[:3] += R.T @ (k.R @ np.array([1.0, 0.0, 0.0]))  # 1 m/s along the deck's x, relative
+        sim = Simulator(box, obj, q, v, soft=SoftContact.of_model(box, law), compliant_soles=SOLE)
+        out = []
+        sim.advance(0.3, sample_times=np.linspace(0.03, 0.3, 10),
+                    on_sample=lambda ev: out.append(ev.obj.to_object(ev.q[:3])))
+        return np.array(out)
+
+    still = relative_path(ContactObject.ground().motion)
+    moving = relative_path(polynomial_motion(position=(1.5, -2.0, 0.3), velocity=(0.3, -0.2, 0.0),
+                                             rpy=(0.0, 0.0, 0.6)))
+    assert still[-1][0] > 0.08  # it slid
+    assert np.max(np.abs(moving - still)) < 1e-9
+
+
 class Crawl:
     """A stop function that never stops the run but fails it, instead of letting it hang, when
     the integration crawls (1000 accepted steps advancing less than 1e-5 s) or the wall time
