@@ -163,6 +163,8 @@ def test_the_shipped_cases_set_exactly_the_values_they_wrote_out_before(fmus, na
     other = {"heave": {"z.amplitude": 0.05, "z.period": 2.0},
              "ship_sea_state_5": {"Hs": 3.25, "Tp": 9.7, "gamma": 3.3, "heading": 0.785398, "seed": 7, "components": 60},
              "boat_two_way": {"mass": 300.0, "stiffness": 40000.0, "damping": 4000.0}}[name]
+    if name == "ship_sea_state_5":  # since issue 9 it sets friction on: the soles slide, then the body falls
+        flier["friction.model"] = 1
     got = {spec["name"]: spec["parameters"] for spec in case["fmu"]}
     assert got["flier"] == flier
     assert type(got["flier"]["support"]) is int

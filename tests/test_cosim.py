@@ -96,7 +96,8 @@ def test_each_case_runs_through_the_master(fmus, case, tmp_path):
     assert result.completed, result.message
     with open(result.paths["results"]) as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) == 251 and "flier.zmp.x" in rows[0] and "flier.right_foot.contact" in rows[0]
+    step = load_case(f"co_sim/cases/{case}.toml")["step"]
+    assert len(rows) == round(0.25 / step) + 1 and "flier.zmp.x" in rows[0] and "flier.right_foot.contact" in rows[0]
     assert result.paths["events"].is_file()
     if case == "paper_drop":
         touch = [e for e in result.events if e[1] == "flier.right_foot.contact" and e[3] == 1]
