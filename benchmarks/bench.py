@@ -80,21 +80,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import flier_model  # noqa: F401 - first, from this tree
 from flier_model.spatial import GRAVITY
 
-try:
-    from tqdm import tqdm
-except ImportError:  # `make bench` installs tqdm; without it, no progress bars
-    class tqdm:  # the same interface, silent
-        def __init__(self, iterable=None, **_):
-            self.iterable = iterable
-
-        def __iter__(self):
-            return iter(self.iterable)
-
-        def update(self, n=1):
-            pass
-
-        def close(self):
-            pass
+from tqdm import tqdm  # a dependency of the package
 
 PAPER_CASE = ROOT / "co_sim" / "cases" / "paper_drop.toml"
 SHIP_CASE = ROOT / "co_sim" / "cases" / "ship_sea_state_5.toml"

@@ -258,11 +258,15 @@ class Simulator:
         return self.evaluate(self.t, self.q, self.v)
 
     def reached(self) -> Evaluation:
-        """The evaluation at the state reached, for outputs and samples: the kernel's where it
-        applies (as the integrator's own), else the reference's. A compliant sole's outputs need
-        its spheres' slip velocities, which only the reference returns."""
-        ev = kernel_evaluate(self, self.t, self.q, self.v) if not self.compliant else None
-        return ev if ev is not None else self.current()
+        """The evaluation at the state reached, for outputs: see `_output_evaluation`."""
+        return self._output_evaluation(self.t, self.q, self.v)
+
+    def _output_evaluation(self, t: float, q: np.ndarray, v: np.ndarray) -> Evaluation:
+        """The evaluation for outputs and samples: the kernel's where it applies (as the
+        integrator's own), else the reference's. A compliant sole's outputs need its spheres'
+        slip velocities, which only the reference returns."""
+        ev = kernel_evaluate(self, t, q, v) if not self.compliant else None
+        return ev if ev is not None else self.evaluate(t, q, v)
 
     def _evaluate_y(self, t: float, y: np.ndarray) -> Evaluation:
         key = (t, y.tobytes())
@@ -297,13 +301,15 @@ class Simulator:
         """The event functions armed now (each falls through zero at its event) and their tags."""
         tags = []
         ev = self.current()
-        # the touch offsets from the evaluation the segment's functions start from (with the
-        # compiled kernel that is not `current()` to the bit, and an offset is meant to start at 0)
-        ev0 = self._evaluate_y(self.t, np.concatenate([self.q, self.v]))
-        ev0 = ev0 if "dy" in ev0.__dict__ else ev  # the reference's: current(), as it always was
+        ev0 = None  # the touch offsets' evaluation, only after a bounce: see below
         arm = self._force_tolerance() * 1e-3
         for i, c in enumerate(self.contacts):
             touching = c.corners if c is not None else frozenset()
+            if i in self._bounced and ev0 is None:
+                # the evaluation the segment's functions start from (with the compiled kernel that
+                # is not `current()` to the bit, and an offset is meant to start at 0)
+                ev0 = self._evaluate_y(self.t, np.concatenate([self.q, self.v]))
+                ev0 = ev0 if "dy" in ev0.__dict__ else ev  # the reference's: current(), as it always was
             if i not in self.compliant:
                 tags += [("touch", i, (k, self._touch_offset(ev0.gaps[i][k]) if i in self._bounced else 0.0))
                          for k in range(4) if k not in touching]
@@ -370,8 +376,7 @@ class Simulator:
                 ts = samples.pop(0)
                 if on_sample is not None:
                     q, v = self._split(seg.dense(ts))
-                    ev = kernel_evaluate(self, ts, q, v) if not self.compliant else None
-                    on_sample(ev if ev is not None else self.evaluate(ts, q, v))
+                    on_sample(self._output_evaluation(ts, q, v))
 
         while self.t < t_end and self.stop_reason is None:
             if len(self.events) > self.settings.max_events:

@@ -482,3 +482,23 @@ def test_ladder_against_a_frictionless_wall_slips_when_tan_alpha_is_below_one_ov
 def test_a_bad_wall_is_refused_with_what_is_wrong(kw, says):
     with pytest.raises(ValueError, match=says):
         Wall(point=(0.0, 0.0, 0.0), **kw)
+
+
+def test_sticking_soles_absorb_the_holds_velocity_jump_at_each_communication_point(fmus):
+    """The heave case with a surge added (5 cm, 2 s: 0.5 m/s^2 at most, far inside mu_s g), with
+    friction, at 10 ms steps through the master: at every communication point the new
+    second-order hold's velocity differs from the old one's by its O(h^2) error (up to 8e-5 m/s
+    along the deck), which friction gives within the step; the soles must stick through it, not
+    log a slip and a re-stick at every point (without the absorption: 2 per step)."""
+    from co_sim.master import load_case, run_case
+
+    case = load_case("co_sim/cases/heave.toml")
+    deck = next(spec for spec in case["fmu"] if spec["name"] == "deck")
+    deck["parameters"] |= {"x.amplitude": 0.05, "x.period": 2.0}
+    flier = next(spec for spec in case["fmu"] if spec["name"] == "flier")
+    flier["parameters"]["friction.model"] = 1
+    case["step"], case["stop_time"] = 0.01, 1.0
+    result = run_case(case, progress=False)
+    assert result.completed, result.message
+    col = result.columns.index("flier.events")
+    assert result.rows[-1][col] == 0, "the sticking soles logged events on a gently heaving deck"

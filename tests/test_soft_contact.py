@@ -6,6 +6,7 @@ the paper's humanoid falling from its drop height comes to rest lying on the gro
 body part held by its spheres.
 """
 import math
+from dataclasses import replace
 import time
 
 import numpy as np
@@ -232,13 +233,20 @@ def test_the_papers_demonstration_runs_on_past_its_end_to_lying_at_rest():
     from flier_model import reference
     from flier_model.scenarios import scenario
 
-    fall = scenario("paper-fall")
+    def lowest_corner(model, data, ev):  # no sole corner below the floor (the support region's rule)
+        n = ev.obj.R[:, 2]
+        return {"lowest_corner": float(min(np.min((f.p_corners - ev.obj.p) @ n) for f in ev.feet))}
+
+    fall = replace(scenario("paper-fall"), extra=lowest_corner)
     result = fall.run(dt=0.01, progress=False)
     assert result.stop_reason == "end time reached", result.stop_reason
     pinned = [p for p in reference.read(reference.path_of("paper-drop"))
               if p.quantity.startswith("event[") and p.value < 1.135]
     assert len(pinned) == 15
     assert [round(e.t, 9) for e in result.events[:len(pinned)]] == [round(p.value, 9) for p in pinned]
+    # the corners a rigid contact holds sit at -1e-12 m (the touch hysteresis); free corners of a
+    # sole over no support are caught by their spheres (measured: -4.9e-12 m at worst, at 0.57 s)
+    assert min(r["lowest_corner"] for r in result.rows) > -1e-9
     soft = fall.soft
     pm = fall.model.pin_model
     com_height = pin.centerOfMass(pm, pm.createData(), fall.q)[2]
