@@ -313,7 +313,61 @@ def bench_b1_b4(fmu_dir: Path, seconds: float, repeat: int, parts: set, mujoco_o
         note(f"  MuJoCo Euler 1 ms        {best['mj_euler']:10.5f}   torso CoM z at the end {infos['mj_euler']['z']:.4f} m")
     elif "B1" in parts:
         note("  MuJoCo is not installed (pip install 'mujoco>=3.2'): B1 not measured")
+    if "B1" in parts:
+        b1_floor(seconds, best.get("mj"))
     return {"best": best, "seconds": seconds}
+
+
+def count_evaluations(seconds: float, rtol: float) -> tuple[int, object]:
+    """Right-hand-side evaluations the library's integrator makes over the demonstration at rtol
+    (atol = rtol / 10), and the simulator at a contact state (t = 0.3 s, the full sole)."""
+    from flier_model.scenarios import scenario
+    from flier_model.simulator import Settings, Simulator
+
+    count = [0]
+    rhs = Simulator._rhs
+
+    def counted(self, t, y):
+        count[0] += 1
+        return rhs(self, t, y)
+
+    Simulator._rhs = counted
+    try:
+        sim = scenario("paper-drop").simulator(Settings(rtol=rtol, atol=rtol / 10))
+        sim.advance(seconds)
+    finally:
+        Simulator._rhs = rhs
+    at_contact = scenario("paper-drop").simulator()
+    at_contact.advance(0.3)
+    return count[0], at_contact
+
+
+def b1_floor(seconds: float, mujoco: float | None) -> None:
+    """B1's floor: what this method costs at the least, whatever is compiled. The error-controlled
+    DOP853 needs N evaluations per simulated second (counted), and every evaluation computes at
+    least the mass matrix and the velocity bias (crba + nonLinearEffects, timed in C++): N times
+    that is a lower bound on the wall time per simulated second of any implementation of this
+    integration, before contact rows, events or FMI calls."""
+    from flier_model.kernel import KernelUnavailable, kernel_evaluate
+
+    note("  B1 floor (the flier's DOP853, evaluations counted; per-evaluation costs timed in C++):")
+    for rtol in (1e-10, 1e-6):
+        n, sim = count_evaluations(seconds, rtol)
+        try:
+            if kernel_evaluate(sim, sim.t, sim.q, sim.v) is None:
+                raise KernelUnavailable("the kernel does not cover the contact state")
+            dyn_us, eval_us = sim.__dict__["_native_kernel"].time_last_input()
+        except KernelUnavailable as exc:
+            note(f"    rtol {rtol:g}: {n / seconds:.0f} evaluations per simulated s; kernel not timed ({exc})")
+            continue
+        per_s = n / seconds
+        lines = []
+        for label, us in (("crba + nle alone", dyn_us), ("the whole kernel evaluation", eval_us)):
+            floor = per_s * us * 1e-6
+            ratio = f", ratio to MuJoCo >= {floor / mujoco:.1f}" if mujoco else ""
+            lines.append(f"{label} {us:.1f} us -> >= {floor:.4f} s/s{ratio}")
+        note(f"    rtol {rtol:g}{' (default)' if rtol == 1e-10 else ''}: {per_s:.0f} evaluations per simulated s; "
+             + "; ".join(lines))
 
 
 # -- B2 -------------------------------------------------------------------------------------------

@@ -70,6 +70,8 @@ def load_library():
     lib.flier_kernel_evaluate.restype = ctypes.c_int
     lib.flier_kernel_evaluate.argtypes = [P, ctypes.c_void_p, ctypes.c_void_p]
     lib.flier_kernel_destroy.argtypes = [P]
+    lib.flier_kernel_time.restype = ctypes.c_int
+    lib.flier_kernel_time.argtypes = [P, ctypes.c_void_p, ctypes.c_int, D]
     _LIB = lib
     return lib
 
@@ -268,6 +270,14 @@ class NativeKernel:
         if status != 0:
             return None
         return KernelEvaluation(self, out, t, q, v, obj, tau, list(contacts), python, compliant)
+
+    def time_last_input(self, reps: int = 2000) -> tuple[float, float]:
+        """Microseconds per call, timed in C++, of crba + nonLinearEffects alone and of the whole
+        evaluation, at the state of the last `evaluate` (the benchmark's floor; not for physics)."""
+        us = (ctypes.c_double * 2)()
+        if self.lib.flier_kernel_time(self.handle, self._in_ptr, int(reps), us) != 0:
+            raise RuntimeError("the kernel could not evaluate the last input")
+        return us[0], us[1]
 
 
 class KernelEvaluation(Evaluation):

@@ -25,6 +25,7 @@
 #include <Eigen/LU>
 #include <Eigen/Eigenvalues>
 
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <exception>
@@ -611,6 +612,32 @@ __attribute__((visibility("default"))) int flier_kernel_evaluate(void * k, const
   {
     return 3;
   }
+}
+
+// For the benchmark's floor (benchmarks/bench.py, B1): microseconds per call, timed in C++ so
+// that no binding overhead is counted, of (0) the mass matrix and the velocity bias alone (crba +
+// nonLinearEffects: what any method of integrating these equations must compute at every
+// evaluation) and (1) the whole evaluation, at the state of `in`. Returns the evaluation's status.
+__attribute__((visibility("default"))) int flier_kernel_time(void * k, const double * in, int reps, double * us)
+{
+  Kernel & K = *static_cast<Kernel *>(k);
+  using clock = std::chrono::steady_clock;
+  const Eigen::Map<const VectorXd> q(in, K.nq), v(in + K.nq, K.nv);
+  std::vector<double> out(K.L.size);
+  auto t0 = clock::now();
+  for (int i = 0; i < reps; ++i)
+  {
+    pinocchio::crba(K.model, K.data, q);
+    pinocchio::nonLinearEffects(K.model, K.data, q, v);
+  }
+  auto t1 = clock::now();
+  int status = 0;
+  for (int i = 0; i < reps; ++i)
+    status = evaluate(K, in, out.data());
+  auto t2 = clock::now();
+  us[0] = std::chrono::duration<double, std::micro>(t1 - t0).count() / reps;
+  us[1] = std::chrono::duration<double, std::micro>(t2 - t1).count() / reps;
+  return status;
 }
 
 __attribute__((visibility("default"))) void flier_kernel_destroy(void * k)
