@@ -52,12 +52,15 @@ B3  Work-precision: (i) the free-fall touch-down instant of the demonstration's 
     runs, so sampling is not timed on either side). A method's sweep stops once it has reached
     1e-6 (after at least 3 settings). No target: informative.
 B4  The FMU's cost over the bare library on the same case: the FMU timing of B1 against
-    `scenario("paper-drop").run(dt=1e-3, t_end=1.2)` (the library recording every output at
-    every 1 ms, as the FMU computes its outputs at every step). Target <= 1.1.
+    `scenario("paper-drop").run(dt=1e-3, t_end=1.2)` with the FMU's soft contact (spheres on every
+    link, `cosim.soft_contact_of` with the FMU's default parameters: the FMU always has them), the
+    library recording every output at every 1 ms, as the FMU computes its outputs at every step.
+    Target <= 1.1.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import platform
@@ -219,9 +222,15 @@ def time_fmu_paper_drop(fmu_dir: Path, seconds: float, step: float, parameters: 
 
 
 def time_library_paper_drop(seconds: float, step: float) -> tuple[float, dict]:
+    """The library on B1's case: the demonstration with the soft contact Flier.fmu always has (its
+    spheres on every link and its default law), so the FMU and the library do the same physics."""
+    from dataclasses import replace
+
+    from flier_model.cosim import CoSimFlier, soft_contact_of
     from flier_model.scenarios import scenario
 
     s = scenario("paper-drop")
+    s = replace(s, soft=soft_contact_of(s.model, CoSimFlier(s.model).values))
     start = time.perf_counter()
     result = s.run(dt=step, t_end=seconds, progress=False)
     wall = time.perf_counter() - start
@@ -318,11 +327,11 @@ def bench_b1_b4(fmu_dir: Path, seconds: float, repeat: int, parts: set, mujoco_o
     return {"best": best, "seconds": seconds}
 
 
-def count_evaluations(seconds: float, rtol: float) -> tuple[int, object]:
-    """Right-hand-side evaluations the library's integrator makes over the demonstration at rtol
-    (atol = rtol / 10), and the simulator at a contact state (t = 0.3 s, the full sole)."""
-    from flier_model.scenarios import scenario
-    from flier_model.simulator import Settings, Simulator
+@contextlib.contextmanager
+def counted_evaluations():
+    """Counts the right-hand-side evaluations of every Simulator in this process (the FMUs
+    loaded here use this tree's modules) while the block runs: yields a one-element list."""
+    from flier_model.simulator import Simulator
 
     count = [0]
     rhs = Simulator._rhs
@@ -333,13 +342,38 @@ def count_evaluations(seconds: float, rtol: float) -> tuple[int, object]:
 
     Simulator._rhs = counted
     try:
-        sim = scenario("paper-drop").simulator(Settings(rtol=rtol, atol=rtol / 10))
-        sim.advance(seconds)
+        yield count
     finally:
         Simulator._rhs = rhs
-    at_contact = scenario("paper-drop").simulator()
-    at_contact.advance(0.3)
-    return count[0], at_contact
+
+
+def contact_kernel_times() -> tuple[float, float]:
+    """C++ microseconds per call of crba + nonLinearEffects alone and of the whole kernel
+    evaluation, for the paper humanoid in full-sole contact (the demonstration at t = 0.3 s)."""
+    from flier_model.kernel import KernelUnavailable, kernel_evaluate
+    from flier_model.scenarios import scenario
+
+    sim = scenario("paper-drop").simulator()
+    sim.advance(0.3)
+    if kernel_evaluate(sim, sim.t, sim.q, sim.v) is None:
+        raise KernelUnavailable("the kernel does not cover the contact state")
+    return sim.__dict__["_native_kernel"].time_last_input()
+
+
+def floor_lines(evaluations_per_s: float, verdict) -> str:
+    """The wall time per simulated second that `evaluations_per_s` cost at the least, each with
+    `verdict(floor)` (what that floor means for the target) in brackets."""
+    from flier_model.kernel import KernelUnavailable
+
+    try:
+        dyn_us, eval_us = contact_kernel_times()
+    except KernelUnavailable as exc:
+        return f"{evaluations_per_s:.0f} evaluations per simulated s; kernel not timed ({exc})"
+    parts = []
+    for label, us in (("crba + nle alone", dyn_us), ("the whole kernel evaluation", eval_us)):
+        floor = evaluations_per_s * us * 1e-6
+        parts.append(f"{label} {us:.1f} us -> >= {floor:.4f} s/s ({verdict(floor)})")
+    return f"{evaluations_per_s:.0f} evaluations per simulated s; " + "; ".join(parts)
 
 
 def b1_floor(seconds: float, mujoco: float | None) -> None:
@@ -348,26 +382,16 @@ def b1_floor(seconds: float, mujoco: float | None) -> None:
     least the mass matrix and the velocity bias (crba + nonLinearEffects, timed in C++): N times
     that is a lower bound on the wall time per simulated second of any implementation of this
     integration, before contact rows, events or FMI calls."""
-    from flier_model.kernel import KernelUnavailable, kernel_evaluate
+    from flier_model.scenarios import scenario
+    from flier_model.simulator import Settings
 
     note("  B1 floor (the flier's DOP853, evaluations counted; per-evaluation costs timed in C++):")
+    verdict = (lambda floor: f"ratio to MuJoCo >= {floor / mujoco:.1f}") if mujoco else (lambda floor: "no MuJoCo")
     for rtol in (1e-10, 1e-6):
-        n, sim = count_evaluations(seconds, rtol)
-        try:
-            if kernel_evaluate(sim, sim.t, sim.q, sim.v) is None:
-                raise KernelUnavailable("the kernel does not cover the contact state")
-            dyn_us, eval_us = sim.__dict__["_native_kernel"].time_last_input()
-        except KernelUnavailable as exc:
-            note(f"    rtol {rtol:g}: {n / seconds:.0f} evaluations per simulated s; kernel not timed ({exc})")
-            continue
-        per_s = n / seconds
-        lines = []
-        for label, us in (("crba + nle alone", dyn_us), ("the whole kernel evaluation", eval_us)):
-            floor = per_s * us * 1e-6
-            ratio = f", ratio to MuJoCo >= {floor / mujoco:.1f}" if mujoco else ""
-            lines.append(f"{label} {us:.1f} us -> >= {floor:.4f} s/s{ratio}")
-        note(f"    rtol {rtol:g}{' (default)' if rtol == 1e-10 else ''}: {per_s:.0f} evaluations per simulated s; "
-             + "; ".join(lines))
+        with counted_evaluations() as count:
+            scenario("paper-drop").simulator(Settings(rtol=rtol, atol=rtol / 10)).advance(seconds)
+        note(f"    rtol {rtol:g}{' (default)' if rtol == 1e-10 else ''}: "
+             + floor_lines(count[0] / seconds, verdict))
 
 
 # -- B2 -------------------------------------------------------------------------------------------
@@ -394,7 +418,8 @@ def bench_b2(fmu_dir: Path, seconds: float, repeat: int, step: float = 0.01) -> 
             run_case(case, stop_time=step, out_dir=Path(out) / f"short{r}", progress=False)
             short.append(time.perf_counter() - start)
             start = time.perf_counter()
-            last = run_case(case, stop_time=seconds, out_dir=Path(out) / f"full{r}", progress=sys.stderr.isatty())
+            with counted_evaluations() as count:
+                last = run_case(case, stop_time=seconds, out_dir=Path(out) / f"full{r}", progress=sys.stderr.isatty())
             full.append(time.perf_counter() - start)
     reached = last.rows[-1][0]
     col = {name: i for i, name in enumerate(last.columns)}
@@ -414,6 +439,8 @@ def bench_b2(fmu_dir: Path, seconds: float, repeat: int, step: float = 0.01) -> 
          f"{slipping}/{len(last.rows)}, fallen {int(final('flier.fallen'))}, soft contacts {int(final('flier.soft.contacts'))}")
     note(f"  real-time factor of the stepping {steady:.4f}x (whole run {whole:.4f}x); "
          f"wall per simulated s {1 / steady:.2f} s")
+    note("  B2 floor (the evaluations of the last run, counted; per-evaluation costs timed in C++): "
+         + floor_lines(count[0] / reached, lambda floor: f"real-time factor <= {1 / floor:.0f}x"))
     return {"rtf": steady, "whole": whole, "completed": last.completed, "reached": reached}
 
 

@@ -33,6 +33,14 @@ DEFAULT_FRICTION_MODEL = 0
 DEFAULT_SINK = SoftContactLaw().static_penetration(70.53 * GRAVITY)  # m: the paper humanoid's, 3.8 mm
 
 
+def soft_contact_of(model: FlierModel, values: dict) -> SoftContact:
+    """The FMU's soft contact: spheres on every link, the law from `soft.sink` (one sphere carries
+    the whole weight at that penetration), `soft.dissipation` and `soft.friction`."""
+    law = SoftContactLaw.sinking(model.total_mass * GRAVITY, values["soft.sink"],
+                                 dissipation=values["soft.dissipation"], friction=values["soft.friction"])
+    return SoftContact.of_model(model, law)
+
+
 class CoSimFlier(PortValues):
     """A flier model stepped between communication points.
 
@@ -171,11 +179,9 @@ class CoSimFlier(PortValues):
         values = self.values
         settings = Settings(**{**self.settings.__dict__, "restitution": values["restitution"]})
         friction = Friction(values["friction.static"], values["friction.kinetic"]) if values["friction.model"] else None
-        law = SoftContactLaw.sinking(self.model.total_mass * GRAVITY, values["soft.sink"],
-                                     dissipation=values["soft.dissipation"], friction=values["soft.friction"])
         compliant = frozenset(range(len(self.model.soles))) if values["soft.soles"] else frozenset()
         return Simulator(self.model, obj, q, v, t=t, contacts=contacts, reference=self._reference(), k=self._vector("k"),
-                         b=self._vector("b"), settings=settings, soft=SoftContact.of_model(self.model, law),
+                         b=self._vector("b"), settings=settings, soft=soft_contact_of(self.model, values),
                          friction=friction, compliant_soles=compliant)
 
     def consistency(self) -> list[str]:
