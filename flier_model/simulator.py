@@ -27,7 +27,6 @@ from typing import Callable, Sequence
 
 import numpy as np
 import pinocchio as pin
-from scipy.integrate import DOP853
 from scipy.optimize import brentq
 
 from .contact import Character, SoleContact, constraint_rows, corner_normal_accelerations, corner_normal_velocities, new_contact
@@ -43,6 +42,7 @@ from .dynamics import (
 )
 from .friction import Friction, StickSlip, rows_in_mode
 from .kernel import kernel_evaluate
+from .kernel.stepper import make_solver
 from .model import CORNER_NAMES, EDGE_NAMES, FlierModel
 from .objects import ContactObject, SupportRegion, rpy_to_matrix
 from .soft_contact import SoftContact
@@ -66,6 +66,8 @@ class Settings:
     max_events: int = 10000
     kernel: str = "auto"            # "auto": the compiled kernel where it applies (flier_model/kernel),
     #                                 else the Python reference; "python": always the reference
+    stepper: str = "auto"           # "auto": the kernel takes the integrator's steps where it applies
+    #                                 (kernel/stepper.py); "python": scipy's DOP853 steps them
 
 
 @dataclass
@@ -796,7 +798,7 @@ class _Segment:
         self.sim, self.funcs, self.tags, self.stop = sim, funcs, tags, stop
         t0 = sim.t if t0 is None else t0
         y0 = np.concatenate([sim.q, sim.v]) if y0 is None else y0
-        self.solver = DOP853(sim._rhs, t0, y0, horizon, rtol=s.rtol, atol=s.atol, max_step=s.max_step)
+        self.solver = make_solver(sim, t0, y0, horizon, rtol=s.rtol, atol=s.atol, max_step=s.max_step)
         self.g = [f(t0, self.solver.y) for f in funcs]
         self.dense = None
         self.hit = None

@@ -13,10 +13,12 @@ import json
 import math
 import subprocess
 import sys
+from dataclasses import replace
 
 import pytest
 from test_fmu import PAPER_CONTACT, Slave, same  # the paper demonstration with its no-slip soles
 
+from flier_model.cosim import CoSimFlier, soft_contact_of
 from flier_model.ports import PLATFORM_SIGNALS
 from flier_model.scenarios import scenario
 
@@ -194,7 +196,8 @@ def test_fmu_from_its_packed_sources_in_another_process_reproduces_the_library(f
     """Flier.fmu with its default inputs (held: a still platform, the posture's references) and
     the paper's no-slip contact (friction.model = 0, as the library's demonstration) run
     in a process that cannot import the project, against scenario("paper-drop") run by the
-    library in this process, every output at every 1 ms for 0.3 s: bit-identical.
+    library in this process with the FMU's soft contact, every output at every 1 ms for 0.3 s:
+    bit-identical.
 
     Why bit-identical: with held inputs the FMU's communication points do not restart the
     integration (Simulator.set_inputs), so FMU and library take the same integrator steps and
@@ -214,7 +217,9 @@ for k in range({steps}):
     fmu.doStep(currentCommunicationPoint=t, communicationStepSize=t_next - t)
     result["rows"].append(read(outputs))
 """)
-    library = scenario("paper-drop").run(dt=DT, t_end=T_LIBRARY, progress=False)
+    drop = scenario("paper-drop")  # with the soft contact the FMU always has: the same physics
+    library = replace(drop, soft=soft_contact_of(drop.model, CoSimFlier(drop.model).values)).run(
+        dt=DT, t_end=T_LIBRARY, progress=False)
     assert len(library.rows) == steps + 1 and len(result["rows"]) == steps
     assert [e.kind for e in library.events] == ["impact"]
     assert result["rows"][-1]["events"] == 1 and result["rows"][-1]["event.time"] == library.events[0].t

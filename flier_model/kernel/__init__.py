@@ -35,7 +35,7 @@ from ..dynamics import Evaluation, SoleReaction
 from ..objects import SupportRegion
 from ..soft_contact import SoftContactResult
 
-__all__ = ["KernelUnavailable", "NativeKernel", "kernel_evaluate", "load_library"]
+__all__ = ["KernelUnavailable", "NativeKernel", "kernel_evaluate", "load_library", "prepared_inputs"]
 
 
 class KernelUnavailable(RuntimeError):
@@ -71,6 +71,12 @@ def load_library():
     lib.flier_kernel_evaluate.argtypes = [P, ctypes.c_void_p, ctypes.c_void_p]
     lib.flier_kernel_destroy.argtypes = [P]
     lib.flier_kernel_time.restype = ctypes.c_int
+    lib.flier_stepper_create.restype = P
+    lib.flier_stepper_create.argtypes = [P, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p,
+                                         ctypes.c_void_p]
+    lib.flier_stepper_step.restype = ctypes.c_int
+    lib.flier_stepper_step.argtypes = [P] + [ctypes.c_void_p] * 7
+    lib.flier_stepper_destroy.argtypes = [P]
     lib.flier_kernel_time.argtypes = [P, ctypes.c_void_p, ctypes.c_int, D]
     _LIB = lib
     return lib
@@ -239,6 +245,16 @@ class NativeKernel:
         takes the Python reference, which raises what it raises."""
         if not self.supports(contacts):
             return None
+        self._pack(q, v, obj, tau, contacts, omega, zeta, compliant, support)
+        out = np.empty(self.L["size"])
+        status = self.lib.flier_kernel_evaluate(self.handle, self._in_ptr, out.ctypes.data)
+        if status != 0:
+            return None
+        return KernelEvaluation(self, out, t, q, v, obj, tau, list(contacts), python, frozenset(compliant))
+
+    def _pack(self, q, v, obj, tau, contacts, omega, zeta, compliant, support) -> None:
+        """The input buffer of an evaluation (kernel.cpp's evaluate: q, v, tau, the object's
+        kinematics, the contact set, the tail), re-packing only what changed since the last."""
         buf = self._in
         nq, nv = self.nq, self.nv
         buf[:nq] = q
@@ -265,11 +281,6 @@ class NativeKernel:
                                        support.y_min, support.y_max, float(half is not None),
                                        *(half if half is not None else (0.0, 0.0, 0.0)))
             self._support = support
-        out = np.empty(self.L["size"])
-        status = self.lib.flier_kernel_evaluate(self.handle, self._in_ptr, out.ctypes.data)
-        if status != 0:
-            return None
-        return KernelEvaluation(self, out, t, q, v, obj, tau, list(contacts), python, compliant)
 
     def time_last_input(self, reps: int = 2000) -> tuple[float, float]:
         """Microseconds per call, timed in C++, of crba + nonLinearEffects alone and of the whole
@@ -406,6 +417,18 @@ class KernelEvaluation(Evaluation):
 # region and held corners, not walls: with walls the Python reference evaluates.
 def _soft_mirrored(sim) -> bool:
     return not sim.obj.walls
+
+
+def prepared_inputs(sim, kern: NativeKernel, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray | None:
+    """A copy of the kernel's input for `sim` at (t, q, v) with the simulator's contact set,
+    Baumgarte terms, soft contact and support packed (what one integration segment holds
+    fixed: stepper.py), or None where the kernel does not apply."""
+    if not NativeKernel.supports(sim.contacts) or (sim.soft is not None and not _soft_mirrored(sim)):
+        return None
+    s = sim.settings
+    kern._pack(q, v, sim.obj.motion.at(t), sim.torque(t, q, v), sim.contacts, s.baumgarte_omega, s.baumgarte_zeta,
+               sim.compliant, sim.obj.support)
+    return kern._in.copy()
 
 
 def kernel_evaluate(sim, t: float, q: np.ndarray, v: np.ndarray):

@@ -25,6 +25,7 @@
 #include <Eigen/LU>
 #include <Eigen/Eigenvalues>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -515,6 +516,230 @@ int evaluate(Kernel & K, const double * in, double * out)
   return 0;
 }
 
+
+// ---- the integrator's inner loop (stepper.py): scipy's DOP853 step, transcribed ----------------
+// One accepted step of scipy.integrate.DOP853 (_step_impl with rk_step, the error norm of
+// DOP853._estimate_error_norm, the same step-size control) and the three extra stages of its dense
+// output, with the right-hand side evaluated here: the object's motion from a second-order hold
+// (objects.SecondOrderHold._at), the PD torque (dynamics.pd_torque), the configuration with its
+// quaternion normalised (Simulator._split), then evaluate(). The contact set, Baumgarte terms and
+// soft contact are fixed in the input template, as they are over one integration segment.
+struct Stepper
+{
+  Kernel * K = nullptr;
+  std::vector<double> in, out, fsal;
+  int n_joints = 0, o_tau = 0, o_obj = 0, N = 0;
+  // hold: still flag, t0, p0, R0 (row major), v0, a0, w0, alpha0
+  bool still = true;
+  double t0 = 0;
+  Vector3d p0, v0, a0, w0, alpha0;
+  Matrix3d R0;
+  VectorXd q_ref, dq_ref, tau_ff, kp, kd;
+  // DOP853 coefficients (scipy.integrate._ivp.rk.DOP853): A 12x12, B 12, C 12, E3 13, E5 13,
+  // A_EXTRA 3x16, C_EXTRA 3
+  double A[12][12], B[12], C[12], E3[13], E5[13], AX[3][16], CX[3];
+};
+
+inline Matrix3d skew(const Vector3d & x)
+{
+  Matrix3d S;
+  S << 0.0, -x[2], x[1], x[2], 0.0, -x[0], -x[1], x[0], 0.0;
+  return S;
+}
+
+void left_jacobian_terms(double theta, double & a, double & b, double & da, double & db)
+{
+  if (theta < 1e-4)
+  {
+    const double t2 = theta * theta;
+    a = 0.5 - t2 / 24;
+    b = 1.0 / 6 - t2 / 120;
+    da = -theta / 12;
+    db = -theta / 60;
+    return;
+  }
+  const double s = std::sin(theta), c = std::cos(theta);
+  a = (1 - c) / (theta * theta);
+  b = (theta - s) / (theta * theta * theta);
+  da = (theta * s - 2 * (1 - c)) / (theta * theta * theta);
+  db = (theta * (1 - c) - 3 * (theta - s)) / (theta * theta * theta * theta);
+}
+
+// the object's kinematics at t into o (24: p, R row major, v, w, a, alpha)
+void hold_at(const Stepper & S, double t, double * o)
+{
+  if (S.still)
+  {
+    Map<Vector3d>(o + 0) = S.p0;
+    Map<RowMat3>(o + 3) = S.R0;
+    std::fill(o + 12, o + 24, 0.0);
+    return;
+  }
+  const double s = t - S.t0;
+  const Vector3d phi = S.w0 * s + 0.5 * S.alpha0 * s * s;
+  const Vector3d dphi = S.w0 + S.alpha0 * s;
+  const Vector3d & ddphi = S.alpha0;
+  const double theta = phi.norm();
+  double a, b, da, db;
+  left_jacobian_terms(theta, a, b, da, db);
+  const Matrix3d P = skew(phi), dP = skew(dphi);
+  const Matrix3d J = Matrix3d::Identity() + a * P + b * P * P;
+  const double dtheta = theta > 0 ? phi.dot(dphi) / theta : 0.0;
+  const Matrix3d dJ = da * dtheta * P + a * dP + db * dtheta * P * P + b * (dP * P + P * dP);
+  Matrix3d E;
+  if (theta < 1e-8)
+    E = Matrix3d::Identity() + P + 0.5 * P * P;
+  else
+    E = Matrix3d::Identity() + std::sin(theta) / theta * P + (1 - std::cos(theta)) / (theta * theta) * P * P;
+  Map<Vector3d>(o + 0) = S.p0 + S.v0 * s + 0.5 * S.a0 * s * s;
+  Map<RowMat3>(o + 3) = E * S.R0;
+  Map<Vector3d>(o + 12) = S.v0 + S.a0 * s;
+  Map<Vector3d>(o + 15) = J * dphi;
+  Map<Vector3d>(o + 18) = S.a0;
+  Map<Vector3d>(o + 21) = dJ * dphi + J * ddphi;
+}
+
+int rhs(Stepper & S, double t, const double * y, double * dy)
+{
+  Kernel & K = *S.K;
+  const int nq = K.nq, nv = K.nv;
+  double * in = S.in.data();
+  std::memcpy(in, y, sizeof(double) * (nq + nv));
+  const double qn = std::sqrt(in[3] * in[3] + in[4] * in[4] + in[5] * in[5] + in[6] * in[6]);
+  for (int i = 3; i < 7; ++i)
+    in[i] /= qn;
+  for (int j = 0; j < S.n_joints; ++j)
+    in[S.o_tau + j] = -S.kp[j] * (in[7 + j] - S.q_ref[j]) - S.kd[j] * (in[nq + 6 + j] - S.dq_ref[j]) + S.tau_ff[j];
+  hold_at(S, t, in + S.o_obj);
+  const int status = evaluate(K, in, S.out.data());
+  if (status != 0)
+    return status;
+  std::memcpy(dy, S.out.data(), sizeof(double) * (nq + nv));
+  for (int i = 0; i < nq + nv; ++i)
+    if (!std::isfinite(dy[i]))
+      return 4;
+  return 0;
+}
+
+// io in: t, t_bound, h_abs, max_step, rtol, atol; out: io[6] t_new, io[7] h_abs, io[8] h, io[9] nfev.
+// Returns 0 (accepted), 1 (step too small), or the failing evaluation's status (the caller then
+// takes scipy's own step, whose Python evaluation says what is wrong).
+int dop853_step(Stepper & S, double * io, const double * y, const double * f, double * Kx, double * y_new,
+                double * f_new)
+{
+  const int N = S.N;
+  const double t = io[0], t_bound = io[1], max_step = io[3], rtol = io[4], atol = io[5];
+  const double min_step = 10 * std::abs(std::nextafter(t, INFINITY) - t);
+  double h_abs = io[2] > max_step ? max_step : (io[2] < min_step ? min_step : io[2]);
+  bool rejected = false;
+  int nfev = 0;
+  std::vector<double> ys(N);
+  const double exponent = -1.0 / 8;
+  while (true)
+  {
+    if (h_abs < min_step)
+    {
+      io[9] = nfev;
+      return 1;
+    }
+    double t_new = t + h_abs;
+    if (t_new - t_bound > 0)
+      t_new = t_bound;
+    const double h = t_new - t;
+    h_abs = std::abs(h);
+    // rk_step
+    std::memcpy(Kx, f, sizeof(double) * N);
+    for (int s = 1; s < 12; ++s)
+    {
+      for (int i = 0; i < N; ++i)
+      {
+        double acc = 0.0;
+        for (int r = 0; r < s; ++r)
+          acc += Kx[r * N + i] * S.A[s][r];
+        ys[i] = y[i] + acc * h;
+      }
+      const int st = rhs(S, t + S.C[s] * h, ys.data(), Kx + s * N);
+      ++nfev;
+      if (st != 0)
+      {
+        io[9] = nfev;
+        return 16 + st;
+      }
+    }
+    for (int i = 0; i < N; ++i)
+    {
+      double acc = 0.0;
+      for (int r = 0; r < 12; ++r)
+        acc += Kx[r * N + i] * S.B[r];
+      y_new[i] = y[i] + h * acc;
+    }
+    const int st = rhs(S, t + h, y_new, f_new);
+    ++nfev;
+    if (st != 0)
+    {
+      io[9] = nfev;
+      return 16 + st;
+    }
+    std::memcpy(S.fsal.data(), S.out.data(), sizeof(double) * S.out.size());
+    std::memcpy(Kx + 12 * N, f_new, sizeof(double) * N);
+    // DOP853._estimate_error_norm with scale = atol + max(|y|, |y_new|) rtol
+    double e5 = 0.0, e3 = 0.0;
+    for (int i = 0; i < N; ++i)
+    {
+      const double scale = atol + std::max(std::abs(y[i]), std::abs(y_new[i])) * rtol;
+      double x5 = 0.0, x3 = 0.0;
+      for (int r = 0; r < 13; ++r)
+      {
+        x5 += Kx[r * N + i] * S.E5[r];
+        x3 += Kx[r * N + i] * S.E3[r];
+      }
+      x5 /= scale;
+      x3 /= scale;
+      e5 += x5 * x5;
+      e3 += x3 * x3;
+    }
+    double error_norm = 0.0;
+    if (!(e5 == 0 && e3 == 0))
+      error_norm = std::abs(h) * e5 / std::sqrt((e5 + 0.01 * e3) * N);
+    if (error_norm < 1)
+    {
+      double factor = error_norm == 0 ? 10.0 : std::min(10.0, 0.9 * std::pow(error_norm, exponent));
+      if (rejected)
+        factor = std::min(1.0, factor);
+      h_abs *= factor;
+      io[6] = t_new;
+      io[7] = h_abs;
+      io[8] = h;
+      break;
+    }
+    const double x = 0.9 * std::pow(error_norm, exponent);
+    h_abs *= (x > 0.2) ? x : 0.2;  // Python's max(MIN_FACTOR, nan) is MIN_FACTOR
+    rejected = true;
+  }
+  // the dense output's extra stages (DOP853._dense_output_impl) from t_old = t, y_old = y
+  const double h = io[8];
+  for (int e = 0; e < 3; ++e)
+  {
+    const int s = 13 + e;
+    for (int i = 0; i < N; ++i)
+    {
+      double acc = 0.0;
+      for (int r = 0; r < s; ++r)
+        acc += Kx[r * N + i] * S.AX[e][r];
+      ys[i] = y[i] + acc * h;
+    }
+    const int st = rhs(S, t + S.CX[e] * h, ys.data(), Kx + s * N);
+    ++nfev;
+    if (st != 0)
+    {
+      io[9] = nfev;
+      return 32 + st;
+    }
+  }
+  io[9] = nfev;
+  return 0;
+}
+
 }  // namespace
 
 extern "C" {
@@ -638,6 +863,77 @@ __attribute__((visibility("default"))) int flier_kernel_time(void * k, const dou
   us[0] = std::chrono::duration<double, std::micro>(t1 - t0).count() / reps;
   us[1] = std::chrono::duration<double, std::micro>(t2 - t1).count() / reps;
   return status;
+}
+
+
+// The stepper of one integration segment: template = an evaluate() input with the contact set,
+// Baumgarte terms and soft contact packed (q, v, tau, object overwritten per stage); hold = still,
+// t0, p0 (3), R0 (9, row major), v0, a0, w0, alpha0; pd = q_ref, dq_ref, tau_ff, k, b (n each);
+// coeffs = A (144), B (12), C (12), E3 (13), E5 (13), A_EXTRA (48), C_EXTRA (3).
+__attribute__((visibility("default"))) void * flier_stepper_create(void * k, const double * templ, int templ_size,
+                                                                 const double * hold, const double * pd,
+                                                                 const double * coeffs)
+{
+  Kernel * K = static_cast<Kernel *>(k);
+  Stepper * S = new Stepper();
+  S->K = K;
+  S->in.assign(templ, templ + templ_size);
+  S->out.assign(K->L.size, 0.0);
+  S->fsal.assign(K->L.size, 0.0);
+  S->n_joints = K->nv - 6;
+  S->o_tau = K->nq + K->nv;
+  S->o_obj = S->o_tau + S->n_joints;
+  S->N = K->nq + K->nv;
+  S->still = hold[0] != 0.0;
+  S->t0 = hold[1];
+  S->p0 = Map<const Vector3d>(hold + 2);
+  S->R0 = Map<const RowMat3>(hold + 5);
+  S->v0 = Map<const Vector3d>(hold + 14);
+  S->a0 = Map<const Vector3d>(hold + 17);
+  S->w0 = Map<const Vector3d>(hold + 20);
+  S->alpha0 = Map<const Vector3d>(hold + 23);
+  const int n = S->n_joints;
+  S->q_ref = Map<const VectorXd>(pd, n);
+  S->dq_ref = Map<const VectorXd>(pd + n, n);
+  S->tau_ff = Map<const VectorXd>(pd + 2 * n, n);
+  S->kp = Map<const VectorXd>(pd + 3 * n, n);
+  S->kd = Map<const VectorXd>(pd + 4 * n, n);
+  const double * c = coeffs;
+  for (int i = 0; i < 12; ++i)
+    for (int j = 0; j < 12; ++j)
+      S->A[i][j] = *c++;
+  for (int i = 0; i < 12; ++i) S->B[i] = *c++;
+  for (int i = 0; i < 12; ++i) S->C[i] = *c++;
+  for (int i = 0; i < 13; ++i) S->E3[i] = *c++;
+  for (int i = 0; i < 13; ++i) S->E5[i] = *c++;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 16; ++j)
+      S->AX[i][j] = *c++;
+  for (int i = 0; i < 3; ++i) S->CX[i] = *c++;
+  return S;
+}
+
+__attribute__((visibility("default"))) int flier_stepper_step(void * s, double * io, const double * y,
+                                                            const double * f, double * K_ext, double * y_new,
+                                                            double * f_new, double * fsal)
+{
+  try
+  {
+    Stepper & S = *static_cast<Stepper *>(s);
+    const int code = dop853_step(S, io, y, f, K_ext, y_new, f_new);
+    if (code == 0)
+      std::memcpy(fsal, S.fsal.data(), sizeof(double) * S.fsal.size());
+    return code;
+  }
+  catch (const std::exception &)
+  {
+    return 3;
+  }
+}
+
+__attribute__((visibility("default"))) void flier_stepper_destroy(void * s)
+{
+  delete static_cast<Stepper *>(s);
 }
 
 __attribute__((visibility("default"))) void flier_kernel_destroy(void * k)

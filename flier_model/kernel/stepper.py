@@ -1,0 +1,165 @@
+"""The integrator's inner loop in C++ (issue 10): scipy's DOP853 with its steps taken by the kernel.
+
+`KernelDOP853` is scipy's `DOP853` (the same object the simulator's `_Segment` steps, saves and
+restores: t, y, f, h_abs, t_old, h_previous, y_old, status, t_bound, nfev) whose `_step_impl` is
+one call into kernel.cpp (`dop853_step`: scipy's step-size control, error norm and stages,
+transcribed) instead of twelve Python right-hand sides, and whose dense output takes the three
+extra stages that call computed. The right-hand side there is the kernel's evaluation with what
+one integration segment holds fixed: the contact set, the joint references (constant arrays), the
+gains, the object's motion (a second-order hold, or a still object). Where any of that does not
+hold (a slipping contact, walls, time-varying references, another kind of motion, the kernel not
+built) the step is scipy's own, with the Python right-hand side; so is any step whose C++
+evaluation fails (the Python one then says why). The last stage of every step is its end state's
+evaluation (DOP853 is FSAL): it goes into the simulator's cache, so the event functions at the
+step's end cost no further evaluation.
+
+`Settings.stepper`: "auto" (this where it applies) or "python" (scipy's own steps always: the
+reference, and the comparison of tests/test_kernel.py).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import DOP853
+
+from ..objects import SecondOrderHold
+from . import KernelEvaluation, NativeKernel, kernel_evaluate, prepared_inputs
+
+__all__ = ["KernelDOP853", "make_solver"]
+
+_COEFFS = np.concatenate([DOP853.A.reshape(-1), DOP853.B, DOP853.C, DOP853.E3, DOP853.E5,
+                          DOP853.A_EXTRA.reshape(-1), DOP853.C_EXTRA]).astype(float)
+assert DOP853.A.shape == (12, 12) and DOP853.A_EXTRA.shape == (3, 16), "scipy's DOP853 tableau changed"
+
+
+def _hold_of(motion, t0: float) -> np.ndarray | None:
+    """kernel.cpp's hold: still, t0, p0, R0, v0, a0, w0, alpha0; None for a motion it cannot follow."""
+    if isinstance(motion, SecondOrderHold):
+        return np.concatenate([[float(motion.is_still()), motion.t0], motion.p0, motion.R0.reshape(9), motion.v0,
+                               motion.a0, motion.w0, motion.alpha0])
+    if motion.is_still():
+        k = motion.at(t0)
+        return np.concatenate([[1.0, t0], k.p, k.R.reshape(9), np.zeros(12)])
+    return None
+
+
+class KernelDOP853(DOP853):
+    """scipy's DOP853 whose steps the kernel takes (see the module's docstring)."""
+
+    def __init__(self, sim, t0, y0, t_bound, **options):
+        super().__init__(sim._rhs, t0, y0, t_bound, **options)
+        self._sim = sim
+        self._native = None
+        self._extra_ready = False
+        self._stepper = self._make_stepper(sim, t0, y0)
+
+    @staticmethod
+    def _make_stepper(sim, t0, y0):
+        kern = sim.__dict__.get("_native_kernel")
+        if not isinstance(kern, NativeKernel) or getattr(sim.settings, "stepper", "auto") == "python":
+            return None
+        ref = sim.reference
+        if any(callable(x) for x in (ref.q_ref, ref.dq_ref, ref.tau_ff)):
+            return None
+        hold = _hold_of(sim.obj.motion, t0)
+        if hold is None:
+            return None
+        q, v = sim._split(np.asarray(y0, dtype=float))
+        template = prepared_inputs(sim, kern, t0, q, v)
+        if template is None:
+            return None
+        q_ref, dq_ref, tau_ff = ref.at(t0)
+        n = sim.model.n
+        pd = np.concatenate([np.broadcast_to(np.asarray(x, dtype=float), (n,)) for x in (q_ref, dq_ref, tau_ff, sim.k,
+                                                                                         sim.b)])
+        handle = kern.lib.flier_stepper_create(kern.handle, template.ctypes.data, len(template), hold.ctypes.data,
+                                               pd.ctypes.data, _COEFFS.ctypes.data)
+        if not handle:
+            return None
+        return _Handle(kern, handle, sim.model.nq + sim.model.nv)
+
+    def _step_impl(self):
+        st = self._stepper
+        self._extra_ready = False
+        if st is None or np.ndim(self.atol) or np.ndim(self.rtol):
+            return super()._step_impl()
+        io = st.io
+        io[:6] = (self.t, self.t_bound, self.h_abs, self.max_step, self.rtol, self.atol)
+        y = np.ascontiguousarray(self.y, dtype=float)
+        f = np.ascontiguousarray(self.f, dtype=float)
+        y_new, f_new = np.empty_like(y), np.empty_like(y)
+        code = st.kernel.lib.flier_stepper_step(st.handle, io.ctypes.data, y.ctypes.data, f.ctypes.data,
+                                                self.K_extended.ctypes.data, y_new.ctypes.data, f_new.ctypes.data,
+                                                st.fsal.ctypes.data)
+        self.nfev += int(io[9])
+        if code == 1:
+            return False, self.TOO_SMALL_STEP
+        if code != 0:  # an evaluation failed in C++: scipy's own step, whose Python evaluation says why
+            return super()._step_impl()
+        self.h_previous = float(io[8])
+        self.y_old = self.y
+        self.t = float(io[6])
+        self.y = y_new
+        self.h_abs = float(io[7])
+        self.f = f_new
+        self._extra_ready = True
+        self._remember_end(st)
+        return True, None
+
+    def _remember_end(self, st) -> None:
+        """The step's last stage is the evaluation at its end: the simulator's cache keeps it."""
+        sim = self._sim
+        t, y = self.t, self.y
+        q, v = sim._split(y)
+        obj = sim.obj.motion.at(t)
+        tau = sim.torque(t, q, v)
+        contacts = list(sim.contacts)
+
+        def python():
+            return sim.evaluate(t, q, v, contacts)
+
+        ev = KernelEvaluation(st.kernel, st.fsal.copy(), t, q, v, obj, tau, contacts, python, sim.compliant)
+        cache = sim._cache
+        if len(cache) > 16:
+            cache.clear()
+        cache[(t, y.tobytes())] = ev
+
+    def _dense_output_impl(self):
+        if not self._extra_ready:  # scipy's own step: its own extra stages
+            return super()._dense_output_impl()
+        from scipy.integrate._ivp import dop853_coefficients
+        from scipy.integrate._ivp.rk import Dop853DenseOutput
+
+        K = self.K_extended
+        h = self.h_previous
+        F = np.empty((dop853_coefficients.INTERPOLATOR_POWER, self.n), dtype=self.y_old.dtype)
+        f_old = K[0]
+        delta_y = self.y - self.y_old
+        F[0] = delta_y
+        F[1] = h * f_old - delta_y
+        F[2] = 2 * delta_y - h * (self.f + f_old)
+        F[3:] = h * np.dot(self.D, K)
+        return Dop853DenseOutput(self.t_old, self.t, self.y_old, F)
+
+
+class _Handle:
+    """One C++ stepper (freed with this object) and its buffers."""
+
+    def __init__(self, kernel: NativeKernel, handle, n: int):
+        self.kernel, self.handle = kernel, handle
+        self.io = np.zeros(10)
+        self.fsal = np.empty(kernel.L["size"])
+
+    def __del__(self):
+        if self.handle:
+            self.kernel.lib.flier_stepper_destroy(self.handle)
+            self.handle = None
+
+
+def make_solver(sim, t0, y0, t_bound, **options) -> DOP853:
+    """The segment's integrator: KernelDOP853 (the kernel's steps where they apply, else scipy's)."""
+    if getattr(sim.settings, "kernel", "auto") == "python":
+        return DOP853(sim._rhs, t0, y0, t_bound, **options)
+    solver = KernelDOP853(sim, t0, y0, t_bound, **options)
+    if solver._stepper is None and kernel_evaluate(sim, t0, *sim._split(np.asarray(y0, dtype=float))) is not None:
+        solver._stepper = solver._make_stepper(sim, t0, y0)  # the kernel came with the first evaluation
+    return solver
