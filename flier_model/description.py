@@ -1,7 +1,8 @@
 """A small tree description of an articulated body, written out as URDF.
 
 The built-in models (the paper humanoid, the Bioloid, a rigid box) are described here as
-segments (uniform boxes or cylinders with a mass) and revolute joints. One description gives
+segments (uniform boxes or cylinders with a mass, or, for a person from anthropometric tables,
+a mass centre and principal inertia of their own with solids for the shape) and revolute joints. One description gives
 both the Pinocchio model (`to_pinocchio`, joints numbered in the order listed, which is the
 paper's q1..qn; a URDF parser would sort them by name) and the URDF text that other tools
 (MuJoCo, viewers) load (`to_urdf`), so the two cannot disagree.
@@ -20,16 +21,41 @@ import pinocchio as pin
 
 
 @dataclass(frozen=True)
+class Solid:
+    """A shape on a link, for its look (URDF visual and collision) and its soft contact spheres.
+
+    Args:
+        shape: "box" (size = x, y, z lengths), "cylinder" (size = radius, length; axis along z)
+            or "sphere" (size = (radius,)), m.
+        size: shape dimensions, m.
+        center: its centre in the link frame, m.
+    """
+
+    shape: str
+    size: tuple[float, ...]
+    center: tuple[float, float, float]
+
+    def z_extent(self) -> tuple[float, float]:
+        """Lowest and highest z of the solid in the link frame (m)."""
+        half = {"box": lambda s: s[2] / 2, "cylinder": lambda s: s[1] / 2, "sphere": lambda s: s[0]}[self.shape](self.size)
+        return self.center[2] - half, self.center[2] + half
+
+
+@dataclass(frozen=True)
 class Segment:
-    """One rigid link: a uniform solid of the given shape and mass.
+    """One rigid link: a uniform solid of the given shape and mass, or (with `inertia` and
+    `solids`) a mass centre and principal inertia of its own and solids for its shape.
 
     Args:
         name: link name.
         mass: kg (0 for a massless connector between two joints of one anatomical joint).
         shape: "box" (size = x, y, z lengths, m) or "cylinder" (size = radius, length, m;
-            axis along z) or "none" (massless connector).
+            axis along z) or "none" (massless connector, or a segment given by `solids`).
         size: shape dimensions, m.
-        com: mass centre (and solid centre) in the link frame, m.
+        com: mass centre (and the uniform solid's centre) in the link frame, m.
+        inertia: principal moments of inertia about the mass centre along the link axes x, y, z
+            (kg m^2), instead of the uniform solid's (e.g. from radii of gyration).
+        solids: the shapes of a segment that is not one uniform solid (look and soft contact).
     """
 
     name: str
@@ -37,9 +63,19 @@ class Segment:
     shape: str = "none"
     size: tuple[float, ...] = ()
     com: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    inertia: tuple[float, float, float] | None = None
+    solids: tuple[Solid, ...] = ()
+
+    def geometry(self) -> tuple[Solid, ...]:
+        """The segment's solids: `solids`, or its uniform solid (none for a connector)."""
+        if self.solids:
+            return self.solids
+        return () if self.shape == "none" else (Solid(self.shape, tuple(self.size), tuple(self.com)),)
 
     def inertia_about_com(self) -> np.ndarray:
         """Rotational inertia (kg m^2) about the mass centre, link axes."""
+        if self.inertia is not None:
+            return np.diag(np.asarray(self.inertia, dtype=float))
         m = self.mass
         if self.shape == "box":
             a, b, c = self.size
@@ -51,10 +87,9 @@ class Segment:
         return np.zeros((3, 3))
 
     def z_extent(self) -> tuple[float, float]:
-        """Lowest and highest z of the solid in the link frame (m), for the body height."""
-        cz = self.com[2]
-        half = {"box": lambda s: s[2] / 2, "cylinder": lambda s: s[1] / 2}.get(self.shape, lambda s: 0.0)(self.size)
-        return cz - half, cz + half
+        """Lowest and highest z of the solids in the link frame (m), for the body height."""
+        extents = [solid.z_extent() for solid in self.geometry()] or [(self.com[2], self.com[2])]
+        return min(lo for lo, _ in extents), max(hi for _, hi in extents)
 
 
 @dataclass(frozen=True)
@@ -133,11 +168,12 @@ class Description:
                     f'      <inertia ixx="{inertia[0, 0]:.12g}" ixy="0" ixz="0" iyy="{inertia[1, 1]:.12g}" iyz="0" izz="{inertia[2, 2]:.12g}"/>',
                     "    </inertial>",
                 ]
-            if seg.shape in ("box", "cylinder"):
-                geom = (f'<box size="{vec(seg.size)}"/>' if seg.shape == "box"
-                        else f'<cylinder radius="{seg.size[0]:.12g}" length="{seg.size[1]:.12g}"/>')
+            for solid in seg.geometry():
+                geom = {"box": lambda z: f'<box size="{vec(z)}"/>',
+                        "cylinder": lambda z: f'<cylinder radius="{z[0]:.12g}" length="{z[1]:.12g}"/>',
+                        "sphere": lambda z: f'<sphere radius="{z[0]:.12g}"/>'}[solid.shape](solid.size)
                 for tag in ("visual", "collision"):
-                    lines += [f"    <{tag}>", f'      <origin xyz="{vec(seg.com)}" rpy="0 0 0"/>',
+                    lines += [f"    <{tag}>", f'      <origin xyz="{vec(solid.center)}" rpy="0 0 0"/>',
                               f"      <geometry>{geom}</geometry>", f"    </{tag}>"]
             lines.append("  </link>")
         for j in self.joints:

@@ -266,11 +266,10 @@ class FlierModel:
         pin.framesForwardKinematics(self.pin_model, data, q)
         top = -np.inf
         for seg in self.description.segments:
-            if seg.shape == "none":
-                continue
             oM = data.oMf[self.pin_model.getBodyId(seg.name)]
-            lo, hi = seg.z_extent()
-            top = max(top, (oM * pin.SE3(np.eye(3), np.array([seg.com[0], seg.com[1], hi]))).translation[2])
+            for solid in seg.geometry():
+                hi = solid.z_extent()[1]
+                top = max(top, (oM * pin.SE3(np.eye(3), np.array([solid.center[0], solid.center[1], hi]))).translation[2])
         bottom = min(data.oMf[f].translation[2] for ids in self.corner_frame_ids for f in ids)
         return float(top - bottom)
 

@@ -303,9 +303,10 @@ def _in_joint_frame(model: FlierModel, link: str, points_radii) -> list[ContactS
 def _spheres_of_description(model: FlierModel, radius: float) -> list[ContactSphere]:
     out = []
     for seg in model.description.segments:
-        if seg.shape == "none" or seg.mass == 0:
+        if seg.mass == 0:
             continue
-        out += _in_joint_frame(model, seg.name, _segment_spheres(radius, seg.shape, seg.size, seg.com))
+        for solid in seg.geometry():
+            out += _in_joint_frame(model, seg.name, _segment_spheres(radius, solid.shape, solid.size, solid.center))
     return out
 
 
