@@ -38,7 +38,7 @@ Parameters. A key is a variable of the FMU (a parameter or an input), or the nam
 sets name[1..n], one number sets every name[i], and for a family of joint angles (unit rad:
 initial.q, q_ref) a string names a posture. Named postures are the `POSTURES` dicts of
 flier_model/models/<model>.py; the model of an FMU is found from its modelIdentifier
-(POSTURE_MODELS: Flier -> paper_humanoid, Bioloid -> bioloid) and checked against its number
+(POSTURE_MODELS: Flier -> paper_humanoid, Bioloid -> bioloid, Human -> human) and checked against its number
 of joints (the length of the family).
 
 Errors. Anything the master cannot run (an unknown key, a wrong type, a list of the wrong
@@ -78,7 +78,7 @@ ROOT = Path(__file__).resolve().parent.parent
 STATUS = {0: "OK", 1: "WARNING", 2: "DISCARD", 3: "ERROR", 4: "FATAL", 5: "PENDING"}
 PROJECT_FMUS = ("Flier", "Bioloid", "PlatformMotion", "ShipDeck", "Boat")   # what `flier build` writes
 # modelIdentifier of an FMU -> the module of flier_model.models whose POSTURES it uses
-POSTURE_MODELS = {"Flier": "paper_humanoid", "Bioloid": "bioloid"}
+POSTURE_MODELS = {"Flier": "paper_humanoid", "Bioloid": "bioloid", "Human": "human"}
 CASE_KEYS = ("description", "stop_time", "step", "fmu", "connection")
 FMU_KEYS = ("name", "path", "parameters")
 CONNECTION_KEYS = ("from", "to", "variables")

@@ -4,6 +4,7 @@
     flier build [--dest DIR]                       all FMUs into build/
     flier build --urdf FILE --sole NAME:LINK[:LENGTH:WIDTH[:X,Y,Z]][:rpy=R,P,Y|:normal=AXIS] ...
                 [--srdf FILE [--posture NAME]] [--height M] [--support N]
+    flier build --human --height M --mass KG --sex male|female   build/Human.fmu, a person (de Leva 1996)
     flier cosim co_sim/cases/NAME.toml [--out DIR] [--stop-time S]
     flier export-urdf MODEL FILE
     flier verify [--out DIR]                       the Sec. 6 semi-inverse ZMP check
@@ -82,13 +83,23 @@ def _parse_sole(text: str) -> dict:
 def _build(args) -> int:
     from pathlib import Path
 
-    from fmu_src.build import BUILD, build_all, build_urdf
+    from fmu_src.build import BUILD, build_all, build_human, build_urdf
     dest = Path(args.dest) if args.dest else BUILD
-    if args.urdf:
+    if args.human:
+        if args.urdf or args.sole or args.srdf or args.posture:
+            raise ValueError("--human builds the person of --height, --mass, --sex: leave out --urdf, --sole, --srdf, --posture")
+        missing = [f"--{name}" for name in ("height", "mass", "sex") if getattr(args, name) is None]
+        if missing:
+            raise ValueError(f"--human needs {', '.join(missing)} (stature m, body mass kg, male or female), "
+                             "e.g. --height 1.80 --mass 80 --sex male")
+        paths = [build_human(args.height, args.mass, args.sex, dest, support=args.support)]
+    elif args.mass is not None or args.sex is not None:
+        raise ValueError("--mass and --sex need --human")
+    elif args.urdf:
         if not args.sole:
             raise ValueError(f"--urdf needs at least one --sole {SOLE_SYNTAX}")
         paths = [build_urdf(Path(args.urdf), [_parse_sole(s) for s in args.sole], dest,
-                            initial_height=args.height, support=args.support,
+                            initial_height=args.height or 0.0, support=args.support,
                             srdf=Path(args.srdf) if args.srdf else None, posture=args.posture)]
     else:
         if args.sole or args.srdf or args.posture:
@@ -157,14 +168,19 @@ def main(argv: list[str] | None = None) -> int:
     sim.add_argument("--t-end", type=float, default=None, help="end time, s (default: the scenario's)")
     sim.add_argument("--dt", type=float, default=1e-3, help="output sample interval, s (default 0.001)")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
-    b = sub.add_parser("build", help="build the FMUs (all, or one of a URDF model) into build/")
+    b = sub.add_parser("build", help="build the FMUs (all, one of a URDF model, or a person) into build/")
     b.add_argument("--dest", help="output directory (default build/)")
     b.add_argument("--urdf", help="a floating-base URDF file to build an FMU of")
     b.add_argument("--sole", action="append", help=f"{SOLE_SYNTAX.replace('%', '%%')}, a rectangular sole (m, rad; "
                    "what is left out comes from the link's collision box); repeat, first the right foot")
     b.add_argument("--srdf", help="an SRDF file whose group state is the reference posture (e.g. talos.srdf)")
     b.add_argument("--posture", help="the SRDF group state (default half_sitting)")
-    b.add_argument("--height", type=float, default=0.0, help="default initial.height, m")
+    b.add_argument("--height", type=float, default=None, help="with --urdf: default initial.height, m (0); "
+                   "with --human: the person's stature, m")
+    b.add_argument("--human", action="store_true", help="build Human.fmu, a person of --height, --mass, --sex "
+                   "(de Leva 1996 segments on the paper humanoid's joints)")
+    b.add_argument("--mass", type=float, default=None, help="with --human: body mass, kg")
+    b.add_argument("--sex", default=None, help="with --human: male or female (de Leva's two tables)")
     b.add_argument("--support", type=int, default=3, help="default support code (1, 2, 3)")
     c = sub.add_parser("cosim", help="run a co-simulation case file with fmpy")
     c.add_argument("case")

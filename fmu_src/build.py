@@ -119,3 +119,28 @@ def build_urdf(urdf: Path, soles: list[dict], dest: Path = BUILD, *, name: str |
         shutil.copy2(FMU_SRC / "cosim_slave.py", tmp)  # the builder imports the script from its folder
         files = [tmp / "cosim_slave.py", ROOT / "flier_model", tmp / "model.urdf", tmp / "urdf_model.json"]
         return _build(script, dest, files, FLIER_REQUIREMENTS)
+
+
+def build_human(height: float, mass: float, sex: str, dest: Path = BUILD, *, initial_height: float = 0.0,
+                support: int = 3) -> Path:
+    """Build Human.fmu: the person of `flier_model.models.human.human_model(height, mass, sex)`
+    (stature m, body mass kg, "male" or "female"), with Flier.fmu's variables, standing on both
+    soles by default.
+
+    Raises:
+        ValueError: what `human_model` refuses (out of range, non-finite, unknown sex), here
+            rather than inside the FMU.
+    """
+    from flier_model.models.human import check_person, human_model
+
+    height, mass, sex = check_person(height, mass, sex)
+    human_model(height, mass, sex)  # fails here, not in the FMU
+    with tempfile.TemporaryDirectory(prefix="flier_human_") as tmp:
+        tmp = Path(tmp)
+        (tmp / "human_model.json").write_text(json.dumps(
+            {"height": height, "mass": mass, "sex": sex, "initial_height": initial_height, "support": support}, indent=2))
+        script = tmp / "Human.py"
+        script.write_text((FMU_SRC / "human_template.py").read_text())
+        shutil.copy2(FMU_SRC / "cosim_slave.py", tmp)  # the builder imports the script from its folder
+        files = [tmp / "cosim_slave.py", ROOT / "flier_model", tmp / "human_model.json"]
+        return _build(script, dest, files, FLIER_REQUIREMENTS)
