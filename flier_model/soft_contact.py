@@ -3,7 +3,7 @@
 The rigid contact of the paper (contact.py) is kept for the soles. Every other part of the
 body meets the object through compliant spheres fixed on its links: a box segment carries a
 sphere in each of its eight corners (inset by the radius, so the spheres touch the box's faces),
-a cylinder one at each end; a URDF link its collision geometry the same way (boxes, cylinders,
+a cylinder one at each end, a sphere itself; a URDF link its collision geometry the same way (boxes, cylinders,
 capsules, spheres; a mesh by its bounding box). The object's surface is its whole plane z_O = 0:
 the support region (objects.py) says where a rigid sole can stand, not where a falling body
 stops [choice].

@@ -261,3 +261,29 @@ def test_human_fmu_stands_half_a_second_on_still_ground(human_fmu):
     assert abs(fz[-1] - weight) < 1e-5 * weight
     assert 0.545 < s.get("com.z") / 1.80 < 0.575
     s.close()
+
+
+# -- the comparison table in README.md -------------------------------------------------------
+def test_segment_mass_comparison_writes_plot_and_table(tmp_path):
+    """human.urdf's total against the sum of its <mass> elements read from the XML text; the
+    OpenSim gait2392 total against its documented 75.16 kg; our column against human_model."""
+    import xml.etree.ElementTree as ET
+
+    from flier_model.models import example_robot_data_file
+    from flier_model.models.human_comparison import comparison, main
+
+    labels, table = comparison(1.80, 80.0, "male")
+    urdf = ET.parse(example_robot_data_file("human_description/robots/human.urdf")).getroot()
+    xml_total = sum(float(m.get("value")) for m in urdf.iter("mass"))
+    assert table["human.urdf"][-1][0] == pytest.approx(xml_total, rel=1e-12)
+    assert table["OpenSim gait2392"][-1][0] == pytest.approx(75.16, abs=0.005)
+    ours = table["this model (1.8 m, 80 kg, male)"]
+    assert ours[labels.index("thigh (each)")] == pytest.approx((0.1416 * 80, 14.16), rel=1e-12)
+    # the rows and both sides add up to each model's total (the arms are in gait2392's torso)
+    for name, cells in table.items():
+        paired = [2 if "(each)" in label else 1 for label in labels[:-1]]
+        assert sum(p * c[0] for p, c in zip(paired, cells[:-1]) if c[0] is not None) == pytest.approx(cells[-1][0],
+                                                                                                       rel=1e-12)
+    assert main(["--out", str(tmp_path)]) == 0
+    assert (tmp_path / "segment_masses.png").stat().st_size > 10_000
+    assert "| thigh (each) | 11.33 kg, 14.16 %" in (tmp_path / "segment_masses.md").read_text()
