@@ -199,14 +199,14 @@ def test_bad_person_is_refused_with_the_fix(height, mass, sex, words):
     (["--height", "1.8", "--mass", "nan", "--sex", "female"], "finite"),
     (["--mass", "80", "--sex", "male"], "needs --height"),
     (["--height", "1.8", "--mass", "80", "--sex", "male", "--urdf", "x.urdf"], "leave out --urdf"),
+    (["--mass", "80", "--sex", "male"], "need --human"),  # without --human (dropped below)
 ])
 def test_cli_refuses_bad_people_with_exit_code_2(args, words, tmp_path):
-    proc = flier("build", "--human", *args, "--dest", tmp_path)
+    human = [] if words == "need --human" else ["--human"]
+    proc = flier("build", *human, *args, "--dest", tmp_path)
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert words in proc.stderr and "Traceback" not in proc.stderr
     assert not list(tmp_path.glob("*.fmu"))
-    proc = flier("build", "--mass", "80", "--dest", tmp_path)  # without --human
-    assert proc.returncode == 2 and "--mass and --sex need --human" in proc.stderr
 
 
 # -- Human.fmu -------------------------------------------------------------------------------
