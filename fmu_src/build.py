@@ -128,12 +128,14 @@ def build_human(height: float, mass: float, sex: str, dest: Path = BUILD, *, ini
     soles by default.
 
     Raises:
-        ValueError: what `human_model` refuses (out of range, non-finite, unknown sex), here
-            rather than inside the FMU.
+        ValueError: what `human_model` refuses (out of range, non-finite, unknown sex), or a
+            support code other than 1, 2, 3, here rather than inside the FMU.
     """
     from flier_model.models.human import check_person, human_model
 
     height, mass, sex = check_person(height, mass, sex)
+    if support not in (1, 2, 3):
+        raise ValueError(f"support {support!r}: 1 (right sole), 2 (left sole) or 3 (both soles)")
     human_model(height, mass, sex)  # fails here, not in the FMU
     with tempfile.TemporaryDirectory(prefix="flier_human_") as tmp:
         tmp = Path(tmp)

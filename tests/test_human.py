@@ -199,6 +199,7 @@ def test_bad_person_is_refused_with_the_fix(height, mass, sex, words):
     (["--height", "1.8", "--mass", "nan", "--sex", "female"], "finite"),
     (["--mass", "80", "--sex", "male"], "needs --height"),
     (["--height", "1.8", "--mass", "80", "--sex", "male", "--urdf", "x.urdf"], "leave out --urdf"),
+    (["--height", "1.8", "--mass", "80", "--sex", "male", "--support", "4"], "support 4"),
     (["--mass", "80", "--sex", "male"], "need --human"),  # without --human (dropped below)
 ])
 def test_cli_refuses_bad_people_with_exit_code_2(args, words, tmp_path):
