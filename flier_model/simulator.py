@@ -696,6 +696,8 @@ class Simulator:
         approach = 0.0
         for i, fk in enumerate(ev.feet):
             touching = self.contacts[i].corners if self.contacts[i] is not None else frozenset()
+            if i in self.compliant:  # its spheres carry it: no rigid touch (it would be re-attached at once)
+                continue
             new = self._corners_at_surface(ev, i) - touching
             if new:
                 impacting.append(i)

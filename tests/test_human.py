@@ -288,3 +288,40 @@ def test_segment_mass_comparison_writes_plot_and_table(tmp_path):
     assert main(["--out", str(tmp_path)]) == 0
     assert (tmp_path / "segment_masses.png").stat().st_size > 10_000
     assert "| thigh (each) | 11.33 kg, 14.16 %" in (tmp_path / "segment_masses.md").read_text()
+
+
+# -- a collapse ends on the spheres ------------------------------------------------------------
+def test_a_person_who_collapses_lies_on_the_spheres_and_compliant_soles_stay_compliant():
+    """Knees and hips too weak to stand (k = 20 N m/rad, b = 5 N m s/rad): the person buckles and
+    falls, its soles tip onto edges and corners and, where no rigid contact is consistent, go on
+    in compliant contact. A compliant sole is carried by its spheres: no later impact (of the
+    other sole) may re-attach it rigidly, which used to make hand-off and re-attachment alternate
+    at one instant until max_events (a 'compliant' event every 2e-7 s). Ends lying: the mass
+    centre below a third of its standing height, every sphere shallower than the bound of one
+    sphere storing the whole fall's energy (SoftContact.impact_penetration_bound; measured 14 mm
+    against 54 mm)."""
+    from flier_model.objects import ContactObject
+    from flier_model.simulator import Settings, Simulator, place_on_object
+
+    model = human_model(1.80, 80.0, "male", k=[20.0] * 18, b=[5.0] * 18)
+    obj = ContactObject.ground()
+    q, v = place_on_object(model, obj)
+    soft = SoftContact.of_model(model)
+    pm = model.pin_model
+    com0 = pin.centerOfMass(pm, pm.createData(), q)[2]
+    sim = Simulator(model, obj, q, v, soft=soft, settings=Settings(max_events=1000))
+    deepest = 0.0
+
+    def sample(ev):
+        nonlocal deepest
+        deepest = max(deepest, ev.soft.penetration if getattr(ev, "soft", None) is not None else 0.0)
+
+    sim.advance(1.6, sample_times=list(np.arange(1, 161) * 0.01), on_sample=sample)
+    assert sim.t == pytest.approx(1.6) and sim.stop_reason is None
+    for sole in model.soles:
+        kinds = [e.kind for e in sim.events if e.sole == sole.name]
+        if "compliant" in kinds:
+            assert kinds.count("compliant") == 1 and kinds[-1] == "compliant", kinds[-5:]
+    assert sim.compliant == {0, 1}  # measured: both soles at 1.0546 s
+    assert pin.centerOfMass(pm, pm.createData(), sim.q)[2] < com0 / 3
+    assert 0 < deepest < soft.impact_penetration_bound(com0), deepest
