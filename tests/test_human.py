@@ -243,6 +243,7 @@ def test_human_fmu_stands_half_a_second_on_still_ground(human_fmu):
     last of the sag onto the PD joints, com.vz 4e-7 m/s)."""
     mass = 80.0
     s = Slave(human_fmu, "person").init()
+    com0 = np.array([s.get(f"com.{a}") for a in "xyz"])
     t, vz, fz = [], [], []
     for _ in range(50):
         s.step(0.01)
@@ -261,6 +262,8 @@ def test_human_fmu_stands_half_a_second_on_still_ground(human_fmu):
     assert np.all(np.abs(residual[late]) <= 1e-2 * mass * np.abs(a_z[late]) + 1e-6), (residual / (mass * a_z))[late]
     assert abs(fz[-1] - weight) < 1e-5 * weight
     assert 0.545 < s.get("com.z") / 1.80 < 0.575
+    # the sag onto the PD joints: measured 0.24 mm (1/30 of the gravity moment's lever, by the gains' rule)
+    assert np.linalg.norm([s.get(f"com.{a}") for a in "xyz"] - com0) < 1e-3
     s.close()
 
 
