@@ -134,15 +134,27 @@ def test_trunk_lumps_head_and_upper_and_middle_trunk():
     assert trunk.lever == pytest.approx([0, 0, 0], abs=1e-12)
     assert link_inertia(model, "waist_roll").mass == pytest.approx(0.1117 * mass, rel=1e-12)
     assert link_inertia(model, "right_elbow").mass == pytest.approx((0.0162 + 0.0061) * mass, rel=1e-12)
-    # parallel axes: the lumped moment about x exceeds the sum of the parts' own moments, by
-    # sum m_i d_i^2; about the common long axis it is their sum. The parts' own moments:
-    L = {name: mm / 1741 * 1.75 for name, mm in (("head", 203.3), ("upt", 170.7), ("mpt", 215.5))}
-    own_z = sum(p / 100 * mass * (r / 100 * L[n]) ** 2 for n, p, r in (("head", 6.94, 31.2), ("upt", 15.96, 65.9),
-                                                                       ("mpt", 16.33, 46.8)))
-    own_x = sum(p / 100 * mass * (r / 100 * L[n]) ** 2 for n, p, r in (("head", 6.94, 36.2), ("upt", 15.96, 71.6),
-                                                                       ("mpt", 16.33, 48.2)))
-    assert trunk.inertia[2, 2] == pytest.approx(own_z, rel=1e-12)
-    assert trunk.inertia[0, 0] > own_x + 0.1  # kg m^2: the three are 0.2 to 0.4 m apart
+    # parallel axes, with the parts where the module docstring puts them: the waist joint at the
+    # omphalion, MPT above it to the xiphoid, UPT to the suprasternale (the shoulder joints'
+    # height), the head's mass centre 59.76 % of its length below the vertex (at the stature)
+    height = 1.75
+    pm = model.pin_model
+    z_waist = pm.jointPlacements[pm.getJointId("waist_pitch")].translation[2]       # trunk frame
+    z_shoulder = pm.jointPlacements[pm.getJointId("right_shoulder_pitch")].translation[2]
+    _, data = upright(model)
+    sole = min(data.oMf[f].translation[2] for ids in model.corner_frame_ids for f in ids)
+    z_vertex = height - (data.oMi[1].translation[2] - sole)
+    L = {name: mm / 1741 * height for name, mm in (("head", 203.3), ("upt", 170.7), ("mpt", 215.5))}
+    assert z_shoulder - z_waist == pytest.approx(L["mpt"] + L["upt"], abs=1e-12)
+    parts = [  # (mass kg, mass-centre z in the trunk frame, r_sag, r_lon as fractions, length)
+        (0.0694 * mass, z_vertex - 0.5976 * L["head"], 0.362, 0.312, L["head"]),
+        (0.1596 * mass, z_shoulder - 0.2999 * L["upt"], 0.716, 0.659, L["upt"]),
+        (0.1633 * mass, z_waist + L["mpt"] - 0.4502 * L["mpt"], 0.482, 0.468, L["mpt"]),
+    ]
+    assert sum(m * z for m, z, *_ in parts) == pytest.approx(0.0, abs=1e-12)  # the frame is at their mass centre
+    assert trunk.inertia[0, 0] == pytest.approx(sum(m * (rs * l) ** 2 + m * z ** 2 for m, z, rs, _, l in parts),
+                                                rel=1e-12)
+    assert trunk.inertia[2, 2] == pytest.approx(sum(m * (rl * l) ** 2 for m, _, _, rl, l in parts), rel=1e-12)
 
 
 @pytest.mark.parametrize("sex", ["male", "female"])
