@@ -31,8 +31,10 @@ controller written for Flier.fmu apply):
 - the vertical stack, from the sole up: the ankle (LMAL) at ANKLE_HEIGHT_RATIO x stature, the
   shank, the thigh, the pelvis and, from OMPH up, MPT and UPT at their lengths; the head fills
   the rest up to the vertex at exactly the stature [choice: de Leva's lengths are straight
-  distances between landmarks that are not in one vertical line; stacked they would exceed the
-  stature by 4 cm (male), so the neck, the least vertical of them, takes up the difference];
+  distances between landmarks that are not in one vertical line: from the ankle up, shank,
+  thigh, his trunk CERV-MIDH (603.3 / 614.8 mm) and head VERT-CERV (242.9 / 243.7 mm) end 29 mm
+  above the stature for men and 8 mm below it for women; the neck, the least vertical of them,
+  takes up the difference];
   the shoulder joints at SUPR's height [choice];
 - every mass centre on its segment's joint-to-joint line (Table 4 gives positions along it),
   the foot's at half the ankle height [choice];
