@@ -6,7 +6,6 @@ Oracles: de Leva's Table 4 numbers typed here again with the arithmetic written 
 from flier_model/models/human.py), the masses' sum, the published range of the standing mass
 centre's height, ZMP = CoP and the weight carried by the reactions at rest, and Flier.fmu's
 interface (the core with the paper humanoid) for the variable names."""
-import math
 import subprocess
 import sys
 
@@ -30,7 +29,7 @@ PEOPLE = [(1.80, 80.0, "male"), (1.80, 80.0, "female"), (1.55, 48.0, "female"), 
 
 def flier(*args):
     return subprocess.run([sys.executable, "-m", "flier_model.cli", *map(str, args)], capture_output=True, text=True,
-                          timeout=600)
+                          timeout=600, check=False)
 
 
 def link_inertia(model, joint_name: str) -> pin.Inertia:
@@ -296,7 +295,7 @@ def test_segment_mass_comparison_writes_plot_and_table(tmp_path):
     ours = table["this model (1.8 m, 80 kg, male)"]
     assert ours[labels.index("thigh (each)")] == pytest.approx((0.1416 * 80, 14.16), rel=1e-12)
     # the rows and both sides add up to each model's total (the arms are in gait2392's torso)
-    for name, cells in table.items():
+    for cells in table.values():
         paired = [2 if "(each)" in label else 1 for label in labels[:-1]]
         assert sum(p * c[0] for p, c in zip(paired, cells[:-1]) if c[0] is not None) == pytest.approx(cells[-1][0],
                                                                                                        rel=1e-12)

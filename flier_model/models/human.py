@@ -56,8 +56,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from ..description import Description, RevoluteJoint, Segment, Solid
 from ..model import FlierModel, Sole
 from .paper_humanoid import JOINT_LABELS, POSTURES, STAND_POSTURE, X, Y, Z
@@ -325,5 +323,13 @@ def human_model(height: float, mass: float, sex: str, *, q_reference=None, k=Non
 
 
 # POSTURES (imported): the paper humanoid's named postures, which the person shares (co_sim/master.py)
-__all__ = ["DE_LEVA", "SAMPLE_STATURE", "POSTURES", "check_person", "segment_parameters", "description", "soles",
-           "human_model"]
+__all__ = [
+    "DE_LEVA",
+    "POSTURES",
+    "SAMPLE_STATURE",
+    "check_person",
+    "description",
+    "human_model",
+    "segment_parameters",
+    "soles",
+]

@@ -65,7 +65,6 @@ def comparison(height: float = 1.80, mass: float = 80.0, sex: str = "male") -> t
     from .human import human_model
 
     model = human_model(height, mass, sex)
-    pm = model.pin_model
     # each link of the description has its own joint or is massless (the connectors)
     ours = {seg.name: seg.mass for seg in model.description.segments}
     urdf = human_urdf_masses()
