@@ -339,3 +339,29 @@ def test_a_person_who_collapses_lies_on_the_spheres_and_compliant_soles_stay_com
     assert sim.compliant == {0, 1}  # measured: both soles at 1.0546 s
     assert pin.centerOfMass(pm, pm.createData(), sim.q)[2] < com0 / 3
     assert 0 < deepest < soft.impact_penetration_bound(com0), deepest
+
+
+def test_case_files_name_the_paper_humanoids_postures_for_human_fmu(human_fmu, tmp_path):
+    """The master maps the modelIdentifier Human to the paper humanoid's named postures: "demo"
+    (left leg lifted, knee 1.2 rad) reaches the FMU as initial.q."""
+    from co_sim.master import run_case
+    from flier_model.models.paper_humanoid import DEMO_POSTURE
+
+    case = tmp_path / "person.toml"
+    case.write_text(f'''description = "a person in the demonstration's posture"
+stop_time = 0.02
+step = 0.01
+
+[[fmu]]
+name = "person"
+path = "{human_fmu.as_posix()}"
+[fmu.parameters]
+"initial.q" = "demo"
+q_ref = "demo"
+support = 1
+''')
+    result = run_case(case, progress=False)
+    assert result.completed, result.message
+    first = dict(zip(result.columns, result.rows[0]))
+    for j in range(1, 19):
+        assert first[f"person.q[{j}]"] == pytest.approx(DEMO_POSTURE[j - 1], abs=1e-9)
