@@ -121,8 +121,8 @@ FOOT_WIDTH_RATIO = 0.055     # the sole's width
 CHEST_WIDTH_RATIO = 0.174    # the trunk box's width
 HIP_WIDTH_RATIO = 0.191      # the pelvis box's width
 # [choice] hip joint centres 0.0928 x stature apart: 0.167 m at 1.80 m, the spacing of the hip
-# joints in OpenSim's gait2392 model (+-0.0835 m) and within 2 % of example-robot-data's
-# human.urdf (+-0.082 m).
+# joints in OpenSim's gait2392 model (+-0.0835 m), taken as a 1.80 m adult's (its stature not
+# checked), and within 2 % of example-robot-data's human.urdf (+-0.082 m).
 HIP_SPACING_RATIO = 0.0928
 # [choice] the ankle a quarter of the foot length in front of the heel (the paper humanoid's
 # ANKLE_FROM_HEEL / SOLE_LENGTH); the sole runs heel to toe tip.
