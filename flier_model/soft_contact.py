@@ -3,7 +3,7 @@
 The rigid contact of the paper (contact.py) is kept for the soles. Every other part of the
 body meets the object through compliant spheres fixed on its links: a box segment carries a
 sphere in each of its eight corners (inset by the radius, so the spheres touch the box's faces),
-a cylinder one at each end; a URDF link its collision geometry the same way (boxes, cylinders,
+a cylinder one at each end, a sphere itself; a URDF link its collision geometry the same way (boxes, cylinders,
 capsules, spheres; a mesh by its bounding box). The object's surface is its whole plane z_O = 0:
 the support region (objects.py) says where a rigid sole can stand, not where a falling body
 stops [choice].
@@ -303,9 +303,10 @@ def _in_joint_frame(model: FlierModel, link: str, points_radii) -> list[ContactS
 def _spheres_of_description(model: FlierModel, radius: float) -> list[ContactSphere]:
     out = []
     for seg in model.description.segments:
-        if seg.shape == "none" or seg.mass == 0:
+        if seg.mass == 0:
             continue
-        out += _in_joint_frame(model, seg.name, _segment_spheres(radius, seg.shape, seg.size, seg.com))
+        for solid in seg.geometry():
+            out += _in_joint_frame(model, seg.name, _segment_spheres(radius, solid.shape, solid.size, solid.center))
     return out
 
 
