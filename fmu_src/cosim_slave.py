@@ -71,6 +71,7 @@ class CoSimSlave(Fmi2Slave):
         self.mode = INSTANTIATED
         self.refused_initialization = ""  # why the last fmi2ExitInitializationMode was refused
         self.messages: list[tuple[int, str, str]] = []
+        self._initial_cache: tuple = (None, {})  # (values set, outputs in initialisation mode)
         self.core = self.make_core()
         for port in self.core.ports:
             self.register_variable(self._variable(port))
@@ -227,8 +228,28 @@ class CoSimSlave(Fmi2Slave):
                 values.append(blank)
             else:
                 x = self.core.get(port.name)
+                if self.mode == INITIALIZATION and port.causality == "output":
+                    x = self._initial_outputs().get(port.name, x)
                 values.append(float(x) if fmi_type == "Real" else int(x))
         return status, values
+
+    def _initial_outputs(self) -> dict:
+        """The outputs in initialisation mode. They are initial unknowns (initial="calculated",
+        ModelStructure/InitialUnknowns), which FMI 2.0 has the FMU compute from the values set so
+        far when a master asks (libcosim propagates them between FMUs before any exits): the
+        outputs fmi2ExitInitializationMode would give now, found by initialising the core and
+        restoring it. Empty (the declared start values) while the values set cannot initialise
+        it; fmi2ExitInitializationMode says why. Cached on the values set."""
+        key = (self.start_time, tuple((n, x) for n, x in self.core.values.items() if self.core.port[n].causality != "output"))
+        if self._initial_cache[0] != key:
+            saved = self.core.get_state()
+            try:
+                ok = not self.core.initialize(self.start_time)
+                outputs = {p.name: self.core.get(p.name) for p in self.core.ports if ok and p.causality == "output"}
+            finally:
+                self.core.set_state(saved)
+            self._initial_cache = (key, outputs)
+        return self._initial_cache[1]
 
     def fmi_set(self, fmi_type: str, vrs: list[int], values: list) -> int:
         call = f"fmi2Set{fmi_type}"

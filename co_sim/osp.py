@@ -1,0 +1,161 @@
+"""A case file as an Open Simulation Platform system structure (`OspSystemStructure.xml`).
+
+`export_osp(case)` writes the case for libcosim (the OSP's co-simulation library, `cosim` and
+`libcosimpy`): one <Simulator> per [[fmu]] (its FMU path relative to the XML file, as libcosim
+resolves a relative `source` against the file's folder), the case's parameters as typed
+<InitialValues>, every connection as one <VariableConnection> per scalar pair, <BaseStepSize>
+the case's step, <StartTime> 0 and <EndTime> the stop time, <Algorithm> fixedStep. The case is
+read by the master's `load_case`, so its checks, its expansion of families and postures into
+one value per scalar variable, and its resolution of the `variables = "pattern"` connections
+are the ones the fmpy master runs with (one concept in one place): the export says the same
+thing as the case, or fails.
+
+What OSP cannot express is an `OspExportError` naming it (never dropped): a value of a type the
+format has no element for (Enumeration), a connection between variables of different types
+(libcosim connects equal types only; the fmpy master converts), an integer outside xs:int, a
+non-finite number, a step that is not a whole number of nanoseconds (libcosim's clock) or a
+stop time that is not a whole number of steps (libcosim's fixed-step algorithm cannot take the
+master's shorter last step).
+
+The format is version 0.1 of the schema libcosim ships (namespace OSP_NAMESPACE).
+
+How libcosim steps (its fixed_step_algorithm), compared with co_sim/master.py:
+- initialisation: every parameter set in the instantiated state and again in initialisation
+  mode, then N rounds (N = number of FMUs) of "set the connected inputs, read the outputs,
+  transfer" in initialisation mode, then every FMU's fmi2ExitInitializationMode; our master
+  initialises the FMUs one after another in the case's order, each one's inputs from the
+  outputs of those initialised before it. Both give an FMU the same inputs when its sources'
+  outputs in initialisation mode do not depend on their own inputs (the platform FMUs).
+- stepping: Jacobi, as ours: every FMU steps from t to t + h at once (on worker threads), with
+  the inputs transferred at the end of the previous step.
+"""
+from __future__ import annotations
+
+import math
+import os
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from urllib.parse import quote
+
+from fmpy import read_model_description
+
+from co_sim.master import CaseError, load_case
+
+OSP_NAMESPACE = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
+OSP_VERSION = "0.1"
+FILE_NAME = "OspSystemStructure.xml"
+NANOSECOND = 1e-9                       # libcosim's time resolution, s
+INT_RANGE = (-2**31, 2**31 - 1)         # xs:int, the schema's Integer value
+OSP_TYPES = ("Real", "Integer", "Boolean", "String")   # the schema's InitialValue elements
+
+
+class OspExportError(CaseError):
+    """A case that OSP's system structure cannot express, with the element that cannot be and why."""
+
+
+def system_structure(case: dict, *, folder: str | Path, stop_time: float | None = None) -> ET.ElementTree:
+    """The OspSystemStructure of a case as load_case returns it.
+
+    Args:
+        case: a checked case (`co_sim.master.load_case`).
+        folder: where the XML file will be; FMU sources are written relative to it.
+        stop_time: s, overrides the case's stop time (EndTime).
+    Raises:
+        OspExportError: a part of the case OSP cannot express, named.
+    """
+    where = case.get("_file", "case")
+    step = float(case["step"])
+    stop = float(stop_time if stop_time is not None else case["stop_time"])
+    _check_clock(where, step, stop)
+    ET.register_namespace("", OSP_NAMESPACE)
+    q = lambda tag: f"{{{OSP_NAMESPACE}}}{tag}"
+    root = ET.Element(q("OspSystemStructure"), version=OSP_VERSION)
+    ET.SubElement(root, q("StartTime")).text = _number(0.0)
+    ET.SubElement(root, q("EndTime")).text = _number(stop)
+    ET.SubElement(root, q("BaseStepSize")).text = _number(step)
+    ET.SubElement(root, q("Algorithm")).text = "fixedStep"
+    simulators = ET.SubElement(root, q("Simulators"))
+    variables = {}
+    for spec in case["fmu"]:
+        name = spec["name"]
+        md = read_model_description(spec["path"])
+        variables[name] = {v.name: v for v in md.modelVariables}
+        sim = ET.SubElement(simulators, q("Simulator"), name=name, source=_source(spec["path"], folder))
+        if spec["parameters"]:
+            values = ET.SubElement(sim, q("InitialValues"))
+            for var, value in spec["parameters"].items():
+                kind = variables[name][var].type
+                text = _typed(value, kind, f"{where}: [[fmu]] {name!r}: parameter {var!r}")
+                iv = ET.SubElement(values, q("InitialValue"), variable=var)
+                ET.SubElement(iv, q(kind), value=text)
+    if case["_links"]:
+        connections = ET.SubElement(root, q("Connections"))
+        for s_inst, s_var, d_inst, d_var in case["_links"]:
+            s_type, d_type = variables[s_inst][s_var].type, variables[d_inst][d_var].type
+            label = f"{where}: connection {s_inst}.{s_var} -> {d_inst}.{d_var}"
+            if s_type != d_type:
+                raise OspExportError(f"{label}: joins a {s_type} to a {d_type}; libcosim connects variables of one type "
+                                     "only (the fmpy master converts): connect variables of the same type")
+            if s_type not in OSP_TYPES:
+                raise OspExportError(f"{label}: {s_type} variables cannot be connected in OSP (it connects "
+                                     f"{', '.join(OSP_TYPES)})")
+            c = ET.SubElement(connections, q("VariableConnection"))
+            ET.SubElement(c, q("Variable"), simulator=s_inst, name=s_var)
+            ET.SubElement(c, q("Variable"), simulator=d_inst, name=d_var)
+    tree = ET.ElementTree(root)
+    ET.indent(tree)
+    return tree
+
+
+def export_osp(case: str | Path | dict, *, out_dir: str | Path, stop_time: float | None = None) -> Path:
+    """Write out_dir/OspSystemStructure.xml for a case file (or a case load_case returned);
+    returns its path. Raises CaseError (the case cannot run) or OspExportError (OSP cannot say it)."""
+    if not isinstance(case, dict):
+        case = load_case(case)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    tree = system_structure(case, folder=out, stop_time=stop_time)
+    path = out / FILE_NAME
+    tree.write(path, encoding="utf-8", xml_declaration=True)
+    return path
+
+
+def _check_clock(where: str, step: float, stop: float) -> None:
+    ticks = step / NANOSECOND
+    if abs(ticks - round(ticks)) > 1e-6 * max(1.0, ticks):
+        raise OspExportError(f"{where}: step = {step!r} s is not a whole number of nanoseconds, libcosim's clock; "
+                             "give a step such as 0.001")
+    steps = stop / step
+    if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
+        raise OspExportError(f"{where}: stop time {stop!r} s is not a whole number of steps of {step!r} s: libcosim's "
+                             f"fixed-step algorithm cannot take the fmpy master's shorter last step; give a stop time "
+                             f"such as {round(steps) * step:g}")
+
+
+def _typed(value, kind: str, label: str) -> str:
+    """The XML lexical form of a parameter value of FMI type `kind`."""
+    if kind == "Real":
+        return _number(float(value), label)
+    if kind == "Integer":
+        if not INT_RANGE[0] <= int(value) <= INT_RANGE[1]:
+            raise OspExportError(f"{label} = {value}: outside OSP's Integer range (xs:int, {INT_RANGE[0]}..{INT_RANGE[1]})")
+        return str(int(value))
+    if kind == "Boolean":
+        return "true" if value else "false"
+    if kind == "String":
+        return str(value)
+    raise OspExportError(f"{label} is an {kind}: OSP's initial values are {', '.join(OSP_TYPES)} only; "
+                         "leave it at its default or export without it")
+
+
+def _number(x: float, label: str = "a time") -> str:
+    if not math.isfinite(x):
+        raise OspExportError(f"{label} = {x}: not a finite number; give a finite value")
+    return repr(float(x))
+
+
+def _source(fmu: str, folder: str | Path) -> str:
+    """The FMU's path as a URI reference relative to the XML file's folder (libcosim resolves it
+    against the file's location), percent-encoded."""
+    rel = Path(os.path.relpath(Path(fmu).resolve(), Path(folder).resolve())).as_posix()
+    return quote(rel)
