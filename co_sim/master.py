@@ -523,10 +523,21 @@ def _instantiate(spec: dict) -> Instance:
     return inst
 
 
+INITIALIZATIONS = ("ordered", "rounds")
+
+
 def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir: str | Path | None = None,
-             progress: bool | None = None) -> CosimResult:
+             progress: bool | None = None, initialization: str = "ordered") -> CosimResult:
     """Run a case (a file, or a dict as load_case returns or as a case file reads); write
-    results.csv and events.csv into out_dir (if given)."""
+    results.csv and events.csv into out_dir (if given).
+
+    initialization: "ordered" (the FMUs exit initialisation one after another in the case's
+    order, each one's inputs from the outputs of those before it) or "rounds" (libcosim's
+    fixed-step algorithm: in initialisation mode, N rounds of reading every connected output
+    and then setting every input, N the number of FMUs, then every FMU exits; see co_sim/osp.py).
+    """
+    if initialization not in INITIALIZATIONS:
+        raise ValueError(f"initialization = {initialization!r}: give one of {', '.join(INITIALIZATIONS)}")
     if not isinstance(case, dict):
         case = load_case(case)
     else:  # checked again (cheap, and idempotent): a dict may have been built or edited by hand
@@ -548,9 +559,14 @@ def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir
                 for name, value in spec["parameters"].items():
                     inst.set(name, value)
             initialised = []
-            for spec in case["fmu"]:  # in order: each one's inputs from those initialised before it
+            for _ in range(len(instances) if initialization == "rounds" else 0):
+                outputs = [instances[s].get([v])[0] for s, v, _, _ in links]  # all read, then all set
+                for (_, _, d_inst, d_var), value in zip(links, outputs):
+                    instances[d_inst].set(d_var, value)
+            for spec in case["fmu"]:  # ordered: each one's inputs from those initialised before it
                 inst = instances[spec["name"]]
-                _transfer(links, instances, only_from=initialised, to=inst.name)
+                if initialization == "ordered":
+                    _transfer(links, instances, only_from=initialised, to=inst.name)
                 inst.fmu.exitInitializationMode()
                 _raise_on_errors(inst, where)
                 initialised.append(inst.name)

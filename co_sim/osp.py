@@ -39,7 +39,8 @@ from urllib.parse import quote
 
 from fmpy import read_model_description
 
-from co_sim.master import CaseError, load_case
+from co_sim.master import CaseError, CosimResult, load_case
+from flier_model.results import Progress
 
 OSP_NAMESPACE = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
 OSP_VERSION = "0.1"
@@ -118,6 +119,72 @@ def export_osp(case: str | Path | dict, *, out_dir: str | Path, stop_time: float
     path = out / FILE_NAME
     tree.write(path, encoding="utf-8", xml_declaration=True)
     return path
+
+
+def run_in_libcosim(structure: str | Path, *, stop_time: float | None = None, progress: bool | None = None,
+                    log_level: str = "WARNING") -> CosimResult:
+    """Run an OspSystemStructure.xml with libcosim (libcosimpy, the dev extra) and record every
+    Real and Integer output of every simulator after each base step, as the fmpy master does.
+
+    Args:
+        structure: the XML file, or the folder that holds it.
+        stop_time: s (default its EndTime); a whole number of base steps.
+        log_level: libcosim's logging threshold (TRACE, DEBUG, INFO, WARNING, ERROR, FATAL).
+    Returns:
+        A CosimResult (columns "t", "instance.variable"; no events); a step libcosim could not
+        complete ends the rows, with completed False and libcosim's message.
+    Raises:
+        RuntimeError: libcosimpy is missing, or libcosim refused the file (its message: a schema
+            violation, an unknown variable, an FMU it cannot load).
+    """
+    try:
+        from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
+        from libcosimpy.CosimExecution import CosimExecution
+        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+        from libcosimpy.CosimObserver import CosimObserver
+        from libcosimpy._internal import get_last_error_message
+    except ImportError:
+        raise RuntimeError("libcosimpy is not installed: pip install libcosimpy (the project's dev extra)") from None
+    path = Path(structure)
+    path = path / FILE_NAME if path.is_dir() else path
+    if not path.is_file():
+        raise RuntimeError(f"{path} does not exist; write it with `flier cosim --export-osp CASE`")
+    root = ET.parse(path).getroot()
+    q = lambda tag: root.find(f"{{{OSP_NAMESPACE}}}{tag}")
+    step = float(q("BaseStepSize").text)
+    stop = float(stop_time if stop_time is not None else q("EndTime").text)
+    _check_clock(str(path), step, stop)
+    log_output_level(CosimLogLevel[log_level])
+    try:
+        execution = CosimExecution.from_osp_config_file(str(path.resolve()))
+    except AssertionError:  # libcosimpy's way of saying it returned no execution
+        raise RuntimeError(f"libcosim refused {path}: {get_last_error_message()}") from None
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    reads, columns = [], ["t"]          # (slave index, getter, [value references])
+    kinds = {CosimVariableType.REAL.value: observer.last_real_values,
+             CosimVariableType.INTEGER.value: observer.last_integer_values}
+    order = [sim.get("name") for sim in q("Simulators")]       # the case's order, not libcosim's indices
+    for info in sorted(execution.slave_infos(), key=lambda i: order.index(i.name.decode())):
+        name = info.name.decode()
+        for kind, getter in kinds.items():
+            outputs = [v for v in execution.slave_variables(info.index)
+                       if v.causality == CosimVariableCausality.OUTPUT.value and v.type == kind]
+            if outputs:
+                reads.append((info.index, getter, [v.reference for v in outputs]))
+                columns += [f"{name}.{v.name.decode()}" for v in outputs]
+    rows, completed, message = [], True, "stop time reached"
+    bar = Progress(stop, label=path.parent.name, enabled=progress)
+    for _ in range(round(stop / step)):
+        if not execution.step():
+            t = execution.status().current_time * NANOSECOND
+            completed, message = False, f"stopped at t = {t:.6f} s: {get_last_error_message()}"
+            break
+        t = execution.status().current_time * NANOSECOND
+        rows.append([t] + [x for index, getter, refs in reads for x in getter(index, refs)])
+        bar.update(t)
+    bar.close()
+    return CosimResult(columns, rows, [], completed, message)
 
 
 def _check_clock(where: str, step: float, stop: float) -> None:

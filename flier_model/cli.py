@@ -4,7 +4,7 @@
     flier build [--dest DIR]                       all FMUs into build/
     flier build --urdf FILE --sole NAME:LINK[:LENGTH:WIDTH[:X,Y,Z]][:rpy=R,P,Y|:normal=AXIS] ...
                 [--srdf FILE [--posture NAME]] [--height M] [--support N]
-    flier cosim co_sim/cases/NAME.toml [--out DIR] [--stop-time S]
+    flier cosim co_sim/cases/NAME.toml [--out DIR] [--stop-time S] [--export-osp]
     flier export-urdf MODEL FILE
     flier verify [--out DIR]                       the Sec. 6 semi-inverse ZMP check
     flier plot RESULT [--out DIR]                  every figure of a result directory
@@ -100,6 +100,11 @@ def _build(args) -> int:
 
 
 def _cosim(args) -> int:
+    if args.export_osp:
+        from co_sim.osp import export_osp
+        path = export_osp(args.case, out_dir=args.out or f"results/osp/{Path(args.case).stem}", stop_time=args.stop_time)
+        print(f"{args.case}: wrote {path} (run it in libcosim: co_sim.osp.run_in_libcosim)")
+        return 0
     from co_sim.master import run_case
     result = run_case(args.case, stop_time=args.stop_time, out_dir=args.out or f"results/cosim/{Path(args.case).stem}",
                       progress=False if args.quiet else None)
@@ -168,7 +173,9 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--support", type=int, default=3, help="default support code (1, 2, 3)")
     c = sub.add_parser("cosim", help="run a co-simulation case file with fmpy")
     c.add_argument("case")
-    c.add_argument("--out", help="output directory (default results/cosim/NAME)")
+    c.add_argument("--out", help="output directory (default results/cosim/NAME; with --export-osp results/osp/NAME)")
+    c.add_argument("--export-osp", action="store_true",
+                   help="write the case as an Open Simulation Platform OspSystemStructure.xml instead of running it")
     c.add_argument("--stop-time", type=float, default=None, help="override the case's stop time, s")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     e = sub.add_parser("export-urdf", help="write a built-in model as URDF")
