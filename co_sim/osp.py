@@ -95,7 +95,7 @@ def system_structure(case: dict, *, folder: str | Path, stop_time: float | None 
             s_type, d_type = variables[s_inst][s_var].type, variables[d_inst][d_var].type
             label = f"{where}: connection {s_inst}.{s_var} -> {d_inst}.{d_var}"
             if s_type != d_type:
-                raise OspExportError(f"{label}: joins a {s_type} to a {d_type}; libcosim connects variables of one type "
+                raise OspExportError(f"{label}: joins an output of type {s_type} to an input of type {d_type}; libcosim connects variables of one type "
                                      "only (the fmpy master converts): connect variables of the same type")
             if s_type not in OSP_TYPES:
                 raise OspExportError(f"{label}: {s_type} variables cannot be connected in OSP (it connects "
