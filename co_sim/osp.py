@@ -37,6 +37,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from urllib.parse import quote
 
+import numpy as np
 from fmpy import read_model_description
 
 from co_sim.master import CaseError, CosimResult, load_case
@@ -185,6 +186,39 @@ def run_in_libcosim(structure: str | Path, *, stop_time: float | None = None, pr
         bar.update(t)
     bar.close()
     return CosimResult(columns, rows, [], completed, message)
+
+
+def columns(result: CosimResult) -> dict[str, np.ndarray]:
+    """{column: values} of a run, from the first communication point after t = 0 (libcosim's
+    observer sees no t = 0; the fmpy master's row at t = 0 is left out)."""
+    rows = result.rows[1:] if result.rows and result.rows[0][0] == 0.0 else result.rows
+    return {c: np.array([r[i] for r in rows], dtype=float) for i, c in enumerate(result.columns)}
+
+
+def deviation(a: CosimResult, b: CosimResult, case: dict) -> tuple[float, str]:
+    """The largest difference of an output between two runs of a case, over the largest
+    magnitude any output of its unit reaches in run b (at least 1), and that output's name.
+
+    Raises:
+        ValueError: the runs differ in their outputs, their communication points, or where an
+            output is NaN (the ZMP and CoP in flight).
+    """
+    x, y = columns(a), columns(b)
+    if set(x) != set(y) or len(x["t"]) != len(y["t"]) or np.max(np.abs(x["t"] - y["t"]), initial=0.0) > 1e-12:
+        raise ValueError("the runs do not record the same outputs at the same communication points")
+    units = {f"{spec['name']}.{v.name}": v.unit or "" for spec in case["fmu"]
+             for v in read_model_description(spec["path"]).modelVariables}
+    largest: dict[str, float] = {}
+    for name, values in y.items():
+        if name != "t" and np.any(np.isfinite(values)):
+            largest[units[name]] = max(largest.get(units[name], 1.0), float(np.nanmax(np.abs(values))))
+    worst = (0.0, "")
+    for name in sorted(set(x) - {"t"}):
+        if (np.isnan(x[name]) != np.isnan(y[name])).any():
+            raise ValueError(f"{name} is NaN in one run only")
+        d = float(np.nan_to_num(np.abs(x[name] - y[name])).max()) / largest.get(units[name], 1.0)
+        worst = max(worst, (d, name))
+    return worst
 
 
 def _check_clock(where: str, step: float, stop: float) -> None:

@@ -9,11 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import read_model_description
 from test_fmu import Slave
 
 from co_sim.master import load_case, run_case
-from co_sim.osp import FILE_NAME, OSP_NAMESPACE, OspExportError, _typed, export_osp, run_in_libcosim
+from co_sim.osp import FILE_NAME, OSP_NAMESPACE, OspExportError, _typed, columns, deviation, export_osp, run_in_libcosim
 from flier_model.models.paper_humanoid import DEMO_DROP_HEIGHT
 from flier_model.ports import PLATFORM_SIGNALS
 
@@ -30,33 +29,11 @@ SAME_SCHEME = 1e-9
 Q = f"{{{OSP_NAMESPACE}}}"
 
 
-def _columns(result, skip_first: bool) -> dict:
-    rows = result.rows[1:] if skip_first else result.rows  # the fmpy master also records t = 0
-    return {c: np.array([r[i] for r in rows], dtype=float) for i, c in enumerate(result.columns)}
-
-
 def _deviation(osp, fmpy, case) -> tuple[float, str]:
-    """The largest difference of an output of the two runs over the largest value of its unit
-    in the fmpy run, and that output's name. Both runs record every Real and Integer output."""
     assert osp.completed and fmpy.completed, (osp.message, fmpy.message)
-    a, b = _columns(osp, False), _columns(fmpy, True)
-    assert set(a) == set(b) and len(a["t"]) == len(b["t"]) == round(STOP / case["step"])
-    assert np.max(np.abs(a["t"] - b["t"])) < 1e-15
-    units = {f"{spec['name']}.{v.name}": v.unit or "" for spec in case["fmu"]
-             for v in read_model_description(spec["path"]).modelVariables}
-    largest: dict[str, float] = {}
-    for name, x in b.items():
-        if name != "t" and np.any(np.isfinite(x)):
-            largest[units[name]] = max(largest.get(units[name], 1.0), float(np.nanmax(np.abs(x))))
-    worst = (0.0, "")
-    for name in a:
-        if name == "t":
-            continue
-        same_nan = np.isnan(a[name]) == np.isnan(b[name])
-        assert same_nan.all(), f"{name}: NaN in one run only"  # ZMP and CoP are NaN in flight, in both
-        d = np.nan_to_num(np.abs(a[name] - b[name])).max() / largest.get(units[name], 1.0)
-        worst = max(worst, (float(d), name))
-    return worst
+    assert len(osp.rows) == len(fmpy.rows) - 1 == round(STOP / case["step"])  # fmpy's also has t = 0
+    assert np.max(np.abs(columns(osp)["t"] - columns(fmpy)["t"])) < 1e-15  # the same points, to round-off
+    return deviation(osp, fmpy, case)
 
 
 def test_heave_in_libcosim_agrees_with_the_fmpy_master_to_round_off(fmus, tmp_path):
@@ -69,7 +46,7 @@ def test_heave_in_libcosim_agrees_with_the_fmpy_master_to_round_off(fmus, tmp_pa
     fmpy = run_case(case, stop_time=STOP, progress=False)
     worst, name = _deviation(osp, fmpy, case)
     assert worst < SAME_SCHEME, (worst, name)
-    a = _columns(osp, False)
+    a = columns(osp)
     assert a["flier.right_foot.fz"].min() > 300.0 and a["flier.left_foot.contact"].max() == 1  # standing, both soles flat
     assert np.ptp(a["deck.platform.z"]) > 0.01  # and the deck heaves under it (0.05 sin(pi t))
 
@@ -89,8 +66,10 @@ def test_two_way_boat_in_libcosim_agrees_with_the_master_in_libcosims_initialisa
     ordered = run_case(case, stop_time=STOP, progress=False)
     worst, name = _deviation(osp, ordered, case)
     assert worst > 0.1, (worst, name)  # measured 0.21: the soles' fx, 2.3 N of 11 N; com.z 3.8e-5 m
-    a, b = _columns(osp, False), _columns(ordered, True)
+    a, b = columns(osp), columns(ordered)
     assert np.max(np.abs(a["flier.com.z"] - b["flier.com.z"])) == pytest.approx(3.8e-5, rel=0.05)
+    with pytest.raises(ValueError, match="initialization = 'iterated': give one of ordered, rounds"):
+        run_case(case, stop_time=STOP, initialization="iterated")
 
 
 def test_the_export_says_what_the_case_says_and_libcosim_checks_it_against_its_schema(fmus, tmp_path):
