@@ -2,7 +2,8 @@
 
 A case file (TOML or JSON) lists the FMUs in order, their parameters, the connections and the
 step; the master instantiates each FMU with fmpy's FMU2Slave, initialises them in the listed
-order (each one's inputs taken from the outputs of those before it), then steps them all
+order (each one's inputs taken from the outputs of those before it; run_case's
+initialization="rounds" does as libcosim does instead), then steps them all
 together (Jacobi: every input of a step is an output at the start of that step), and writes a
 CSV of every output and an event table in time order. Value references are looked up by name,
 never hard-coded.

@@ -47,7 +47,8 @@ def main(argv=None) -> int:
             table.append((name, scheme, *(float(np.max(np.abs(a[s] - b[s]))) for s, _ in SIGNALS), worst, where))
             for col, (signal, unit) in enumerate(SIGNALS):
                 ax = axes[row][col]
-                ax.semilogy(a["t"], np.maximum(np.abs(a[signal] - b[signal]), FLOOR), label=f"master, {scheme}")
+                ax.semilogy(a["t"], np.maximum(np.abs(a[signal] - b[signal]), FLOOR), label=f"master, {scheme}",
+                            linestyle="-" if scheme == "ordered" else "--")  # both visible where they coincide
                 ax.set_title(f"{name}: |libcosim - master| of {signal}", fontsize=9)
                 ax.set_ylabel(unit)
         for ax in axes[row]:
