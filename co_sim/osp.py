@@ -33,6 +33,11 @@ from __future__ import annotations
 
 import math
 import os
+import pickle
+import re
+import subprocess
+import sys
+import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from urllib.parse import quote
@@ -123,7 +128,7 @@ def export_osp(case: str | Path | dict, *, out_dir: str | Path, stop_time: float
 
 
 def run_in_libcosim(structure: str | Path, *, stop_time: float | None = None, progress: bool | None = None,
-                    log_level: str = "WARNING") -> CosimResult:
+                    log_level: str = "WARNING", isolated: bool = True) -> CosimResult:
     """Run an OspSystemStructure.xml with libcosim (libcosimpy, the dev extra) and record every
     Real and Integer output of every simulator after each base step, as the fmpy master does.
 
@@ -131,13 +136,54 @@ def run_in_libcosim(structure: str | Path, *, stop_time: float | None = None, pr
         structure: the XML file, or the folder that holds it.
         stop_time: s (default its EndTime); a whole number of base steps.
         log_level: libcosim's logging threshold (TRACE, DEBUG, INFO, WARNING, ERROR, FATAL).
+        isolated: run libcosim in a child Python. libcosim ends its whole process
+            (std::terminate) when an FMU refuses its initialisation, since its fixed-step
+            algorithm does not catch errors inside its worker threads there (it does while
+            stepping); in a child that becomes a RuntimeError with libcosim's message.
     Returns:
         A CosimResult (columns "t", "instance.variable"; no events); a step libcosim could not
         complete ends the rows, with completed False and libcosim's message.
     Raises:
-        RuntimeError: libcosimpy is missing, or libcosim refused the file (its message: a schema
-            violation, an unknown variable, an FMU it cannot load).
+        RuntimeError: libcosimpy is missing, libcosim refused the file (its message: a schema
+            violation, an unknown variable, an FMU it cannot load), or it ended its process.
     """
+    path = Path(structure)
+    path = path / FILE_NAME if path.is_dir() else path
+    if not path.is_file():
+        raise RuntimeError(f"{path} does not exist; write it with `flier cosim --export-osp CASE`")
+    if progress is None:
+        progress = sys.stderr.isatty()
+    if not isolated:
+        return _run_here(path, stop_time, progress, log_level)
+    with tempfile.TemporaryDirectory() as folder:
+        answer = Path(folder) / "result.pickle"
+        code = ("import pickle, sys; from co_sim.osp import _run_here; from pathlib import Path\n"
+                "try: out = ('ok', _run_here(Path(sys.argv[1]), *pickle.loads(bytes.fromhex(sys.argv[2]))))\n"
+                "except RuntimeError as exc: out = ('error', str(exc))\n"
+                "Path(sys.argv[3]).write_bytes(pickle.dumps(out))\n")
+        options = pickle.dumps((stop_time, progress, log_level)).hex()
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(p or os.getcwd() for p in sys.path)}  # the same modules
+        child = subprocess.Popen([sys.executable, "-c", code, str(path), options, str(answer)], env=env,
+                                 stderr=subprocess.PIPE)
+        tail = b""
+        while chunk := os.read(child.stderr.fileno(), 4096):  # libcosim's log and the progress bar, passed on
+            sys.stderr.buffer.write(chunk)
+            sys.stderr.flush()
+            tail = (tail + chunk)[-8192:]
+        child.wait()
+        if not answer.is_file():
+            text = tail.decode(errors="replace")
+            last = re.findall(r"what\(\):\s*(.+)", text) or text.strip().splitlines()[-3:]
+            raise RuntimeError(f"libcosim ended its process (exit code {child.returncode}) running {path}: "
+                               + " ".join(last))
+        kind, value = pickle.loads(answer.read_bytes())
+    if kind == "error":
+        raise RuntimeError(value)
+    return value
+
+
+def _run_here(path: Path, stop_time: float | None, progress: bool, log_level: str) -> CosimResult:
+    """run_in_libcosim in this process."""
     try:
         from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
         from libcosimpy.CosimExecution import CosimExecution
@@ -146,10 +192,6 @@ def run_in_libcosim(structure: str | Path, *, stop_time: float | None = None, pr
         from libcosimpy._internal import get_last_error_message
     except ImportError:
         raise RuntimeError("libcosimpy is not installed: pip install libcosimpy (the project's dev extra)") from None
-    path = Path(structure)
-    path = path / FILE_NAME if path.is_dir() else path
-    if not path.is_file():
-        raise RuntimeError(f"{path} does not exist; write it with `flier cosim --export-osp CASE`")
     root = ET.parse(path).getroot()
     q = lambda tag: root.find(f"{{{OSP_NAMESPACE}}}{tag}")
     step = float(q("BaseStepSize").text)
@@ -162,7 +204,7 @@ def run_in_libcosim(structure: str | Path, *, stop_time: float | None = None, pr
         raise RuntimeError(f"libcosim refused {path}: {get_last_error_message()}") from None
     observer = CosimObserver.create_last_value()
     execution.add_observer(observer)
-    reads, columns = [], ["t"]          # (slave index, getter, [value references])
+    reads, names = [], ["t"]          # (slave index, getter, [value references])
     kinds = {CosimVariableType.REAL.value: observer.last_real_values,
              CosimVariableType.INTEGER.value: observer.last_integer_values}
     order = [sim.get("name") for sim in q("Simulators")]       # the case's order, not libcosim's indices
@@ -173,7 +215,7 @@ def run_in_libcosim(structure: str | Path, *, stop_time: float | None = None, pr
                        if v.causality == CosimVariableCausality.OUTPUT.value and v.type == kind]
             if outputs:
                 reads.append((info.index, getter, [v.reference for v in outputs]))
-                columns += [f"{name}.{v.name.decode()}" for v in outputs]
+                names += [f"{name}.{v.name.decode()}" for v in outputs]
     rows, completed, message = [], True, "stop time reached"
     bar = Progress(stop, label=path.parent.name, enabled=progress)
     for _ in range(round(stop / step)):
@@ -185,7 +227,7 @@ def run_in_libcosim(structure: str | Path, *, stop_time: float | None = None, pr
         rows.append([t] + [x for index, getter, refs in reads for x in getter(index, refs)])
         bar.update(t)
     bar.close()
-    return CosimResult(columns, rows, [], completed, message)
+    return CosimResult(names, rows, [], completed, message)
 
 
 def columns(result: CosimResult) -> dict[str, np.ndarray]:

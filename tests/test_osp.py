@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from test_fmu import Slave
 
-from co_sim.master import load_case, run_case
+from co_sim.master import CaseError, load_case, run_case
 from co_sim.osp import FILE_NAME, OSP_NAMESPACE, OspExportError, _typed, columns, deviation, export_osp, run_in_libcosim
 from flier_model.models.paper_humanoid import DEMO_DROP_HEIGHT
 from flier_model.ports import PLATFORM_SIGNALS
@@ -167,3 +167,18 @@ def test_outputs_in_initialisation_mode_are_those_the_initialised_fmu_gives(fmus
     for s in (deck, flier):
         s.fmu.terminate()
         s.fmu.freeInstance()
+
+
+def test_an_initialisation_the_fmu_refuses_is_an_error_with_its_reason_not_a_dead_host(fmus, tmp_path):
+    """friction.kinetic > friction.static: the flier refuses fmi2ExitInitializationMode. The fmpy
+    master raises CaseError with the FMU's reason; libcosim throws inside a worker thread of its
+    initialisation, which ends its process (std::terminate), so run_in_libcosim runs it in a
+    child and raises RuntimeError with libcosim's message (the FMU's reason)."""
+    path = tmp_path / "case.toml"
+    path.write_text(f'stop_time = 0.01\nstep = 0.001\n[[fmu]]\nname = "flier"\npath = "{fmus["Flier"]}"\n'
+                    '[fmu.parameters]\n"friction.static" = 0.3\n"friction.kinetic" = 0.4\n')
+    reason = "friction.kinetic = 0.4 exceeds friction.static = 0.3"
+    with pytest.raises(CaseError, match=reason):
+        run_case(path, progress=False)
+    with pytest.raises(RuntimeError, match=f"libcosim ended its process .*Model error: .*{reason}"):
+        run_in_libcosim(export_osp(path, out_dir=tmp_path), progress=False, log_level="FATAL")
