@@ -4,7 +4,7 @@
     flier build [--dest DIR]                       all FMUs into build/
     flier build --urdf FILE --sole NAME:LINK[:LENGTH:WIDTH[:X,Y,Z]][:rpy=R,P,Y|:normal=AXIS] ...
                 [--srdf FILE [--posture NAME]] [--height M] [--support N]
-    flier cosim co_sim/cases/NAME.toml [--out DIR] [--stop-time S] [--export-osp]
+    flier cosim co_sim/cases/NAME.toml [--out DIR] [--stop-time S] [--initialization ordered|rounds] [--export-osp]
     flier export-urdf MODEL FILE
     flier verify [--out DIR]                       the Sec. 6 semi-inverse ZMP check
     flier plot RESULT [--out DIR]                  every figure of a result directory
@@ -107,7 +107,7 @@ def _cosim(args) -> int:
         return 0
     from co_sim.master import run_case
     result = run_case(args.case, stop_time=args.stop_time, out_dir=args.out or f"results/cosim/{Path(args.case).stem}",
-                      progress=False if args.quiet else None)
+                      progress=False if args.quiet else None, initialization=args.initialization)
     print(f"{args.case}: {len(result.rows)} rows, {len(result.events)} events; {result.message}")
     for t, name, old, new in result.events:
         print(f"  t={t:.9f} s  {name}: " + (f"{old} -> {new}" if old is not None else f"initially {new}"))
@@ -174,6 +174,8 @@ def main(argv: list[str] | None = None) -> int:
     c = sub.add_parser("cosim", help="run a co-simulation case file with fmpy")
     c.add_argument("case")
     c.add_argument("--out", help="output directory (default results/cosim/NAME; with --export-osp results/osp/NAME)")
+    c.add_argument("--initialization", default="ordered",
+                   help="ordered (default: the FMUs exit initialisation in the case's order) or rounds (libcosim's)")
     c.add_argument("--export-osp", action="store_true",
                    help="write the case as an Open Simulation Platform OspSystemStructure.xml instead of running it")
     c.add_argument("--stop-time", type=float, default=None, help="override the case's stop time, s")

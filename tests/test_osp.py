@@ -182,3 +182,20 @@ def test_an_initialisation_the_fmu_refuses_is_an_error_with_its_reason_not_a_dea
         run_case(path, progress=False)
     with pytest.raises(RuntimeError, match=f"libcosim ended its process .*Model error: .*{reason}"):
         run_in_libcosim(export_osp(path, out_dir=tmp_path), progress=False, log_level="FATAL")
+
+
+def test_the_cli_runs_the_master_in_libcosims_initialisation(fmus, tmp_path):
+    """`flier cosim CASE --initialization rounds` is run_case(..., initialization="rounds"): the
+    boat's first rows equal, and unlike the default's (the boat starts loaded)."""
+    case = CASES / "boat_two_way.toml"
+    run = subprocess.run([sys.executable, "-m", "flier_model.cli", "cosim", case, "--stop-time", "0.002", "--quiet",
+                          "--initialization", "rounds", "--out", tmp_path], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    rows = np.genfromtxt(tmp_path / "results.csv", delimiter=",", names=True, deletechars="")
+    for scheme, same in (("rounds", True), ("ordered", False)):
+        ref = columns(run_case(case, stop_time=0.002, progress=False, initialization=scheme))
+        written = rows["boat.platform.az"][1:]  # the CSV's 12 significant digits
+        assert np.allclose(written, ref["boat.platform.az"], rtol=1e-11, atol=0) == same, scheme
+    bad = subprocess.run([sys.executable, "-m", "flier_model.cli", "cosim", case, "--initialization", "iterated"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "give one of ordered, rounds" in bad.stderr
