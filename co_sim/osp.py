@@ -21,13 +21,14 @@ The format is version 0.1 of the schema libcosim ships (namespace OSP_NAMESPACE)
 
 How libcosim steps (its fixed_step_algorithm), compared with co_sim/master.py:
 - initialisation: every parameter set in the instantiated state and again in initialisation
-  mode, then N rounds (N = number of FMUs) of "set the connected inputs, read the outputs,
-  transfer" in initialisation mode, then every FMU's fmi2ExitInitializationMode; our master
-  initialises the FMUs one after another in the case's order, each one's inputs from the
-  outputs of those initialised before it. Both give an FMU the same inputs when its sources'
-  outputs in initialisation mode do not depend on their own inputs (the platform FMUs).
+  mode, then N rounds (N = number of FMUs) of "read every connected output, set every input"
+  in initialisation mode (our FMUs compute their outputs there: fmu_src/cosim_slave.py), then
+  every FMU's fmi2ExitInitializationMode. The master's default initialises the FMUs one after
+  another in the case's order instead; run_case(..., initialization="rounds") is libcosim's.
+  The two differ only when an FMU's outputs in initialisation mode depend on its inputs and
+  feed back (the two-way boat: libcosim's boat starts loaded by the flier's weight).
 - stepping: Jacobi, as ours: every FMU steps from t to t + h at once (on worker threads), with
-  the inputs transferred at the end of the previous step.
+  the inputs transferred at the end of the previous step; time in integer nanoseconds.
 """
 from __future__ import annotations
 
@@ -54,6 +55,7 @@ FILE_NAME = "OspSystemStructure.xml"
 NANOSECOND = 1e-9                       # libcosim's time resolution, s
 INT_RANGE = (-2**31, 2**31 - 1)         # xs:int, the schema's Integer value
 OSP_TYPES = ("Real", "Integer", "Boolean", "String")   # the schema's InitialValue elements
+LOG_LEVELS = ("TRACE", "DEBUG", "INFO", "WARNING", "ERROR", "FATAL")   # libcosimpy's CosimLogLevel
 
 
 class OspExportError(CaseError):
@@ -101,8 +103,9 @@ def system_structure(case: dict, *, folder: str | Path, stop_time: float | None 
             s_type, d_type = variables[s_inst][s_var].type, variables[d_inst][d_var].type
             label = f"{where}: connection {s_inst}.{s_var} -> {d_inst}.{d_var}"
             if s_type != d_type:
-                raise OspExportError(f"{label}: joins an output of type {s_type} to an input of type {d_type}; libcosim connects variables of one type "
-                                     "only (the fmpy master converts): connect variables of the same type")
+                raise OspExportError(f"{label}: joins an output of type {s_type} to an input of type {d_type}; "
+                                     "libcosim connects variables of one type only (the fmpy master converts): "
+                                     "connect variables of the same type")
             if s_type not in OSP_TYPES:
                 raise OspExportError(f"{label}: {s_type} variables cannot be connected in OSP (it connects "
                                      f"{', '.join(OSP_TYPES)})")
@@ -135,7 +138,7 @@ def run_in_libcosim(structure: str | Path, *, stop_time: float | None = None, pr
     Args:
         structure: the XML file, or the folder that holds it.
         stop_time: s (default its EndTime); a whole number of base steps.
-        log_level: libcosim's logging threshold (TRACE, DEBUG, INFO, WARNING, ERROR, FATAL).
+        log_level: libcosim's logging threshold, one of LOG_LEVELS.
         isolated: run libcosim in a child Python. libcosim ends its whole process
             (std::terminate) when an FMU refuses its initialisation, since its fixed-step
             algorithm does not catch errors inside its worker threads there (it does while
@@ -147,6 +150,8 @@ def run_in_libcosim(structure: str | Path, *, stop_time: float | None = None, pr
         RuntimeError: libcosimpy is missing, libcosim refused the file (its message: a schema
             violation, an unknown variable, an FMU it cannot load), or it ended its process.
     """
+    if log_level not in LOG_LEVELS:
+        raise ValueError(f"log_level = {log_level!r}: give one of {', '.join(LOG_LEVELS)}")
     path = Path(structure)
     path = path / FILE_NAME if path.is_dir() else path
     if not path.is_file():
@@ -265,7 +270,7 @@ def deviation(a: CosimResult, b: CosimResult, case: dict) -> tuple[float, str]:
 
 def _check_clock(where: str, step: float, stop: float) -> None:
     ticks = step / NANOSECOND
-    if abs(ticks - round(ticks)) > 1e-6 * max(1.0, ticks):
+    if abs(ticks - round(ticks)) > 1e-3:  # 0.001 s is 999999.9999999999 ns in floating point
         raise OspExportError(f"{where}: step = {step!r} s is not a whole number of nanoseconds, libcosim's clock; "
                              "give a step such as 0.001")
     steps = stop / step
