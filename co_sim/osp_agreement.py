@@ -11,6 +11,7 @@ largest over every output relative to its unit's scale (`co_sim.osp.deviation`).
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
 import numpy as np
@@ -38,13 +39,18 @@ def main(argv=None) -> int:
     table = []
     for row, name in enumerate(names):
         case = load_case(CASES / f"{name}.toml")
+        start = time.perf_counter()
         osp = run_in_libcosim(export_osp(case, out_dir=out / name, stop_time=args.stop_time))
+        walls = [f"{name}: wall time libcosim {time.perf_counter() - start:.1f} s (loading included)"]
         a = columns(osp)
         for scheme in INITIALIZATIONS:
+            start = time.perf_counter()
             fmpy = run_case(case, stop_time=args.stop_time, initialization=scheme)
+            walls.append(f"master ({scheme}) {time.perf_counter() - start:.1f} s")
             b = columns(fmpy)
             worst, where = deviation(osp, fmpy, case)
-            table.append((name, scheme, *(float(np.max(np.abs(a[s] - b[s]))) for s, _ in SIGNALS), worst, where))
+            table.append((name, scheme, *(float(np.max(np.abs(a[s] - b[s]))) for s, _ in SIGNALS), worst, where,
+                          float(np.max(np.abs(a["t"] - b["t"])))))
             for col, (signal, unit) in enumerate(SIGNALS):
                 ax = axes[row][col]
                 ax.semilogy(a["t"], np.maximum(np.abs(a[signal] - b[signal]), FLOOR), label=f"master, {scheme}",
@@ -53,6 +59,7 @@ def main(argv=None) -> int:
                 ax.set_ylabel(unit)
         for ax in axes[row]:
             ax.legend(fontsize=8)
+        print(", ".join(walls))
     for ax in axes[-1]:
         ax.set_xlabel("t (s)")
     fig.tight_layout()
@@ -60,10 +67,10 @@ def main(argv=None) -> int:
     fig.savefig(out / "agreement.png", dpi=120)
     print(f"figure: {out / 'agreement.png'}")
     print(f"| case | master's initialisation | max abs diff {SIGNALS[0][0]} (m) | {SIGNALS[1][0]} (N) | "
-          "largest over every output, relative to its unit's scale |")
-    print("| --- | --- | --- | --- | --- |")
-    for name, scheme, dz, dfz, worst, where in table:
-        print(f"| {name} | {scheme} | {dz:.2g} | {dfz:.2g} | {worst:.2g} ({where}) |")
+          "largest over every output, relative to its unit's scale | communication times (s) |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for name, scheme, dz, dfz, worst, where, dt in table:
+        print(f"| {name} | {scheme} | {dz:.2g} | {dfz:.2g} | {worst:.2g} ({where}) | {dt:.2g} |")
     return 0
 
 
