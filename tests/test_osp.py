@@ -22,9 +22,10 @@ STOP = 0.1   # s, 100 steps of 1 ms: the first transient of every coupling, abou
 # Agreement of two runs of one scheme: every output within 1e-9 of the largest value of its unit
 # in the run (1e-9 m of the 1.4 m the torso stands, 7e-7 N of the 690 N weight). The masters'
 # communication points differ by round-off only (k*h in the fmpy master, k*1e6 ns*1e-9 in
-# libcosim: at most 2.8e-17 s here), which restarts the integrator at points one ulp apart;
-# measured 7e-12 (the sole reactions, 2.6e-9 N of 347 N). A missed input, parameter or
-# initialisation step moves the outputs by 1e-4 of their scale or more (the boat case below).
+# libcosim: at most 5.6e-17 s here), which restarts the integrator at points an ulp apart;
+# measured 1.8e-11 in both cases (the moment of the soles' reactions about the platform, the
+# forces 2.6e-9 N of 347 N). A missed input, parameter or initialisation step moves the outputs
+# by 1e-4 of their scale or more (the boat case below: 0.21).
 SAME_SCHEME = 1e-9
 Q = f"{{{OSP_NAMESPACE}}}"
 
