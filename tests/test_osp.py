@@ -48,7 +48,8 @@ def test_heave_in_libcosim_agrees_with_the_fmpy_master_to_round_off(fmus, tmp_pa
     worst, name = _deviation(osp, fmpy, case)
     assert worst < SAME_SCHEME, (worst, name)
     a = columns(osp)
-    assert a["flier.right_foot.fz"].min() > 300.0 and a["flier.left_foot.contact"].max() == 1  # standing, both soles flat
+    assert a["flier.right_foot.fz"].min() > 300.0  # standing, both soles flat throughout:
+    assert set(a["flier.right_foot.contact"]) == set(a["flier.left_foot.contact"]) == {1.0}
     assert np.ptp(a["deck.platform.z"]) > 0.01  # and the deck heaves under it (0.05 sin(pi t))
 
 
