@@ -38,7 +38,7 @@ Parameters. A key is a variable of the FMU (a parameter or an input), or the nam
 sets name[1..n], one number sets every name[i], and for a family of joint angles (unit rad:
 initial.q, q_ref) a string names a posture. Named postures are the `POSTURES` dicts of
 flier_model/models/<model>.py; the model of an FMU is found from its modelIdentifier
-(POSTURE_MODELS: Flier -> paper_humanoid, Bioloid -> bioloid) and checked against its number
+(POSTURE_MODELS: Flier and Posture -> paper_humanoid, Bioloid -> bioloid) and checked against its number
 of joints (the length of the family).
 
 Errors. Anything the master cannot run (an unknown key, a wrong type, a list of the wrong
@@ -76,9 +76,9 @@ from flier_model.results import Progress
 
 ROOT = Path(__file__).resolve().parent.parent
 STATUS = {0: "OK", 1: "WARNING", 2: "DISCARD", 3: "ERROR", 4: "FATAL", 5: "PENDING"}
-PROJECT_FMUS = ("Flier", "Bioloid", "PlatformMotion", "ShipDeck", "Boat")   # what `flier build` writes
+PROJECT_FMUS = ("Flier", "Bioloid", "PlatformMotion", "ShipDeck", "Boat", "Posture")   # what `flier build` writes
 # modelIdentifier of an FMU -> the module of flier_model.models whose POSTURES it uses
-POSTURE_MODELS = {"Flier": "paper_humanoid", "Bioloid": "bioloid"}
+POSTURE_MODELS = {"Flier": "paper_humanoid", "Bioloid": "bioloid", "Posture": "paper_humanoid"}
 CASE_KEYS = ("description", "stop_time", "step", "fmu", "connection")
 FMU_KEYS = ("name", "path", "parameters")
 CONNECTION_KEYS = ("from", "to", "variables")
@@ -524,9 +524,11 @@ def _instantiate(spec: dict) -> Instance:
 
 
 def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir: str | Path | None = None,
-             progress: bool | None = None) -> CosimResult:
+             progress: bool | None = None, before_step=None) -> CosimResult:
     """Run a case (a file, or a dict as load_case returns or as a case file reads); write
-    results.csv and events.csv into out_dir (if given)."""
+    results.csv and events.csv into out_dir (if given). `before_step(t, instances)`, if given,
+    is called at every communication point after the connections' transfer, before the steps
+    (a perturbation, e.g. a push: `instances[name].set(variable, value)`)."""
     if not isinstance(case, dict):
         case = load_case(case)
     else:  # checked again (cheap, and idempotent): a dict may have been built or edited by hand
@@ -566,6 +568,8 @@ def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir
         completed, message = True, "stop time reached"
         for t, t_next in zip(times[:-1], times[1:]):
             _transfer(links, instances)
+            if before_step is not None:
+                before_step(float(t), instances)
             try:
                 for inst in instances.values():
                     inst.fmu.doStep(currentCommunicationPoint=float(t), communicationStepSize=float(t_next - t))

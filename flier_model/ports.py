@@ -50,7 +50,7 @@ def _number(x: float) -> str:
 # Base-unit exponents (kg, m, s, rad) of every unit a port may have, for the model
 # description's UnitDefinitions; a port with a unit not listed here fails the build.
 BASE_UNITS = {
-    "m": {"m": 1}, "rad": {"rad": 1}, "s": {"s": 1}, "kg": {"kg": 1},
+    "m": {"m": 1}, "rad": {"rad": 1}, "s": {"s": 1}, "kg": {"kg": 1}, "1/s": {"s": -1},
     "m/s": {"m": 1, "s": -1}, "rad/s": {"rad": 1, "s": -1},
     "m/s2": {"m": 1, "s": -2}, "rad/s2": {"rad": 1, "s": -2},
     "m/s/s2": {"m": 1, "s": -3}, "rad/s/s2": {"rad": 1, "s": -3},

@@ -19,10 +19,12 @@ FMU_SRC = ROOT / "fmu_src"
 BUILD = ROOT / "build"
 FLIER_REQUIREMENTS = "numpy\nscipy\npin\nexample-robot-data\n"
 PLATFORM_REQUIREMENTS = "numpy\nscipy\n"
+CONTROLLER_REQUIREMENTS = "numpy\nscipy\npin\n"   # the controller's forward kinematics (no kernel)
 STATE_OPTIONS = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True, canHandleVariableCommunicationStepSize=True)
 
 FLIER_FMUS = ("Flier", "Bioloid")
 PLATFORM_FMUS = ("PlatformMotion", "ShipDeck", "Boat")
+CONTROLLER_FMUS = ("Posture",)   # co_sim/posture.py
 
 
 def _build(script: Path, dest: Path, project_files: list[Path], requirements: str) -> Path:
@@ -60,12 +62,13 @@ def install_kernel(fmu: Path) -> None:
 
 
 def build_all(dest: Path = BUILD) -> list[Path]:
-    """Build Flier.fmu, Bioloid.fmu and the platform FMUs into `dest`."""
+    """Build Flier.fmu, Bioloid.fmu, the platform FMUs and the controller FMUs into `dest`."""
     dest.mkdir(parents=True, exist_ok=True)
     flier_files = [FMU_SRC / "cosim_slave.py", ROOT / "flier_model"]
     out = [_build(FMU_SRC / f"{name}.py", dest, flier_files, FLIER_REQUIREMENTS) for name in FLIER_FMUS]
     platform_files = [FMU_SRC / "cosim_slave.py", ROOT / "co_sim", ROOT / "flier_model"]  # ports.py only
     out += [_build(FMU_SRC / f"{name}.py", dest, platform_files, PLATFORM_REQUIREMENTS) for name in PLATFORM_FMUS]
+    out += [_build(FMU_SRC / f"{name}.py", dest, platform_files, CONTROLLER_REQUIREMENTS) for name in CONTROLLER_FMUS]
     return out
 
 

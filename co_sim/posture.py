@@ -1,0 +1,266 @@
+"""A posture controller for the standing paper humanoid, FMI-free (its FMU is fmu_src/Posture.py).
+
+It reads the flier's outputs (joint angles, torso pose and rates, mass centre, sole contacts)
+and the platform's motion, and writes the flier's PD references `q_ref`, `dq_ref` and
+feed-forward torques `tau_ff` (the flier's joint law is tau = k (q_ref - q) + b (dq_ref - dq) +
+tau_ff). It holds the body upright the way people stand on a moving floor [choice, sources in
+README "Posture.fmu: a posture controller"]:
+
+- Gravity-aligned posture (feed-forward from the deck's tilt, gain `tilt.gain`): the references
+  turn the feet with the deck and keep legs and trunk at their nominal attitude in the world.
+  Deck pitch theta (about the heading's y): ankle pitch + theta. Deck roll phi (about the
+  heading's x): the legs and pelvis form a parallelogram on the tilted deck, so ankle roll
+  + phi, hip roll - phi (the legs stay vertical, the pelvis parallel to the deck) and waist roll
+  + phi (the trunk vertical: the trunk is the waist joints' parent). `dq_ref` is the rate of these offsets.
+- Ankle strategy (sagittal) and hip load/unload strategy (frontal), an inverted-pendulum PD on
+  the mass centre's lean over the support centre (Winter 1995; Peterka 2002): with e the
+  horizontal offset of the mass centre from the centre of the touching soles (heading axes)
+  and h its height above them, the lean angle is e / h. Sagittal: the ankle pitch torque
+  `ankle.kp` lean + `ankle.kd` lean rate, shared by the touching soles. Frontal: the same PD
+  drives the legs' parallelogram mode (ankle roll + psi, hip roll - psi), half on each joint.
+  An integral on the references (`ankle.ki`, 1/s: the lean reference moves at ki x lean,
+  bounded by `lean.max`) removes the offset the PD joints leave under gravity, so at rest the
+  mass centre is over the support centre.
+- Hip strategy (sagittal, Horak & Nashner 1986): the ankle torque the PD asks for is capped at
+  `ankle.limit` (what the foot can take before its CoP reaches the sole's edge); `hip.gain`
+  times the excess drives the hip pitch joints the other way (the trunk bends into the fall,
+  the hips go back), which makes the ground push the mass centre back without a larger CoP.
+- Trunk: a PD on the torso's attitude in the world (`trunk.kp`, `trunk.kd`) through the waist
+  joints, towards the nominal posture's trunk attitude over level soles.
+
+With every gain 0 the outputs are the nominal references (`q_nominal`, 0, 0) exactly, so the
+coupled run is the flier's own PD posture hold. Frames: world z up; the heading is the mean
+direction of the soles' x axes projected on the horizontal.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+from flier_model.models import paper_humanoid
+from flier_model.models.paper_humanoid import STAND_POSTURE
+from flier_model.objects import rpy_to_matrix
+from flier_model.ports import PLATFORM_SIGNALS, PLATFORM_UNITS, Port, PortValues
+
+# The paper humanoid's joints the law uses (1-based, README "Assumptions"): per leg
+# (right, left) hip roll, hip pitch, ankle pitch, ankle roll; the waist pitch and roll.
+LEGS = ({"hip_roll": 4, "hip_pitch": 5, "ankle_pitch": 7, "ankle_roll": 8},
+        {"hip_roll": 10, "hip_pitch": 11, "ankle_pitch": 13, "ankle_roll": 14})
+WAIST_PITCH, WAIST_ROLL = 1, 2
+MIN_HEIGHT = 0.05   # m: below this the mass centre is not over the soles in any stance (lean undefined)
+
+# Defaults [choice]: the lean PD at about the body's critical stiffness m g h (70.5 kg x 9.81 x
+# 0.93 m = 640 N m/rad) and damping for a well-damped pendulum (zeta ~ 0.7 with its inertia
+# about the ankles, 65 kg m^2); the integral settles the lean in about 1 / ki = 1 s; the trunk
+# PD like the waist's stiffened PD. See README for the measured behaviour.
+GAINS = (
+    ("tilt.gain", "", "fraction of the deck's tilt the references follow (1: the body stays gravity-aligned)", 1.0),
+    ("ankle.kp", "N.m/rad", "ankle torque per rad of the mass centre's lean over the support centre", 600.0),
+    ("ankle.kd", "N.m.s/rad", "ankle torque per rad/s of the lean rate", 200.0),
+    ("ankle.ki", "1/s", "rate of the lean reference per rad of lean (integral action)", 1.0),
+    ("hip.gain", "", "share of the ankle torque beyond ankle.limit applied at the hips (hip strategy)", 1.0),
+    ("trunk.kp", "N.m/rad", "waist torque per rad of trunk attitude error (world)", 300.0),
+    ("trunk.kd", "N.m.s/rad", "waist torque per rad/s of trunk angular velocity (world)", 30.0),
+)
+
+
+class PostureController(PortValues):
+    """The posture controller's ports and law (module docstring), stepped between
+    communication points like the other co-simulation cores.
+
+    Inputs are read at the start of a step; the outputs it writes are the references for the
+    next step (a sampled controller with one communication step of delay, as Jacobi stepping
+    gives), and at initialisation those for the first step.
+    """
+
+    def __init__(self):
+        self.model = paper_humanoid()
+        self._data = self.model.pin_model.createData()
+        n = self.model.n
+        j = range(1, n + 1)
+        soles = [s.name for s in self.model.soles]
+        ports = [Port(f"q_nominal[{i}]", "real", "parameter", "rad", f"nominal (level-ground) reference of joint {i}",
+                      float(STAND_POSTURE[i - 1])) for i in j]
+        ports += [Port(name, "real", "parameter", unit, text, start, min=0.0) for name, unit, text, start in GAINS]
+        ports += [Port("ankle.limit", "real", "parameter", "N.m", "largest ankle torque of the lean PD; the excess "
+                       "goes to the hips (about m g times the ankle's distance to the heel)", 40.0, min=0.0),
+                  Port("lean.max", "real", "parameter", "rad", "bound of the integral's lean reference (anti-windup)",
+                       0.2, min=0.0, max=1.0)]
+        ports += [Port(name, "real", "input", unit, "platform frame motion, world axes")
+                  for name, unit in zip(PLATFORM_SIGNALS, PLATFORM_UNITS)]
+        ports += [Port(f"q[{i}]", "real", "input", "rad", f"angle of joint {i} (the flier's output)", float(STAND_POSTURE[i - 1]))
+                  for i in j]
+        for name, unit in (("x", "m"), ("y", "m"), ("z", "m"), ("roll", "rad"), ("pitch", "rad"), ("yaw", "rad"),
+                           ("wx", "rad/s"), ("wy", "rad/s"), ("wz", "rad/s")):
+            ports.append(Port(f"base.{name}", "real", "input", unit, "torso mass centre, orientation (Z-Y-X) and "
+                              "angular velocity, world (the flier's output)"))
+        for name, unit in (("x", "m"), ("y", "m"), ("z", "m"), ("vx", "m/s"), ("vy", "m/s"), ("vz", "m/s")):
+            ports.append(Port(f"com.{name}", "real", "input", unit, "whole-body mass centre, world (the flier's output)"))
+        ports += [Port(f"{s}.contact", "integer", "input", "", "0 none, 1 full, 2 edge, 3 corner (the flier's output)",
+                       1, min=0, max=3) for s in soles]
+        ports += [Port(f"q_ref[{i}]", "real", "output", "rad", f"PD reference of joint {i}") for i in j]
+        ports += [Port(f"dq_ref[{i}]", "real", "output", "rad/s", f"PD reference rate of joint {i}") for i in j]
+        ports += [Port(f"tau_ff[{i}]", "real", "output", "N.m", f"feed-forward torque of joint {i}") for i in j]
+        ports += [Port("lean.x", "real", "output", "rad", "lean of the mass centre over the support centre, forward"),
+                  Port("lean.y", "real", "output", "rad", "lean of the mass centre over the support centre, to the left"),
+                  Port("offset.x", "real", "output", "m", "mass centre ahead of the support centre (heading axes)"),
+                  Port("offset.y", "real", "output", "m", "mass centre left of the support centre (heading axes)"),
+                  Port("tilt.pitch", "real", "output", "rad", "deck pitch about the heading's y axis (toes down > 0)"),
+                  Port("tilt.roll", "real", "output", "rad", "deck roll about the heading's x axis (left side up > 0)")]
+        super().__init__(ports)
+        self.t: float | None = None
+        self.integral = np.zeros(2)   # lean references (sagittal, frontal), rad
+        self._trunk_target = np.zeros(2)
+        self._target = np.zeros(2)    # m: the mass centre's offset over the support to hold (heading axes)
+
+    @property
+    def initialized(self) -> bool:
+        return self.t is not None
+
+    def _vector(self, prefix: str) -> np.ndarray:
+        return np.array([self.values[f"{prefix}[{i}]"] for i in range(1, self.model.n + 1)])
+
+    # -- stepping --------------------------------------------------------------------------
+    def initialize(self, t0: float) -> list[str]:
+        if self.problems:
+            return list(self.problems.values())
+        self._trunk_target = self._nominal_trunk_attitude()
+        self._target = np.zeros(2)
+        self._target = self.measure()["offset"]
+        self.t = t0
+        self.integral = np.zeros(2)
+        self._write(self.law(0.0))
+        return []
+
+    def step(self, t: float, h: float) -> list[str]:
+        refusals = self.step_refusals(t, h, self.t)
+        if refusals:
+            return refusals
+        out = self.law(h)
+        self.t = t + h
+        self._write(out)
+        return []
+
+    def get_state(self):
+        return {"values": dict(self.values), "problems": dict(self.problems), "t": self.t,
+                "integral": self.integral.copy(), "trunk": self._trunk_target.copy(), "target": self._target.copy()}
+
+    def set_state(self, state):
+        self.values, self.problems, self.t = dict(state["values"]), dict(state["problems"]), state["t"]
+        self.integral, self._trunk_target = np.array(state["integral"]), np.array(state["trunk"])
+        self._target = np.array(state["target"])
+
+    def _write(self, out: dict) -> None:
+        self.values.update(out)
+
+    # -- the law ---------------------------------------------------------------------------
+    def measure(self) -> dict:
+        """What the law reads, from the inputs: support centre and heading from the soles'
+        forward kinematics, the mass centre's offset and lean over the support (heading axes),
+        the deck's tilt and tilt rate in heading axes."""
+        v = self.values
+        model, data = self.model, self._data
+        pm = model.pin_model
+        R_torso = rpy_to_matrix(v["base.roll"], v["base.pitch"], v["base.yaw"])
+        p_torso = np.array([v["base.x"], v["base.y"], v["base.z"]])
+        lever = pm.inertias[1].lever   # the torso joint frame from its mass centre (the flier's base.*)
+        q = np.concatenate([p_torso - R_torso @ lever, pin.Quaternion(R_torso).coeffs(), self._vector("q")])
+        pin.framesForwardKinematics(pm, data, q)
+        touching = [i for i, s in enumerate(model.soles) if int(v[f"{s.name}.contact"]) != 0]
+        used = touching or list(range(len(model.soles)))
+        frames = [data.oMf[model.sole_frame_ids[i]] for i in used]
+        s = np.mean([f.translation for f in frames], axis=0)
+        fwd = np.sum([f.rotation[:, 0] for f in frames], axis=0)
+        heading = math.atan2(fwd[1], fwd[0])
+        c, s_h = math.cos(heading), math.sin(heading)
+        to_heading = np.array([[c, s_h, 0.0], [-s_h, c, 0.0], [0.0, 0.0, 1.0]])   # world -> heading axes
+        # the support point moves with the platform (no-slip soles): v_P + w_P x (s - p_P)
+        p_P = np.array([v["platform.x"], v["platform.y"], v["platform.z"]])
+        v_P = np.array([v["platform.vx"], v["platform.vy"], v["platform.vz"]])
+        w_P = np.array([v["platform.wx"], v["platform.wy"], v["platform.wz"]])
+        v_s = v_P + np.cross(w_P, s - p_P)
+        com = np.array([v["com.x"], v["com.y"], v["com.z"]])
+        vcom = np.array([v["com.vx"], v["com.vy"], v["com.vz"]])
+        e = to_heading @ (com - s)
+        de = to_heading @ (vcom - v_s)
+        height = max(e[2], MIN_HEIGHT)
+        n_deck = to_heading @ rpy_to_matrix(v["platform.roll"], v["platform.pitch"], v["platform.yaw"])[:, 2]
+        w_h = to_heading @ w_P
+        w_trunk = to_heading @ np.array([v["base.wx"], v["base.wy"], v["base.wz"]])
+        trunk = to_heading @ R_torso
+        return {
+            "offset": e[:2], "lean": (e[:2] - self._target) / height, "lean_rate": de[:2] / height, "touching": len(touching),
+            "tilt_pitch": math.atan2(n_deck[0], n_deck[2]), "tilt_roll": math.atan2(-n_deck[1], n_deck[2]),
+            "tilt_rate": w_h[:2],   # about the heading's x (roll) and y (pitch)
+            # trunk attitude in heading axes: roll about x, pitch about y (small-angle readings of R)
+            "trunk": np.array([math.atan2(trunk[2, 1], trunk[2, 2]), math.atan2(-trunk[2, 0], trunk[2, 2])]),
+            "trunk_rate": w_trunk[:2],
+        }
+
+    def law(self, h: float) -> dict[str, float]:
+        """The outputs for the next step; advances the integral by h (s) with the lean now."""
+        v = self.values
+        n = self.model.n
+        m = self.measure()
+        q_ref, dq_ref, tau = self._vector("q_nominal"), np.zeros(n), np.zeros(n)
+        g = v["tilt.gain"]
+        kp, kd, ki = v["ankle.kp"], v["ankle.kd"], v["ankle.ki"]
+        lean_x, lean_y = m["lean"]
+        rate_x, rate_y = m["lean_rate"]
+        # integral: the lean references (sagittal: + ankle pitch leans the body back; frontal:
+        # + psi leans the legs to the left), each bounded by lean.max
+        bound = v["lean.max"]
+        rate_int = np.array([ki * lean_x, -ki * lean_y])
+        self.integral = np.clip(self.integral + h * rate_int, -bound, bound)
+        rate_int = np.where(np.abs(self.integral) < bound, rate_int, 0.0)
+        pitch_ref = g * m["tilt_pitch"] + self.integral[0]
+        roll_ref = g * m["tilt_roll"] + self.integral[1]
+        pitch_rate = g * m["tilt_rate"][1] + rate_int[0]
+        roll_rate = g * m["tilt_rate"][0] + rate_int[1]
+        # lean PD: sagittal ankle torque (positive ankle pitch torque pushes the body back), the
+        # excess over ankle.limit to the hips; frontal parallelogram-mode torque
+        demand_x = kp * lean_x + kd * rate_x
+        limit = v["ankle.limit"]
+        ankle_x = min(max(demand_x, -limit), limit)
+        hip_x = -v["hip.gain"] * (demand_x - ankle_x)
+        mode_y = -(kp * lean_y + kd * rate_y)
+        share = 1.0 / m["touching"] if m["touching"] else 0.0
+        for leg in LEGS:
+            a_p, a_r, h_r, h_p = (leg[k] - 1 for k in ("ankle_pitch", "ankle_roll", "hip_roll", "hip_pitch"))
+            q_ref[a_p] += pitch_ref
+            dq_ref[a_p] += pitch_rate
+            q_ref[a_r] += roll_ref
+            dq_ref[a_r] += roll_rate
+            q_ref[h_r] -= roll_ref
+            dq_ref[h_r] -= roll_rate
+            tau[a_p] += share * ankle_x
+            tau[h_p] += share * hip_x
+            tau[a_r] += 0.5 * share * mode_y
+            tau[h_r] -= 0.5 * share * mode_y
+        # the trunk (the base; the pelvis is the waist joints' child: trunk = pelvis - q_waist):
+        # waist roll follows the pelvis's parallelogram tilt; a PD on the trunk's world attitude
+        # (a positive waist torque turns the trunk the negative way)
+        q_ref[WAIST_ROLL - 1] += g * m["tilt_roll"]
+        dq_ref[WAIST_ROLL - 1] += g * m["tilt_rate"][0]
+        err = m["trunk"] - self._trunk_target
+        tau[WAIST_ROLL - 1] += v["trunk.kp"] * err[0] + v["trunk.kd"] * m["trunk_rate"][0]
+        tau[WAIST_PITCH - 1] += v["trunk.kp"] * err[1] + v["trunk.kd"] * m["trunk_rate"][1]
+        out = {}
+        for i in range(n):
+            out[f"q_ref[{i + 1}]"] = float(q_ref[i])
+            out[f"dq_ref[{i + 1}]"] = float(dq_ref[i])
+            out[f"tau_ff[{i + 1}]"] = float(tau[i])
+        out.update({"lean.x": float(lean_x), "lean.y": float(lean_y), "offset.x": float(m["offset"][0]),
+                    "offset.y": float(m["offset"][1]), "tilt.pitch": m["tilt_pitch"], "tilt.roll": m["tilt_roll"]})
+        return out
+
+    def _nominal_trunk_attitude(self) -> np.ndarray:
+        """Roll and pitch of the torso relative to the first sole in the nominal posture (the
+        trunk attitude the PD holds when the soles are level)."""
+        pm, data = self.model.pin_model, self._data
+        q = self.model.neutral_q(self._vector("q_nominal"))
+        pin.framesForwardKinematics(pm, data, q)
+        R = data.oMf[self.model.sole_frame_ids[0]].rotation.T @ data.oMi[1].rotation
+        return np.array([math.atan2(R[2, 1], R[2, 2]), math.atan2(-R[2, 0], R[2, 2])])

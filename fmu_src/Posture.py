@@ -1,0 +1,12 @@
+"""Posture.fmu: a posture controller for the standing paper humanoid (see co_sim/posture.py)."""
+from cosim_slave import CoSimSlave
+
+from co_sim import posture
+
+
+class Posture(CoSimSlave):
+    description = ("Posture controller for Flier.fmu: gravity-aligned references on a tilting deck, ankle and hip "
+                   "strategies on the mass centre's lean over the soles; its outputs drive q_ref, dq_ref, tau_ff")
+
+    def make_core(self):
+        return posture.PostureController()
