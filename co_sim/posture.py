@@ -58,7 +58,7 @@ MIN_HEIGHT = 0.05   # m: below this the mass centre is not over the soles in any
 GAINS = (
     ("tilt.gain", "", "fraction of the deck's tilt the references follow (1: the body stays gravity-aligned)", 1.0),
     ("ankle.kp", "N.m/rad", "ankle torque per rad of the mass centre's lean over the support centre", 600.0),
-    ("ankle.kd", "N.m.s/rad", "ankle torque per rad/s of the lean rate", 200.0),
+    ("ankle.kd", "N.m.s/rad", "ankle torque per rad/s of the lean rate", 600.0),
     ("ankle.ki", "1/s", "rate of the lean reference per rad of lean (integral action)", 1.0),
     ("hip.gain", "", "share of the ankle torque beyond ankle.limit applied at the hips (hip strategy)", 1.0),
     ("trunk.kp", "N.m/rad", "waist torque per rad of trunk attitude error (world)", 300.0),
