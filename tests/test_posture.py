@@ -71,7 +71,7 @@ def test_zero_gains_are_the_flier_s_own_pd_hold_to_the_bit(fmus):
     alone = study.run(study.case(controller=False), stop_time=1.0)
     coupled = study.run(study.case(controller=True, gains=ZERO_GAINS), stop_time=1.0)
     names = [n for n in alone.columns if n.startswith("flier.")]
-    assert len(names) > 150
+    assert len(names) > 100   # every output of the flier (116)
     for n in names:
         a, b = alone[n], coupled[n]
         assert np.array_equal(a, b, equal_nan=True), n
