@@ -13,7 +13,7 @@ from flier_model.cosim import CoSimFlier
 from flier_model.models import paper_humanoid
 from flier_model.models.paper_humanoid import DEMO_DROP_HEIGHT, DEMO_POSTURE
 
-FMUS = ("Flier", "Bioloid", "PlatformMotion", "ShipDeck", "Boat")
+FMUS = ("Flier", "Bioloid", "PlatformMotion", "ShipDeck", "Boat", "Posture")
 PAPER_CONTACT = {"friction.model": 0}  # the paper's no-slip soles, as the library's demonstration
 
 

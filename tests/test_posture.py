@@ -96,7 +96,7 @@ def test_on_a_slowly_tilting_deck_the_soles_stay_flat_beyond_the_stiff_body_s_ti
     assert study.first_partial_contact(held) == np.inf
     assert study.roll_of(held)[-1] > 2.5 * tilt_stiff
     # ... and it keeps the mass centre over the soles: within 25 mm of where it stood, sideways
-    # (the stiff body's has moved 50 mm by 1.52 s)
+    # (the stiff body's has moved 75 mm when its sole tips, measured)
     assert np.max(np.abs(held["flier.com.y"] - held["flier.com.y"][0])) < 0.025
     assert abs(np.interp(t_stiff, stiff.t, stiff["flier.com.y"] - stiff["flier.com.y"][0])) > 0.04
 
