@@ -14,13 +14,14 @@ README "Posture.fmu: a posture controller"]:
   + phi (the trunk vertical: the trunk is the waist joints' parent). `dq_ref` is the rate of these offsets.
 - Ankle strategy (sagittal) and hip load/unload strategy (frontal), an inverted-pendulum PD on
   the mass centre's lean over the support centre (Winter 1995; Peterka 2002): with e the
-  horizontal offset of the mass centre from the centre of the touching soles (heading axes)
-  and h its height above them, the lean angle is e / h. Sagittal: the ankle pitch torque
+  horizontal offset of the mass centre from the centre of the touching soles (heading axes),
+  e0 that offset at initialisation (the stance to hold: the nominal posture's) and h the mass
+  centre's height above the soles, the lean angle is (e - e0) / h. Sagittal: the ankle pitch torque
   `ankle.kp` lean + `ankle.kd` lean rate, shared by the touching soles. Frontal: the same PD
   drives the legs' parallelogram mode (ankle roll + psi, hip roll - psi), half on each joint.
   An integral on the references (`ankle.ki`, 1/s: the lean reference moves at ki x lean,
   bounded by `lean.max`) removes the offset the PD joints leave under gravity, so at rest the
-  mass centre is over the support centre.
+  mass centre is back where it stood over the soles.
 - Hip strategy (sagittal, Horak & Nashner 1986): the ankle torque the PD asks for is capped at
   `ankle.limit` (what the foot can take before its CoP reaches the sole's edge); `hip.gain`
   times the excess drives the hip pitch joints the other way (the trunk bends into the fall,

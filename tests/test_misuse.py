@@ -109,7 +109,7 @@ def test_reset_is_the_other_way_out(fmus):
 
 def test_every_declared_bound_is_the_one_enforced(fmus):
     """At each declared min/max the FMU accepts the bound and refuses a value just beyond it."""
-    for fmu_name in ("Flier", "ShipDeck", "Boat", "PlatformMotion"):
+    for fmu_name in ("Flier", "ShipDeck", "Boat", "PlatformMotion", "Posture"):
         md = read_model_description(str(fmus[fmu_name]))
         bounded = [v for v in md.modelVariables if v.causality == "parameter" and (v.min is not None or v.max is not None)]
         assert bounded, fmu_name
