@@ -11,23 +11,21 @@ README "Posture.fmu: a posture controller"]:
   Deck pitch theta (about the heading's y): ankle pitch + theta. Deck roll phi (about the
   heading's x): the legs and pelvis form a parallelogram on the tilted deck, so ankle roll
   + phi, hip roll - phi (the legs stay vertical, the pelvis parallel to the deck) and waist roll
-  + phi (the trunk vertical: the trunk is the waist joints' parent). `dq_ref` is the rate of these offsets.
+  + phi (the trunk vertical: the trunk is the waist joints' parent). `dq_ref` is the rate of
+  these offsets.
 - Ankle strategy (sagittal) and hip load/unload strategy (frontal), an inverted-pendulum PD on
   the mass centre's lean over the support centre (Winter 1995; Peterka 2002): with e the
   horizontal offset of the mass centre from the centre of the touching soles (heading axes),
   e0 that offset at initialisation (the stance to hold: the nominal posture's) and h the mass
-  centre's height above the soles, the lean angle is (e - e0) / h. Sagittal: the ankle pitch torque
-  `ankle.kp` lean + `ankle.kd` lean rate, shared by the touching soles. Frontal: the same PD
+  centre's height above the soles, the lean angle is (e - e0) / h. Sagittal: the ankle pitch
+  torque `ankle.kp` lean + `ankle.kd` lean rate, shared by the touching soles. Frontal: the same PD
   drives the legs' parallelogram mode (ankle roll + psi, hip roll - psi), half on each joint.
   An integral on the references (`ankle.ki`, 1/s: the lean reference moves at ki x lean,
   bounded by `lean.max`) removes the offset the PD joints leave under gravity, so at rest the
   mass centre is back where it stood over the soles.
-- Hip strategy (sagittal, Horak & Nashner 1986): the ankle torque the PD asks for is capped at
-  `ankle.limit` (what the foot can take before its CoP reaches the sole's edge); `hip.gain`
-  times the excess drives the hip pitch joints the other way (the trunk bends into the fall,
-  the hips go back), which makes the ground push the mass centre back without a larger CoP.
 - Trunk: a PD on the torso's attitude in the world (`trunk.kp`, `trunk.kd`) through the waist
   joints, towards the nominal posture's trunk attitude over level soles.
+- No sagittal hip strategy (Horak & Nashner 1986) yet: see README for why.
 
 With every gain 0 the outputs are the nominal references (`q_nominal`, 0, 0) exactly, so the
 coupled run is the flier's own PD posture hold. Frames: world z up; the heading is the mean
@@ -46,9 +44,9 @@ from flier_model.objects import rpy_to_matrix
 from flier_model.ports import PLATFORM_SIGNALS, PLATFORM_UNITS, Port, PortValues
 
 # The paper humanoid's joints the law uses (1-based, README "Assumptions"): per leg
-# (right, left) hip roll, hip pitch, ankle pitch, ankle roll; the waist pitch and roll.
-LEGS = ({"hip_roll": 4, "hip_pitch": 5, "ankle_pitch": 7, "ankle_roll": 8},
-        {"hip_roll": 10, "hip_pitch": 11, "ankle_pitch": 13, "ankle_roll": 14})
+# (right, left) hip roll, ankle pitch, ankle roll; the waist pitch and roll.
+LEGS = ({"hip_roll": 4, "ankle_pitch": 7, "ankle_roll": 8},
+        {"hip_roll": 10, "ankle_pitch": 13, "ankle_roll": 14})
 WAIST_PITCH, WAIST_ROLL = 1, 2
 MIN_HEIGHT = 0.05   # m: below this the mass centre is not over the soles in any stance (lean undefined)
 
@@ -61,7 +59,6 @@ GAINS = (
     ("ankle.kp", "N.m/rad", "ankle torque per rad of the mass centre's lean over the support centre", 600.0),
     ("ankle.kd", "N.m.s/rad", "ankle torque per rad/s of the lean rate", 600.0),
     ("ankle.ki", "1/s", "rate of the lean reference per rad of lean (integral action)", 1.0),
-    ("hip.gain", "", "share of the ankle torque beyond ankle.limit applied at the hips (hip strategy)", 1.0),
     ("trunk.kp", "N.m/rad", "waist torque per rad of trunk attitude error (world)", 300.0),
     ("trunk.kd", "N.m.s/rad", "waist torque per rad/s of trunk angular velocity (world)", 30.0),
 )
@@ -85,9 +82,7 @@ class PostureController(PortValues):
         ports = [Port(f"q_nominal[{i}]", "real", "parameter", "rad", f"nominal (level-ground) reference of joint {i}",
                       float(STAND_POSTURE[i - 1])) for i in j]
         ports += [Port(name, "real", "parameter", unit, text, start, min=0.0) for name, unit, text, start in GAINS]
-        ports += [Port("ankle.limit", "real", "parameter", "N.m", "largest ankle torque of the lean PD; the excess "
-                       "goes to the hips (about m g times the ankle's distance to the heel)", 40.0, min=0.0),
-                  Port("lean.max", "real", "parameter", "rad", "bound of the integral's lean reference (anti-windup)",
+        ports += [Port("lean.max", "real", "parameter", "rad", "bound of the integral's lean reference (anti-windup)",
                        0.2, min=0.0, max=1.0)]
         ports += [Port(name, "real", "input", unit, "platform frame motion, world axes")
                   for name, unit in zip(PLATFORM_SIGNALS, PLATFORM_UNITS)]
@@ -220,16 +215,13 @@ class PostureController(PortValues):
         roll_ref = g * m["tilt_roll"] + self.integral[1]
         pitch_rate = g * m["tilt_rate"][1] + rate_int[0]
         roll_rate = g * m["tilt_rate"][0] + rate_int[1]
-        # lean PD: sagittal ankle torque (positive ankle pitch torque pushes the body back), the
-        # excess over ankle.limit to the hips; frontal parallelogram-mode torque
-        demand_x = kp * lean_x + kd * rate_x
-        limit = v["ankle.limit"]
-        ankle_x = min(max(demand_x, -limit), limit)
-        hip_x = -v["hip.gain"] * (demand_x - ankle_x)
+        # lean PD: sagittal ankle torque (positive ankle pitch torque pushes the body back);
+        # frontal parallelogram-mode torque
+        ankle_x = kp * lean_x + kd * rate_x
         mode_y = -(kp * lean_y + kd * rate_y)
         share = 1.0 / m["touching"] if m["touching"] else 0.0
         for leg in LEGS:
-            a_p, a_r, h_r, h_p = (leg[k] - 1 for k in ("ankle_pitch", "ankle_roll", "hip_roll", "hip_pitch"))
+            a_p, a_r, h_r = (leg[k] - 1 for k in ("ankle_pitch", "ankle_roll", "hip_roll"))
             q_ref[a_p] += pitch_ref
             dq_ref[a_p] += pitch_rate
             q_ref[a_r] += roll_ref
@@ -237,7 +229,6 @@ class PostureController(PortValues):
             q_ref[h_r] -= roll_ref
             dq_ref[h_r] -= roll_rate
             tau[a_p] += share * ankle_x
-            tau[h_p] += share * hip_x
             tau[a_r] += 0.5 * share * mode_y
             tau[h_r] -= 0.5 * share * mode_y
         # the trunk (the base; the pelvis is the waist joints' child: trunk = pelvis - q_waist):
