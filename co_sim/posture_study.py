@@ -159,8 +159,11 @@ def main(argv=None) -> int:
     for name, r in tilts.items():
         t_leave = first_partial_contact(r)
         roll = np.interp(t_leave, r.t, roll_of(r)) if np.isfinite(t_leave) else np.nan
-        print(f"  {name}: a sole first leaves full contact at t = {t_leave:.3f} s, deck roll {roll:.4f} rad "
-              f"(run to {r.t[-1]:.1f} s, roll {roll_of(r)[-1]:.3f} rad)")
+        dy = r["flier.com.y"] - r["flier.com.y"][0]
+        dy_leave = np.interp(t_leave, r.t, dy) if np.isfinite(t_leave) else np.nan
+        print(f"  {name}: a sole first leaves full contact at t = {t_leave:.3f} s, deck roll {roll:.4f} rad, the mass "
+              f"centre {1e3 * dy_leave:.1f} mm sideways from its start (run to {r.t[-1]:.1f} s, roll "
+              f"{roll_of(r)[-1]:.3f} rad; largest sideways shift {1e3 * np.max(np.abs(dy)):.1f} mm)")
     print(f"figures: {out / 'push.png'}, {out / 'tilt.png'}")
     return 0
 

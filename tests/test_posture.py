@@ -6,6 +6,8 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from test_fmu import Slave, same
+from test_misuse import ERROR, Recorder
 
 from co_sim import posture_study as study
 from co_sim.posture import GAINS, PostureController
@@ -114,3 +116,44 @@ def test_after_a_push_on_a_still_deck_the_body_is_upright_again_within_1_2_s(fmu
     assert moved > 0.004   # the push did move it (measured 5.6 mm)
     stiff = study.run(study.case(controller=False, roll_ramp=0.0), stop_time=2.5, push=True)
     assert study.recovery_time(stiff) > 1.5
+
+
+def _fed(slave, t: float):
+    """Feed Posture.fmu a body leaning and swaying (inputs as the flier would give them)."""
+    slave.set("com.x", 0.006 + 0.01 * math.sin(3.0 * t))
+    slave.set("com.vx", 0.03 * math.cos(3.0 * t))
+    slave.set("com.z", 0.95)
+
+
+def test_posture_fmu_state_is_restored_to_the_bit_and_bad_inputs_are_refused_not_fatal(fmus):
+    s = Slave(fmus["Posture"]).init()
+    for _ in range(5):
+        _fed(s, s.t)
+        s.step(0.01)
+    state, t0 = s.fmu.getFMUstate(), s.t
+    first = []
+    for _ in range(5):   # the integral state moves: what is restored must include it
+        _fed(s, s.t)
+        s.step(0.01)
+        first.append(s.outputs())
+    s.fmu.setFMUstate(state)
+    s.t = t0
+    again = []
+    for _ in range(5):
+        _fed(s, s.t)
+        s.step(0.01)
+        again.append(s.outputs())
+    assert all(same(a, b) for a, b in zip(first, again))
+    assert first[0]["q_ref[7]"] != first[-1]["q_ref[7]"]   # the references did change
+    s.close()
+    # a non-finite input: an error status with the variable and the allowed values, the step
+    # refused (discard), the instance alive; a valid value lets it go on
+    r = Recorder(fmus["Posture"])
+    r.fmu.setupExperiment(startTime=0.0)
+    r.fmu.enterInitializationMode()
+    r.fmu.exitInitializationMode()
+    assert r.set("com.x", math.nan) == ERROR
+    assert any("com.x" in m and "not finite" in m for _, m in r.log)
+    assert r.status(r.fmu.doStep, currentCommunicationPoint=0.0, communicationStepSize=0.01) == 2   # fmi2Discard
+    assert r.set("com.x", 0.0) == 0
+    assert r.status(r.fmu.doStep, currentCommunicationPoint=0.0, communicationStepSize=0.01) == 0
