@@ -47,17 +47,19 @@ class Run:
         return self.rows[:, self.columns[name]]
 
 
-def case(*, controller: bool, roll_ramp: float | None = None, gains: dict | None = None) -> dict:
+def case(*, controller: bool, roll_ramp: float | None = None, pitch_ramp: float | None = None,
+         gains: dict | None = None) -> dict:
     """The tilting-deck case (co_sim/cases/posture_tilt.toml), without the controller if
-    `controller` is False (the stiff body), with another deck ramp (rad/s^2) or controller
-    parameters if given."""
+    `controller` is False (the stiff body), with other deck ramps (rad/s^2: roll, pitch) or
+    controller parameters if given."""
     c = copy.deepcopy(load_case(CASE))
     if not controller:
         c["fmu"] = [f for f in c["fmu"] if f["name"] != "posture"]
         c["connection"] = [x for x in c["connection"] if "posture" not in (x["from"], x["to"])]
     for f in c["fmu"]:
-        if f["name"] == "deck" and roll_ramp is not None:
-            f["parameters"]["roll.ramp"] = float(roll_ramp)
+        for axis, ramp in (("roll", roll_ramp), ("pitch", pitch_ramp)):
+            if f["name"] == "deck" and ramp is not None:
+                f["parameters"][f"{axis}.ramp"] = float(ramp)
         if f["name"] == "posture" and gains:
             f["parameters"].update({k: float(v) for k, v in gains.items()})
     return c
@@ -109,6 +111,13 @@ def recovery_time(r: Run) -> float:
 
 def roll_of(r: Run) -> np.ndarray:
     return r["deck.platform.roll"]
+
+
+def pitch_of(r: Run) -> np.ndarray:
+    return r["deck.platform.pitch"]
+
+
+PITCH_RAMP = -0.06   # rad/s^2: toes up, towards the heels, where the stance has the least room
 
 
 def main(argv=None) -> int:
@@ -164,6 +173,15 @@ def main(argv=None) -> int:
         print(f"  {name}: a sole first leaves full contact at t = {t_leave:.3f} s, deck roll {roll:.4f} rad, the mass "
               f"centre {1e3 * dy_leave:.1f} mm sideways from its start (run to {r.t[-1]:.1f} s, roll "
               f"{roll_of(r)[-1]:.3f} rad; largest sideways shift {1e3 * np.max(np.abs(dy)):.1f} mm)")
+    print(f"deck pitch ramp {PITCH_RAMP} rad/s^2 (roll 0):")
+    for name, ctrl, t_end in (("stiff body", False, 2.0), ("with Posture.fmu", True, 3.0)):
+        r = run(case(controller=ctrl, roll_ramp=0.0, pitch_ramp=PITCH_RAMP), stop_time=t_end, progress=None)
+        t_leave = first_partial_contact(r)
+        pitch = np.interp(t_leave, r.t, pitch_of(r)) if np.isfinite(t_leave) else np.nan
+        dx = r["flier.com.x"] - r["flier.com.x"][0]
+        print(f"  {name}: a sole first leaves full contact at t = {t_leave:.3f} s, deck pitch {pitch:.4f} rad (run to "
+              f"{r.t[-1]:.1f} s, pitch {pitch_of(r)[-1]:.3f} rad; largest fore-aft shift of the mass centre "
+              f"{1e3 * np.max(np.abs(dx[:np.searchsorted(r.t, t_leave)])):.1f} mm before)")
     print(f"figures: {out / 'push.png'}, {out / 'tilt.png'}")
     return 0
 

@@ -103,6 +103,23 @@ def test_on_a_slowly_tilting_deck_the_soles_stay_flat_beyond_the_stiff_body_s_ti
     assert abs(np.interp(t_stiff, stiff.t, stiff["flier.com.y"] - stiff["flier.com.y"][0])) > 0.04
 
 
+def test_on_a_slowly_pitching_deck_toes_up_the_ankles_hold_the_body_over_the_soles(fmus):
+    # Oracle: the stiff body's tipping on the same deck pitching toes up (pitch -0.03 t^2 rad):
+    # its mass centre stands 55 mm behind the sole centres, 65 mm in front of the heels, 1.04 m
+    # up, so it tips onto the heels near 0.065 / 1.04 = 0.063 rad (measured 0.0627 rad, 1.45 s).
+    stiff = study.run(study.case(controller=False, roll_ramp=0.0, pitch_ramp=study.PITCH_RAMP), stop_time=1.6)
+    t_stiff = study.first_partial_contact(stiff)
+    tilt_stiff = -float(np.interp(t_stiff, stiff.t, study.pitch_of(stiff)))
+    assert 0.055 < tilt_stiff < 0.07, tilt_stiff
+    # with the controller (ankle pitch following the deck, the lean PD and integral) no sole
+    # leaves full contact to 2.4 s, 0.173 rad, and the mass centre stays within 15 mm of its
+    # place fore and aft (measured 12.8 mm to 3 s)
+    held = study.run(study.case(controller=True, roll_ramp=0.0, pitch_ramp=study.PITCH_RAMP), stop_time=2.4)
+    assert study.first_partial_contact(held) == np.inf
+    assert -study.pitch_of(held)[-1] > 2.5 * tilt_stiff
+    assert np.max(np.abs(held["flier.com.x"] - held["flier.com.x"][0])) < 0.015
+
+
 def test_after_a_push_on_a_still_deck_the_body_is_upright_again_within_1_2_s(fmus):
     # Oracle: the stance before the push. A pulse of 8 N m s about the ankles (study.PUSH_*);
     # upright again = the mass centre within 2 mm of its place before the push and slower than
