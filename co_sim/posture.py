@@ -123,8 +123,8 @@ class PostureController(PortValues):
         if self.problems:
             return list(self.problems.values())
         self._trunk_target = self._nominal_trunk_attitude()
-        self._target = np.zeros(2)
-        self._target = self.measure()["offset"]
+        self._target = np.zeros(2)                  # measure() reads the lean against it
+        self._target = self.measure()["offset"]     # the stance to hold: where it stands now
         self.t = t0
         self.integral = np.zeros(2)
         self._write(self.law(0.0))
