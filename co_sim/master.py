@@ -39,8 +39,8 @@ Parameters. A key is a variable of the FMU (a parameter or an input), or the nam
 sets name[1..n], one number sets every name[i], and for a family of joint angles (unit rad:
 initial.q, q_ref) a string names a posture. Named postures are the `POSTURES` dicts of
 flier_model/models/<model>.py; the model of an FMU is found from its modelIdentifier
-(POSTURE_MODELS: Flier -> paper_humanoid, Bioloid -> bioloid, Human -> human) and checked against its number
-of joints (the length of the family).
+(POSTURE_MODELS: Flier and Posture -> paper_humanoid, Bioloid -> bioloid, Human -> human) and checked against
+its numberof joints (the length of the family).
 
 Errors. Anything the master cannot run (an unknown key, a wrong type, a list of the wrong
 length, an unknown variable or posture, a missing FMU) raises CaseError naming the file, the
@@ -77,9 +77,9 @@ from flier_model.results import Progress
 
 ROOT = Path(__file__).resolve().parent.parent
 STATUS = {0: "OK", 1: "WARNING", 2: "DISCARD", 3: "ERROR", 4: "FATAL", 5: "PENDING"}
-PROJECT_FMUS = ("Flier", "Bioloid", "PlatformMotion", "ShipDeck", "Boat")   # what `flier build` writes
+PROJECT_FMUS = ("Flier", "Bioloid", "PlatformMotion", "ShipDeck", "Boat", "Posture")   # what `flier build` writes
 # modelIdentifier of an FMU -> the module of flier_model.models whose POSTURES it uses
-POSTURE_MODELS = {"Flier": "paper_humanoid", "Bioloid": "bioloid", "Human": "human"}
+POSTURE_MODELS = {"Flier": "paper_humanoid", "Bioloid": "bioloid", "Posture": "paper_humanoid", "Human": "human"}
 CASE_KEYS = ("description", "stop_time", "step", "fmu", "connection")
 FMU_KEYS = ("name", "path", "parameters")
 CONNECTION_KEYS = ("from", "to", "variables")
@@ -528,7 +528,7 @@ INITIALIZATIONS = ("ordered", "rounds")
 
 
 def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir: str | Path | None = None,
-             progress: bool | None = None, initialization: str = "ordered") -> CosimResult:
+             progress: bool | None = None, initialization: str = "ordered", before_step=None) -> CosimResult:
     """Run a case (a file, or a dict as load_case returns or as a case file reads); write
     results.csv and events.csv into out_dir (if given).
 
@@ -536,6 +536,9 @@ def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir
     order, each one's inputs from the outputs of those before it) or "rounds" (libcosim's
     fixed-step algorithm: in initialisation mode, N rounds of reading every connected output
     and then setting every input, N the number of FMUs, then every FMU exits; see co_sim/osp.py).
+    `before_step(t, instances)`, if given, is called at every communication point after the
+    connections' transfer, before the steps (a perturbation, e.g. a push:
+    `instances[name].set(variable, value)`).
     """
     if initialization not in INITIALIZATIONS:
         raise ValueError(f"initialization = {initialization!r}: give one of {', '.join(INITIALIZATIONS)}")
@@ -583,6 +586,8 @@ def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir
         completed, message = True, "stop time reached"
         for t, t_next in zip(times[:-1], times[1:]):
             _transfer(links, instances)
+            if before_step is not None:
+                before_step(float(t), instances)
             try:
                 for inst in instances.values():
                     inst.fmu.doStep(currentCommunicationPoint=float(t), communicationStepSize=float(t_next - t))
