@@ -286,9 +286,16 @@ int evaluate(Kernel & K, const double * in, double * out)
   MatrixXd H = data.M.triangularView<Eigen::Upper>();
   H.triangularView<Eigen::StrictlyLower>() = data.M.transpose().triangularView<Eigen::StrictlyLower>();
   const VectorXd h_velocity = pinocchio::nonLinearEffects(model, data, q, v);
-  // kinematics
-  pinocchio::forwardKinematics(model, data, q, v, VectorXd::Zero(nv));
-  pinocchio::computeJointJacobians(model, data, q);
+  // kinematics: nonLinearEffects' forward pass has the joints' placements (liMi), velocities and,
+  // gravity being zero in this model, their bias accelerations (a_gf), which are what
+  // forwardKinematics(q, v, 0) computes, by the same operations; only the world placements are left
+  for (pinocchio::JointIndex i = 1; i < (pinocchio::JointIndex)model.njoints; ++i)
+  {
+    const pinocchio::JointIndex parent = model.parents[i];
+    data.oMi[i] = parent > 0 ? data.oMi[parent] * data.liMi[i] : data.liMi[i];
+    data.a[i] = data.a_gf[i];
+  }
+  pinocchio::computeJointJacobians(model, data);  // from those placements
   pinocchio::updateFramePlacements(model, data);
   for (int i = 0; i < ns; ++i)
     foot_kinematics(K, i, K.feet[i]);
