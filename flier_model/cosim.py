@@ -55,6 +55,7 @@ class CoSimFlier(PortValues):
                  settings: Settings = Settings()):
         self.model = model
         self.settings = settings
+        self._still_signals = None  # the platform signals of the running still hold (see _platform)
         n = model.n
         j = range(1, n + 1)
         q0 = model.q_reference
@@ -153,6 +154,18 @@ class CoSimFlier(PortValues):
         v = [self.values[s] for s in PLATFORM_SIGNALS]
         return SecondOrderHold(t, v[0:3], v[3:6], v[6:9], v[9:12], v[12:15], v[15:18])
 
+    def _platform(self, t: float) -> ContactObject:
+        """The object of a step from t: the platform's hold on the support. A still platform whose
+        signals have not changed is the object the simulator runs with (its hold does not depend
+        on t), so the held inputs are recognised at once."""
+        signals = tuple(self.values[s] for s in PLATFORM_SIGNALS)
+        running = self.sim.obj
+        if signals == self._still_signals and running.support is self.support and running.motion.is_still():
+            return running
+        obj = ContactObject(self._platform_hold(t), self.support)
+        self._still_signals = signals if obj.motion.is_still() else None
+        return obj
+
     # -- simulation ------------------------------------------------------------------------
     def initialize(self, t0: float) -> list[str]:
         """Build the initial state relative to the platform at t0 (inputs as set now)."""
@@ -168,6 +181,7 @@ class CoSimFlier(PortValues):
             self.support = (SupportRegion.plane() if code == 3 or len(self.model.soles) < 2 else
                             support_under_sole(self.model, q, ground, self.model.soles[code - 1].name, t=t0))
             self.sim = self._simulator(ContactObject(motion, self.support), q, v, t0)
+            self._still_signals = None
             self._update_outputs()
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
             self.sim = None
@@ -209,7 +223,7 @@ class CoSimFlier(PortValues):
             return [f"the simulation stopped at t = {self.sim.t} s: {self.sim.stop_reason}"]
         saved = self.sim.get_state()
         try:
-            self.sim.set_inputs(ContactObject(self._platform_hold(self.sim.t), self.support), self._reference(), t + h)
+            self.sim.set_inputs(self._platform(self.sim.t), self._reference(), t + h)
             self.sim.advance(t + h)
             self._update_outputs()
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
@@ -247,6 +261,7 @@ class CoSimFlier(PortValues):
                 "sim": self.sim.get_state() if self.sim is not None else None, "support": self.support}
 
     def set_state(self, state: dict) -> None:
+        self._still_signals = None
         self.values = dict(state["values"])
         self.problems = dict(state["problems"])
         self.support = state["support"]

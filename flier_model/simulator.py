@@ -233,9 +233,10 @@ class Simulator:
         degree <= 2 about a fixed axis. Otherwise the integration restarts here, its first
         segment bounded by `until` (the next inputs will likely differ again). Returns whether
         the inputs were held."""
-        held = (_same_reference(reference, self._reference) and (obj.support, obj.walls) == (self.obj.support, self.obj.walls)
-                and all(_same_kinematics(obj.motion.at(t), self.obj.motion.at(t), self.INPUT_TOLERANCE)
-                        for t in (self.t, until)))
+        held = _same_reference(reference, self._reference) and (
+            obj is self.obj or ((obj.support, obj.walls) == (self.obj.support, self.obj.walls)
+                                and all(_same_kinematics(obj.motion.at(t), self.obj.motion.at(t), self.INPUT_TOLERANCE)
+                                        for t in (self.t, until))))
         if held:
             return True
         self.set_object(obj)
