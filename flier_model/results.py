@@ -9,6 +9,7 @@ are world-axes velocities of its mass centre and its world angular velocity.
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import sys
 from dataclasses import dataclass, field
@@ -60,6 +61,15 @@ def slip_speed(contact, rows) -> float:
     return float(np.hypot(s_dot[0], s_dot[1]))
 
 
+@functools.lru_cache(maxsize=None)
+def _vector_names(n: int) -> dict[str, tuple[str, ...]]:
+    """The output names of the vector quantities of a flier with n joints (built once)."""
+    return {"base": tuple(f"base.{k}" for k in ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz")),
+            "q": tuple(f"q[{j}]" for j in range(1, n + 1)), "dq": tuple(f"dq[{j}]" for j in range(1, n + 1)),
+            "tau": tuple(f"tau[{j}]" for j in range(1, n + 1)),
+            "com": tuple(f"com.{k}" for k in ("x", "y", "z", "vx", "vy", "vz"))}
+
+
 def snapshot(model: FlierModel, data: pin.Data, ev: Evaluation, contacts, soft_contact=None) -> dict[str, float]:
     """Every output quantity at one instant, by name (see README for units and frames);
     `soft_contact` (the run's SoftContact) reports a compliant sole's contact from its corner
@@ -68,20 +78,13 @@ def snapshot(model: FlierModel, data: pin.Data, ev: Evaluation, contacts, soft_c
     out: dict[str, float] = {"t": float(ev.t)}
     pin.forwardKinematics(pm, data, ev.q, ev.v)
     p, rpy, vel, w = base_report(model, data, ev.q, ev.v)
-    for key, val in zip(("x", "y", "z", "roll", "pitch", "yaw"), (*p, *rpy)):
-        out[f"base.{key}"] = float(val)
-    for key, val in zip(("vx", "vy", "vz", "wx", "wy", "wz"), (*vel, *w)):
-        out[f"base.{key}"] = float(val)
-    for j in range(model.n):
-        out[f"q[{j + 1}]"] = float(ev.q[7 + j])
-    for j in range(model.n):
-        out[f"dq[{j + 1}]"] = float(ev.v[6 + j])
-    for j in range(model.n):
-        out[f"tau[{j + 1}]"] = float(ev.tau[j])
+    names = _vector_names(model.n)
+    out.update(zip(names["base"], np.concatenate([p, rpy, vel, w]).tolist()))
+    out.update(zip(names["q"], ev.q[7:].tolist()))
+    out.update(zip(names["dq"], ev.v[6:].tolist()))
+    out.update(zip(names["tau"], np.asarray(ev.tau, dtype=float).tolist()))
     com = pin.centerOfMass(pm, data, ev.q, ev.v)
-    vcom = data.vcom[0]
-    for key, val in zip(("x", "y", "z", "vx", "vy", "vz"), (*com, *vcom)):
-        out[f"com.{key}"] = float(val)
+    out.update(zip(names["com"], np.concatenate([com, data.vcom[0]]).tolist()))
     soft = ev.soft
     in_contact = any(r is not None for r in ev.reactions) or (soft is not None and soft.points.shape[0] > 0)
     p_zmp = zmp(model, data, ev) if in_contact else np.full(2, np.nan)
