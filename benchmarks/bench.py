@@ -330,21 +330,30 @@ def bench_b1_b4(fmu_dir: Path, seconds: float, repeat: int, parts: set, mujoco_o
 @contextlib.contextmanager
 def counted_evaluations():
     """Counts the right-hand-side evaluations of every Simulator in this process (the FMUs
-    loaded here use this tree's modules) while the block runs: yields a one-element list."""
+    loaded here use this tree's modules), Python's and the kernel stepper's, while the block
+    runs: yields a one-element list."""
+    from flier_model.kernel.stepper import KernelDOP853
     from flier_model.simulator import Simulator
 
     count = [0]
-    rhs = Simulator._rhs
+    rhs, native_step = Simulator._rhs, KernelDOP853._step_impl
 
     def counted(self, t, y):
         count[0] += 1
         return rhs(self, t, y)
 
-    Simulator._rhs = counted
+    def counted_step(self):  # the kernel's own steps evaluate in C++, not through _rhs
+        before = self.nfev
+        result = native_step(self)
+        if self._extra_ready:
+            count[0] += self.nfev - before
+        return result
+
+    Simulator._rhs, KernelDOP853._step_impl = counted, counted_step
     try:
         yield count
     finally:
-        Simulator._rhs = rhs
+        Simulator._rhs, KernelDOP853._step_impl = rhs, native_step
 
 
 def contact_kernel_times() -> tuple[float, float]:

@@ -258,7 +258,11 @@ class Simulator:
                         support=self.obj.support)
 
     def current(self) -> Evaluation:
-        return self.evaluate(self.t, self.q, self.v)
+        """The evaluation at the current state, for the contact logic (settling, events): the
+        kernel's where it applies (it is the reference's to 1e-12, tests/test_kernel.py), else
+        the reference's."""
+        ev = kernel_evaluate(self, self.t, self.q, self.v)
+        return ev if ev is not None else self.evaluate(self.t, self.q, self.v)
 
     def reached(self) -> Evaluation:
         """The evaluation at the state reached, for outputs: see `_output_evaluation`."""
