@@ -411,3 +411,65 @@ def test_without_a_compiler_the_reference_runs_with_one_warning(monkeypatch):
     assert len(msgs) == 1 and "no C++ compiler" in msgs[0], msgs
     assert sim.__dict__.get("_native_kernel") is False
     assert [e.kind for e in sim.events] == ["impact"]
+
+
+# -- the integrator's inner loop in C++ (kernel/stepper.py) ----------------------------------------
+def _standing_on_a_moving_deck():
+    """The paper humanoid in full-sole contact on a deck moving by a second-order hold (heave,
+    roll and surge with accelerations), its joints off their references: a step whose error
+    control is decided by the dynamics, not by round-off (a free fall's error is round-off)."""
+    from flier_model.objects import ContactObject, SecondOrderHold
+    from flier_model.simulator import Settings, Simulator, place_on_object
+
+    model = paper_humanoid()
+    hold = SecondOrderHold(0.0, (0.3, -0.2, 0.1), (0.05, -0.03, 0.2), (0.4, 0.1, -0.2), (0.1, 0.05, -0.02),
+                           (0.8, -0.5, 1.2), (0.3, -0.4, 0.2))
+    obj = ContactObject(hold)
+    q, v = place_on_object(model, obj, joints=model.q_reference + 0.02, t=0.0)
+    return lambda stepper: Simulator(model, obj, q, v, settings=Settings(stepper=stepper))
+
+
+def test_kernel_stepper_takes_scipys_dop853_step():
+    """One DOP853 step from the same state by the kernel (KernelDOP853) and by scipy with the
+    Python right-hand side: the same step, the next step size to 1e-6 relative (the error
+    estimate is a difference of stage sums about 1/rtol = 1e10 times smaller than the stages, so
+    its round-off is eps / rtol ~ 1e-6 of it; h goes as its -1/8th power: measured 7e-8), the same
+    state and dense output to 1e-12 of the state's scale (round-off of the stages, which the
+    kernel sums in another order)."""
+    from scipy.integrate import DOP853
+
+    from flier_model.kernel.stepper import KernelDOP853
+
+    sim = _standing_on_a_moving_deck()("auto")
+    s = sim.settings
+    y0 = np.concatenate([sim.q, sim.v])
+    native = KernelDOP853(sim, 0.0, y0, np.inf, rtol=s.rtol, atol=s.atol, max_step=s.max_step)
+    assert native._stepper is not None, "the kernel stepper does not apply to a held contact on a hold"
+    ref = DOP853(sim._rhs, 0.0, y0, np.inf, rtol=s.rtol, atol=s.atol, max_step=s.max_step)
+    assert native.h_abs == ref.h_abs  # the first step: scipy's own selection in both
+    for _ in range(3):
+        native.step()
+        ref.step()
+        scale = np.max(np.abs(ref.y)) + 1.0
+        assert native._extra_ready  # the kernel took it
+        assert native.t == ref.t and native.h_abs == pytest.approx(ref.h_abs, rel=1e-6)
+        assert np.max(np.abs(native.y - ref.y)) < 1e-12 * scale
+        tm = 0.5 * (native.t_old + native.t)
+        assert np.max(np.abs(native.dense_output()(tm) - ref.dense_output()(tm))) < 1e-12 * scale
+        native.t, native.y, native.f, native.h_abs = ref.t, ref.y.copy(), ref.f.copy(), ref.h_abs  # step on together
+
+
+def test_kernel_stepper_runs_the_simulation_as_scipy_does():
+    """0.3 s on the moving deck, the kernel's steps against scipy's: the same events, and the
+    same final state to 1e-9 of its scale (the two step sequences differ by round-off)."""
+    runs = {}
+    for stepper in ("python", "auto"):
+        sim = _standing_on_a_moving_deck()(stepper)
+        sim.advance(0.3)
+        runs[stepper] = sim
+    a, b = runs["python"], runs["auto"]
+    assert [(e.kind, e.sole) for e in a.events] == [(e.kind, e.sole) for e in b.events]
+    assert all(abs(x.t - y.t) < 1e-9 for x, y in zip(a.events, b.events))
+    scale = np.max(np.abs(np.concatenate([a.q, a.v]))) + 1.0
+    assert np.max(np.abs(np.concatenate([a.q - b.q, a.v - b.v]))) < 1e-9 * scale
+    assert b._segment.solver._stepper is not None and a._segment.solver._stepper is None
