@@ -212,6 +212,17 @@ class ShipDeck(PlatformCore):
         c = self._components
         return float(np.sum(c["amp"] * np.cos(c["omega"] * t + c["phase"])))
 
+    def motions(self, t) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Heave (m), roll and pitch (rad), each with its first and second time derivative, at
+        the times t (s, an array): the same sums `signals` evaluates one instant at a time, for
+        the operability estimators (co_sim/operability.py) that need whole records."""
+        c = self._components
+        t = np.asarray(t, dtype=float)
+        phase = np.exp(1j * (np.multiply.outer(t, c["omega"]) + c["phase"]))
+        w = c["omega"]
+        return {key: ((phase @ c[key]).real, (phase @ (1j * w * c[key])).real, (phase @ (-w * w * c[key])).real)
+                for key in ("heave", "roll", "pitch")}
+
     def _dof(self, key: str, t: float):
         c = self._components
         z = c[key] * np.exp(1j * (c["omega"] * t + c["phase"]))

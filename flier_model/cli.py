@@ -5,6 +5,7 @@
     flier build --urdf FILE --sole NAME:LINK[:LENGTH:WIDTH[:X,Y,Z]][:rpy=R,P,Y|:normal=AXIS] ...
                 [--srdf FILE [--posture NAME]] [--height M] [--support N]
     flier cosim co_sim/cases/NAME.toml [--out DIR] [--stop-time S]
+    flier mii CASE.toml [--out DIR] [--minutes M]    MIIs of a person at a deck point, next to Graham's
     flier export-urdf MODEL FILE
     flier verify [--out DIR]                       the Sec. 6 semi-inverse ZMP check
     flier plot RESULT [--out DIR]                  every figure of a result directory
@@ -111,6 +112,21 @@ def _cosim(args) -> int:
     return 0 if result.completed else 3
 
 
+def _mii(args) -> int:
+    from co_sim.mii import load_mii_case, run_mii, summary_lines, write_report
+    case = load_mii_case(args.case)
+    if args.minutes is not None:
+        if not args.minutes > 0:
+            raise ValueError(f"--minutes must be > 0, got {args.minutes}")
+        case.duration = 60.0 * args.minutes
+    report = run_mii(case, progress=False if args.quiet else None)
+    for line in summary_lines(report):
+        print(line)
+    for name, path in write_report(report, args.out or f"results/mii/{case.name}").items():
+        print(f"  {name}: {path}")
+    return 0
+
+
 def _export_urdf(args) -> int:
     from .models import load_model
     model = load_model(args.model)
@@ -171,6 +187,11 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--out", help="output directory (default results/cosim/NAME)")
     c.add_argument("--stop-time", type=float, default=None, help="override the case's stop time, s")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
+    m = sub.add_parser("mii", help="count MIIs of a person at a ship's deck point, next to Graham's estimator")
+    m.add_argument("case", help="an MII case file (TOML; co_sim/cases/mii_*.toml)")
+    m.add_argument("--out", help="output directory (default results/mii/NAME)")
+    m.add_argument("--minutes", type=float, default=None, help="override the case's minutes of sea")
+    m.add_argument("--quiet", action="store_true", help="no progress bar")
     e = sub.add_parser("export-urdf", help="write a built-in model as URDF")
     e.add_argument("model", help="paper_humanoid, bioloid or talos_reduced")
     e.add_argument("file")
@@ -183,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("result")
     r.add_argument("--out", help="HTML file (default RESULT/report.html)")
     args = parser.parse_args(argv)
-    commands = {"simulate": _simulate, "build": _build, "cosim": _cosim, "export-urdf": _export_urdf,
+    commands = {"simulate": _simulate, "build": _build, "cosim": _cosim, "mii": _mii, "export-urdf": _export_urdf,
                 "verify": _verify, "plot": _plot, "report": _report}
     try:
         return commands[args.command](args)

@@ -1,0 +1,401 @@
+"""Motion Induced Interruptions counted on a simulated person, next to Graham's estimator.
+
+`flier mii CASE.toml` runs one ship case: a deck point of ShipDeck in a sea state and heading
+for some minutes, a person standing there (`block`: the stiff rigid block of Graham's person,
+simulated by the library; `humanoid`: Flier.fmu through the co-simulation master), and counts
+
+- tipping MIIs: the onsets of losing full support, where every touching sole was FULL and one
+  leaves FULL contact (onto an edge or a corner, or off the deck). For rigid soles that is
+  also where the support polygon's CoP margin reaches zero: the CoP of the whole body lies on
+  the hull of the soles only where each sole's CoP lies on that boundary, i.e. on its edge;
+- sliding MIIs: the onsets of slipping, where no sole slipped and one starts to (`<sole>.slip`
+  going 1);
+
+with their times and per minute, next to Graham's tipping crossings (co_sim/operability.py)
+of the same deck motion at the same point.
+
+After a fall [choice]: the rigid block is re-stood (placed back in full contact, moving with
+the deck) as soon as the deck lets it stand (its exact criterion back inside l/h), and the
+count goes on: Graham's count assumes every interruption ends with the person standing again.
+A block has fallen when its mass centre is past the edge it pivots on (seen along the deck
+normal: beyond it gravity alone keeps it going). The humanoid is not re-stood: its count stops
+at the first `fallen` = 1 and the rates are per minute of the time it stood, which the run
+reports.
+"""
+from __future__ import annotations
+
+import csv
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from flier_model.contact import Character
+from flier_model.results import Progress
+
+from .operability import (SEA_STATES, Crossing, ShipDeckMotion, StandingBlock, block_crossings, block_ratios,
+                          graham_crossings, graham_ratios, operability_step, per_minute, sea_state, ship_deck)
+
+EDGE_SIDES = {"front": "forward", "rear": "aft", "left": "port", "right": "starboard"}
+SIMULATION_RTOL = 1e-8  # [choice] the block's integration: its tip times move by < 1e-9 s from rtol 1e-10
+PERSONS = ("block", "humanoid")
+HUMANOID_TEMPLATE = Path(__file__).resolve().parent / "cases" / "ship_sea_state_5.toml"
+
+
+@dataclass(frozen=True)
+class Mii:
+    """One interruption: time (s), kind (tip, slide, fall), and where (a side or a sole)."""
+
+    t: float
+    kind: str
+    where: str
+
+
+@dataclass
+class MiiRun:
+    """The simulated MIIs of one run and the time they were counted over."""
+
+    miis: list[Mii]
+    observed: float             # s of standing the counts are over
+    duration: float             # s asked for
+    note: str = ""
+    restands: list[float] = field(default_factory=list)
+
+    def count(self, kind: str) -> int:
+        return sum(1 for m in self.miis if m.kind == kind)
+
+    def rate(self, kind: str) -> float:
+        return per_minute(self.count(kind), self.observed)
+
+
+# -- the counter from a flier's outputs ------------------------------------------------------
+
+def count_from_outputs(columns: list[str], rows: list[list], *, prefix: str = "", soles=("right_foot", "left_foot")
+                       ) -> MiiRun:
+    """MIIs from a flier's sampled outputs (Flier.fmu's, through the master: `columns` names
+    them as `prefix + variable`): tipping onsets where every touching sole was FULL and one
+    leaves it, sliding onsets where no sole slipped and one does, at the flier's exact event
+    time when it reports one inside the step (`event.time`), else at the sample. The count
+    stops at the first sample with `fallen` = 1."""
+    index = {name: i for i, name in enumerate(columns)}
+    need = [f"{prefix}{s}.{k}" for s in soles for k in ("contact", "slip")]
+    missing = [n for n in need if n not in index]
+    if missing:
+        raise ValueError(f"the outputs have no {', '.join(missing)}: count_from_outputs needs each sole's contact "
+                         "and slip (Flier.fmu's outputs)")
+    contact = [index[f"{prefix}{s}.contact"] for s in soles]
+    slip = [index[f"{prefix}{s}.slip"] for s in soles]
+    fallen = index.get(prefix + "fallen")
+    clock = index.get(prefix + "event.time")
+
+    def full(row):
+        touching = [int(row[i]) for i in contact if int(row[i]) != Character.NONE]
+        return bool(touching) and all(c == Character.FULL for c in touching) and len(touching) == len(contact)
+
+    def slipping(row):
+        return any(int(row[i]) == 1 for i in slip)
+
+    miis, observed, note = [], rows[-1][0] - rows[0][0], ""
+    for before, after in zip(rows[:-1], rows[1:]):
+        t = after[0]
+        if clock is not None and before[0] < after[clock] <= after[0]:
+            t = after[clock]
+        if full(before) and not full(after):
+            left = [s for s, i in zip(soles, contact) if int(after[i]) != Character.FULL]
+            miis.append(Mii(t, "tip", "+".join(f"{s} {Character(int(after[index[f'{prefix}{s}.contact']])).name}"
+                                              for s in left)))
+        if not slipping(before) and slipping(after):
+            miis.append(Mii(t, "slide", "+".join(s for s, i in zip(soles, slip) if int(after[i]) == 1)))
+        if fallen is not None and int(after[fallen]) == 1:
+            miis.append(Mii(after[0], "fall", "body"))
+            observed = after[0] - rows[0][0]
+            note = f"fell at t = {after[0]:.2f} s: counted over the {observed:.1f} s it stood"
+            break
+    return MiiRun(miis, observed, rows[-1][0] - rows[0][0], note)
+
+
+# -- the rigid block, simulated --------------------------------------------------------------
+
+def simulate_block(ship, block: StandingBlock, duration: float, *, progress: bool | None = None) -> MiiRun:
+    """The rigid block (no joints, no controller, no-slip sole) standing on ShipDeck's deck
+    point for `duration` s, simulated by the library on the exact deck motion
+    (`ShipDeckMotion`); re-stood after each fall (module docstring)."""
+    from flier_model.models import rigid_box
+    from flier_model.objects import ContactObject
+    from flier_model.simulator import Settings, Simulator, place_on_object
+
+    box = rigid_box(length=2 * block.half_length, width=2 * block.half_width, height=2 * block.height,
+                    mass=block.mass)
+    obj = ContactObject(ShipDeckMotion(ship))
+    settings = Settings(rtol=SIMULATION_RTOL, atol=SIMULATION_RTOL / 10)
+    lx, ly = block.half_length, block.half_width
+
+    def past_the_edge(ev):  # > 0 while the mass centre is over the sole's place on the deck
+        g = ev.obj.to_object(ev.q[:3])
+        return min(lx - abs(g[0]), ly - abs(g[1]))
+
+    bar = Progress(duration, label="block", enabled=progress)
+    miis, restands, t, note = [], [], 0.0, ""
+    step = operability_step(ship)
+    while t < duration:
+        q, v = place_on_object(box, obj, height=0.0, t=t)
+        sim = Simulator(box, obj, q, v, t=t, settings=settings)
+        ticks = np.arange(math.floor(t) + 1.0, duration, 1.0)
+        sim.advance(duration, stop=past_the_edge, sample_times=ticks, on_sample=lambda ev: bar.update(ev.t))
+        for e in sim.events:
+            if e.before == Character.FULL and e.after != Character.FULL:
+                where = e.detail.get("edge") or e.detail.get("corner") or e.after.name
+                miis.append(Mii(e.t, "tip", EDGE_SIDES.get(where, where)))
+        if sim.t >= duration:
+            break
+        if sim.stop_reason not in (None, "stop condition"):
+            note += f" the simulation stopped at {sim.t:.3f} s ({sim.stop_reason}); re-stood;"
+        else:
+            miis.append(Mii(sim.t, "fall", "body"))
+        t = _can_stand(ship, block, sim.t, duration, step)
+        restands.append(t)
+        bar.update(t)
+    bar.close()
+    return MiiRun(miis, duration, duration, note.strip(), restands)
+
+
+def _can_stand(ship, block: StandingBlock, t: float, duration: float, step: float) -> float:
+    """The first time from t on (s) at which the block's exact criterion is inside l/h on both
+    axes, to the sampling step (a block stood up beyond it would tip at once)."""
+    limits = block.thresholds
+    while t < duration:
+        grid = t + step * np.arange(1, 201)
+        r = block_ratios(ship, grid, block)
+        inside = (np.abs(r["lateral"]) < limits["lateral"]) & (np.abs(r["longitudinal"]) < limits["longitudinal"])
+        ok = np.nonzero(inside)[0]
+        if ok.size:
+            return float(grid[ok[0]])
+        t = float(grid[-1])
+    return duration
+
+
+# -- cases -----------------------------------------------------------------------------------
+
+CASE_KEYS = {"description": str, "minutes": (int, float), "sea_state": int, "Hs": (int, float),
+             "Tp": (int, float), "heading_deg": (int, float), "seed": int, "deck": dict, "ship": dict,
+             "person": dict}
+DECK_KEYS = ("x", "y", "z")
+PERSON_KEYS = {"model": str, "height": (int, float), "half_width": (int, float), "half_length": (int, float),
+               "mass": (int, float), "fmu": str, "step": (int, float)}
+
+
+@dataclass
+class MiiCase:
+    """A checked ship case: ShipDeck's parameters, the duration and the person."""
+
+    name: str
+    description: str
+    duration: float
+    ship_parameters: dict
+    person: str
+    block: StandingBlock
+    fmu: Path | None
+    step: float
+
+
+def load_mii_case(path) -> MiiCase:
+    """Read and check an MII case file (TOML); ValueError `file: what is wrong; the fix`."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"case file {str(path)!r} does not exist")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    return mii_case(data, name=path.stem, where=str(path), folder=path.parent)
+
+
+def mii_case(data: dict, *, name: str = "case", where: str = "case", folder: Path = Path(".")) -> MiiCase:
+    """Check an MII case given as a dict (what a case file reads)."""
+    def fail(message):
+        return ValueError(f"{where}: {message}")
+
+    def check_types(table: dict, allowed: dict, label: str):
+        for key, value in table.items():
+            if key not in allowed:
+                raise fail(f"unknown key {label}{key!r}; allowed: {', '.join(allowed)}")
+            if not isinstance(value, allowed[key]) or isinstance(value, bool):
+                kinds = allowed[key] if isinstance(allowed[key], tuple) else (allowed[key],)
+                raise fail(f"{label}{key} = {value!r} must be {' or '.join(k.__name__ for k in kinds)}")
+            if isinstance(value, float) and not math.isfinite(value):
+                raise fail(f"{label}{key} = {value} must be finite")
+
+    check_types(data, CASE_KEYS, "")
+    if "minutes" not in data or not data["minutes"] > 0:
+        raise fail("minutes (of sea, > 0) is required, e.g. minutes = 10")
+    if "heading_deg" not in data:
+        raise fail("heading_deg is required (degrees: 0 head seas, 90 beam seas, 180 following seas)")
+    if "sea_state" in data:
+        if "Hs" in data or "Tp" in data:
+            raise fail("give sea_state or Hs and Tp, not both")
+        st = sea_state(data["sea_state"])
+        hs, tp = st.hs, st.tp
+    elif "Hs" in data and "Tp" in data:
+        hs, tp = float(data["Hs"]), float(data["Tp"])
+    else:
+        raise fail(f"give sea_state (one of {sorted(SEA_STATES)}) or both Hs (m) and Tp (s)")
+    deck = data.get("deck", {})
+    check_types(deck, {k: (int, float) for k in DECK_KEYS}, "deck.")
+    ship = data.get("ship", {})
+    for key in ship:
+        if key in ("Hs", "Tp", "heading", "seed") or key.startswith("deck."):
+            raise fail(f"ship.{key} is set by the case's own keys (sea_state or Hs/Tp, heading_deg, seed, [deck])")
+    params = {**ship, "Hs": hs, "Tp": tp, "heading": math.radians(data["heading_deg"]),
+              "seed": data.get("seed", 1), **{f"deck.{k}": v for k, v in deck.items()}}
+    try:
+        ship_deck(params)
+    except ValueError as exc:
+        raise fail(f"{exc}") from None
+    person = data.get("person", {})
+    check_types(person, PERSON_KEYS, "person.")
+    model = person.get("model", "block")
+    if model not in PERSONS:
+        raise fail(f"person.model = {model!r}: choose one of {', '.join(PERSONS)}")
+    geometry = {k: float(person[k]) for k in ("height", "half_width", "half_length", "mass") if k in person}
+    try:
+        block = StandingBlock(**geometry)
+    except ValueError as exc:
+        raise fail(str(exc)) from None
+    fmu = None
+    if model == "humanoid":
+        if geometry:
+            raise fail(f"person.{next(iter(geometry))} is the block's; the humanoid is Flier.fmu's paper humanoid")
+        fmu = Path(person.get("fmu", "../../build/Flier.fmu"))
+        tried = [folder / fmu, Path.cwd() / fmu] if not fmu.is_absolute() else [fmu]
+        found = [p for p in tried if p.is_file()]
+        if not found:
+            raise fail(f"person.fmu: no file at {', '.join(str(p) for p in tried)} (build it: flier build)")
+        fmu = found[0].resolve()
+    step = float(person.get("step", 0.01))
+    if not step > 0:
+        raise fail(f"person.step = {step} must be > 0 s")
+    return MiiCase(name, data.get("description", ""), 60.0 * float(data["minutes"]), params, model, block, fmu, step)
+
+
+def simulate_humanoid(case: MiiCase, *, progress: bool | None = None) -> MiiRun:
+    """The paper humanoid standing at the deck point (Flier.fmu and ShipDeck.fmu through the
+    master, the ship case's posture, stiffened gains and friction), counted from its outputs."""
+    from .master import load_case, run_case
+    template = load_case(HUMANOID_TEMPLATE)
+    ship_spec, flier_spec = template["fmu"]
+    ship_spec["parameters"].update(case.ship_parameters)
+    flier_spec["path"] = str(case.fmu)
+    template["stop_time"], template["step"] = case.duration, case.step
+    result = run_case(template, progress=progress)
+    run = count_from_outputs(result.columns, result.rows, prefix="flier.")
+    if not result.completed:
+        run.note = (run.note + " " + result.message).strip()
+        run.observed = min(run.observed, result.rows[-1][0])
+    return run
+
+
+@dataclass
+class MiiReport:
+    """A case's simulated MIIs next to Graham's crossings and the block's exact crossings."""
+
+    case: MiiCase
+    simulated: MiiRun
+    graham: list[Crossing]
+    exact: list[Crossing]
+
+    def table(self) -> list[dict]:
+        rows = [{"t": m.t, "source": f"simulated {self.case.person}", "kind": m.kind, "where": m.where}
+                for m in self.simulated.miis]
+        rows += [{"t": c.t, "source": "graham", "kind": "tip", "where": c.side} for c in self.graham]
+        rows += [{"t": c.t, "source": "exact block criterion", "kind": "tip", "where": c.side} for c in self.exact]
+        return sorted(rows, key=lambda r: r["t"])
+
+
+def run_mii(case: MiiCase, *, progress: bool | None = None) -> MiiReport:
+    """Simulate the case's person and evaluate Graham's estimator on the same deck motion."""
+    ship = ship_deck(case.ship_parameters)
+    graham = graham_crossings(ship, case.duration, height=case.block.height if case.person == "block" else 0.91,
+                              lateral=case.block.thresholds["lateral"],
+                              longitudinal=case.block.thresholds["longitudinal"])
+    exact = block_crossings(ship, case.duration, case.block)
+    simulated = (simulate_block(ship, case.block, case.duration, progress=progress) if case.person == "block"
+                 else simulate_humanoid(case, progress=progress))
+    return MiiReport(case, simulated, graham, exact)
+
+
+def write_report(report: MiiReport, out_dir) -> dict[str, Path]:
+    """mii.csv (every MII: time, source, kind, side or sole) and mii.png (deck motion, the
+    tipping ratios against l/h, the MII marks) into out_dir."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"plot": out / "mii.png", "table": out / "mii.csv"}
+    _plot(report, paths["plot"])
+    with open(paths["table"], "w", newline="") as fh:
+        w = csv.DictWriter(fh, ["t", "source", "kind", "where"])
+        w.writeheader()
+        for row in report.table():
+            w.writerow({**row, "t": f"{row['t']:.9f}"})
+    return paths
+
+
+def _plot(report: MiiReport, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    case = report.case
+    ship = ship_deck(case.ship_parameters)
+    t = np.arange(0.0, case.duration, operability_step(ship) / 2)
+    from .operability import deck_motion
+    m = deck_motion(ship, t)
+    g = graham_ratios(ship, t, height=case.block.height)
+    ex = block_ratios(ship, t, case.block)
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(11, 8))
+    axes[0].plot(t, np.degrees(m.roll), label="roll (port up)")
+    axes[0].plot(t, np.degrees(m.pitch), label="pitch (bow down)")
+    axes[0].set_ylabel("deg")
+    axes[0].legend(loc="upper right")
+    axes[0].set_title(f"{case.name}: Hs {case.ship_parameters['Hs']} m, Tp {case.ship_parameters['Tp']} s, "
+                      f"heading {math.degrees(case.ship_parameters['heading']):.0f} deg; person: {case.person}")
+    for ax, axis in zip(axes[1:], ("lateral", "longitudinal")):
+        c = case.block.thresholds[axis]
+        ax.plot(t, g[axis], lw=0.8, label="Graham")
+        ax.plot(t, ex[axis], lw=0.8, ls="--", label="exact, rigid block")
+        for s in (c, -c):
+            ax.axhline(s, color="k", lw=0.6)
+        marks = [mi for mi in report.simulated.miis if mi.kind == "tip"
+                 and (mi.where in ("port", "starboard")) == (axis == "lateral")]
+        ax.plot([mi.t for mi in marks], [c if mi.where in ("starboard", "aft") else -c for mi in marks], "rv",
+                label=f"simulated tip ({case.person})")
+        falls = [mi.t for mi in report.simulated.miis if mi.kind == "fall"]
+        slides = [mi.t for mi in report.simulated.miis if mi.kind == "slide"]
+        ax.plot(falls, [0.0] * len(falls), "kx", label="fall")
+        if slides:
+            ax.plot(slides, [0.0] * len(slides), "g^", label="slide")
+        ax.set_ylabel(f"{axis} force ratio")
+        ax.legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("t (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def summary_lines(report: MiiReport) -> list[str]:
+    """What `flier mii` prints: both counts side by side, then the times."""
+    run, minutes = report.simulated, report.case.duration / 60.0
+    lines = [f"{report.case.name}: {minutes:g} min, Hs {report.case.ship_parameters['Hs']} m, "
+             f"Tp {report.case.ship_parameters['Tp']} s, heading "
+             f"{math.degrees(report.case.ship_parameters['heading']):.0f} deg, person {report.case.person}",
+             f"  {'':28s} {'count':>6s} {'per min':>8s}",
+             f"  {'simulated tipping MIIs':28s} {run.count('tip'):6d} {run.rate('tip'):8.2f}",
+             f"  {'simulated sliding MIIs':28s} {run.count('slide'):6d} {run.rate('slide'):8.2f}",
+             f"  {'simulated falls':28s} {run.count('fall'):6d} {run.rate('fall'):8.2f}",
+             f"  {'Graham tipping MIIs':28s} {len(report.graham):6d} {per_minute(len(report.graham), report.case.duration):8.2f}",
+             f"  {'exact block criterion':28s} {len(report.exact):6d} {per_minute(len(report.exact), report.case.duration):8.2f}"]
+    if run.note:
+        lines.append(f"  note: {run.note}")
+    lines.append("  simulated: " + ", ".join(f"{m.kind} {m.where} {m.t:.3f} s" for m in run.miis))
+    lines.append("  Graham:    " + ", ".join(f"{c.side} {c.t:.3f} s" for c in report.graham))
+    return lines
