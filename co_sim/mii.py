@@ -61,7 +61,7 @@ class MiiRun:
     observed: float             # s of standing the counts are over
     duration: float             # s asked for
     note: str = ""
-    restands: list[float] = field(default_factory=list)
+    stands: list[float] = field(default_factory=list)  # s: when the block was stood up (first, then after falls)
 
     def count(self, kind: str) -> int:
         return sum(1 for m in self.miis if m.kind == kind)
@@ -137,9 +137,11 @@ def simulate_block(ship, block: StandingBlock, duration: float, *, progress: boo
         return min(lx - abs(g[0]), ly - abs(g[1]))
 
     bar = Progress(duration, label="block", enabled=progress)
-    miis, restands, t, note = [], [], 0.0, ""
+    miis, stands, note = [], [], ""
     step = operability_step(ship)
+    t = _can_stand(ship, block, 0.0, duration, step)
     while t < duration:
+        stands.append(t)
         q, v = place_on_object(box, obj, height=0.0, t=t)
         sim = Simulator(box, obj, q, v, t=t, settings=settings)
         ticks = np.arange(math.floor(t) + 1.0, duration, 1.0)
@@ -155,10 +157,9 @@ def simulate_block(ship, block: StandingBlock, duration: float, *, progress: boo
         else:
             miis.append(Mii(sim.t, "fall", "body"))
         t = _can_stand(ship, block, sim.t, duration, step)
-        restands.append(t)
         bar.update(t)
     bar.close()
-    return MiiRun(miis, duration, duration, note.strip(), restands)
+    return MiiRun(miis, duration, duration, note.strip(), stands)
 
 
 def _can_stand(ship, block: StandingBlock, t: float, duration: float, step: float) -> float:
@@ -166,13 +167,13 @@ def _can_stand(ship, block: StandingBlock, t: float, duration: float, step: floa
     axes, to the sampling step (a block stood up beyond it would tip at once)."""
     limits = block.thresholds
     while t < duration:
-        grid = t + step * np.arange(1, 201)
+        grid = t + step * np.arange(0, 200)
         r = block_ratios(ship, grid, block)
         inside = (np.abs(r["lateral"]) < limits["lateral"]) & (np.abs(r["longitudinal"]) < limits["longitudinal"])
         ok = np.nonzero(inside)[0]
         if ok.size:
             return float(grid[ok[0]])
-        t = float(grid[-1])
+        t = float(grid[-1]) + step
     return duration
 
 

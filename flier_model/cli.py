@@ -6,6 +6,7 @@
                 [--srdf FILE [--posture NAME]] [--height M] [--support N]
     flier cosim co_sim/cases/NAME.toml [--out DIR] [--stop-time S]
     flier mii CASE.toml [--out DIR] [--minutes M]    MIIs of a person at a deck point, next to Graham's
+    flier sweep SWEEP.toml [--out DIR] [--serial]     a grid of MII cases on Dask
     flier export-urdf MODEL FILE
     flier verify [--out DIR]                       the Sec. 6 semi-inverse ZMP check
     flier plot RESULT [--out DIR]                  every figure of a result directory
@@ -127,6 +128,20 @@ def _mii(args) -> int:
     return 0
 
 
+def _sweep(args) -> int:
+    from co_sim.sweep import load_sweep, run_sweep, write_sweep
+    sweep = load_sweep(args.case)
+    rows = run_sweep(sweep, progress=False if args.quiet else None, serial=args.serial)
+    failed = [r for r in rows if r.get("status") != "ok"]
+    for r in failed:
+        print(f"  failed: sea_state {r['sea_state']}, heading {r['heading_deg']} deg, seed {r['seed']}, "
+              f"person {r['person']}, deck {r.get('deck.x')}, {r.get('deck.y')}, {r.get('deck.z')}: {r['error']}")
+    print(f"{args.case}: {len(rows)} runs, {len(rows) - len(failed)} ok, {len(failed)} failed")
+    for name, path in write_sweep(rows, args.out or f"results/sweep/{Path(args.case).stem}").items():
+        print(f"  {name}: {path}")
+    return 0 if not failed else 3
+
+
 def _export_urdf(args) -> int:
     from .models import load_model
     model = load_model(args.model)
@@ -192,6 +207,11 @@ def main(argv: list[str] | None = None) -> int:
     m.add_argument("--out", help="output directory (default results/mii/NAME)")
     m.add_argument("--minutes", type=float, default=None, help="override the case's minutes of sea")
     m.add_argument("--quiet", action="store_true", help="no progress bar")
+    w = sub.add_parser("sweep", help="run a grid of MII cases (sea states, headings, deck points, seeds, persons) on Dask")
+    w.add_argument("case", help="a sweep file (TOML; co_sim/sweeps/*.toml)")
+    w.add_argument("--out", help="output directory (default results/sweep/NAME)")
+    w.add_argument("--serial", action="store_true", help="run in this process, without Dask")
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
     e = sub.add_parser("export-urdf", help="write a built-in model as URDF")
     e.add_argument("model", help="paper_humanoid, bioloid or talos_reduced")
     e.add_argument("file")
@@ -204,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("result")
     r.add_argument("--out", help="HTML file (default RESULT/report.html)")
     args = parser.parse_args(argv)
-    commands = {"simulate": _simulate, "build": _build, "cosim": _cosim, "mii": _mii, "export-urdf": _export_urdf,
+    commands = {"simulate": _simulate, "build": _build, "cosim": _cosim, "mii": _mii, "sweep": _sweep, "export-urdf": _export_urdf,
                 "verify": _verify, "plot": _plot, "report": _report}
     try:
         return commands[args.command](args)

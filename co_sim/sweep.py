@@ -1,0 +1,199 @@
+"""Operability sweeps on Dask: `flier sweep SWEEP.toml`.
+
+A sweep file names a grid, and every point of it is one MII case (co_sim/mii.py) run on a Dask
+worker: sea states x headings x deck points x wave seeds x persons.
+
+    minutes = 10.0                  # of sea per run
+    sea_states = [3, 4, 5, 6]       # NATO STANAG 4154 table (co_sim/operability.py)
+    headings_deg = [0, 45, 90]      # 0 head seas, 90 beam seas
+    seeds = [7]
+    persons = ["block"]             # "block" and/or "humanoid" (Flier.fmu: slow)
+    decks = [{ x = 10.0, y = 3.0, z = 2.0 }]   # deck points, ship axes from the motion centre, m
+    workers = 2                     # a LocalCluster of that many processes (the default)
+    # scheduler = "tcp://host:8786" # or the address of a running Dask scheduler
+    # [ship]                        # further ShipDeck parameters for every run (roll.period, ...)
+
+The results are one table (`sweep.csv`, and `sweep.parquet` when pyarrow is installed): a row
+per run with its parameters, the simulated and Graham MIIs per minute, the wall time, and
+`status` ok or failed with the error; a failed run does not stop the sweep. `sweep.png` is a
+polar plot of MIIs per minute against heading, one curve per sea state.
+"""
+from __future__ import annotations
+
+import csv
+import itertools
+import math
+import time
+import tomllib
+import traceback
+from pathlib import Path
+
+from tqdm import tqdm
+
+SWEEP_KEYS = {"minutes": (int, float), "sea_states": list, "headings_deg": list, "seeds": list, "persons": list,
+              "decks": list, "workers": int, "scheduler": str, "ship": dict, "description": str}
+COLUMNS = ["sea_state", "heading_deg", "seed", "person", "deck.x", "deck.y", "deck.z", "minutes", "status",
+           "simulated_tips_per_min", "simulated_slides_per_min", "simulated_falls_per_min", "graham_per_min",
+           "exact_block_per_min", "observed_s", "wall_s", "note", "error"]
+
+
+def load_sweep(path) -> dict:
+    """Read and check a sweep file; ValueError `file: what is wrong; the fix`."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"sweep file {str(path)!r} does not exist")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    return check_sweep(data, where=str(path))
+
+
+def check_sweep(data: dict, *, where: str = "sweep") -> dict:
+    """The sweep with its defaults, every grid value checked (as an MII case would be)."""
+    from .mii import mii_case
+    for key, value in data.items():
+        if key not in SWEEP_KEYS:
+            raise ValueError(f"{where}: unknown key {key!r}; allowed: {', '.join(SWEEP_KEYS)}")
+        if not isinstance(value, SWEEP_KEYS[key]) or isinstance(value, bool):
+            raise ValueError(f"{where}: {key} = {value!r} has the wrong type")
+    sweep = {"minutes": 10.0, "sea_states": [5], "headings_deg": [0.0, 45.0, 90.0], "seeds": [1],
+             "persons": ["block"], "decks": [{"x": 10.0, "y": 3.0, "z": 2.0}], "workers": 2, "ship": {}, **data}
+    for key in ("sea_states", "headings_deg", "seeds", "persons", "decks"):
+        if not sweep[key]:
+            raise ValueError(f"{where}: {key} is empty; give at least one value")
+    if sweep["workers"] < 1:
+        raise ValueError(f"{where}: workers = {sweep['workers']} must be >= 1")
+    for point in grid(sweep):  # every point must make a valid case before any runs
+        try:
+            mii_case(case_of(point, sweep), where=f"{where} point {point}")
+        except ValueError as exc:
+            raise ValueError(str(exc)) from None
+    sweep["_where"] = where
+    return sweep
+
+
+def grid(sweep: dict) -> list[dict]:
+    """The sweep's points: every combination, in a stable order."""
+    keys = ("sea_state", "heading_deg", "seed", "person", "deck")
+    values = (sweep["sea_states"], sweep["headings_deg"], sweep["seeds"], sweep["persons"], sweep["decks"])
+    return [dict(zip(keys, combo)) for combo in itertools.product(*values)]
+
+
+def case_of(point: dict, sweep: dict) -> dict:
+    """The MII case (as a case file reads) of one point of the sweep."""
+    return {"minutes": sweep["minutes"], "sea_state": point["sea_state"], "heading_deg": point["heading_deg"],
+            "seed": point["seed"], "deck": point["deck"], "ship": sweep["ship"], "person": {"model": point["person"]}}
+
+
+def run_point(point: dict, sweep: dict) -> dict:
+    """One run of the sweep; never raises: a failure is a row with status `failed` and the error."""
+    from .mii import mii_case, run_mii
+    from .operability import per_minute
+    row = {"sea_state": point["sea_state"], "heading_deg": point["heading_deg"], "seed": point["seed"],
+           "person": point["person"], **{f"deck.{k}": v for k, v in point["deck"].items()},
+           "minutes": sweep["minutes"]}
+    start = time.perf_counter()
+    try:
+        report = run_mii(mii_case(case_of(point, sweep)), progress=False)
+        run, seconds = report.simulated, report.case.duration
+        row.update(status="ok", simulated_tips_per_min=run.rate("tip"), simulated_slides_per_min=run.rate("slide"),
+                   simulated_falls_per_min=run.rate("fall"), graham_per_min=per_minute(len(report.graham), seconds),
+                   exact_block_per_min=per_minute(len(report.exact), seconds), observed_s=run.observed,
+                   note=run.note, error="")
+    except Exception as exc:  # a failed run is reported with its parameters; the sweep goes on
+        row.update(status="failed", error=f"{type(exc).__name__}: {exc}",
+                   note=traceback.format_exc(limit=3).splitlines()[-1])
+    row["wall_s"] = time.perf_counter() - start
+    return row
+
+
+def run_sweep(sweep: dict, *, progress: bool | None = None, serial: bool = False) -> list[dict]:
+    """Run every point: on a LocalCluster of `workers` processes, or on the Dask scheduler at
+    `scheduler`, or in this process with serial=True. Rows come back in grid order."""
+    points = grid(sweep)
+    bar = tqdm(total=len(points), desc="sweep", unit="run", disable=progress is False)
+    rows: list[dict | None] = [None] * len(points)
+    if serial:
+        for i, p in enumerate(points):
+            rows[i] = run_point(p, sweep)
+            bar.update(1)
+        bar.close()
+        return rows
+    from dask.distributed import Client, LocalCluster, as_completed
+    cluster = None
+    if sweep.get("scheduler"):
+        client = Client(sweep["scheduler"], timeout="30s")
+    else:
+        cluster = LocalCluster(n_workers=sweep["workers"], threads_per_worker=1, processes=True,
+                               dashboard_address=":0")
+        client = Client(cluster)
+    try:
+        futures = {client.submit(run_point, p, sweep, pure=False): i for i, p in enumerate(points)}
+        for future in as_completed(futures):
+            i = futures[future]
+            try:
+                rows[i] = future.result()
+            except Exception as exc:  # the worker itself died: still a row with the parameters
+                rows[i] = {**grid(sweep)[i], "status": "failed", "error": f"{type(exc).__name__}: {exc}"}
+            bar.update(1)
+    finally:
+        bar.close()
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return rows
+
+
+def write_sweep(rows: list[dict], out_dir) -> dict[str, Path]:
+    """sweep.png (polar: MIIs per minute against heading), sweep.csv, and sweep.parquet when
+    pyarrow is installed."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"plot": out / "sweep.png", "table": out / "sweep.csv"}
+    polar_plot(rows, paths["plot"])
+    with open(paths["table"], "w", newline="") as fh:
+        w = csv.DictWriter(fh, COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        for row in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return paths
+    paths["parquet"] = out / "sweep.parquet"
+    pq.write_table(pa.Table.from_pylist([{k: r.get(k) for k in COLUMNS} for r in rows]), paths["parquet"])
+    return paths
+
+
+def polar_plot(rows: list[dict], path: Path) -> None:
+    """MIIs per minute against heading (0 head seas at the top, beam seas at 90 deg), one curve
+    per sea state: the simulated tips solid, Graham's dashed (the first seed, person, deck
+    point of each; the mean over the others)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(7, 7))
+    ax = fig.add_subplot(projection="polar")
+    ax.set_theta_zero_location("N")
+    ax.set_theta_direction(-1)
+    ok = [r for r in rows if r.get("status") == "ok"]
+    for k, ss in enumerate(sorted({r["sea_state"] for r in ok})):
+        color = f"C{k}"
+        for key, style, label in (("simulated_tips_per_min", "-o", "simulated"), ("graham_per_min", "--s", "Graham")):
+            by_heading = {}
+            for r in ok:
+                if r["sea_state"] == ss:
+                    by_heading.setdefault(r["heading_deg"], []).append(r[key])
+            h = sorted(by_heading)
+            ax.plot([math.radians(x) for x in h], [sum(by_heading[x]) / len(by_heading[x]) for x in h], style,
+                    color=color, label=f"SS{ss} {label}", ms=4)
+    ax.set_title("MIIs per minute against heading (0: head seas)")
+    ax.legend(loc="lower left", bbox_to_anchor=(-0.1, -0.12), ncol=2, fontsize=8)
+    failed = [r for r in rows if r.get("status") != "ok"]
+    if failed:
+        fig.text(0.5, 0.01, f"{len(failed)} failed runs (see sweep.csv)", ha="center", color="red")
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
