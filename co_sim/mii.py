@@ -39,6 +39,7 @@ from .operability import (SEA_STATES, Crossing, ShipDeckMotion, StandingBlock, b
                           graham_crossings, graham_ratios, operability_step, per_minute, sea_state, ship_deck)
 
 EDGE_SIDES = {"front": "forward", "rear": "aft", "left": "port", "right": "starboard"}
+SIDE_NAMES = tuple(EDGE_SIDES.values())
 SIMULATION_RTOL = 1e-8  # [choice] the block's integration: its tip times move by < 1e-9 s from rtol 1e-10
 PERSONS = ("block", "humanoid")
 HUMANOID_TEMPLATE = Path(__file__).resolve().parent / "cases" / "ship_sea_state_5.toml"
@@ -317,8 +318,8 @@ class MiiReport:
 def run_mii(case: MiiCase, *, progress: bool | None = None) -> MiiReport:
     """Simulate the case's person and evaluate Graham's estimator on the same deck motion."""
     ship = ship_deck(case.ship_parameters)
-    graham = graham_crossings(ship, case.duration, height=case.block.height if case.person == "block" else 0.91,
-                              lateral=case.block.thresholds["lateral"],
+    # the block's geometry is Graham's person unless the case changes it (the humanoid: always)
+    graham = graham_crossings(ship, case.duration, height=case.block.height, lateral=case.block.thresholds["lateral"],
                               longitudinal=case.block.thresholds["longitudinal"])
     exact = block_crossings(ship, case.duration, case.block)
     simulated = (simulate_block(ship, case.block, case.duration, progress=progress) if case.person == "block"
@@ -366,10 +367,13 @@ def _plot(report: MiiReport, path: Path) -> None:
         ax.plot(t, ex[axis], lw=0.8, ls="--", label="exact, rigid block")
         for s in (c, -c):
             ax.axhline(s, color="k", lw=0.6)
-        marks = [mi for mi in report.simulated.miis if mi.kind == "tip"
-                 and (mi.where in ("port", "starboard")) == (axis == "lateral")]
+        sides = ("port", "starboard") if axis == "lateral" else ("forward", "aft")
+        marks = [mi for mi in report.simulated.miis if mi.kind == "tip" and mi.where in sides]
         ax.plot([mi.t for mi in marks], [c if mi.where in ("starboard", "aft") else -c for mi in marks], "rv",
                 label=f"simulated tip ({case.person})")
+        soles = [mi.t for mi in report.simulated.miis if mi.kind == "tip" and mi.where not in SIDE_NAMES]
+        if soles:  # the humanoid's onsets name a sole, not a side: marked on both axes
+            ax.plot(soles, [0.0] * len(soles), "rv", mfc="none", label="simulated tip (a sole leaves FULL)")
         falls = [mi.t for mi in report.simulated.miis if mi.kind == "fall"]
         slides = [mi.t for mi in report.simulated.miis if mi.kind == "slide"]
         ax.plot(falls, [0.0] * len(falls), "kx", label="fall")
