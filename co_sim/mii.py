@@ -63,6 +63,7 @@ class MiiRun:
     duration: float             # s asked for
     note: str = ""
     stands: list[float] = field(default_factory=list)  # s: when the block was stood up (first, then after falls)
+    cosim: object = None        # the humanoid's: the master's CosimResult (every FMU output, the event table)
 
     def count(self, kind: str) -> int:
         return sum(1 for m in self.miis if m.kind == kind)
@@ -292,6 +293,7 @@ def simulate_humanoid(case: MiiCase, *, progress: bool | None = None) -> MiiRun:
     template["stop_time"], template["step"] = case.duration, case.step
     result = run_case(template, progress=progress)
     run = count_from_outputs(result.columns, result.rows, prefix="flier.")
+    run.cosim = result
     if not result.completed:
         run.note = (run.note + " " + result.message).strip()
         run.observed = min(run.observed, result.rows[-1][0])

@@ -194,3 +194,32 @@ def test_sweep_on_dask_equals_serial_and_reports_a_failed_run(tmp_path, monkeypa
     assert paths["plot"].stat().st_size > 10000
     with pytest.raises(ValueError, match="sea_state must be one of"):
         sweep.check_sweep({"sea_states": [2]})
+
+
+def test_humanoid_case_runs_the_fmus_on_the_case_sea_and_counts_their_contact_events(fmus):
+    # 3 s of the humanoid (Flier.fmu + ShipDeck.fmu through the master, about 45 s of wall):
+    # the ship FMU moves as the case's sea state, heading, seed and deck point say (its roll
+    # against ShipDeckMotion of those parameters: 1e-12 rad, the same sums), and the counted
+    # tipping onsets are the master's own contact-change events where full support was lost
+    case = mii_case({"minutes": 0.05, "sea_state": 5, "heading_deg": 45.0, "seed": 7,
+                     "deck": {"x": 10.0, "y": 3.0, "z": 2.0}, "person": {"model": "humanoid", "fmu": str(fmus["Flier"])}})
+    run = run_mii(case, progress=False).simulated
+    result = run.cosim
+    col = {name: i for i, name in enumerate(result.columns)}
+    motion = ShipDeckMotion(ship_in(5, 45.0, **{"deck.x": 10.0, "deck.y": 3.0, "deck.z": 2.0}))
+    for row in result.rows[::50]:
+        kin = motion.at(row[0])
+        assert abs(row[col["ship.platform.z"]] - kin.p[2]) < 1e-12
+        assert np.max(np.abs(rpy_to_matrix(row[col["ship.platform.roll"]], row[col["ship.platform.pitch"]], 0.0)
+                             - kin.R)) < 1e-12
+    contact = {name: 1 for name in ("flier.right_foot.contact", "flier.left_foot.contact")}
+    lost = []
+    for t, name, old, new in result.events:
+        if name in contact:
+            was_full = all(v == 1 for v in contact.values())
+            contact[name] = new
+            if was_full and new != 1:
+                lost.append(t)
+    tips = [m.t for m in run.miis if m.kind == "tip"]
+    assert tips == lost and len(tips) >= 1
+    assert run.observed == pytest.approx(3.0)
