@@ -43,6 +43,7 @@ SIDE_NAMES = tuple(EDGE_SIDES.values())
 SIMULATION_RTOL = 1e-8  # [choice] the block's integration: its tip times move by < 1e-9 s from rtol 1e-10
 PERSONS = ("block", "humanoid")
 HUMANOID_TEMPLATE = Path(__file__).resolve().parent / "cases" / "ship_sea_state_5.toml"
+DEFAULT_FMU = HUMANOID_TEMPLATE.parent.parent.parent / "build" / "Flier.fmu"  # what `flier build` writes
 
 
 @dataclass(frozen=True)
@@ -270,7 +271,7 @@ def mii_case(data: dict, *, name: str = "case", where: str = "case", folder: Pat
     if model == "humanoid":
         if geometry:
             raise fail(f"person.{next(iter(geometry))} is the block's; the humanoid is Flier.fmu's paper humanoid")
-        fmu = Path(person.get("fmu", "../../build/Flier.fmu"))
+        fmu = Path(person.get("fmu", DEFAULT_FMU))
         tried = [folder / fmu, Path.cwd() / fmu] if not fmu.is_absolute() else [fmu]
         found = [p for p in tried if p.is_file()]
         if not found:

@@ -34,7 +34,7 @@ SWEEP_KEYS = {"minutes": (int, float), "sea_states": list, "headings_deg": list,
               "decks": list, "workers": int, "scheduler": str, "ship": dict, "description": str}
 COLUMNS = ["sea_state", "heading_deg", "seed", "person", "deck.x", "deck.y", "deck.z", "minutes", "status",
            "simulated_tips_per_min", "simulated_slides_per_min", "simulated_falls_per_min", "graham_per_min",
-           "exact_block_per_min", "observed_s", "wall_s", "note", "error"]
+           "exact_block_per_min", "first_tip_s", "first_fall_s", "observed_s", "wall_s", "note", "error"]
 
 
 def load_sweep(path) -> dict:
@@ -100,6 +100,8 @@ def run_point(point: dict, sweep: dict) -> dict:
         row.update(status="ok", simulated_tips_per_min=run.rate("tip"), simulated_slides_per_min=run.rate("slide"),
                    simulated_falls_per_min=run.rate("fall"), graham_per_min=per_minute(len(report.graham), seconds),
                    exact_block_per_min=per_minute(len(report.exact), seconds), observed_s=run.observed,
+                   first_tip_s=min([m.t for m in run.miis if m.kind == "tip"], default=math.nan),
+                   first_fall_s=min([m.t for m in run.miis if m.kind == "fall"], default=math.nan),
                    note=run.note, error="")
     except Exception as exc:  # a failed run is reported with its parameters; the sweep goes on
         row.update(status="failed", error=f"{type(exc).__name__}: {exc}",
