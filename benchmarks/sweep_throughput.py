@@ -20,7 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from co_sim.sweep import check_sweep, grid, run_point  # noqa: E402
+from co_sim.sweep import check_sweep, grid, run_point
 
 
 def main() -> int:

@@ -26,17 +26,29 @@ from __future__ import annotations
 
 import csv
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import tomllib
 
 from flier_model.contact import Character
 from flier_model.results import Progress
 
-from .operability import (SEA_STATES, Crossing, ShipDeckMotion, StandingBlock, block_crossings, block_ratios,
-                          graham_crossings, graham_ratios, operability_step, per_minute, sea_state, ship_deck)
+from .operability import (
+    SEA_STATES,
+    Crossing,
+    ShipDeckMotion,
+    StandingBlock,
+    block_crossings,
+    block_ratios,
+    graham_crossings,
+    graham_ratios,
+    operability_step,
+    per_minute,
+    sea_state,
+    ship_deck,
+)
 
 EDGE_SIDES = {"front": "forward", "rear": "aft", "left": "port", "right": "starboard"}
 SIDE_NAMES = tuple(EDGE_SIDES.values())
@@ -159,7 +171,8 @@ def simulate_block(ship, block: StandingBlock, duration: float, *, progress: boo
             note += f" the simulation stopped at {sim.t:.3f} s ({sim.stop_reason}); re-stood;"
         else:
             miis.append(Mii(sim.t, "fall", "body"))
-        t = _can_stand(ship, block, sim.t, duration, step)
+        # a run that stopped where it began would stop there again: stand it a step later
+        t = _can_stand(ship, block, sim.t if sim.t > t else t + step, duration, step)
         bar.update(t)
     bar.close()
     return MiiRun(miis, duration, duration, note.strip(), stands)
@@ -204,16 +217,21 @@ class MiiCase:
     step: float
 
 
+def read_toml(path, what: str) -> dict:
+    """The table of a TOML file; ValueError naming the file and what is wrong with it."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{what} file {str(path)!r} does not exist")
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+
+
 def load_mii_case(path) -> MiiCase:
     """Read and check an MII case file (TOML); ValueError `file: what is wrong; the fix`."""
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"case file {str(path)!r} does not exist")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML: {exc}") from None
-    return mii_case(data, name=path.stem, where=str(path), folder=path.parent)
+    return mii_case(read_toml(path, "case"), name=path.stem, where=str(path), folder=path.parent)
 
 
 def mii_case(data: dict, *, name: str = "case", where: str = "case", folder: Path = Path(".")) -> MiiCase:

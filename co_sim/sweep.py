@@ -24,7 +24,6 @@ import csv
 import itertools
 import math
 import time
-import tomllib
 import traceback
 from pathlib import Path
 
@@ -39,14 +38,8 @@ COLUMNS = ["sea_state", "heading_deg", "seed", "person", "deck.x", "deck.y", "de
 
 def load_sweep(path) -> dict:
     """Read and check a sweep file; ValueError `file: what is wrong; the fix`."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"sweep file {str(path)!r} does not exist")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML: {exc}") from None
-    return check_sweep(data, where=str(path))
+    from .mii import read_toml
+    return check_sweep(read_toml(path, "sweep"), where=str(path))
 
 
 def check_sweep(data: dict, *, where: str = "sweep") -> dict:

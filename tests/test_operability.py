@@ -7,8 +7,18 @@ import numpy as np
 import pytest
 
 from co_sim.mii import Mii, count_from_outputs, mii_case, run_mii, simulate_block
-from co_sim.operability import (SEA_STATES, ShipDeckMotion, StandingBlock, block_crossings, block_ratios,
-                                deck_motion, graham_crossings, graham_ratios, sea_state, ship_deck)
+from co_sim.operability import (
+    SEA_STATES,
+    ShipDeckMotion,
+    StandingBlock,
+    block_crossings,
+    block_ratios,
+    deck_motion,
+    graham_crossings,
+    graham_ratios,
+    sea_state,
+    ship_deck,
+)
 from flier_model.cli import main
 from flier_model.objects import rpy_to_matrix
 
@@ -146,7 +156,8 @@ def test_flier_mii_cli_writes_table_and_plot_and_refuses_bad_cases(tmp_path, cap
     assert main(["mii", str(case), "--out", str(tmp_path / "out"), "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "simulated tipping MIIs" in out and "Graham tipping MIIs" in out
-    table = list(csv.DictReader(open(tmp_path / "out" / "mii.csv")))
+    with open(tmp_path / "out" / "mii.csv") as fh:
+        table = list(csv.DictReader(fh))
     sources = {r["source"] for r in table}
     assert {"simulated block", "graham", "exact block criterion"} <= sources
     graham = [r for r in table if r["source"] == "graham"]
@@ -189,7 +200,8 @@ def test_sweep_on_dask_equals_serial_and_reports_a_failed_run(tmp_path, monkeypa
     assert rows[0]["status"] == "failed" and "planted failure" in rows[0]["error"] and rows[0]["heading_deg"] == 60.0
     assert rows[1]["status"] == "ok"
     paths = sweep.write_sweep(rows, tmp_path)
-    table = list(csv.DictReader(open(paths["table"])))
+    with open(paths["table"]) as fh:
+        table = list(csv.DictReader(fh))
     assert [r["status"] for r in table] == ["failed", "ok"]
     assert paths["plot"].stat().st_size > 10000
     with pytest.raises(ValueError, match="sea_state must be one of"):
