@@ -38,8 +38,8 @@ k_x^2 = (l_y^2 + h^2) / 3 for the box:
 Linearised (g_s,y = g phi, (a_G - g_s)_z = D3'' + g, no w^2 terms) this is Graham's ratio
 LFE / VFE with D2'' = a_G,y and the inertia term (h/3 + l_y^2 / (3 h)) phi'': for a slender
 block (l_y << h; a slender rod of length 2 h has k^2 = h^2 / 3) it is Graham's h/3. Graham's
-estimator is therefore the block's exact criterion less l_y^2 / (3 h) phi'' (2 % of the h/3
-term at l_y/h = 0.25), less the centripetal and gyroscopic terms, and linearised in the
+estimator is therefore the block's exact criterion less l_y^2 / (3 h) phi'' ((l_y/h)^2 = 6 %
+of the h/3 term at l_y/h = 0.25), less the centripetal and gyroscopic terms, and linearised in the
 angles; `tests/test_operability.py` measures how far apart the crossings of the two are.
 Fore-aft likewise: -x_cop / h = [ (a_G - g_s)_x + (k_y^2 / h) alpha_y + ... ] / (a_G - g_s)_z.
 The sign of the ratio names the side: a positive lateral ratio puts the CoP on the starboard
