@@ -288,9 +288,9 @@ def tipping_crossings(ratios, t_grid: np.ndarray, thresholds: dict[str, float], 
 
 def operability_step(ship: ShipDeck) -> float:
     """A sampling step for the crossings (s): 1/40 of the shortest period in the wave
-    spectrum (3 x the peak frequency) [choice: a sinusoid sampled at 40 points a period moves
-    by at most 16 % of its amplitude in a step, so only crossings that peak within that of the
-    threshold and come back inside one step, 0.06 s at sea state 5, can be missed]."""
+    spectrum (3 x the peak frequency; 0.08 s at sea state 5) [choice: only a crossing that
+    returns within one step is missed, an excursion over the threshold of at most
+    1 - cos(pi / 40) = 0.3 % of the amplitude of the spectrum's fastest component]."""
     return ship.values["Tp"] / 3.0 / 40.0
 
 
