@@ -224,8 +224,8 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("result")
     r.add_argument("--out", help="HTML file (default RESULT/report.html)")
     args = parser.parse_args(argv)
-    commands = {"simulate": _simulate, "build": _build, "cosim": _cosim, "mii": _mii, "sweep": _sweep, "export-urdf": _export_urdf,
-                "verify": _verify, "plot": _plot, "report": _report}
+    commands = {"simulate": _simulate, "build": _build, "cosim": _cosim, "mii": _mii, "sweep": _sweep,
+                "export-urdf": _export_urdf, "verify": _verify, "plot": _plot, "report": _report}
     try:
         return commands[args.command](args)
     except (ValueError, RuntimeError, OSError) as exc:
