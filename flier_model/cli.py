@@ -6,6 +6,8 @@
                 [--srdf FILE [--posture NAME]] [--height M] [--support N]
     flier build --human --height M --mass KG --sex male|female   build/Human.fmu, a person (de Leva 1996)
     flier cosim co_sim/cases/NAME.toml [--out DIR] [--stop-time S] [--initialization ordered|rounds] [--export-osp]
+    flier mii CASE.toml [--out DIR] [--minutes M]    MIIs of a person at a deck point, next to Graham's
+    flier sweep SWEEP.toml [--out DIR] [--serial]     a grid of MII cases on Dask
     flier export-urdf MODEL FILE
     flier verify [--out DIR]                       the Sec. 6 semi-inverse ZMP check
     flier plot RESULT [--out DIR]                  every figure of a result directory
@@ -127,6 +129,35 @@ def _cosim(args) -> int:
     return 0 if result.completed else 3
 
 
+def _mii(args) -> int:
+    from co_sim.mii import load_mii_case, run_mii, summary_lines, write_report
+    case = load_mii_case(args.case)
+    if args.minutes is not None:
+        if not args.minutes > 0:
+            raise ValueError(f"--minutes must be > 0, got {args.minutes}")
+        case.duration = 60.0 * args.minutes
+    report = run_mii(case, progress=False if args.quiet else None)
+    for line in summary_lines(report):
+        print(line)
+    for name, path in write_report(report, args.out or f"results/mii/{case.name}").items():
+        print(f"  {name}: {path}")
+    return 0
+
+
+def _sweep(args) -> int:
+    from co_sim.sweep import load_sweep, run_sweep, write_sweep
+    sweep = load_sweep(args.case)
+    rows = run_sweep(sweep, progress=False if args.quiet else None, serial=args.serial)
+    failed = [r for r in rows if r.get("status") != "ok"]
+    for r in failed:
+        print(f"  failed: sea_state {r['sea_state']}, heading {r['heading_deg']} deg, seed {r['seed']}, "
+              f"person {r['person']}, deck {r.get('deck.x')}, {r.get('deck.y')}, {r.get('deck.z')}: {r['error']}")
+    print(f"{args.case}: {len(rows)} runs, {len(rows) - len(failed)} ok, {len(failed)} failed")
+    for name, path in write_sweep(rows, args.out or f"results/sweep/{Path(args.case).stem}").items():
+        print(f"  {name}: {path}")
+    return 0 if not failed else 3
+
+
 def _export_urdf(args) -> int:
     from .models import load_model
     model = load_model(args.model)
@@ -196,6 +227,16 @@ def main(argv: list[str] | None = None) -> int:
                    help="write the case as an Open Simulation Platform OspSystemStructure.xml instead of running it")
     c.add_argument("--stop-time", type=float, default=None, help="override the case's stop time, s")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
+    m = sub.add_parser("mii", help="count MIIs of a person at a ship's deck point, next to Graham's estimator")
+    m.add_argument("case", help="an MII case file (TOML; co_sim/cases/mii_*.toml)")
+    m.add_argument("--out", help="output directory (default results/mii/NAME)")
+    m.add_argument("--minutes", type=float, default=None, help="override the case's minutes of sea")
+    m.add_argument("--quiet", action="store_true", help="no progress bar")
+    w = sub.add_parser("sweep", help="run a grid of MII cases (sea states, headings, deck points, seeds, persons) on Dask")
+    w.add_argument("case", help="a sweep file (TOML; co_sim/sweeps/*.toml)")
+    w.add_argument("--out", help="output directory (default results/sweep/NAME)")
+    w.add_argument("--serial", action="store_true", help="run in this process, without Dask")
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
     e = sub.add_parser("export-urdf", help="write a built-in model as URDF")
     e.add_argument("model", help="paper_humanoid, bioloid or talos_reduced")
     e.add_argument("file")
@@ -208,8 +249,8 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("result")
     r.add_argument("--out", help="HTML file (default RESULT/report.html)")
     args = parser.parse_args(argv)
-    commands = {"simulate": _simulate, "build": _build, "cosim": _cosim, "export-urdf": _export_urdf,
-                "verify": _verify, "plot": _plot, "report": _report}
+    commands = {"simulate": _simulate, "build": _build, "cosim": _cosim, "mii": _mii, "sweep": _sweep,
+                "export-urdf": _export_urdf, "verify": _verify, "plot": _plot, "report": _report}
     try:
         return commands[args.command](args)
     except (ValueError, RuntimeError, OSError) as exc:
