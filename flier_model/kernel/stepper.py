@@ -75,7 +75,7 @@ class KernelDOP853(DOP853):
                                                pd.ctypes.data, _COEFFS.ctypes.data)
         if not handle:
             return None
-        return _Handle(kern, handle, sim.model.nq + sim.model.nv)
+        return _Handle(kern, handle)
 
     def _step_impl(self):
         st = self._stepper
@@ -144,7 +144,7 @@ class KernelDOP853(DOP853):
 class _Handle:
     """One C++ stepper (freed with this object) and its buffers."""
 
-    def __init__(self, kernel: NativeKernel, handle, n: int):
+    def __init__(self, kernel: NativeKernel, handle):
         self.kernel, self.handle = kernel, handle
         self.io = np.zeros(10)
         self.fsal = np.empty(kernel.L["size"])
