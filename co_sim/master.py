@@ -639,15 +639,17 @@ EVENT_SIGNALS = (".contact", ".impacts")
 
 def _event_rows(columns, before, after) -> list[tuple]:
     """Changes of contact characters and impact counts between two output rows, at the exact
-    event time when the FMU reports one (`<instance>.event.time`, `<instance>.impact.time` for
-    impacts), else at the step's end."""
+    event time when the FMU reports one within the step (`<instance>.event.time`,
+    `<instance>.impact.time` for impacts), else at the step's end (a compliant sole's contact
+    changes with the corners its spheres touch, no event: the last event's time is stale)."""
     out = []
     index = {name: i for i, name in enumerate(columns)}
     for name, new, old in zip(columns[1:], after[1:], before[1:] if before else [None] * (len(after) - 1)):
         if name.endswith(EVENT_SIGNALS) and new != old:
             clock = ".impact.time" if name.endswith(".impacts") else ".event.time"
             exact = index.get(name.split(".", 1)[0] + clock)
-            t = after[exact] if exact is not None and before is not None else after[0]
+            within = exact is not None and before is not None and before[0] < after[exact] <= after[0]
+            t = after[exact] if within else after[0]
             out.append((t, name, old, new))
     return out
 

@@ -178,3 +178,18 @@ def test_the_slippery_rolling_deck_case_shows_a_sole_sliding(fmus, tmp_path):
     edges = [r for r in result.rows if 2 in (r[col["flier.left_foot.contact"]], r[col["flier.right_foot.contact"]])]
     assert edges and edges[0][0] < slipping[0][0]  # it tipped onto an edge first
     assert max(r[col["flier.soft.penetration"]] for r in result.rows) < 0.0038
+
+
+def test_event_rows_take_the_exact_time_only_from_within_the_step():
+    """A contact change with an event inside the step is logged at the event's exact time; one
+    without (a compliant sole's contact follows the corners its spheres touch, and the FMU's
+    event.time is the last rigid event's, long past) at the step's end, never at a stale time."""
+    from co_sim.master import _event_rows
+
+    columns = ["t", "f.right_foot.contact", "f.event.time", "f.impacts", "f.impact.time"]
+    exact = _event_rows(columns, [1.00, 1, 0.5, 0, math.nan], [1.01, 2, 1.0042, 0, math.nan])
+    assert exact == [(1.0042, "f.right_foot.contact", 1, 2)]
+    stale = _event_rows(columns, [7.00, 2, 5.37, 0, math.nan], [7.01, 3, 5.37, 0, math.nan])
+    assert stale == [(7.01, "f.right_foot.contact", 2, 3)]
+    first = _event_rows(columns, None, [0.0, 1, math.nan, 0, math.nan])
+    assert [r[0] for r in first] == [0.0, 0.0]
