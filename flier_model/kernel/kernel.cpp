@@ -534,7 +534,7 @@ int evaluate(Kernel & K, const double * in, double * out)
 struct Stepper
 {
   Kernel * K = nullptr;
-  std::vector<double> in, out, fsal;
+  std::vector<double> in, out, fsal, fsal_obj;  // the step's last evaluation and its object kinematics
   int n_joints = 0, o_tau = 0, o_obj = 0, N = 0;
   // hold: still flag, t0, p0, R0 (row major), v0, a0, w0, alpha0
   bool still = true;
@@ -688,6 +688,7 @@ int dop853_step(Stepper & S, double * io, const double * y, const double * f, do
       return 16 + st;
     }
     std::memcpy(S.fsal.data(), S.out.data(), sizeof(double) * S.out.size());
+    std::memcpy(S.fsal_obj.data(), S.in.data() + S.o_obj, sizeof(double) * 24);
     std::memcpy(Kx + 12 * N, f_new, sizeof(double) * N);
     // DOP853._estimate_error_norm with scale = atol + max(|y|, |y_new|) rtol
     double e5 = 0.0, e3 = 0.0;
@@ -887,6 +888,7 @@ __attribute__((visibility("default"))) void * flier_stepper_create(void * k, con
   S->in.assign(templ, templ + templ_size);
   S->out.assign(K->L.size, 0.0);
   S->fsal.assign(K->L.size, 0.0);
+  S->fsal_obj.assign(24, 0.0);
   S->n_joints = K->nv - 6;
   S->o_tau = K->nq + K->nv;
   S->o_obj = S->o_tau + S->n_joints;
@@ -920,6 +922,8 @@ __attribute__((visibility("default"))) void * flier_stepper_create(void * k, con
   return S;
 }
 
+// fsal: the evaluation at the step's end (L.size), then its object kinematics (24: p, R row
+// major, v, w, a, alpha)
 __attribute__((visibility("default"))) int flier_stepper_step(void * s, double * io, const double * y,
                                                             const double * f, double * K_ext, double * y_new,
                                                             double * f_new, double * fsal)
@@ -929,7 +933,10 @@ __attribute__((visibility("default"))) int flier_stepper_step(void * s, double *
     Stepper & S = *static_cast<Stepper *>(s);
     const int code = dop853_step(S, io, y, f, K_ext, y_new, f_new);
     if (code == 0)
+    {
       std::memcpy(fsal, S.fsal.data(), sizeof(double) * S.fsal.size());
+      std::memcpy(fsal + S.fsal.size(), S.fsal_obj.data(), sizeof(double) * 24);
+    }
     return code;
   }
   catch (const std::exception &)

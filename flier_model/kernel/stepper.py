@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import DOP853
 
-from ..objects import SecondOrderHold
+from ..objects import ObjectKinematics, SecondOrderHold
 from . import KernelEvaluation, NativeKernel, kernel_evaluate, prepared_inputs
 
 __all__ = ["KernelDOP853", "make_solver"]
@@ -110,14 +110,15 @@ class KernelDOP853(DOP853):
         sim = self._sim
         t, y = self.t, self.y
         q, v = sim._split(y)
-        obj = sim.obj.motion.at(t)
+        o = st.fsal[st.size:].copy()  # the object's kinematics the kernel evaluated with (p, R, v, w, a, alpha)
+        obj = ObjectKinematics(o[0:3], o[3:12].reshape(3, 3), o[12:15], o[15:18], o[18:21], o[21:24])
         tau = sim.torque(t, q, v)
         contacts = list(sim.contacts)
 
         def python():
             return sim.evaluate(t, q, v, contacts)
 
-        ev = KernelEvaluation(st.kernel, st.fsal.copy(), t, q, v, obj, tau, contacts, python, sim.compliant)
+        ev = KernelEvaluation(st.kernel, st.fsal[:st.size].copy(), t, q, v, obj, tau, contacts, python, sim.compliant)
         cache = sim._cache
         if len(cache) > 16:
             cache.clear()
@@ -147,7 +148,8 @@ class _Handle:
     def __init__(self, kernel: NativeKernel, handle):
         self.kernel, self.handle = kernel, handle
         self.io = np.zeros(10)
-        self.fsal = np.empty(kernel.L["size"])
+        self.size = kernel.L["size"]
+        self.fsal = np.empty(self.size + 24)
 
     def __del__(self):
         if self.handle:
