@@ -65,16 +65,18 @@ def case(*, controller: bool, roll_ramp: float | None = None, pitch_ramp: float 
     return c
 
 
-def run(c: dict, *, stop_time: float, push: bool = False, progress: bool | None = False) -> Run:
-    """Run a case through the master; with `push`, add the ankle torque pulse (PUSH_*) to the
-    flier's tau_ff on top of what the controller (or the case) gives."""
+def run(c: dict, *, stop_time: float, push: bool = False, progress: bool | None = False,
+        push_torque: float = PUSH_TORQUE, push_duration: float = PUSH_DURATION) -> Run:
+    """Run a case through the master; with `push`, add the ankle torque pulse (PUSH_*, or
+    `push_torque` N m for `push_duration` s) to the flier's tau_ff on top of what the controller
+    (or the case) gives."""
     def pulse(t, instances):
-        if PUSH_START - 1e-9 <= t < PUSH_START + PUSH_DURATION - 1e-9:
+        if PUSH_START - 1e-9 <= t < PUSH_START + push_duration - 1e-9:
             flier = instances["flier"]
             for j in ANKLE_PITCH:
                 name = f"tau_ff[{j}]"
                 base = instances["posture"].get([name])[0] if "posture" in instances else 0.0
-                flier.set(name, base + PUSH_TORQUE / len(ANKLE_PITCH))   # positive: tips the body backward
+                flier.set(name, base + push_torque / len(ANKLE_PITCH))   # positive: tips the body backward
 
     r = run_case(c, stop_time=stop_time, progress=progress, before_step=pulse if push else None)
     rows = np.array([[float(x) for x in row] for row in r.rows])
@@ -96,7 +98,7 @@ def first_partial_contact(r: Run, soles=("right_foot", "left_foot")) -> float:
     return float(t)
 
 
-def recovery_time(r: Run) -> float:
+def recovery_time(r: Run, push_duration: float = PUSH_DURATION) -> float:
     """Time after the push's end from which the mass centre stays within UPRIGHT_DISTANCE of its
     position before the push and slower than UPRIGHT_SPEED (inf: not within the run)."""
     before = np.searchsorted(r.t, PUSH_START - 1e-9)
@@ -106,7 +108,7 @@ def recovery_time(r: Run) -> float:
     bad = np.nonzero(~ok)[0]
     if bad.size == 0 or bad[-1] == len(ok) - 1:
         return np.inf
-    return float(r.t[bad[-1] + 1] - (PUSH_START + PUSH_DURATION))
+    return float(r.t[bad[-1] + 1] - (PUSH_START + push_duration))
 
 
 def roll_of(r: Run) -> np.ndarray:
