@@ -174,3 +174,25 @@ def test_posture_fmu_state_is_restored_to_the_bit_and_bad_inputs_are_refused_not
     assert r.status(r.fmu.doStep, currentCommunicationPoint=0.0, communicationStepSize=0.01) == 2   # fmi2Discard
     assert r.set("com.x", 0.0) == 0
     assert r.status(r.fmu.doStep, currentCommunicationPoint=0.0, communicationStepSize=0.01) == 0
+
+
+def test_a_larger_push_saturates_the_ankle_strategy_the_soles_rock_on_their_heels(fmus):
+    # The push a sagittal hip strategy must withstand (issue 11; not built yet, README): 120 N m
+    # for 0.3 s (36 N m s, 4.5 times the recovery test's). Oracle: the statics of a foot rocking
+    # on its heel. The ankle axis is 0.06 m in front of the heel, the foot's mass centre 0.12 m;
+    # the body above the ankles (70.53 - 2 x 1.53 kg) presses each ankle down, so the ankle
+    # torques that hold the feet on their heel edges total -(0.06 x 67.47 + 0.12 x 3.06) x 9.81
+    # = -43.3 N m: the most the ankles can give before the soles rotate. Measured -38.2 to
+    # -40.3 N m (the body's vertical acceleration and the feet's rotation on the heels); 15 %.
+    r = study.run(study.case(controller=True, roll_ramp=0.0), stop_time=1.0, push=True,
+                  push_torque=120.0, push_duration=0.3)
+    end = study.PUSH_START + 0.3
+    rocking = (r["flier.right_foot.contact"] == 2) & (r["flier.left_foot.contact"] == 2) & (r.t > end + 0.05)
+    assert 0.3 < 0.01 * np.count_nonzero(rocking) < 0.6   # measured 0.42 s on the heels, after the pulse
+    ankle = (r["flier.tau[7]"] + r["flier.tau[13]"])[rocking]
+    limit = -(0.06 * (70.53 - 2 * 1.53) + 0.12 * 2 * 1.53) * 9.81
+    assert np.all(np.abs(ankle / limit - 1.0) < 0.15), (ankle.min(), ankle.max(), limit)
+    # the default push stays off the edges after the pulse's release step (only the release rocks them)
+    small = study.run(study.case(controller=True, roll_ramp=0.0), stop_time=1.0, push=True)
+    settled = small.t > study.PUSH_START + study.PUSH_DURATION + 0.03
+    assert np.all(small["flier.right_foot.contact"][settled] == 1)
