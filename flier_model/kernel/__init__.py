@@ -17,6 +17,8 @@ per call. The model goes to C++ once, through Pinocchio's own binary serializati
 `pin.Model` Python uses (sole and corner frames included), so the two are the same model to the
 bit; its nq, nv, joints and frames are checked against Python's.
 
+The integrator's steps over a segment the kernel covers are taken in C++ too: stepper.py.
+
 `Settings.kernel`: "auto" (the kernel where it applies and can be built, else Python, with one
 warning), "python" (always the reference), "native" (the kernel, an error if it cannot be built).
 The environment variable FLIER_KERNEL (python or native) decides what "auto" means.
