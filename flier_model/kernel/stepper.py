@@ -48,7 +48,6 @@ class KernelDOP853(DOP853):
     def __init__(self, sim, t0, y0, t_bound, **options):
         super().__init__(sim._rhs, t0, y0, t_bound, **options)
         self._sim = sim
-        self._native = None
         self._extra_ready = False
         self._stepper = self._make_stepper(sim, t0, y0)
 
