@@ -628,6 +628,20 @@ int rhs(Stepper & S, double t, const double * y, double * dy)
   return 0;
 }
 
+// out = y + h (sum over the first `rows` stages of weights[r] K[r]), as scipy's rk_step forms a
+// stage's state and the step's end (np.dot(K[:s].T, a[:s]) * h)
+void y_plus_stages(const double * Kx, int N, const double * weights, int rows, const double * y, double h,
+                   double * out)
+{
+  for (int i = 0; i < N; ++i)
+  {
+    double acc = 0.0;
+    for (int r = 0; r < rows; ++r)
+      acc += Kx[r * N + i] * weights[r];
+    out[i] = y[i] + acc * h;
+  }
+}
+
 // io in: t, t_bound, h_abs, max_step, rtol, atol; out: io[6] t_new, io[7] h_abs, io[8] h, io[9] nfev.
 // Returns 0 (accepted), 1 (step too small), or the failing evaluation's status (the caller then
 // takes scipy's own step, whose Python evaluation says what is wrong).
@@ -658,13 +672,7 @@ int dop853_step(Stepper & S, double * io, const double * y, const double * f, do
     std::memcpy(Kx, f, sizeof(double) * N);
     for (int s = 1; s < 12; ++s)
     {
-      for (int i = 0; i < N; ++i)
-      {
-        double acc = 0.0;
-        for (int r = 0; r < s; ++r)
-          acc += Kx[r * N + i] * S.A[s][r];
-        ys[i] = y[i] + acc * h;
-      }
+      y_plus_stages(Kx, N, S.A[s], s, y, h, ys.data());
       const int st = rhs(S, t + S.C[s] * h, ys.data(), Kx + s * N);
       ++nfev;
       if (st != 0)
@@ -673,13 +681,7 @@ int dop853_step(Stepper & S, double * io, const double * y, const double * f, do
         return 16 + st;
       }
     }
-    for (int i = 0; i < N; ++i)
-    {
-      double acc = 0.0;
-      for (int r = 0; r < 12; ++r)
-        acc += Kx[r * N + i] * S.B[r];
-      y_new[i] = y[i] + h * acc;
-    }
+    y_plus_stages(Kx, N, S.B, 12, y, h, y_new);
     const int st = rhs(S, t + h, y_new, f_new);
     ++nfev;
     if (st != 0)
@@ -729,13 +731,7 @@ int dop853_step(Stepper & S, double * io, const double * y, const double * f, do
   for (int e = 0; e < 3; ++e)
   {
     const int s = 13 + e;
-    for (int i = 0; i < N; ++i)
-    {
-      double acc = 0.0;
-      for (int r = 0; r < s; ++r)
-        acc += Kx[r * N + i] * S.AX[e][r];
-      ys[i] = y[i] + acc * h;
-    }
+    y_plus_stages(Kx, N, S.AX[e], s, y, h, ys.data());
     const int st = rhs(S, t + S.CX[e] * h, ys.data(), Kx + s * N);
     ++nfev;
     if (st != 0)
