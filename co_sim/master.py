@@ -11,6 +11,8 @@ never hard-coded.
     description = "standing on a heaving deck"   # optional
     stop_time = 1.2                      # s
     step = 0.001                         # s, the communication step
+    tolerance = 1e-6                     # optional: the relative tolerance fmi2SetupExperiment gives
+                                         # every FMU (Flier.fmu's integrator; default its own, 1e-10)
     [[fmu]]
     name = "deck"                        # letters, digits, _ and -
     path = "../../build/PlatformMotion.fmu"
@@ -80,10 +82,10 @@ STATUS = {0: "OK", 1: "WARNING", 2: "DISCARD", 3: "ERROR", 4: "FATAL", 5: "PENDI
 PROJECT_FMUS = ("Flier", "Bioloid", "PlatformMotion", "ShipDeck", "Boat", "Posture")   # what `flier build` writes
 # modelIdentifier of an FMU -> the module of flier_model.models whose POSTURES it uses
 POSTURE_MODELS = {"Flier": "paper_humanoid", "Bioloid": "bioloid", "Posture": "paper_humanoid", "Human": "human"}
-CASE_KEYS = ("description", "stop_time", "step", "fmu", "connection")
+CASE_KEYS = ("description", "stop_time", "step", "tolerance", "fmu", "connection")
 FMU_KEYS = ("name", "path", "parameters")
 CONNECTION_KEYS = ("from", "to", "variables")
-EXAMPLE = {"stop_time": "2.0", "step": "0.001"}
+EXAMPLE = {"stop_time": "2.0", "step": "0.001", "tolerance": "1e-6"}
 
 
 class CaseError(ValueError):
@@ -250,10 +252,13 @@ def _check(case: dict, src: _Text) -> dict:
     for key in ("stop_time", "step", "fmu"):
         if key not in case:
             raise src.error(f"missing '{key}' (see co_sim/master.py for the format)")
-    for key in ("stop_time", "step"):
+    for key in ("stop_time", "step", "tolerance"):
+        if key not in case:  # tolerance: optional, each FMU's own default
+            continue
         v = case[key]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
-            raise src.error(f"'{key}' must be a number > 0 (seconds), got {v!r}; write e.g. {key} = {EXAMPLE[key]}", key)
+            what = "relative, for every FMU's integrator" if key == "tolerance" else "seconds"
+            raise src.error(f"'{key}' must be a number > 0 ({what}), got {v!r}; write e.g. {key} = {EXAMPLE[key]}", key)
     if not isinstance(case.get("description", ""), str):
         raise src.error(f"'description' must be a string, got {case['description']!r}", "description")
     fmus = case["fmu"]
@@ -558,7 +563,7 @@ def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir
         try:
             for spec in case["fmu"]:
                 inst = instances[spec["name"]]
-                inst.fmu.setupExperiment(startTime=0.0, stopTime=stop)
+                inst.fmu.setupExperiment(tolerance=case.get("tolerance"), startTime=0.0, stopTime=stop)
                 inst.fmu.enterInitializationMode()
                 for name, value in spec["parameters"].items():
                     inst.set(name, value)

@@ -13,6 +13,7 @@ state is not touched.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -31,6 +32,10 @@ MAX_FRICTION = 5.0  # a coefficient above this is a typing error, not a surface
 # runs (a body with swinging joints in full contact: stick/slip chatter); 1 turns friction on.
 DEFAULT_FRICTION_MODEL = 0
 DEFAULT_SINK = SoftContactLaw().static_penetration(70.53 * GRAVITY)  # m: the paper humanoid's, 3.8 mm
+# The relative tolerances a master may ask for (fmi2SetupExperiment): below 1e-12 DOP853's
+# error estimate is round-off; above 1e-4 the contact logic's force and settling tests, which
+# are scaled for an accurate trajectory, no longer hold.
+TOLERANCE_RANGE = (1e-12, 1e-4)
 
 
 def soft_contact_of(model: FlierModel, values: dict) -> SoftContact:
@@ -147,6 +152,17 @@ class CoSimFlier(PortValues):
     def initialized(self) -> bool:
         return self.sim is not None
 
+    def set_tolerance(self, tolerance: float) -> str | None:
+        """The master's relative tolerance (fmi2SetupExperiment) for the integrator, before
+        initialisation: rtol = tolerance, atol = tolerance / 10 (the ratio of the defaults).
+        Returns why it is refused, or None."""
+        lo, hi = TOLERANCE_RANGE
+        if not (isinstance(tolerance, float) and math.isfinite(tolerance) and lo <= tolerance <= hi):
+            return (f"tolerance {tolerance!r} is outside [{lo:g}, {hi:g}]: give a relative tolerance in that range, "
+                    f"or none for the default {Settings.rtol:g}")
+        self.settings = replace(self.settings, rtol=tolerance, atol=tolerance / 10)
+        return None
+
     def _vector(self, prefix: str) -> np.ndarray:
         return np.array([self.values[f"{prefix}[{i}]"] for i in range(1, self.model.n + 1)])
 
@@ -257,7 +273,7 @@ class CoSimFlier(PortValues):
 
     # -- state -----------------------------------------------------------------------------
     def get_state(self) -> dict:
-        return {"values": dict(self.values), "problems": dict(self.problems),
+        return {"values": dict(self.values), "problems": dict(self.problems), "settings": self.settings,
                 "sim": self.sim.get_state() if self.sim is not None else None, "support": self.support}
 
     def set_state(self, state: dict) -> None:
@@ -265,6 +281,7 @@ class CoSimFlier(PortValues):
         self.values = dict(state["values"])
         self.problems = dict(state["problems"])
         self.support = state["support"]
+        self.settings = state.get("settings", self.settings)
         if state["sim"] is None:
             self.sim = None
         else:

@@ -126,6 +126,11 @@ class CoSimSlave(Fmi2Slave):
             return refused
         if not math.isfinite(start):
             return self.report(ERROR, f"fmi2SetupExperiment: start time {start} is not finite")
+        set_tolerance = getattr(self.core, "set_tolerance", None)  # the cores with an integrator
+        if tolerance_defined and set_tolerance is not None:
+            refusal = set_tolerance(float(tolerance))
+            if refusal:
+                return self.report(ERROR, f"fmi2SetupExperiment: {refusal} (nothing was changed)")
         self.start_time = float(start)
         return OK
 
@@ -325,6 +330,10 @@ class CoSimSlave(Fmi2Slave):
                 x = getattr(port, bound)
                 if math.isfinite(x):
                     typ.set(bound, f"{x:.16g}" if port.kind == "real" else str(int(x)))
+        settings = getattr(self.core, "settings", None)
+        if settings is not None and root.find("DefaultExperiment") is None:  # the tolerance it runs with by default
+            at = list(root).index(root.find("ModelVariables"))  # FMI 2.0 element order: before ModelVariables
+            root.insert(at, Element("DefaultExperiment", {"tolerance": f"{settings.rtol:g}"}))
         structure = root.find("ModelStructure")
         outputs = structure.find("Outputs")
         if outputs is not None:
