@@ -404,9 +404,14 @@ def b1_floor(seconds: float, mujoco: float | None) -> None:
 
 
 # -- B2 -------------------------------------------------------------------------------------------
-def ship_case(fmu_dir: Path, step: float) -> dict:
+B2_LOOSE_TOLERANCE = 1e-6  # B2 also at this case tolerance (README "Speed": the coupling's own error is larger)
+
+
+def ship_case(fmu_dir: Path, step: float, tolerance: float | None = None) -> dict:
     case = tomllib.loads(SHIP_CASE.read_text())
     case["step"] = step
+    if tolerance is not None:
+        case["tolerance"] = tolerance
     for spec in case["fmu"]:
         spec["path"] = str(fmu_dir / Path(spec["path"]).name)
         if Path(spec["path"]).stem == "Flier":
@@ -415,10 +420,10 @@ def ship_case(fmu_dir: Path, step: float) -> dict:
     return case
 
 
-def bench_b2(fmu_dir: Path, seconds: float, repeat: int, step: float = 0.01) -> dict:
+def bench_b2(fmu_dir: Path, seconds: float, repeat: int, step: float = 0.01, tolerance: float | None = None) -> dict:
     from co_sim.master import run_case
 
-    case = ship_case(fmu_dir, step)
+    case = ship_case(fmu_dir, step, tolerance)
     full, short, last = [], [], None
     with tempfile.TemporaryDirectory(prefix="flier_bench_b2_") as out:
         run_case(case, stop_time=step, progress=False)  # warm-up, untimed (first-use builds and caches)
@@ -440,7 +445,8 @@ def bench_b2(fmu_dir: Path, seconds: float, repeat: int, step: float = 0.01) -> 
     steady = (reached - step) / max(min(full) - min(short), 1e-9)
     whole = reached / min(full)
     note(f"\nB2: standing on ShipDeck.fmu, sea state 5, {step * 1e3:g} ms steps, friction.model = 1, soft contact on, "
-         f"through co_sim.master.run_case, {seconds:g} s, best of {repeat}")
+         f"through co_sim.master.run_case, {seconds:g} s, best of {repeat}, "
+         f"tolerance {'the default 1e-10' if tolerance is None else f'{tolerance:g}'}")
     note(f"  wall {min(full):.2f} s for the run (all: {' '.join(f'{x:.2f}' for x in full)}), "
          f"{min(short):.2f} s for one step (instantiation and initialisation)")
     note(f"  {'completed' if last.completed else 'NOT completed'}: {last.message}; reached t = {reached:g} s; "
@@ -450,7 +456,58 @@ def bench_b2(fmu_dir: Path, seconds: float, repeat: int, step: float = 0.01) -> 
          f"wall per simulated s {1 / steady:.2f} s")
     note("  B2 floor (the evaluations of the last run, counted; per-evaluation costs timed in C++): "
          + floor_lines(count[0] / reached, lambda floor: f"real-time factor <= {1 / floor:.0f}x"))
-    return {"rtf": steady, "whole": whole, "completed": last.completed, "reached": reached}
+    names = [n for n in last.columns if n.startswith(("flier.base.", "flier.q["))]
+    return {"rtf": steady, "whole": whole, "completed": last.completed, "reached": reached,
+            "state": np.array([final(n) for n in names]), "evaluations": count[0] / reached}
+
+
+def dop853_real_stability_bound() -> float:
+    """The negative real z where DOP853's stability function R(z) = 1 + z b^T (I - z A)^-1 1
+    first leaves |R| <= 1 (from scipy's own tableau): h |lambda| must stay below it for a real
+    eigenvalue lambda."""
+    from scipy.integrate._ivp import dop853_coefficients as tableau
+
+    A, b = tableau.A[:12, :12], tableau.B
+    z = np.linspace(-0.01, -12.0, 12000)
+    R = np.array([1 + x * b @ np.linalg.solve(np.eye(12) - x * A, np.ones(12)) for x in z])
+    return float(-z[np.argmax(np.abs(R) > 1.0)])
+
+
+def b2_stability_floor(fmu_dir: Path, step: float) -> None:
+    """What any error-controlled explicit Runge-Kutta step of DOP853 costs on B2's body at the
+    least: its standing state's fastest eigenvalue (the right-hand side's Jacobian by central
+    differences, on still ground after 0.5 s) bounds every step to h <= bound / |lambda|
+    whatever the tolerance; 12 evaluations a step (11 stages and the end's, scipy's DOP853)."""
+    from co_sim.master import load_case
+    from flier_model.cosim import CoSimFlier
+    from flier_model.models import paper_humanoid
+    from flier_model.models.paper_humanoid import DEMO_POSTURE
+
+    case = load_case(SHIP_CASE)
+    (spec,) = [f for f in case["fmu"] if Path(f["path"]).stem == "Flier"]
+    flier = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE))  # as fmu_src/Flier.py makes it
+    for name, value in spec["parameters"].items():
+        if not flier.set(name, value):
+            raise RuntimeError(f"B2 floor: {flier.refusal}")
+    if flier.initialize(0.0):
+        raise RuntimeError(f"B2 floor: {flier.problems}")
+    for k in range(50):
+        flier.step(k * step, step)
+    sim = flier.sim
+    y, t = np.concatenate([sim.q, sim.v]), sim.t
+    eps, n = 1e-7, y.size
+    J = np.column_stack([(sim._rhs(t, y + eps * e) - sim._rhs(t, y - eps * e)) / (2 * eps) for e in np.eye(n)])
+    w, V = np.linalg.eig(J)
+    fastest = int(np.argmax(np.abs(w)))
+    lam, nq = w[fastest], sim.q.size
+    joints = np.argsort(-np.abs(V[nq + 6:, fastest]))[:3] + 1  # the joint velocities that carry the mode
+    bound = dop853_real_stability_bound()
+    h_max = bound / abs(lam)
+    evaluations = 12 / h_max
+    note(f"  B2 stability floor: the standing body's fastest eigenvalue {lam.real:.0f}{lam.imag:+.0f}j 1/s "
+         f"(mostly joints {', '.join(map(str, joints))}); DOP853 is stable for h |lambda| <= {bound:.2f}, so every "
+         f"step is <= {h_max * 1e3:.2f} ms at any tolerance: >= {evaluations:.0f} evaluations per simulated s; "
+         + floor_lines(evaluations, lambda floor: f"real-time factor <= {1 / floor:.0f}x").split("; ", 1)[1])
 
 
 # -- B3 -------------------------------------------------------------------------------------------
@@ -718,10 +775,19 @@ def main(argv=None) -> int:
                              f"{r['lib']:.4f} s/s", f"{ratio:.3f}", "<= 1.1", verdict("<=", ratio, 1.1)))
 
         if "B2" in parts:
-            r = bench_b2(fmu_dir, b2_seconds, repeat_b2)
-            rows.append(("B2", "ship SS5, master, 10 ms, friction+soft", f"{r['rtf']:.4f}x RT",
-                         "real time 1x", f"{r['rtf']:.4f}", ">= 20 (moon 50)", verdict(">=", r["rtf"], 20.0)
-                         + ("" if r["completed"] else f" (stopped at {r['reached']:g} s)")))
+            runs = {}
+            for tolerance in (None, B2_LOOSE_TOLERANCE):
+                runs[tolerance] = r = bench_b2(fmu_dir, b2_seconds, repeat_b2, tolerance=tolerance)
+                what = "default tolerance 1e-10" if tolerance is None else f"tolerance {tolerance:g}"
+                rows.append(("B2", f"ship SS5, master, 10 ms, friction+soft, {what}", f"{r['rtf']:.4f}x RT",
+                             "real time 1x", f"{r['rtf']:.4f}", ">= 20 (moon 50)", verdict(">=", r["rtf"], 20.0)
+                             + ("" if r["completed"] else f" (stopped at {r['reached']:g} s)")))
+            a, b = runs[None], runs[B2_LOOSE_TOLERANCE]
+            if a["state"].shape == b["state"].shape and a["reached"] == b["reached"]:
+                note(f"  B2 at tolerance {B2_LOOSE_TOLERANCE:g} against the default: the final base pose and joint "
+                     f"angles differ by at most {np.max(np.abs(a['state'] - b['state'])):.1e} (m, rad) after "
+                     f"{a['reached']:g} s; {b['evaluations']:.0f} against {a['evaluations']:.0f} evaluations per s")
+            b2_stability_floor(fmu_dir, 0.01)
 
         if "B3" in parts:
             if not mujoco_ok:

@@ -25,7 +25,7 @@ from .results import snapshot
 from .simulator import JointReference, Settings, Simulator, place_on_object, support_under_sole
 from .soft_contact import SoftContact, SoftContactLaw
 from .spatial import GRAVITY
-from .zmp import total_reaction
+from .zmp import reaction_at_object
 
 MAX_FRICTION = 5.0  # a coefficient above this is a typing error, not a surface
 # The paper's no-slip contact stays the default while the stick/slip mode still crawls in some
@@ -102,7 +102,9 @@ class CoSimFlier(PortValues):
                  "0: rigid soles (the paper's contact)", 0, min=0, max=1),
         ]
         self.sim: Simulator | None = None
+        self._family: dict[str, tuple[str, ...]] = {}  # "k" -> ("k[1]", ..., "k[n]"), built once (_vector)
         super().__init__(ports + self._output_ports())
+        self._outputs = frozenset(p.name for p in self.ports if p.causality == "output")
         self.support: SupportRegion | None = None
         self._data = model.pin_model.createData()
 
@@ -164,7 +166,10 @@ class CoSimFlier(PortValues):
         return None
 
     def _vector(self, prefix: str) -> np.ndarray:
-        return np.array([self.values[f"{prefix}[{i}]"] for i in range(1, self.model.n + 1)])
+        names = self._family.get(prefix)
+        if names is None:
+            names = self._family[prefix] = tuple(f"{prefix}[{i}]" for i in range(1, self.model.n + 1))
+        return np.fromiter(map(self.values.__getitem__, names), float, len(names))
 
     def _platform_hold(self, t: float) -> SecondOrderHold:
         v = [self.values[s] for s in PLATFORM_SIGNALS]
@@ -253,9 +258,8 @@ class CoSimFlier(PortValues):
         sim = self.sim
         ev = sim.reached()
         snap = snapshot(self.model, self._data, ev, sim.contacts, sim.soft)
-        for name, value in snap.items():
-            if name in self.port:
-                self.values[name] = value
+        outputs = self._outputs
+        self.values.update((name, value) for name, value in snap.items() if name in outputs)
         self.values["events"] = len(sim.events)
         self.values["event.time"] = sim.events[-1].t if sim.events else math.nan
         self.values["impacts"] = len(sim.impacts)
@@ -263,7 +267,7 @@ class CoSimFlier(PortValues):
         self.values["impact.time"] = last.t if last else math.nan
         for a, x in zip("xyz", last.impulse if last else np.zeros(3)):
             self.values[f"impulse.{a}"] = float(x)
-        f, m = total_reaction(ev, ev.obj.p)
+        f, m = reaction_at_object(ev)
         for name, x in zip(("fx", "fy", "fz", "tx", "ty", "tz"), np.concatenate([-f, -m])):
             self.values[f"platform_wrench.{name}"] = float(x)
 

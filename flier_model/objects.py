@@ -202,6 +202,7 @@ class SecondOrderHold(ObjectMotion):
         self.p0, self.v0, self.a0 = (np.array(x, dtype=float) for x in (position, velocity, acceleration))
         self.w0, self.alpha0 = np.array(angular_velocity, dtype=float), np.array(angular_acceleration, dtype=float)
         self.R0 = rpy_to_matrix(*rpy)
+        self._still = not (self.v0.any() or self.a0.any() or self.w0.any() or self.alpha0.any())  # asked every step
         # the kinematics last asked for: the same instant is asked for many times (the dynamics,
         # the kernel, the events), and a still hold's are constant (what the formulas give to
         # the bit at every s: the identity times R0, p0 plus zeros)
@@ -234,7 +235,7 @@ class SecondOrderHold(ObjectMotion):
                                 self.a0.copy(), alpha)
 
     def is_still(self) -> bool:
-        return not (np.any(self.v0) or np.any(self.a0) or np.any(self.w0) or np.any(self.alpha0))
+        return self._still
 
 
 def _exp_so3(phi: np.ndarray) -> np.ndarray:

@@ -91,7 +91,16 @@ def total_reaction(ev: Evaluation, point: np.ndarray):
     return f, m
 
 
+def reaction_at_object(ev: Evaluation):
+    """total_reaction about the object's origin, kept on the evaluation: the CoP and the FMU's
+    platform wrench both need it."""
+    kept = ev.__dict__.get("_reaction_at_object")  # not getattr: a kernel evaluation would fall back to Python
+    if kept is None:
+        kept = ev.__dict__["_reaction_at_object"] = total_reaction(ev, ev.obj.p)
+    return kept
+
+
 def cop(ev: Evaluation) -> np.ndarray:
     """CoP (x, y) in object coordinates from the reaction wrenches (nan in flight)."""
-    f, m = total_reaction(ev, ev.obj.p)
+    f, m = reaction_at_object(ev)
     return point_of_zero_tangential_moment(f, m, ev.obj)
