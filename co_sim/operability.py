@@ -80,6 +80,11 @@ class SeaState:
 # [choice] NATO STANAG 4154 "Common procedures for seakeeping in the ship design process",
 # its open-ocean North Atlantic sea-state table (Bales 1983, also STANAG 4194): Hs the mean of
 # the state's range, Tp the most probable modal period. ShipDeck's defaults are sea state 5.
+# Checked against the table "Open ocean annual sea state occurrences from Bales (1983) for the
+# North Atlantic", as textbooks of offshore hydromechanics reproduce it (Journee and Massie):
+# the same Hs ranges and means and most probable periods; its 5 to 95 % modal-period ranges
+# are 5.0-14.8, 6.1-15.2, 8.3-15.5 and 9.8-16.2 s, its annual occurrences 22.4, 28.7, 15.5 and
+# 18.7 % for sea states 3 to 6.
 SEA_STATES = {
     3: SeaState(3, 0.88, 7.5, (0.5, 1.25), "slight"),
     4: SeaState(4, 1.88, 8.8, (1.25, 2.5), "moderate"),
