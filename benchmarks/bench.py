@@ -524,10 +524,9 @@ class Method:
     points: list = field(default_factory=list)
 
     def reach(self, level: float):
-        for p in self.points:  # the sweeps go from cheap to expensive
-            if p.error <= level:
-                return p
-        return None
+        """The cheapest setting whose error is within `level` (None: none is)."""
+        within = [p for p in self.points if p.error <= level]
+        return min(within, key=lambda p: p.wall) if within else None
 
 
 def _timed(fn, repeat: int, enough: float = 3.0) -> float:
