@@ -123,6 +123,7 @@ struct Kernel
   std::vector<Rows> rows;
   Matrix6x Jtmp;
   Eigen::SelfAdjointEigenSolver<MatrixXd> eig;
+  Eigen::LDLT<MatrixXd> ldlt;
 };
 
 void foot_kinematics(Kernel & K, int i, Foot & fk)
@@ -416,6 +417,9 @@ int evaluate(Kernel & K, const double * in, double * out)
     VectorXd F;
     if (mtot <= 6)
       F = S.partialPivLu().solve(b);
+    else if (K.ldlt.compute(S).info() == Eigen::Success && K.ldlt.isPositive()
+             && K.ldlt.vectorD().minCoeff() > 1e-8 * K.ldlt.vectorD().maxCoeff())
+      F = K.ldlt.solve(b);  // well conditioned: lstsq's solution to round-off, without the eigensolver's cost
     else
     {  // np.linalg.lstsq(S, b, rcond=1e-12): the minimum-norm least squares with the singular
       // values s <= 1e-12 s_max cut. S = J H^-1 J^T is symmetric positive semi-definite, so its
