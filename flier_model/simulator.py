@@ -159,6 +159,7 @@ class Simulator:
         self.data = model.pin_model.createData()
         self._segment: _Segment | None = None
         self._horizon = np.inf
+        self._first_step: float | None = None  # s: where a restart for new inputs starts (set_inputs)
         self._reference = reference or JointReference.hold(model.q_reference)
         self.k = model.k if k is None else np.asarray(k, dtype=float)
         self.b = model.b if b is None else np.asarray(b, dtype=float)
@@ -183,7 +184,7 @@ class Simulator:
                 "events": list(self.events), "impacts": list(self.impacts), "stop_reason": self.stop_reason,
                 "compliant": self.compliant, "bounced": self._bounced,
                 "segment": self._segment.state() if self._segment is not None else None,
-                "obj": self.obj, "reference": self._reference, "horizon": self._horizon}
+                "obj": self.obj, "reference": self._reference, "horizon": self._horizon, "first_step": self._first_step}
 
     def set_state(self, state: dict) -> None:
         self.t = float(state["t"])
@@ -199,6 +200,7 @@ class Simulator:
         self._segment = None
         if "obj" in state:
             self.obj, self._reference, self._horizon = state["obj"], state["reference"], state["horizon"]
+            self._first_step = state.get("first_step")
         if state.get("segment") is not None:
             self._segment = _Segment.restore(self, state["segment"])
 
@@ -239,9 +241,16 @@ class Simulator:
                                         for t in (self.t, until))))
         if held:
             return True
+        # The state is continuous across the point (only the inputs' acceleration jumps), so the
+        # new integration starts with the step size the interrupted one had reached on its own
+        # (not the one its bound cut short): scipy's first-step heuristic ignores stiffness and
+        # on the ship deck tried the whole 10 ms window, rejected three times per window (a
+        # quarter of B2's evaluations).
+        running = self._segment
         self.set_object(obj)
         self._reference = reference
         self._horizon = float(until)
+        self._first_step = running.free_step if running is not None else None
         return False
 
     # -- evaluation ------------------------------------------------------------------------
@@ -443,7 +452,8 @@ class Simulator:
             funcs.append(lambda t, y: stop(self._evaluate_y(t, y)))
             tags.append(("stop", None, None))
         horizon, self._horizon = self._horizon, np.inf
-        return _Segment(self, funcs, tags, stop, horizon if horizon > self.t else np.inf)
+        first_step, self._first_step = self._first_step, None
+        return _Segment(self, funcs, tags, stop, horizon if horizon > self.t else np.inf, first_step=first_step)
 
     STUCK_EVENTS = 12
     STUCK_TIME = 1e-5  # s: a corner dragged on the surface by a no-slip contact re-touches every 2e-7 s
@@ -800,16 +810,20 @@ class _Segment:
     EPS = np.finfo(float).eps
     CRAWL_STEPS, CRAWL_SPAN = 200, 1e-6  # accepted steps, s: steps below 5e-9 s are a crawl
 
-    def __init__(self, sim: Simulator, funcs, tags, stop, horizon: float, *, y0=None, t0=None):
+    def __init__(self, sim: Simulator, funcs, tags, stop, horizon: float, *, y0=None, t0=None, first_step=None):
         s = sim.settings
         self.sim, self.funcs, self.tags, self.stop = sim, funcs, tags, stop
         t0 = sim.t if t0 is None else t0
         y0 = np.concatenate([sim.q, sim.v]) if y0 is None else y0
-        self.solver = make_solver(sim, t0, y0, horizon, rtol=s.rtol, atol=s.atol, max_step=s.max_step)
+        options = dict(rtol=s.rtol, atol=s.atol, max_step=s.max_step)
+        if first_step is not None and first_step > 0 and horizon > t0:
+            options["first_step"] = min(first_step, horizon - t0, s.max_step)  # else scipy's heuristic
+        self.solver = make_solver(sim, t0, y0, horizon, **options)
         self.g = [f(t0, self.solver.y) for f in funcs]
         self.dense = None
         self.hit = None
         self.crawl = (t0, 0)  # (time of the last mark, accepted steps since)
+        self.free_step = None  # s: see step(); what a restart for new inputs starts with (Simulator.set_inputs)
 
     @property
     def t(self) -> float:
@@ -823,9 +837,12 @@ class _Segment:
         sv = self.solver
         if sv.status == "finished":  # reached its bound with the inputs held: go on
             sv.t_bound, sv.status = np.inf, "running"
+        free = sv.t + sv.h_abs < sv.t_bound  # a step its bound does not cut short
         message = sv.step()
         if sv.status == "failed":
             raise RuntimeError(f"integration failed at t = {sv.t} s: {message}")
+        if free:
+            self.free_step = sv.h_abs  # the error control's proposal after a step of its own size
         self.dense = sv.dense_output()
         g_new = [f(sv.t, sv.y) for f in self.funcs]
         roots = []
@@ -850,7 +867,7 @@ class _Segment:
         out = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k in self.SOLVER_STATE
                for v in [getattr(sv, k)]}
         return {"solver": out, "tags": list(self.tags), "g": list(self.g), "dense": self.dense, "hit": self.hit,
-                "crawl": self.crawl}
+                "crawl": self.crawl, "free_step": self.free_step}
 
     @classmethod
     def restore(cls, sim: Simulator, state: dict) -> "_Segment":
@@ -867,6 +884,7 @@ class _Segment:
         hit = state["hit"]
         seg.hit = None if hit is None or hit[1] not in keep else (hit[0], keep.index(hit[1]))
         seg.crawl = state.get("crawl", (st["t"], 0))
+        seg.free_step = state.get("free_step")
         return seg
 
 
