@@ -258,8 +258,12 @@ class CoSimFlier(PortValues):
         sim = self.sim
         ev = sim.reached()
         snap = snapshot(self.model, self._data, ev, sim.contacts, sim.soft)
+        del snap["t"]
         outputs = self._outputs
-        self.values.update((name, value) for name, value in snap.items() if name in outputs)
+        if snap.keys() <= outputs:  # always, for this model's snapshot: one set test in C
+            self.values.update(snap)
+        else:
+            self.values.update((name, value) for name, value in snap.items() if name in outputs)
         self.values["events"] = len(sim.events)
         self.values["event.time"] = sim.events[-1].t if sim.events else math.nan
         self.values["impacts"] = len(sim.impacts)
