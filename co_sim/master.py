@@ -133,6 +133,7 @@ class CosimResult:
     completed: bool
     message: str
     paths: dict = field(default_factory=dict)
+    stopped_at: float | None = None   # s: where run_case's stop_when ended the run early (None: it did not)
 
 
 # -- where a key stands in the text ----------------------------------------------------------
@@ -528,7 +529,8 @@ INITIALIZATIONS = ("ordered", "rounds")
 
 
 def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir: str | Path | None = None,
-             progress: bool | None = None, initialization: str = "ordered", before_step=None) -> CosimResult:
+             progress: bool | None = None, initialization: str = "ordered", before_step=None,
+             stop_when=None) -> CosimResult:
     """Run a case (a file, or a dict as load_case returns or as a case file reads); write
     results.csv and events.csv into out_dir (if given).
 
@@ -539,6 +541,10 @@ def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir
     `before_step(t, instances)`, if given, is called at every communication point after the
     connections' transfer, before the steps (a perturbation, e.g. a push:
     `instances[name].set(variable, value)`).
+    `stop_when(t, outputs)`, if given, is called after every step with the step's end time and
+    its outputs ({"instance.variable": value}, the row just recorded); when it returns true the
+    run ends there, that row the last, and the result's `stopped_at` is t (e.g. a body that
+    has fallen: `lambda t, out: out["flier.fallen"] == 1`).
     """
     if initialization not in INITIALIZATIONS:
         raise ValueError(f"initialization = {initialization!r}: give one of {', '.join(INITIALIZATIONS)}")
@@ -583,7 +589,7 @@ def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir
         bar = Progress(stop, label=Path(where).stem, enabled=progress)
         # every step h, the last one shorter if the stop time is not a multiple of h
         times = np.append(np.arange(0.0, stop - 1e-9 * h, h), stop)
-        completed, message = True, "stop time reached"
+        completed, message, stopped_at = True, "stop time reached", None
         for t, t_next in zip(times[:-1], times[1:]):
             _transfer(links, instances)
             if before_step is not None:
@@ -599,6 +605,9 @@ def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir
             rows.append([float(t_next)] + _all_outputs(instances))
             events += _event_rows(columns, rows[-2], rows[-1])
             bar.update(t_next)
+            if stop_when is not None and stop_when(float(t_next), dict(zip(columns, rows[-1]))):
+                stopped_at, message = float(t_next), f"stopped early at t = {t_next:.6f} s: stop_when held"
+                break
         bar.close()
     finally:
         for inst in instances.values():
@@ -611,7 +620,7 @@ def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir
     # Exact event times lie inside a step, so events of different instances (or signals) found
     # at the same step's end need not be in order: sort, stably (same time: column order).
     events.sort(key=lambda e: e[0])
-    result = CosimResult(columns, rows, events, completed, message)
+    result = CosimResult(columns, rows, events, completed, message, stopped_at=stopped_at)
     if out_dir is not None:
         result.paths = write_result(result, out_dir)
     return result

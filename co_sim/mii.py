@@ -2,7 +2,9 @@
 
 `flier mii CASE.toml` runs one ship case: a deck point of ShipDeck in a sea state and heading
 for some minutes, a person standing there (`block`: the stiff rigid block of Graham's person,
-simulated by the library; `humanoid`: Flier.fmu through the co-simulation master), and counts
+simulated by the library; `humanoid`: Flier.fmu through the co-simulation master; `human`: a
+person of given stature, mass and sex, Human.fmu built once for them by co_sim/humans.py and
+run as the humanoid), and counts
 
 - tipping MIIs: the onsets of losing full support, where every touching sole was FULL and one
   leaves FULL contact (onto an edge or a corner, or off the deck). For rigid soles that is
@@ -20,7 +22,8 @@ count goes on: Graham's count assumes every interruption ends with the person st
 A block has fallen when its mass centre is past the edge it pivots on (seen along the deck
 normal: beyond it gravity alone keeps it going). The humanoid is not re-stood: its count stops
 at the first `fallen` = 1 and the rates are per minute of the time it stood, which the run
-reports.
+reports; the co-simulation stops there too (run_case's stop_when), since the body lying on
+the deck is the slowest part to simulate and counts nothing.
 """
 from __future__ import annotations
 
@@ -35,6 +38,7 @@ import tomllib
 from flier_model.contact import Character
 from flier_model.results import Progress
 
+from .humans import HumanPerson, human_fmu, human_person
 from .operability import (
     SEA_STATES,
     Crossing,
@@ -53,7 +57,8 @@ from .operability import (
 EDGE_SIDES = {"front": "forward", "rear": "aft", "left": "port", "right": "starboard"}
 SIDE_NAMES = tuple(EDGE_SIDES.values())
 SIMULATION_RTOL = 1e-8  # [choice] the block's integration: its tip times move by < 1e-9 s from rtol 1e-10
-PERSONS = ("block", "humanoid")
+PERSONS = ("block", "humanoid", "human")
+FMU_PERSONS = ("humanoid", "human")   # simulated through the master
 HUMANOID_TEMPLATE = Path(__file__).resolve().parent / "cases" / "ship_sea_state_5.toml"
 DEFAULT_FMU = HUMANOID_TEMPLATE.parent.parent.parent / "build" / "Flier.fmu"  # what `flier build` writes
 
@@ -77,6 +82,7 @@ class MiiRun:
     note: str = ""
     stands: list[float] = field(default_factory=list)  # s: when the block was stood up (first, then after falls)
     cosim: object = None        # the humanoid's: the master's CosimResult (every FMU output, the event table)
+    stopped_at: float | None = None  # s: where the simulation was ended early, at the fall (None: ran to the end)
 
     def count(self, kind: str) -> int:
         return sum(1 for m in self.miis if m.kind == kind)
@@ -200,7 +206,8 @@ CASE_KEYS = {"description": str, "minutes": (int, float), "sea_state": int, "Hs"
              "person": dict}
 DECK_KEYS = ("x", "y", "z")
 PERSON_KEYS = {"model": str, "height": (int, float), "half_width": (int, float), "half_length": (int, float),
-               "mass": (int, float), "fmu": str, "step": (int, float)}
+               "mass": (int, float), "fmu": str, "step": (int, float), "stature": (int, float), "sex": str}
+BLOCK_KEYS = ("height", "half_width", "half_length", "mass")
 
 
 @dataclass
@@ -213,8 +220,14 @@ class MiiCase:
     ship_parameters: dict
     person: str
     block: StandingBlock
-    fmu: Path | None
+    fmu: Path | None            # the humanoid's; the human's is found (built) when it runs
     step: float
+    human: HumanPerson | None = None
+
+    @property
+    def person_label(self) -> str:
+        """The person as tables and plots name it: block, humanoid, or the human's parameters."""
+        return self.human.label if self.human is not None else self.person
 
 
 def read_toml(path, what: str) -> dict:
@@ -280,7 +293,19 @@ def mii_case(data: dict, *, name: str = "case", where: str = "case", folder: Pat
     model = person.get("model", "block")
     if model not in PERSONS:
         raise fail(f"person.model = {model!r}: choose one of {', '.join(PERSONS)}")
-    geometry = {k: float(person[k]) for k in ("height", "half_width", "half_length", "mass") if k in person}
+    human = None
+    if model == "human":
+        other = [k for k in person if k not in ("model", "step", "stature", "mass", "sex")]
+        if other:
+            raise fail(f"person.{other[0]} is not a key of the human (its keys: stature, mass, sex, step; "
+                       "height, half_width, half_length are the block's)")
+        try:
+            human = human_person(person)
+        except ValueError as exc:
+            raise fail(str(exc)) from None
+    elif "stature" in person or "sex" in person:
+        raise fail(f"person.stature and person.sex are the human's: set person.model = \"human\" (model is {model!r})")
+    geometry = {k: float(person[k]) for k in BLOCK_KEYS if k in person and model != "human"}
     try:
         block = StandingBlock(**geometry)
     except ValueError as exc:
@@ -298,21 +323,28 @@ def mii_case(data: dict, *, name: str = "case", where: str = "case", folder: Pat
     step = float(person.get("step", 0.01))
     if not step > 0:
         raise fail(f"person.step = {step} must be > 0 s")
-    return MiiCase(name, data.get("description", ""), 60.0 * float(data["minutes"]), params, model, block, fmu, step)
+    return MiiCase(name, data.get("description", ""), 60.0 * float(data["minutes"]), params, model, block, fmu, step,
+                   human)
 
 
-def simulate_humanoid(case: MiiCase, *, progress: bool | None = None) -> MiiRun:
-    """The paper humanoid standing at the deck point (Flier.fmu and ShipDeck.fmu through the
-    master, the ship case's posture, stiffened gains and friction), counted from its outputs."""
-    from .master import load_case, run_case
-    template = load_case(HUMANOID_TEMPLATE)
+def simulate_humanoid(case: MiiCase, *, progress: bool | None = None, stop_at_fall: bool = True) -> MiiRun:
+    """The paper humanoid (or the case's human, Human.fmu) standing at the deck point (its FMU
+    and ShipDeck.fmu through the master, the ship case's posture, friction and, for the
+    humanoid, its stiffened gains), counted from its outputs. With stop_at_fall the
+    co-simulation ends at the first sample with `fallen` = 1, where the count ends anyway."""
+    from .master import run_case
+    template = tomllib.loads(HUMANOID_TEMPLATE.read_text())
+    template["_file"] = str(HUMANOID_TEMPLATE)   # its relative paths, and its name in messages
     ship_spec, flier_spec = template["fmu"]
     ship_spec["parameters"].update(case.ship_parameters)
-    flier_spec["path"] = str(case.fmu)
+    flier_spec["path"] = str(case.fmu if case.human is None else human_fmu(case.human))
     template["stop_time"], template["step"] = case.duration, case.step
-    result = run_case(template, progress=progress)
+    fell = (lambda t, outputs: outputs["flier.fallen"] == 1) if stop_at_fall else None
+    result = run_case(template, progress=progress, stop_when=fell)
     run = count_from_outputs(result.columns, result.rows, prefix="flier.")
-    run.cosim = result
+    run.cosim, run.duration, run.stopped_at = result, case.duration, result.stopped_at
+    if result.stopped_at is not None:
+        run.note += f"; the simulation stopped there ({result.stopped_at:.2f} of {case.duration:g} s)"
     if not result.completed:
         run.note = (run.note + " " + result.message).strip()
         run.observed = min(run.observed, result.rows[-1][0])
@@ -350,11 +382,15 @@ def run_mii(case: MiiCase, *, progress: bool | None = None) -> MiiReport:
 
 def write_report(report: MiiReport, out_dir) -> dict[str, Path]:
     """mii.csv (every MII: time, source, kind, side or sole) and mii.png (deck motion, the
-    tipping ratios against l/h, the MII marks) into out_dir."""
+    tipping ratios against l/h, the MII marks) into out_dir; for a person simulated through the
+    master also its results.csv and events.csv (every FMU output, the contact events)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"plot": out / "mii.png", "table": out / "mii.csv"}
     _plot(report, paths["plot"])
+    if report.simulated.cosim is not None:
+        from .master import write_result
+        paths.update(write_result(report.simulated.cosim, out))
     with open(paths["table"], "w", newline="") as fh:
         w = csv.DictWriter(fh, ["t", "source", "kind", "where"])
         w.writeheader()
@@ -381,7 +417,7 @@ def _plot(report: MiiReport, path: Path) -> None:
     axes[0].set_ylabel("deg")
     axes[0].legend(loc="upper right")
     axes[0].set_title(f"{case.name}: Hs {case.ship_parameters['Hs']} m, Tp {case.ship_parameters['Tp']} s, "
-                      f"heading {math.degrees(case.ship_parameters['heading']):.0f} deg; person: {case.person}")
+                      f"heading {math.degrees(case.ship_parameters['heading']):.0f} deg; person: {case.person_label}")
     for ax, axis in zip(axes[1:], ("lateral", "longitudinal")):
         c = case.block.thresholds[axis]
         ax.plot(t, g[axis], lw=0.8, label="Graham")
@@ -413,7 +449,7 @@ def summary_lines(report: MiiReport) -> list[str]:
     run, minutes = report.simulated, report.case.duration / 60.0
     lines = [f"{report.case.name}: {minutes:g} min, Hs {report.case.ship_parameters['Hs']} m, "
              f"Tp {report.case.ship_parameters['Tp']} s, heading "
-             f"{math.degrees(report.case.ship_parameters['heading']):.0f} deg, person {report.case.person}",
+             f"{math.degrees(report.case.ship_parameters['heading']):.0f} deg, person {report.case.person_label}",
              f"  {'':28s} {'count':>6s} {'per min':>8s}",
              f"  {'simulated tipping MIIs':28s} {run.count('tip'):6d} {run.rate('tip'):8.2f}",
              f"  {'simulated sliding MIIs':28s} {run.count('slide'):6d} {run.rate('slide'):8.2f}",
