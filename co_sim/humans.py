@@ -74,18 +74,19 @@ def sources_digest() -> str:
     return digest.hexdigest()
 
 
-def human_fmu(person: HumanPerson, *, humans: Path = HUMANS) -> Path:
-    """The person's Human.fmu under `humans`, built if missing or stale (module docstring)."""
-    from fmu_src.build import build_human
+def human_fmu(person: HumanPerson, *, humans: Path | None = None) -> Path:
+    """The person's Human.fmu under `humans` (default HUMANS, the project's build/humans), built
+    if missing or stale (module docstring)."""
+    from fmu_src import build
 
-    folder = Path(humans) / person.folder_name
+    folder = Path(humans or HUMANS) / person.folder_name
     fmu, stamp = folder / "Human.fmu", folder / "sources.sha256"
     digest = sources_digest()
     if fmu.is_file() and stamp.is_file() and stamp.read_text().strip() == digest:
         return fmu
     folder.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=".build-", dir=folder) as tmp:
-        built = build_human(person.stature, person.mass, person.sex, Path(tmp))
+        built = build.build_human(person.stature, person.mass, person.sex, Path(tmp))
         os.replace(built, fmu)
     stamp.write_text(digest + "\n")
     return fmu

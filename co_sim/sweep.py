@@ -7,16 +7,22 @@ worker: sea states x headings x deck points x wave seeds x persons.
     sea_states = [3, 4, 5, 6]       # NATO STANAG 4154 table (co_sim/operability.py)
     headings_deg = [0, 45, 90]      # 0 head seas, 90 beam seas
     seeds = [7]
-    persons = ["block"]             # "block" and/or "humanoid" (Flier.fmu: slow)
+    persons = ["block"]             # "block", "humanoid" (Flier.fmu: slow), and/or people:
+    # persons = ["humanoid", { model = "human", stature = 1.80, mass = 80.0, sex = "male" }]
     decks = [{ x = 10.0, y = 3.0, z = 2.0 }]   # deck points, ship axes from the motion centre, m
     workers = 2                     # a LocalCluster of that many processes (the default)
     # scheduler = "tcp://host:8786" # or the address of a running Dask scheduler
     # [ship]                        # further ShipDeck parameters for every run (roll.period, ...)
 
+A person is a model name or a table, the `[person]` table of an MII case (co_sim/mii.py);
+each distinct human's Human.fmu is built (co_sim/humans.py) in this process before any run is
+dispatched, so workers find it built and never build it twice or at once.
+
 The results are one table (`sweep.csv`, and `sweep.parquet` when pyarrow is installed): a row
-per run with its parameters, the simulated and Graham MIIs per minute, the wall time, and
+per run with its parameters (a human's stature, mass and sex in `person.*`), the simulated
+and Graham MIIs per minute, where the simulation stopped early (at a fall), the wall time, and
 `status` ok or failed with the error; a failed run does not stop the sweep. `sweep.png` is a
-polar plot of MIIs per minute against heading, one curve per sea state.
+polar plot of MIIs per minute against heading, one curve per sea state, one panel per person.
 """
 from __future__ import annotations
 
@@ -31,9 +37,10 @@ from tqdm import tqdm
 
 SWEEP_KEYS = {"minutes": (int, float), "sea_states": list, "headings_deg": list, "seeds": list, "persons": list,
               "decks": list, "workers": int, "scheduler": str, "ship": dict, "description": str}
-COLUMNS = ["sea_state", "heading_deg", "seed", "person", "deck.x", "deck.y", "deck.z", "minutes", "status",
-           "simulated_tips_per_min", "simulated_slides_per_min", "simulated_falls_per_min", "graham_per_min",
-           "exact_block_per_min", "first_tip_s", "first_fall_s", "observed_s", "wall_s", "note", "error"]
+PERSON_COLUMNS = ("person.stature", "person.mass", "person.sex")   # a human's (co_sim/humans.py), m, kg
+COLUMNS = ["sea_state", "heading_deg", "seed", "person", *PERSON_COLUMNS, "deck.x", "deck.y", "deck.z", "minutes",
+           "status", "simulated_tips_per_min", "simulated_slides_per_min", "simulated_falls_per_min", "graham_per_min",
+           "exact_block_per_min", "first_tip_s", "first_fall_s", "observed_s", "stopped_at_s", "wall_s", "note", "error"]
 
 
 def load_sweep(path) -> dict:
@@ -55,6 +62,10 @@ def check_sweep(data: dict, *, where: str = "sweep") -> dict:
     for key in ("sea_states", "headings_deg", "seeds", "persons", "decks"):
         if not sweep[key]:
             raise ValueError(f"{where}: {key} is empty; give at least one value")
+    for person in sweep["persons"]:
+        if not isinstance(person, (str, dict)):
+            raise ValueError(f"{where}: persons holds {person!r}: give a model name (\"block\", \"humanoid\") or a "
+                             "table such as { model = \"human\", stature = 1.80, mass = 80.0, sex = \"male\" }")
     if sweep["workers"] < 1:
         raise ValueError(f"{where}: workers = {sweep['workers']} must be >= 1")
     for point in grid(sweep):  # every point must make a valid case before any runs
@@ -75,8 +86,28 @@ def grid(sweep: dict) -> list[dict]:
 
 def case_of(point: dict, sweep: dict) -> dict:
     """The MII case (as a case file reads) of one point of the sweep."""
+    person = point["person"]
     return {"minutes": sweep["minutes"], "sea_state": point["sea_state"], "heading_deg": point["heading_deg"],
-            "seed": point["seed"], "deck": point["deck"], "ship": sweep["ship"], "person": {"model": point["person"]}}
+            "seed": point["seed"], "deck": point["deck"], "ship": sweep["ship"],
+            "person": dict(person) if isinstance(person, dict) else {"model": person}}
+
+
+def person_columns(point: dict, sweep: dict) -> dict:
+    """The row's person: its label (block, humanoid, or the human's parameters) and, for a
+    human, its stature, mass and sex."""
+    from .mii import mii_case
+    case = mii_case(case_of(point, sweep))
+    human = case.human
+    return {"person": case.person_label, "person.stature": human.stature if human else "",
+            "person.mass": human.mass if human else "", "person.sex": human.sex if human else ""}
+
+
+def build_humans(sweep: dict) -> list:
+    """Build (or find built) the Human.fmu of every distinct human of the sweep, once each."""
+    from .humans import human_fmu
+    from .mii import mii_case
+    people = {mii_case(case_of(p, sweep)).human for p in grid(sweep)} - {None}
+    return [human_fmu(person) for person in sorted(people, key=lambda h: h.label)]
 
 
 def run_point(point: dict, sweep: dict) -> dict:
@@ -84,7 +115,7 @@ def run_point(point: dict, sweep: dict) -> dict:
     from .mii import mii_case, run_mii
     from .operability import per_minute
     row = {"sea_state": point["sea_state"], "heading_deg": point["heading_deg"], "seed": point["seed"],
-           "person": point["person"], **{f"deck.{k}": v for k, v in point["deck"].items()},
+           **person_columns(point, sweep), **{f"deck.{k}": v for k, v in point["deck"].items()},
            "minutes": sweep["minutes"]}
     start = time.perf_counter()
     try:
@@ -93,6 +124,7 @@ def run_point(point: dict, sweep: dict) -> dict:
         row.update(status="ok", simulated_tips_per_min=run.rate("tip"), simulated_slides_per_min=run.rate("slide"),
                    simulated_falls_per_min=run.rate("fall"), graham_per_min=per_minute(len(report.graham), seconds),
                    exact_block_per_min=per_minute(len(report.exact), seconds), observed_s=run.observed,
+                   stopped_at_s=math.nan if run.stopped_at is None else run.stopped_at,
                    first_tip_s=min([m.t for m in run.miis if m.kind == "tip"], default=math.nan),
                    first_fall_s=min([m.t for m in run.miis if m.kind == "fall"], default=math.nan),
                    note=run.note, error="")
@@ -107,6 +139,7 @@ def run_sweep(sweep: dict, *, progress: bool | None = None, serial: bool = False
     """Run every point: on a LocalCluster of `workers` processes, or on the Dask scheduler at
     `scheduler`, or in this process with serial=True. Rows come back in grid order."""
     points = grid(sweep)
+    build_humans(sweep)   # here, once per person, before any worker needs one
     bar = tqdm(total=len(points), desc="sweep", unit="run", disable=progress is False)
     rows: list[dict | None] = [None] * len(points)
     if serial:
@@ -130,7 +163,10 @@ def run_sweep(sweep: dict, *, progress: bool | None = None, serial: bool = False
             try:
                 rows[i] = future.result()
             except Exception as exc:  # the worker itself died: still a row with the parameters
-                rows[i] = {**grid(sweep)[i], "status": "failed", "error": f"{type(exc).__name__}: {exc}"}
+                point = points[i]
+                rows[i] = {**point, **person_columns(point, sweep), **{f"deck.{k}": v for k, v in point["deck"].items()},
+                           "status": "failed",
+                           "error": f"{type(exc).__name__}: {exc}"}
             bar.update(1)
     finally:
         bar.close()
@@ -163,30 +199,32 @@ def write_sweep(rows: list[dict], out_dir) -> dict[str, Path]:
 
 
 def polar_plot(rows: list[dict], path: Path) -> None:
-    """MIIs per minute against heading (0 head seas at the top, beam seas at 90 deg), one curve
-    per sea state: the simulated tips solid, Graham's dashed (the first seed, person, deck
-    point of each; the mean over the others)."""
+    """MIIs per minute against heading (0 head seas at the top, beam seas at 90 deg), one panel
+    per person, one curve per sea state: the simulated tips solid, Graham's dashed (the mean
+    over the seeds and deck points of each)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig = plt.figure(figsize=(7, 7))
-    ax = fig.add_subplot(projection="polar")
-    ax.set_theta_zero_location("N")
-    ax.set_theta_direction(-1)
     ok = [r for r in rows if r.get("status") == "ok"]
-    for k, ss in enumerate(sorted({r["sea_state"] for r in ok})):
-        color = f"C{k}"
-        for key, style, label in (("simulated_tips_per_min", "-o", "simulated"), ("graham_per_min", "--s", "Graham")):
-            by_heading = {}
-            for r in ok:
-                if r["sea_state"] == ss:
-                    by_heading.setdefault(r["heading_deg"], []).append(r[key])
-            h = sorted(by_heading)
-            ax.plot([math.radians(x) for x in h], [sum(by_heading[x]) / len(by_heading[x]) for x in h], style,
-                    color=color, label=f"SS{ss} {label}", ms=4)
-    ax.set_title("MIIs per minute against heading (0: head seas)")
-    ax.legend(loc="lower left", bbox_to_anchor=(-0.1, -0.12), ncol=2, fontsize=8)
+    persons = list(dict.fromkeys(r["person"] for r in rows)) or ["(no runs)"]
+    fig, axes = plt.subplots(1, len(persons), figsize=(6.5 * len(persons), 7), squeeze=False,
+                             subplot_kw={"projection": "polar"})
+    sea_states = sorted({r["sea_state"] for r in ok})
+    for ax, person in zip(axes[0], persons):
+        ax.set_theta_zero_location("N")
+        ax.set_theta_direction(-1)
+        for k, ss in enumerate(sea_states):
+            for key, style, label in (("simulated_tips_per_min", "-o", "simulated"), ("graham_per_min", "--s", "Graham")):
+                by_heading = {}
+                for r in ok:
+                    if r["sea_state"] == ss and r["person"] == person:
+                        by_heading.setdefault(r["heading_deg"], []).append(r[key])
+                h = sorted(by_heading)
+                ax.plot([math.radians(x) for x in h], [sum(by_heading[x]) / len(by_heading[x]) for x in h], style,
+                        color=f"C{k}", label=f"SS{ss} {label}", ms=4)
+        ax.set_title(f"{person}: MIIs per minute against heading (0: head seas)", fontsize=10)
+        ax.legend(loc="lower left", bbox_to_anchor=(-0.1, -0.12), ncol=2, fontsize=8)
     failed = [r for r in rows if r.get("status") != "ok"]
     if failed:
         fig.text(0.5, 0.01, f"{len(failed)} failed runs (see sweep.csv)", ha="center", color="red")
