@@ -148,9 +148,14 @@ def test_flier_sweep_runs_people_as_a_dimension_built_once_each(fmus, fresh_huma
     sweep_file.write_text(f'minutes = {2 / 60!r}\nsea_states = [5]\nheadings_deg = [90.0]\nseeds = [7]\n'
                           f'persons = {people}\ndecks = [{{ x = 10.0, y = 3.0, z = 2.0 }}]\nworkers = 2\n')
     out = tmp_path / "sweep"
+    from co_sim import mii
+    real_run = mii.run_mii
+    monkeypatch.setattr(mii, "run_mii", lambda case, **kw: fresh_humans.append("run") or real_run(case, **kw))
     assert main(["sweep", str(sweep_file), "--serial", "--out", str(out), "--quiet"]) == 0
     assert "2 runs, 2 ok, 0 failed" in capsys.readouterr().out
-    assert sorted(fresh_humans) == [(1.6, 55.0, "female"), (1.9, 95.0, "male")]   # once each, not once per run
+    # both built once, before the first run (not once per run, not by the runs)
+    assert fresh_humans[2:] == ["run", "run"]
+    assert sorted(fresh_humans[:2]) == [(1.6, 55.0, "female"), (1.9, 95.0, "male")]
     rows = read_csv(out / "sweep.csv")
     assert [(r["person"], r["person.stature"], r["person.mass"], r["person.sex"]) for r in rows] == [
         ("human female 1.6 m 55 kg", "1.6", "55", "female"), ("human male 1.9 m 95 kg", "1.9", "95", "male")]
@@ -162,14 +167,11 @@ def test_flier_sweep_runs_people_as_a_dimension_built_once_each(fmus, fresh_huma
     assert main(["mii", str(case), "--out", str(tmp_path / "her"), "--quiet"]) == 0
     tips = [m for m in simulated(tmp_path / "her" / "mii.csv") if m[1] == "tip"]
     assert float(rows[0]["simulated_tips_per_min"]) == pytest.approx(len(tips) / 2.0 * 60.0, rel=1e-5) and tips
-    assert len(fresh_humans) == 2
+    assert len(fresh_humans) == 5                                           # the two builds, three runs
 
     from PIL import Image
 
     from co_sim.sweep import build_humans, load_sweep, run_sweep, write_sweep
-    one = write_sweep([r for r in rows if r["person.sex"] == "female"], tmp_path / "one")["plot"]
-    assert Image.open(out / "sweep.png").width > 1.7 * Image.open(one).width   # a panel per person
-
     monkeypatch.undo()   # the project's cache from here: what the Dask workers (other processes) read
     spec = load_sweep(sweep_file)
     built = {p: p.stat().st_mtime_ns for p in build_humans(spec)}          # the cache the workers read
@@ -178,6 +180,8 @@ def test_flier_sweep_runs_people_as_a_dimension_built_once_each(fmus, fresh_huma
     keys = ["person", "simulated_tips_per_min", "simulated_slides_per_min", "first_tip_s", "status"]
     assert [[f"{r[k]:.6g}" if isinstance(r[k], float) else str(r[k]) for k in keys] for r in on_dask] == \
         [[r[k] for k in keys] for r in rows]
+    one = write_sweep([r for r in on_dask if r["person.sex"] == "female"], tmp_path / "one")["plot"]
+    assert Image.open(out / "sweep.png").width > 1.7 * Image.open(one).width   # a panel per person
 
 
 def test_the_shipped_people_sweep_is_two_people_in_sea_states_4_and_5_at_three_headings(fresh_humans):
