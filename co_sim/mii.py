@@ -58,7 +58,6 @@ EDGE_SIDES = {"front": "forward", "rear": "aft", "left": "port", "right": "starb
 SIDE_NAMES = tuple(EDGE_SIDES.values())
 SIMULATION_RTOL = 1e-8  # [choice] the block's integration: its tip times move by < 1e-9 s from rtol 1e-10
 PERSONS = ("block", "humanoid", "human")
-FMU_PERSONS = ("humanoid", "human")   # simulated through the master
 HUMANOID_TEMPLATE = Path(__file__).resolve().parent / "cases" / "ship_sea_state_5.toml"
 DEFAULT_FMU = HUMANOID_TEMPLATE.parent.parent.parent / "build" / "Flier.fmu"  # what `flier build` writes
 
@@ -344,7 +343,8 @@ def simulate_humanoid(case: MiiCase, *, progress: bool | None = None, stop_at_fa
     run = count_from_outputs(result.columns, result.rows, prefix="flier.")
     run.cosim, run.duration, run.stopped_at = result, case.duration, result.stopped_at
     if result.stopped_at is not None:
-        run.note += f"; the simulation stopped there ({result.stopped_at:.2f} of {case.duration:g} s)"
+        stop = f"the simulation stopped there ({result.stopped_at:.2f} of {case.duration:g} s)"
+        run.note = "; ".join(filter(None, (run.note, stop)))
     if not result.completed:
         run.note = (run.note + " " + result.message).strip()
         run.observed = min(run.observed, result.rows[-1][0])
