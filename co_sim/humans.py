@@ -6,7 +6,8 @@ once per person and reused.
 from other sources: a stamp beside it holds the SHA-256 of what goes into the FMU (flier_model,
 the Human script, the FMU framework), so an FMU built before a change to the model is rebuilt,
 not reused. The FMU is built in a temporary folder beside its place and moved there in one
-rename, so a process reading the cache never sees half a file.
+rename, so a process reading the cache never sees half a file (two processes that both find
+it missing both build it, and the last rename wins: the same FMU).
 """
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ ROOT = Path(__file__).resolve().parent.parent
 HUMANS = ROOT / "build" / "humans"   # beside the FMUs `flier build` writes
 # what a built Human.fmu carries (fmu_src/build.py build_human): its stamp hashes these
 SOURCES = (ROOT / "flier_model", ROOT / "fmu_src" / "human_template.py", ROOT / "fmu_src" / "cosim_slave.py",
-           ROOT / "fmu_src" / "build.py")
+           ROOT / "fmu_src" / "build.py", ROOT / "fmu_src" / "export_library.py", ROOT / "fmu_src" / "native")
 HUMAN_KEYS = ("stature", "mass", "sex")
 
 
@@ -67,7 +68,7 @@ def sources_digest() -> str:
     """SHA-256 of the files a Human.fmu is built from (names and contents, in a stable order)."""
     digest = hashlib.sha256()
     for source in SOURCES:
-        files = sorted(p for p in source.rglob("*") if p.suffix in (".py", ".cpp")) if source.is_dir() else [source]
+        files = sorted(p for p in source.rglob("*") if p.suffix in (".py", ".cpp", ".c")) if source.is_dir() else [source]
         for f in files:
             if "__pycache__" not in f.parts:
                 digest.update(str(f.relative_to(ROOT)).encode() + b"\0" + f.read_bytes() + b"\0")

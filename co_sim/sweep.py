@@ -225,6 +225,9 @@ def polar_plot(rows: list[dict], path: Path) -> None:
                         color=f"C{k}", label=f"SS{ss} {label}", ms=4)
         ax.set_title(f"{person}: MIIs per minute against heading (0: head seas)", fontsize=10)
         ax.legend(loc="lower left", bbox_to_anchor=(-0.1, -0.12), ncol=2, fontsize=8)
+    top = max(ax.get_ylim()[1] for ax in axes[0])
+    for ax in axes[0]:   # one radial scale: the panels compare the persons
+        ax.set_ylim(0.0, top)
     failed = [r for r in rows if r.get("status") != "ok"]
     if failed:
         fig.text(0.5, 0.01, f"{len(failed)} failed runs (see sweep.csv)", ha="center", color="red")

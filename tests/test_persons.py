@@ -184,10 +184,12 @@ def test_flier_sweep_runs_people_as_a_dimension_built_once_each(fmus, fresh_huma
     assert Image.open(out / "sweep.png").width > 1.7 * Image.open(one).width   # a panel per person
 
 
-def test_the_shipped_people_sweep_is_two_people_in_sea_states_4_and_5_at_three_headings(fresh_humans):
+def test_the_shipped_people_sweep_and_human_case_check_without_building(fresh_humans):
     from co_sim.sweep import grid, load_sweep, person_columns
     spec = load_sweep(Path(__file__).resolve().parent.parent / "co_sim" / "sweeps" / "operability_people.toml")
     points = grid(spec)
     assert len(points) == 2 * 3 * 2 and sorted(spec["sea_states"]) == [4, 5]
     assert {person_columns(p, spec)["person"] for p in points} == {"human female 1.6 m 55 kg", "human male 1.9 m 95 kg"}
-    assert fresh_humans == [] and spec["minutes"] > 0                       # checking builds nothing
+    case = load_mii_case(Path(__file__).resolve().parent.parent / "co_sim" / "cases" / "mii_human_sea_state_5.toml")
+    assert case.person_label == "human male 1.8 m 80 kg" and case.fmu is None
+    assert fresh_humans == []                                               # checking builds nothing
