@@ -59,7 +59,7 @@ def test_humanoid_mii_run_stops_at_the_fall_with_the_counts_of_the_full_run(fmus
     """Sea state 6, beam seas: the humanoid (Flier.fmu) falls at 1.00 s. `flier mii` stops the
     co-simulation at that sample and says so; run on to 1.01 s without the stop it counts the
     same MIIs (the count ends at the fall either way) from the same outputs (the first 1.00 s of
-    both runs are the same steps of the same FMUs: equal to results.csv's 12 digits). About 45 s
+    both runs are the same steps of the same FMUs: equal to results.csv's 12 digits). 45 to 60 s
     of wall: 17 s for the first 1.00 s, twice, then one more 10 ms step of the body hitting the
     deck, the slow part the stop saves (measured: 1.00 to 1.02 s take 25 s of wall)."""
     case = tmp_path / "fall.toml"
