@@ -177,6 +177,7 @@ def test_flier_sweep_runs_people_as_a_dimension_built_once_each(fmus, fresh_huma
     built = {p: p.stat().st_mtime_ns for p in build_humans(spec)}          # the cache the workers read
     on_dask = run_sweep(spec, progress=False)
     assert {p: p.stat().st_mtime_ns for p in built} == built               # nobody built them again
+    assert all(r["status"] == "ok" for r in on_dask), [(r["person"], r.get("error")) for r in on_dask]
     keys = ["person", "simulated_tips_per_min", "simulated_slides_per_min", "first_tip_s", "status"]
     assert [[f"{r[k]:.6g}" if isinstance(r[k], float) else str(r[k]) for k in keys] for r in on_dask] == \
         [[r[k] for k in keys] for r in rows]
