@@ -38,6 +38,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from co_sim import hip_strategy
 from flier_model.models import paper_humanoid
 from flier_model.models.paper_humanoid import STAND_POSTURE
 from flier_model.objects import rpy_to_matrix
@@ -82,6 +83,8 @@ class PostureController(PortValues):
         ports = [Port(f"q_nominal[{i}]", "real", "parameter", "rad", f"nominal (level-ground) reference of joint {i}",
                       float(STAND_POSTURE[i - 1])) for i in j]
         ports += [Port(name, "real", "parameter", unit, text, start, min=0.0) for name, unit, text, start in GAINS]
+        ports += [Port(name, "real", "parameter", unit, text, start, min=0.0)
+                  for name, unit, text, start in hip_strategy.PARAMETERS]
         ports += [Port("lean.max", "real", "parameter", "rad", "bound of the integral's lean reference (anti-windup)",
                        0.2, min=0.0, max=1.0)]
         ports += [Port(name, "real", "input", unit, "platform frame motion, world axes")
@@ -96,6 +99,10 @@ class PostureController(PortValues):
             ports.append(Port(f"com.{name}", "real", "input", unit, "whole-body mass centre, world (the flier's output)"))
         ports += [Port(f"{s}.contact", "integer", "input", "", "0 none, 1 full, 2 edge, 3 corner (the flier's output)",
                        1, min=0, max=3) for s in soles]
+        ports += [Port(f"dq[{i}]", "real", "input", "rad/s", f"rate of joint {i} (the flier's output)") for i in j]
+        ports += [Port(f"{s}.{c}", "real", "input", unit, "reaction on the foot at the sole centre, platform axes "
+                       "(the flier's output; the hip strategy's trigger)") for s in soles
+                  for c, unit in (("fz", "N"), ("tx", "N.m"), ("ty", "N.m"))]
         ports += [Port(f"q_ref[{i}]", "real", "output", "rad", f"PD reference of joint {i}") for i in j]
         ports += [Port(f"dq_ref[{i}]", "real", "output", "rad/s", f"PD reference rate of joint {i}") for i in j]
         ports += [Port(f"tau_ff[{i}]", "real", "output", "N.m", f"feed-forward torque of joint {i}") for i in j]
@@ -104,10 +111,14 @@ class PostureController(PortValues):
                   Port("offset.x", "real", "output", "m", "mass centre ahead of the support centre (heading axes)"),
                   Port("offset.y", "real", "output", "m", "mass centre left of the support centre (heading axes)"),
                   Port("tilt.pitch", "real", "output", "rad", "deck pitch about the heading's y axis (toes down > 0)"),
-                  Port("tilt.roll", "real", "output", "rad", "deck roll about the heading's x axis (left side up > 0)")]
+                  Port("tilt.roll", "real", "output", "rad", "deck roll about the heading's x axis (left side up > 0)"),
+                  Port("hip.overshoot", "real", "output", "m", "the worst sole's CoP into the edge margin: > 0 heel, < 0 toes"),
+                  Port("hip.torque", "real", "output", "N.m", "the hip strategy's hip pitch torque, both joints (> 0 extends)")]
         super().__init__(ports)
         self.t: float | None = None
         self.integral = np.zeros(2)   # lean references (sagittal, frontal), rad
+        self.hip = hip_strategy.HipStrategy()
+        self._weight = 9.81 * pin.computeTotalMass(self.model.pin_model)
         self._trunk_target = np.zeros(2)
         self._target = np.zeros(2)    # m: the mass centre's offset over the support to hold (heading axes)
 
@@ -127,6 +138,7 @@ class PostureController(PortValues):
         self._target = self.measure()["offset"]     # the stance to hold: where it stands now
         self.t = t0
         self.integral = np.zeros(2)
+        self.hip.reset()
         self._write(self.law(0.0))
         return []
 
@@ -141,12 +153,14 @@ class PostureController(PortValues):
 
     def get_state(self):
         return {"values": dict(self.values), "problems": dict(self.problems), "t": self.t,
-                "integral": self.integral.copy(), "trunk": self._trunk_target.copy(), "target": self._target.copy()}
+                "integral": self.integral.copy(), "trunk": self._trunk_target.copy(), "target": self._target.copy(),
+                "hip": self.hip.get_state()}
 
     def set_state(self, state):
         self.values, self.problems, self.t = dict(state["values"]), dict(state["problems"]), state["t"]
         self.integral, self._trunk_target = np.array(state["integral"]), np.array(state["trunk"])
         self._target = np.array(state["target"])
+        self.hip.set_state(state["hip"])
 
     def _write(self, out: dict) -> None:
         self.values.update(out)
@@ -192,7 +206,7 @@ class PostureController(PortValues):
             "tilt_rate": w_h[:2],   # about the heading's x (roll) and y (pitch)
             # trunk attitude in heading axes: roll about x, pitch about y (small-angle readings of R)
             "trunk": np.array([math.atan2(trunk[2, 1], trunk[2, 2]), math.atan2(-trunk[2, 0], trunk[2, 2])]),
-            "trunk_rate": w_trunk[:2],
+            "trunk_rate": w_trunk[:2], "to_heading": to_heading,
         }
 
     def law(self, h: float) -> dict[str, float]:
@@ -218,6 +232,14 @@ class PostureController(PortValues):
         # lean PD: sagittal ankle torque (positive ankle pitch torque pushes the body back);
         # frontal parallelogram-mode torque
         ankle_x = kp * lean_x + kd * rate_x
+        over = 0.0
+        if v["hip.gain"] > 0.0:   # off: not one operation added, so gain 0 is the ankle-only law to the bit
+            over = hip_strategy.overshoot(hip_strategy.cop_along_heading(v, self.model.soles, m["to_heading"]),
+                                          v["hip.margin"])
+            if over * rate_x >= 0.0:   # only while the mass centre moves towards that edge (heel: backward)
+                over = 0.0
+            # the ankles give up part of what the hips take over (the hip torque held from the last step)
+            ankle_x += v["hip.ankle"] * self.hip.torque
         mode_y = -(kp * lean_y + kd * rate_y)
         share = 1.0 / m["touching"] if m["touching"] else 0.0
         for leg in LEGS:
@@ -239,13 +261,16 @@ class PostureController(PortValues):
         err = m["trunk"] - self._trunk_target
         tau[WAIST_ROLL - 1] += v["trunk.kp"] * err[0] + v["trunk.kd"] * m["trunk_rate"][0]
         tau[WAIST_PITCH - 1] += v["trunk.kp"] * err[1] + v["trunk.kd"] * m["trunk_rate"][1]
+        if v["hip.gain"] > 0.0:
+            self.hip.step(v, over, self._weight, err[1], m["trunk_rate"][1], h, q_ref, dq_ref, tau)
         out = {}
         for i in range(n):
             out[f"q_ref[{i + 1}]"] = float(q_ref[i])
             out[f"dq_ref[{i + 1}]"] = float(dq_ref[i])
             out[f"tau_ff[{i + 1}]"] = float(tau[i])
         out.update({"lean.x": float(lean_x), "lean.y": float(lean_y), "offset.x": float(m["offset"][0]),
-                    "offset.y": float(m["offset"][1]), "tilt.pitch": m["tilt_pitch"], "tilt.roll": m["tilt_roll"]})
+                    "offset.y": float(m["offset"][1]), "tilt.pitch": m["tilt_pitch"], "tilt.roll": m["tilt_roll"],
+                    "hip.overshoot": float(over), "hip.torque": float(self.hip.torque)})
         return out
 
     def _nominal_trunk_attitude(self) -> np.ndarray:
