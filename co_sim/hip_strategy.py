@@ -40,7 +40,7 @@ PARAMETERS = (
     ("hip.margin", "m", "the strategy torque acts when a sole's CoP is nearer than this to its heel or toe edge", 0.03),
     ("hip.ankle", "", "ankle pitch torque (both ankles) the ankles give up per N m of hip strategy torque", 1.5),
     ("hip.max", "N.m", "bound of the hip strategy's torque (total over both hip pitch joints)", 100.0),
-    ("hip.release", "s", "time constant with which the hip torque falls back once the demand drops", 0.3),
+    ("hip.release", "s", "time constant with which the hip torque falls back once the demand drops", 0.1),
     ("hip.kp", "N.m/rad", "hip pitch torque (both joints) per rad of trunk pitch error (world): hold and return", 1200.0),
     ("hip.kd", "N.m.s/rad", "hip pitch torque (both joints) per rad/s of trunk pitch rate (world)", 120.0),
 )
@@ -108,3 +108,19 @@ def advance(torque: float, target: float, h: float, release: float) -> float:
         return target
     return torque + (target - torque) * (1.0 - math.exp(-h / release))
 
+
+
+def capture_point(offset: float, rate: float, height: float) -> float:
+    """The capture point x + xd / omega0, omega0 = sqrt(g / h) (Hof et al. 2005, J. Biomech.
+    38:1), of the mass centre's fore-aft offset from the support centre (m, heading axes)."""
+    return offset + rate / math.sqrt(GRAVITY / height)
+
+
+def capped_relief(relief: float, weight: float, xi: float, cop: float) -> float:
+    """The ankle relief (N m; > 0 moves the CoP forward by relief / m g) bounded so that the CoP
+    does not pass the capture point xi (m; cop the soles' CoP, both from the support centre):
+    the CoP must stay behind the capture point to stop a backward fall (in front, a forward one)."""
+    room = weight * (xi - cop)
+    if relief > 0.0:
+        return min(relief, max(room, 0.0))
+    return max(relief, min(room, 0.0))

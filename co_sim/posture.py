@@ -206,7 +206,7 @@ class PostureController(PortValues):
             "tilt_rate": w_h[:2],   # about the heading's x (roll) and y (pitch)
             # trunk attitude in heading axes: roll about x, pitch about y (small-angle readings of R)
             "trunk": np.array([math.atan2(trunk[2, 1], trunk[2, 2]), math.atan2(-trunk[2, 0], trunk[2, 2])]),
-            "trunk_rate": w_trunk[:2], "to_heading": to_heading,
+            "trunk_rate": w_trunk[:2], "to_heading": to_heading, "height": height,
         }
 
     def law(self, h: float) -> dict[str, float]:
@@ -234,12 +234,15 @@ class PostureController(PortValues):
         ankle_x = kp * lean_x + kd * rate_x
         over = 0.0
         if v["hip.gain"] > 0.0:   # off: not one operation added, so gain 0 is the ankle-only law to the bit
-            over = hip_strategy.overshoot(hip_strategy.cop_along_heading(v, self.model.soles, m["to_heading"]),
-                                          v["hip.margin"])
+            cops = hip_strategy.cop_along_heading(v, self.model.soles, m["to_heading"])
+            over = hip_strategy.overshoot(cops, v["hip.margin"])
             if over * rate_x >= 0.0:   # only while the mass centre moves towards that edge (heel: backward)
                 over = 0.0
-            # the ankles give up part of what the hips take over (the hip torque held from the last step)
-            ankle_x += v["hip.ankle"] * self.hip.torque
+            # the ankles give up part of what the hips take over (the hip torque held from the last
+            # step), as far as the CoP stays beyond the capture point
+            xi = hip_strategy.capture_point(m["offset"][0], m["lean_rate"][0] * m["height"], m["height"])
+            cop = float(np.mean([a for a, _ in cops])) if cops else xi
+            ankle_x += hip_strategy.capped_relief(v["hip.ankle"] * self.hip.torque, self._weight, xi, cop)
         mode_y = -(kp * lean_y + kd * rate_y)
         share = 1.0 / m["touching"] if m["touching"] else 0.0
         for leg in LEGS:

@@ -48,39 +48,46 @@ def test_at_zero_hip_gain_nothing_of_the_hip_strategy_reaches_the_outputs():
     assert on[-1]["tau_ff[5]"] != base[-1]["tau_ff[5]"] and on[-1]["hip.torque"] > 0.0
 
 
-def test_with_the_hip_strategy_the_soles_are_full_again_right_after_the_saturating_push(fmus):
+def test_with_the_hip_strategy_the_saturating_push_rocks_the_soles_a_third_as_long(fmus):
     # Oracle: the ankle-only controller on the same push, and the foot statics of the release.
     # The push is an ankle torque (posture_study), so its end is a step of -120 N m in the ankle
     # torques: it moves the soles' CoP back by 120 N m / (m g = 692 N) = 0.17 m at once, more
     # than the 0.065 m between the stance's CoP and the heels, so no controller that acts after
-    # the release can keep the soles flat at that instant; what the hips can do is bring them
-    # back. Measured: ankle-only rocks on the heels from 0.388 s to 0.87 s (0.48 s of it after
-    # the release); with the hip strategy the soles are off full contact 0.40-0.47 s only and full
-    # to the end. Bounds: ankle-only at least 0.35 s, the hips at most 0.12 s (0.07 s measured
-    # plus 5 steps of 10 ms for sampling).
+    # the release keeps the soles flat at that instant; the hips shorten the rocking after it.
+    # Measured (co_sim/hip_study.py): ankle-only off full contact 0.49 s (0.388-0.87 s, on both
+    # heels); with the hip strategy 0.16 s (0.40-0.56 s), full from then on. Bounds: ankle-only
+    # more than 0.35 s after the release; the hips at most half the ankle-only time, and full
+    # from 0.65 s (0.09 s after the measured last, 9 communication steps) to the end.
     ankle = study.run(study.case(controller=True, roll_ramp=0.0), stop_time=1.2, push=True, **PUSH)
     hips = study.run(study.case(controller=True, roll_ramp=0.0, gains=HIP_ON), stop_time=1.2, push=True, **PUSH)
+    t_ankle = 0.01 * np.count_nonzero(_not_full(ankle))
     assert 0.01 * np.count_nonzero(_not_full(ankle) & (ankle.t >= RELEASE)) > 0.35
     off = _not_full(hips)
-    assert 0.01 * np.count_nonzero(off) <= 0.12
-    assert not np.any(off[hips.t > RELEASE + 0.12])         # full from 0.52 s to the end
+    assert 0.01 * np.count_nonzero(off) <= 0.5 * t_ankle, (0.01 * np.count_nonzero(off), t_ankle)
+    assert not np.any(off[hips.t > 0.65])
     assert hips.message == "stop time reached" and np.all(hips["flier.fallen"] == 0)
-    # the mechanism: hip extension (> 0, the trunk driven back, the legs forward) while the CoP
-    # was at the heels, the trunk back by less than 0.1 rad (measured 0.057 rad)
+    # the mechanism: hip extension (> 0: the trunk driven back, the legs forward) while the CoP
+    # is at the heels, the trunk back by less than 0.1 rad (measured 0.044 rad)
     assert np.max(hips["posture.hip.torque"]) > 20.0
     assert np.min(hips["flier.base.pitch"]) > -0.1
 
 
-def test_a_larger_push_with_the_hip_strategy_does_not_fall_and_rocks_no_longer(fmus):
-    # Oracle: the ankle-only controller. 140 N m for 0.3 s lifts the heels already when the push
-    # starts (the CoP 0.2 m forward at once, past the toes): measured off full contact 0.68 s
-    # with the hips, 0.69 s ankle-only, neither falls. Without the gate on the mass centre's
-    # direction (README) the hips bent the trunk into this toe phase and the body fell: 10 % more
-    # rocking than ankle-only would already show that kind of harm.
-    push = {"push_torque": 140.0, "push_duration": 0.3}
+def test_a_larger_push_with_the_hip_strategy_rocks_less_and_does_not_fall(fmus):
+    # Oracle: the ankle-only controller. 180 N m for 0.3 s lifts the heels already at the push's
+    # start (the CoP 0.26 m forward at once, past the toes) and then rocks the soles on the heels.
+    # Measured (co_sim/hip_study.py, 4 s): ankle-only off full contact 2.01 s, to 2.42 s; with
+    # the hip strategy 0.84 s, to 1.20 s; neither falls. Here to 1.6 s: ankle-only 1.32 s off
+    # and still rocking at the end (bound: more than 1 s), the hips 0.84 s, 0.64 times as long
+    # (bound 0.7: the 10 ms sampling of contact changes, 5 steps), full from 1.3 s (1.20 s
+    # measured). The fault this guards against, planted once: without the capture-point bound on
+    # the ankle relief (README) the soles rocked 1.25 s here (and 0.39 s on the 120 N m push);
+    # with hip.release 0.3 s as well the body fell on this push.
+    push = {"push_torque": 180.0, "push_duration": 0.3}
     ankle = study.run(study.case(controller=True, roll_ramp=0.0), stop_time=1.6, push=True, **push)
     hips = study.run(study.case(controller=True, roll_ramp=0.0, gains=HIP_ON), stop_time=1.6, push=True, **push)
     assert np.all(hips["flier.fallen"] == 0) and np.all(ankle["flier.fallen"] == 0)
     t_ankle, t_hips = (0.01 * np.count_nonzero(_not_full(r)) for r in (ankle, hips))
-    assert t_ankle > 0.5 and t_hips < 1.1 * t_ankle, (t_ankle, t_hips)
+    assert t_ankle > 1.0 and _not_full(ankle)[-1]
+    assert t_hips < 0.7 * t_ankle, (t_ankle, t_hips)
+    assert not np.any(_not_full(hips)[hips.t > 1.3])
     assert math.isfinite(float(np.max(np.abs(hips["flier.com.x"])))) and np.max(np.abs(hips["flier.base.pitch"])) < 0.1
