@@ -7,7 +7,7 @@ both hips, is
     tau_hip = tau_s + hip.kp * trunk_pitch_error + hip.kd * trunk_pitch_rate
 
 (the trunk's world pitch against its nominal attitude: a low-gain PD that holds the trunk and
-brings it back upright after a push) plus the strategy torque tau_s. Trigger: each loaded
+brings it back upright after a push; tau_s the strategy torque). Trigger: each loaded
 sole's CoP along the heading, from the sole centre, a = -t_y / f_z (the flier's `<foot>.ty`,
 `<foot>.fz`, platform axes turned into heading axes); its overshoot into the margin at the heel
 o_back = margin - (L/2 + a), at the toes o_front = margin - (L/2 - a) (L the sole's length,
@@ -17,11 +17,20 @@ demand
 
     tau_s = hip.gain * m g * (o_back - o_front),   bounded by +-hip.max,
 
-is taken at once when it grows and falls back with the time constant `hip.release`, so the
-trunk returns slowly and the reversing torque does not throw the CoP back to the edge. The
-ankles give up `hip.ankle` x tau_s of their lean-PD torque (they saturate; the hips take over).
-Positive tau_s (heel side) extends both hips: measured on the model (README "Posture.fmu"), a
-hip extension torque moves the soles' CoP forward, away from the heels.
+is taken at once when it grows and falls back with the time constant `hip.release` (the
+trunk then returns on the low-gain PD, so the reversing torque does not throw the CoP back to
+the edge). Positive tau_s (heel side) extends both hips: a hip extension torque moves the
+soles' CoP forward, away from the heels (measured through the FMUs: tests/test_hip_strategy.py;
+the legs are driven forward about the ankles). The trunk's backward angular acceleration is
+meant to add a forward ground shear (the centroidal moment pivot behind the CoP; Popovic,
+Goswami & Herr 2005); on this model the legs' forward rotation takes part of it back, and that
+part is not measured separately.
+
+The ankles give up `hip.ankle` x tau_s of their lean-PD torque (the sole cannot take more; the
+hips take over), bounded so that the CoP this moves stays behind the capture point
+xi = x + xd / omega0 (omega0 = sqrt(g / h); Hof et al. 2005, J. Biomech. 38:1) when the body
+falls backward, in front of it when it falls forward: a CoP on the near side of the capture
+point does not stop the fall (without the bound a 180 N m push made the body fall).
 """
 from __future__ import annotations
 

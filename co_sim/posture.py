@@ -25,7 +25,12 @@ README "Posture.fmu: a posture controller"]:
   mass centre is back where it stood over the soles.
 - Trunk: a PD on the torso's attitude in the world (`trunk.kp`, `trunk.kd`) through the waist
   joints, towards the nominal posture's trunk attitude over level soles.
-- No sagittal hip strategy (Horak & Nashner 1986) yet: see README for why.
+- Sagittal hip strategy (co_sim/hip_strategy.py; Horak & Nashner 1986, Kuo & Zajac 1993), on
+  while `hip.gain` > 0 (default 0: then not one operation of it runs, the law above to the bit):
+  the hip pitch joints become torque sources, a low-gain PD on the trunk's world pitch plus a
+  hip extension (flexion) torque while a sole's CoP is within `hip.margin` of its heel (toe) edge
+  and the mass centre moves towards it; the ankles give up part of their lean-PD torque to it,
+  as far as the CoP stays beyond the capture point.
 
 With every gain 0 the outputs are the nominal references (`q_nominal`, 0, 0) exactly, so the
 coupled run is the flier's own PD posture hold. Frames: world z up; the heading is the mean

@@ -91,3 +91,28 @@ def test_a_larger_push_with_the_hip_strategy_rocks_less_and_does_not_fall(fmus):
     assert t_hips < 0.7 * t_ankle, (t_ankle, t_hips)
     assert not np.any(_not_full(hips)[hips.t > 1.3])
     assert math.isfinite(float(np.max(np.abs(hips["flier.com.x"])))) and np.max(np.abs(hips["flier.base.pitch"])) < 0.1
+
+
+def test_a_hip_extension_torque_moves_the_soles_cop_forward(fmus):
+    # The sign the law is built on, through the FMUs: +30 N m of tau_ff on each hip pitch joint
+    # (extension: the thighs swing back relative to the pelvis) for 0.1 s on the standing body
+    # (the ankle-only controller, the flier's stiff hip PD). Oracle: the statics bound. Were the
+    # whole 60 N m passed to the ground through the stiff legs, the CoP would move forward by
+    # 60 / (m g = 692 N) = 87 mm; part of it turns the trunk back instead. Measured: 21 mm
+    # forward at most (cop.x 12.3 -> 33.1 mm), the trunk pitched back (-0.008 rad by 0.2 s).
+    from co_sim.master import run_case
+
+    def pulse(t, instances):
+        if 0.1 - 1e-9 <= t < 0.2 - 1e-9:
+            for j in (5, 11):
+                name = f"tau_ff[{j}]"
+                instances["flier"].set(name, instances["posture"].get([name])[0] + 30.0)
+
+    r = run_case(study.case(controller=True, roll_ramp=0.0), stop_time=0.25, before_step=pulse)
+    rows = np.array([[float(x) for x in row] for row in r.rows])
+    col = {n: i for i, n in enumerate(r.columns)}
+    t, cop, pitch = rows[:, 0], rows[:, col["flier.cop.x"]], rows[:, col["flier.base.pitch"]]
+    before = cop[np.searchsorted(t, 0.1 - 1e-9)]
+    shift = np.max(cop[(t > 0.1) & (t <= 0.2)]) - before
+    assert 0.01 < shift < 0.087, shift
+    assert np.min(pitch[t <= 0.25]) < -0.004
