@@ -6,8 +6,8 @@ from co_sim import posture
 
 class Posture(CoSimSlave):
     description = ("Posture controller for Flier.fmu: gravity-aligned references on a tilting deck, an ankle and a "
-                   "frontal hip load/unload strategy on the mass centre's lean over the soles; its outputs drive "
-                   "q_ref, dq_ref, tau_ff")
+                   "frontal hip load/unload strategy on the mass centre's lean over the soles, a sagittal hip "
+                   "strategy (off at hip.gain 0); its outputs drive q_ref, dq_ref, tau_ff")
 
     def make_core(self):
         return posture.PostureController()
