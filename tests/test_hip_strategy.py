@@ -5,16 +5,13 @@ import math
 
 import numpy as np
 
+from co_sim import hip_study
 from co_sim import posture_study as study
 from co_sim.posture import PostureController
 
 HIP_ON = {"hip.gain": 4.0}          # README "Posture.fmu": the tested gain
 PUSH = {"push_torque": 120.0, "push_duration": 0.3}   # the saturation test's push (tests/test_posture.py)
 RELEASE = study.PUSH_START + 0.3    # s: the push ends
-
-
-def _not_full(r) -> np.ndarray:
-    return (r["flier.right_foot.contact"] != 1) | (r["flier.left_foot.contact"] != 1)
 
 
 def test_at_zero_hip_gain_nothing_of_the_hip_strategy_reaches_the_outputs():
@@ -60,9 +57,9 @@ def test_with_the_hip_strategy_the_saturating_push_rocks_the_soles_a_third_as_lo
     # from 0.65 s (0.09 s after the measured last, 9 communication steps) to the end.
     ankle = study.run(study.case(controller=True, roll_ramp=0.0), stop_time=1.2, push=True, **PUSH)
     hips = study.run(study.case(controller=True, roll_ramp=0.0, gains=HIP_ON), stop_time=1.2, push=True, **PUSH)
-    t_ankle = 0.01 * np.count_nonzero(_not_full(ankle))
-    assert 0.01 * np.count_nonzero(_not_full(ankle) & (ankle.t >= RELEASE)) > 0.35
-    off = _not_full(hips)
+    t_ankle = 0.01 * np.count_nonzero(hip_study.not_full(ankle))
+    assert 0.01 * np.count_nonzero(hip_study.not_full(ankle) & (ankle.t >= RELEASE)) > 0.35
+    off = hip_study.not_full(hips)
     assert 0.01 * np.count_nonzero(off) <= 0.5 * t_ankle, (0.01 * np.count_nonzero(off), t_ankle)
     assert not np.any(off[hips.t > 0.65])
     assert hips.message == "stop time reached" and np.all(hips["flier.fallen"] == 0)
@@ -86,10 +83,10 @@ def test_a_larger_push_with_the_hip_strategy_rocks_less_and_does_not_fall(fmus):
     ankle = study.run(study.case(controller=True, roll_ramp=0.0), stop_time=1.6, push=True, **push)
     hips = study.run(study.case(controller=True, roll_ramp=0.0, gains=HIP_ON), stop_time=1.6, push=True, **push)
     assert np.all(hips["flier.fallen"] == 0) and np.all(ankle["flier.fallen"] == 0)
-    t_ankle, t_hips = (0.01 * np.count_nonzero(_not_full(r)) for r in (ankle, hips))
-    assert t_ankle > 1.0 and _not_full(ankle)[-1]
+    t_ankle, t_hips = (0.01 * np.count_nonzero(hip_study.not_full(r)) for r in (ankle, hips))
+    assert t_ankle > 1.0 and hip_study.not_full(ankle)[-1]
     assert t_hips < 0.7 * t_ankle, (t_ankle, t_hips)
-    assert not np.any(_not_full(hips)[hips.t > 1.3])
+    assert not np.any(hip_study.not_full(hips)[hips.t > 1.3])
     assert math.isfinite(float(np.max(np.abs(hips["flier.com.x"])))) and np.max(np.abs(hips["flier.base.pitch"])) < 0.1
 
 
