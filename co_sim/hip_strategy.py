@@ -118,7 +118,6 @@ def advance(torque: float, target: float, h: float, release: float) -> float:
     return torque + (target - torque) * (1.0 - math.exp(-h / release))
 
 
-
 def capture_point(offset: float, rate: float, height: float) -> float:
     """The capture point x + xd / omega0, omega0 = sqrt(g / h) (Hof et al. 2005, J. Biomech.
     38:1), of the mass centre's fore-aft offset from the support centre (m, heading axes)."""

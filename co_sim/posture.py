@@ -117,13 +117,14 @@ class PostureController(PortValues):
                   Port("offset.y", "real", "output", "m", "mass centre left of the support centre (heading axes)"),
                   Port("tilt.pitch", "real", "output", "rad", "deck pitch about the heading's y axis (toes down > 0)"),
                   Port("tilt.roll", "real", "output", "rad", "deck roll about the heading's x axis (left side up > 0)"),
-                  Port("hip.overshoot", "real", "output", "m", "the worst sole's CoP into the edge margin: > 0 heel, < 0 toes"),
+                  Port("hip.overshoot", "real", "output", "m", "the worst sole's CoP into the edge margin: > 0 heel, "
+                       "< 0 toes, 0 while the mass centre moves away from that edge"),
                   Port("hip.torque", "real", "output", "N.m", "the hip strategy's hip pitch torque, both joints (> 0 extends)")]
         super().__init__(ports)
         self.t: float | None = None
         self.integral = np.zeros(2)   # lean references (sagittal, frontal), rad
         self.hip = hip_strategy.HipStrategy()
-        self._weight = 9.81 * pin.computeTotalMass(self.model.pin_model)
+        self._weight = hip_strategy.GRAVITY * pin.computeTotalMass(self.model.pin_model)   # N, m g
         self._trunk_target = np.zeros(2)
         self._target = np.zeros(2)    # m: the mass centre's offset over the support to hold (heading axes)
 
