@@ -179,7 +179,7 @@ class CoSimFlier(PortValues):
         """The object of a step from t: the platform's hold on the support. A still platform whose
         signals have not changed is the object the simulator runs with (its hold does not depend
         on t), so the held inputs are recognised at once."""
-        signals = tuple(self.values[s] for s in PLATFORM_SIGNALS)
+        signals = tuple(map(self.values.__getitem__, PLATFORM_SIGNALS))
         running = self.sim.obj
         if signals == self._still_signals and running.support is self.support and running.motion.is_still():
             return running
