@@ -36,6 +36,7 @@ import numpy as np
 import tomllib
 
 from flier_model.contact import Character
+from flier_model.cosim import TOLERANCE_RANGE
 from flier_model.results import Progress
 
 from .humans import HumanPerson, human_fmu, human_person
@@ -58,6 +59,7 @@ EDGE_SIDES = {"front": "forward", "rear": "aft", "left": "port", "right": "starb
 SIDE_NAMES = tuple(EDGE_SIDES.values())
 SIMULATION_RTOL = 1e-8  # [choice] the block's integration: its tip times move by < 1e-9 s from rtol 1e-10
 PERSONS = ("block", "humanoid", "human")
+FMU_PERSONS = ("humanoid", "human")   # simulated through the master (their FMU has an integrator)
 HUMANOID_TEMPLATE = Path(__file__).resolve().parent / "cases" / "ship_sea_state_5.toml"
 DEFAULT_FMU = HUMANOID_TEMPLATE.parent.parent.parent / "build" / "Flier.fmu"  # what `flier build` writes
 
@@ -205,7 +207,8 @@ CASE_KEYS = {"description": str, "minutes": (int, float), "sea_state": int, "Hs"
              "person": dict}
 DECK_KEYS = ("x", "y", "z")
 PERSON_KEYS = {"model": str, "height": (int, float), "half_width": (int, float), "half_length": (int, float),
-               "mass": (int, float), "fmu": str, "step": (int, float), "stature": (int, float), "sex": str}
+               "mass": (int, float), "fmu": str, "step": (int, float), "stature": (int, float), "sex": str,
+               "tolerance": (int, float)}
 BLOCK_KEYS = ("height", "half_width", "half_length", "mass")
 
 
@@ -222,6 +225,7 @@ class MiiCase:
     fmu: Path | None            # the humanoid's; the human's is found (built) when it runs
     step: float
     human: HumanPerson | None = None
+    tolerance: float | None = None  # the FMU's relative tolerance (fmi2SetupExperiment); None: its default
 
     @property
     def person_label(self) -> str:
@@ -294,9 +298,9 @@ def mii_case(data: dict, *, name: str = "case", where: str = "case", folder: Pat
         raise fail(f"person.model = {model!r}: choose one of {', '.join(PERSONS)}")
     human = None
     if model == "human":
-        other = [k for k in person if k not in ("model", "step", "stature", "mass", "sex")]
+        other = [k for k in person if k not in ("model", "step", "tolerance", "stature", "mass", "sex")]
         if other:
-            raise fail(f"person.{other[0]} is not a key of the human (its keys: stature, mass, sex, step; "
+            raise fail(f"person.{other[0]} is not a key of the human (its keys: stature, mass, sex, step, tolerance; "
                        "height, half_width, half_length are the block's)")
         try:
             human = human_person(person)
@@ -322,8 +326,18 @@ def mii_case(data: dict, *, name: str = "case", where: str = "case", folder: Pat
     step = float(person.get("step", 0.01))
     if not step > 0:
         raise fail(f"person.step = {step} must be > 0 s")
+    tolerance = person.get("tolerance")
+    if tolerance is not None:
+        lo, hi = TOLERANCE_RANGE
+        if model not in FMU_PERSONS:
+            raise fail(f"person.tolerance is the FMU's integrator tolerance (humanoid, human); the {model} is "
+                       "simulated by the library at its own")
+        if not lo <= tolerance <= hi:
+            raise fail(f"person.tolerance = {tolerance:g} is outside [{lo:g}, {hi:g}]; e.g. tolerance = 1e-6 "
+                       "(the FMU's default is 1e-10)")
+        tolerance = float(tolerance)
     return MiiCase(name, data.get("description", ""), 60.0 * float(data["minutes"]), params, model, block, fmu, step,
-                   human)
+                   human, tolerance)
 
 
 def simulate_humanoid(case: MiiCase, *, progress: bool | None = None, stop_at_fall: bool = True) -> MiiRun:
@@ -338,6 +352,8 @@ def simulate_humanoid(case: MiiCase, *, progress: bool | None = None, stop_at_fa
     ship_spec["parameters"].update(case.ship_parameters)
     flier_spec["path"] = str(case.fmu if case.human is None else human_fmu(case.human))
     template["stop_time"], template["step"] = case.duration, case.step
+    if case.tolerance is not None:
+        template["tolerance"] = case.tolerance
     fell = (lambda t, outputs: outputs["flier.fallen"] == 1) if stop_at_fall else None
     result = run_case(template, progress=progress, stop_when=fell)
     run = count_from_outputs(result.columns, result.rows, prefix="flier.")

@@ -73,3 +73,40 @@ def test_a_case_with_a_bad_tolerance_says_what_is_wrong(fmus, tmp_path):
         with pytest.raises(CaseError) as err:
             run_case(case, stop_time=0.01, progress=False)
         assert words in str(err.value), str(err.value)
+
+
+def _mii_case(tmp_path, name, person):
+    case = tmp_path / f"{name}.toml"
+    case.write_text("minutes = 0.03\nsea_state = 5\nheading_deg = 90.0\nseed = 7\n"
+                    "[deck]\nx = 10.0\ny = 3.0\nz = 2.0\n[person]\n" + person)
+    return case
+
+
+def test_an_mii_case_runs_the_humanoid_at_its_tolerance_and_counts_the_same(fmus, tmp_path, capsys):
+    """The humanoid in beam seas, sea state 5, 1.8 s (tips from 0.08 s): at tolerance 1e-6 the
+    same MIIs as at the default, each within 1e-6 s (the pose differs by about 1e-10 m, B2)."""
+    import csv
+
+    from flier_model.cli import main
+
+    runs = {}
+    for name, person in (("default", 'model = "humanoid"\n'), ("loose", 'model = "humanoid"\ntolerance = 1e-6\n')):
+        assert main(["mii", str(_mii_case(tmp_path, name, person)), "--out", str(tmp_path / name), "--quiet"]) == 0
+        with open(tmp_path / name / "mii.csv", newline="") as fh:
+            runs[name] = [(float(r["t"]), r["kind"], r["where"]) for r in csv.DictReader(fh)
+                          if r["source"].startswith("simulated")]
+    assert runs["default"], "the case must tip for the comparison to mean anything"
+    finals = {}
+    for name in runs:  # the master's record of the run: the tolerance reached the FMU
+        with open(tmp_path / name / "results.csv", newline="") as fh:
+            last = list(csv.DictReader(fh))[-1]
+        finals[name] = np.array([float(v) for k, v in last.items() if k.startswith(("flier.base.", "flier.q["))])
+    moved = float(np.max(np.abs(finals["loose"] - finals["default"])))
+    assert 0.0 < moved < 1e-6, moved  # applied (not the default's run to the bit), and small (m, rad)
+    assert [m[1:] for m in runs["loose"]] == [m[1:] for m in runs["default"]]
+    assert all(abs(a[0] - b[0]) < 1e-6 for a, b in zip(runs["loose"], runs["default"])), runs
+    for person, words in (('model = "humanoid"\ntolerance = 1e-2\n', "outside [1e-12, 0.0001]"),
+                          ('model = "block"\ntolerance = 1e-6\n', "the block is simulated by the library")):
+        capsys.readouterr()
+        assert main(["mii", str(_mii_case(tmp_path, "bad", person)), "--quiet"]) == 2
+        assert words in capsys.readouterr().err
