@@ -26,9 +26,11 @@ polar plot of MIIs per minute against heading, one curve per sea state, one pane
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import itertools
 import math
+import sys
 import time
 import traceback
 from pathlib import Path
@@ -135,6 +137,20 @@ def run_point(point: dict, sweep: dict) -> dict:
     return row
 
 
+@contextlib.contextmanager
+def project_path():
+    """sys.path without the resource folders of FMUs loaded in this process, while worker
+    processes start (they are spawned with this process's sys.path). An FMU's FMI layer puts its
+    folder, with copies of the project's packages, first on sys.path; a worker that imported
+    co_sim from there would look for the project's build/ and sources inside the FMU."""
+    saved = list(sys.path)
+    sys.path[:] = [p for p in saved if not (Path(p or ".") / "slavemodule.txt").is_file()]
+    try:
+        yield
+    finally:
+        sys.path[:] = saved
+
+
 def run_sweep(sweep: dict, *, progress: bool | None = None, serial: bool = False) -> list[dict]:
     """Run every point: on a LocalCluster of `workers` processes, or on the Dask scheduler at
     `scheduler`, or in this process with serial=True. Rows come back in grid order."""
@@ -153,8 +169,9 @@ def run_sweep(sweep: dict, *, progress: bool | None = None, serial: bool = False
     if sweep.get("scheduler"):
         client = Client(sweep["scheduler"], timeout="30s")
     else:
-        cluster = LocalCluster(n_workers=sweep["workers"], threads_per_worker=1, processes=True,
-                               dashboard_address=":0")
+        with project_path():
+            cluster = LocalCluster(n_workers=sweep["workers"], threads_per_worker=1, processes=True,
+                                   dashboard_address=":0")
         client = Client(cluster)
     try:
         futures = {client.submit(run_point, p, sweep, pure=False): i for i, p in enumerate(points)}

@@ -2,6 +2,7 @@
 ShipDeck, the counter from a flier's outputs, `flier mii`, and sweeps on Dask."""
 import csv
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -176,6 +177,26 @@ def test_flier_mii_cli_writes_table_and_plot_and_refuses_bad_cases(tmp_path, cap
         case.write_text(text)
         assert main(["mii", str(case), "--quiet"]) == 2
         assert message in capsys.readouterr().err
+
+
+def test_dask_workers_run_the_projects_modules_after_an_fmu_was_loaded_here(tmp_path, monkeypatch):
+    """A host that loaded one of the FMUs in-process has the FMU's resource folder (copies of
+    the project's packages) first on sys.path, and spawned workers inherit it: the sweep's
+    workers must still import the project's co_sim (planted: a resource folder whose co_sim's
+    run_point says where it came from)."""
+    from co_sim import sweep
+    fake = tmp_path / "resources"
+    (fake / "co_sim").mkdir(parents=True)
+    (fake / "slavemodule.txt").write_text("Fake\n")  # what marks an FMU's resource folder
+    (fake / "co_sim" / "__init__.py").write_text("")
+    (fake / "co_sim" / "sweep.py").write_text(
+        'def run_point(point, sweep):\n    return {"status": "failed", "error": "co_sim from an FMU\'s resources"}\n')
+    monkeypatch.syspath_prepend(str(fake))
+    spec = sweep.check_sweep({"minutes": 0.05, "sea_states": [6], "headings_deg": [90.0], "seeds": [7],
+                              "persons": ["block"], "workers": 1})
+    (row,) = sweep.run_sweep(spec, progress=False)
+    assert row["status"] == "ok", row.get("error")
+    assert sys.path[0] == str(fake)  # this process's path as it was
 
 
 def test_sweep_on_dask_equals_serial_and_reports_a_failed_run(tmp_path, monkeypatch):
