@@ -473,26 +473,82 @@ def dop853_real_stability_bound() -> float:
     return float(-z[np.argmax(np.abs(R) > 1.0)])
 
 
-def b2_stability_floor(fmu_dir: Path, step: float) -> None:
-    """What any error-controlled explicit Runge-Kutta step of DOP853 costs on B2's body at the
-    least: its standing state's fastest eigenvalue (the right-hand side's Jacobian by central
-    differences, on still ground after 0.5 s) bounds every step to h <= bound / |lambda|
-    whatever the tolerance; 12 evaluations a step (11 stages and the end's, scipy's DOP853)."""
+def b2_library_flier(step: float, ship: bool, tolerance: float | None = None):
+    """B2's flier as the library's CoSimFlier with the ship case's parameters (as
+    fmu_src/Flier.py makes it), and ShipDeck's core with the case's sea (ship=True; else still
+    ground), initialised at t = 0 and stepped for 0.5 s; returns (flier, ship or None, a
+    function that steps both n times)."""
     from co_sim.master import load_case
+    from co_sim.platforms import ShipDeck
     from flier_model.cosim import CoSimFlier
     from flier_model.models import paper_humanoid
     from flier_model.models.paper_humanoid import DEMO_POSTURE
 
     case = load_case(SHIP_CASE)
-    (spec,) = [f for f in case["fmu"] if Path(f["path"]).stem == "Flier"]
-    flier = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE))  # as fmu_src/Flier.py makes it
-    for name, value in spec["parameters"].items():
-        if not flier.set(name, value):
-            raise RuntimeError(f"B2 floor: {flier.refusal}")
-    if flier.initialize(0.0):
-        raise RuntimeError(f"B2 floor: {flier.problems}")
-    for k in range(50):
-        flier.step(k * step, step)
+    specs = {Path(f["path"]).stem: f for f in case["fmu"]}
+    flier, deck = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE)), ShipDeck() if ship else None
+    for core, spec in ((flier, specs["Flier"]), (deck, specs["ShipDeck"])):
+        for name, value in (spec["parameters"].items() if core is not None else ()):
+            if not core.set(name, value):
+                raise RuntimeError(f"B2's library flier: {core.refusal}")
+    if deck is not None and deck.initialize(0.0):
+        raise RuntimeError(f"B2's library flier: {deck.problems}")
+
+    def feed(t):
+        for name, value in (deck.signals(t).items() if deck is not None else ()):
+            flier.set(name, value)
+
+    feed(0.0)
+    if (tolerance is not None and flier.set_tolerance(tolerance)) or flier.initialize(0.0):
+        raise RuntimeError(f"B2's library flier: {flier.problems}")
+
+    def advance(n):
+        for _ in range(n):
+            t = flier.sim.t
+            if deck is not None:
+                deck.step(t, step)
+            flier.step(t, step)
+            feed(t + step)
+
+    advance(round(0.5 / step))
+    return flier, deck, advance
+
+
+def b2_implicit(step: float, seconds: float = 1.0, tolerance: float = B2_LOOSE_TOLERANCE) -> None:
+    """B2's body on the ship deck in the library (CoSimFlier and ShipDeck's core, no FMI), 1 s
+    at `tolerance` with DOP853 (the kernel's steps) and with scipy's implicit Radau and BDF in
+    its place (Python evaluations, Jacobians by differences): their evaluations per simulated
+    second, wall, and the final pose's difference from DOP853's."""
+    from scipy.integrate import BDF, Radau
+
+    import flier_model.simulator as simulator
+    note(f"  B2's body in the library, {seconds:g} s at tolerance {tolerance:g}, other integrators in DOP853's place:")
+    base = None
+    for name, method in (("DOP853 (kernel)", None), ("Radau", Radau), ("BDF", BDF)):
+        make, state = simulator.make_solver, simulator._Segment.state
+        if method is not None:
+            simulator.make_solver = lambda sim, t0, y0, t_bound, m=method, **o: m(sim._rhs, t0, y0, t_bound, **o)
+            simulator._Segment.state = lambda self: None  # the FMU core's rollback copy holds DOP853's fields
+        try:
+            flier, _, advance = b2_library_flier(step, ship=True, tolerance=tolerance)
+            with counted_evaluations() as count:
+                start = time.perf_counter()
+                advance(round(seconds / step))
+                wall = time.perf_counter() - start
+        finally:
+            simulator.make_solver, simulator._Segment.state = make, state
+        pose = np.concatenate([flier.sim.q[:3], flier.sim.q[7:]])
+        base = pose if base is None else base
+        note(f"    {name:16s} {count[0] / seconds:8.0f} evaluations per simulated s, wall {wall / seconds:.2f} s/s, "
+             f"final pose {np.max(np.abs(pose - base)):.1e} from DOP853's")
+
+
+def b2_stability_floor(step: float) -> None:
+    """What any error-controlled explicit Runge-Kutta step of DOP853 costs on B2's body at the
+    least: its standing state's fastest eigenvalue (the right-hand side's Jacobian by central
+    differences, on still ground after 0.5 s) bounds every step to h <= bound / |lambda|
+    whatever the tolerance; 12 evaluations a step (11 stages and the end's, scipy's DOP853)."""
+    flier, _, _ = b2_library_flier(step, ship=False)
     sim = flier.sim
     y, t = np.concatenate([sim.q, sim.v]), sim.t
     eps, n = 1e-7, y.size
@@ -786,7 +842,8 @@ def main(argv=None) -> int:
                 note(f"  B2 at tolerance {B2_LOOSE_TOLERANCE:g} against the default: the final base pose and joint "
                      f"angles differ by at most {np.max(np.abs(a['state'] - b['state'])):.1e} (m, rad) after "
                      f"{a['reached']:g} s; {b['evaluations']:.0f} against {a['evaluations']:.0f} evaluations per s")
-            b2_stability_floor(fmu_dir, 0.01)
+            b2_stability_floor(0.01)
+            b2_implicit(0.01)
 
         if "B3" in parts:
             if not mujoco_ok:
