@@ -843,7 +843,7 @@ def main(argv=None) -> int:
                      f"angles differ by at most {np.max(np.abs(a['state'] - b['state'])):.1e} (m, rad) after "
                      f"{a['reached']:g} s; {b['evaluations']:.0f} against {a['evaluations']:.0f} evaluations per s")
             b2_stability_floor(0.01)
-            b2_implicit(0.01)
+            b2_implicit(0.01, seconds=0.1 if args.quick else 1.0)
 
         if "B3" in parts:
             if not mujoco_ok:
