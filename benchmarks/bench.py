@@ -560,7 +560,9 @@ def b2_stability_floor(step: float) -> None:
     bound = dop853_real_stability_bound()
     h_max = bound / abs(lam)
     evaluations = 12 / h_max
+    others = sorted(w, key=abs, reverse=True)[1:5]
     note(f"  B2 stability floor: the standing body's fastest eigenvalue {lam.real:.0f}{lam.imag:+.0f}j 1/s "
+         f"(the next: {', '.join(f'{x.real:.0f}{x.imag:+.0f}j' for x in others)}) "
          f"(mostly joints {', '.join(map(str, joints))}); DOP853 is stable for h |lambda| <= {bound:.2f}, so every "
          f"step is <= {h_max * 1e3:.2f} ms at any tolerance: >= {evaluations:.0f} evaluations per simulated s; "
          + floor_lines(evaluations, lambda floor: f"real-time factor <= {1 / floor:.0f}x").split("; ", 1)[1])
