@@ -476,8 +476,8 @@ def dop853_real_stability_bound() -> float:
 def b2_library_flier(step: float, ship: bool, tolerance: float | None = None):
     """B2's flier as the library's CoSimFlier with the ship case's parameters (as
     fmu_src/Flier.py makes it), and ShipDeck's core with the case's sea (ship=True; else still
-    ground), initialised at t = 0 and stepped for 0.5 s; returns (flier, ship or None, a
-    function that steps both n times)."""
+    ground), initialised at t = 0 (at `tolerance`; None: the FMU's default) and stepped for
+    0.5 s; returns (flier, ship or None, a function that steps both n times)."""
     from co_sim.master import load_case
     from co_sim.platforms import ShipDeck
     from flier_model.cosim import CoSimFlier
@@ -522,6 +522,7 @@ def b2_implicit(step: float, seconds: float = 1.0, tolerance: float = B2_LOOSE_T
     from scipy.integrate import BDF, Radau
 
     import flier_model.simulator as simulator
+
     note(f"  B2's body in the library, {seconds:g} s at tolerance {tolerance:g}, other integrators in DOP853's place:")
     base = None
     for name, method in (("DOP853 (kernel)", None), ("Radau", Radau), ("BDF", BDF)):
