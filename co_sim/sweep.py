@@ -151,9 +151,10 @@ def project_path():
         sys.path[:] = saved
 
 
-def run_sweep(sweep: dict, *, progress: bool | None = None, serial: bool = False) -> list[dict]:
+def run_sweep(sweep: dict, *, progress: bool | None = None, serial: bool = False, on_row=None) -> list[dict]:
     """Run every point: on a LocalCluster of `workers` processes, or on the Dask scheduler at
-    `scheduler`, or in this process with serial=True. Rows come back in grid order."""
+    `scheduler`, or in this process with serial=True. Rows come back in grid order;
+    `on_row(row)`, if given, gets each as it finishes (PartialTable keeps them on disk)."""
     points = grid(sweep)
     build_humans(sweep)   # here, once per person, before any worker needs one
     bar = tqdm(total=len(points), desc="sweep", unit="run", disable=progress is False)
@@ -161,6 +162,8 @@ def run_sweep(sweep: dict, *, progress: bool | None = None, serial: bool = False
     if serial:
         for i, p in enumerate(points):
             rows[i] = run_point(p, sweep)
+            if on_row is not None:
+                on_row(rows[i])
             bar.update(1)
         bar.close()
         return rows
@@ -184,6 +187,8 @@ def run_sweep(sweep: dict, *, progress: bool | None = None, serial: bool = False
                 rows[i] = {**point, **person_columns(point, sweep), **{f"deck.{k}": v for k, v in point["deck"].items()},
                            "status": "failed",
                            "error": f"{type(exc).__name__}: {exc}"}
+            if on_row is not None:
+                on_row(rows[i])
             bar.update(1)
     finally:
         bar.close()
@@ -191,6 +196,29 @@ def run_sweep(sweep: dict, *, progress: bool | None = None, serial: bool = False
         if cluster is not None:
             cluster.close()
     return rows
+
+
+class PartialTable:
+    """sweep.partial.csv in out_dir: every finished row at once (flushed), in the order they
+    finish, so an interrupted sweep keeps what it ran; write_sweep removes it when the whole
+    table is written."""
+
+    def __init__(self, out_dir):
+        self.path = Path(out_dir) / "sweep.partial.csv"
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.path.unlink(missing_ok=True)
+
+    def __call__(self, row: dict) -> None:
+        first = not self.path.exists()
+        with open(self.path, "a", newline="") as fh:
+            w = csv.DictWriter(fh, COLUMNS, extrasaction="ignore")
+            if first:
+                w.writeheader()
+            w.writerow(_csv_row(row))
+
+
+def _csv_row(row: dict) -> dict:
+    return {k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()}
 
 
 def write_sweep(rows: list[dict], out_dir) -> dict[str, Path]:
@@ -204,7 +232,8 @@ def write_sweep(rows: list[dict], out_dir) -> dict[str, Path]:
         w = csv.DictWriter(fh, COLUMNS, extrasaction="ignore")
         w.writeheader()
         for row in rows:
-            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+            w.writerow(_csv_row(row))
+    (out / "sweep.partial.csv").unlink(missing_ok=True)  # the whole table is written
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq

@@ -145,15 +145,16 @@ def _mii(args) -> int:
 
 
 def _sweep(args) -> int:
-    from co_sim.sweep import load_sweep, run_sweep, write_sweep
+    from co_sim.sweep import PartialTable, load_sweep, run_sweep, write_sweep
     sweep = load_sweep(args.case)
-    rows = run_sweep(sweep, progress=False if args.quiet else None, serial=args.serial)
+    out = args.out or f"results/sweep/{Path(args.case).stem}"
+    rows = run_sweep(sweep, progress=False if args.quiet else None, serial=args.serial, on_row=PartialTable(out))
     failed = [r for r in rows if r.get("status") != "ok"]
     for r in failed:
         print(f"  failed: sea_state {r['sea_state']}, heading {r['heading_deg']} deg, seed {r['seed']}, "
               f"person {r['person']}, deck {r.get('deck.x')}, {r.get('deck.y')}, {r.get('deck.z')}: {r['error']}")
     print(f"{args.case}: {len(rows)} runs, {len(rows) - len(failed)} ok, {len(failed)} failed")
-    for name, path in write_sweep(rows, args.out or f"results/sweep/{Path(args.case).stem}").items():
+    for name, path in write_sweep(rows, out).items():
         print(f"  {name}: {path}")
     return 0 if not failed else 3
 

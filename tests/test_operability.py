@@ -262,3 +262,31 @@ def test_humanoid_case_runs_the_fmus_on_the_case_sea_and_counts_their_contact_ev
     tips = [m.t for m in run.miis if m.kind == "tip"]
     assert tips == lost and len(tips) >= 1
     assert run.observed == pytest.approx(3.0)
+
+
+def test_an_interrupted_sweep_keeps_the_rows_it_finished(tmp_path, monkeypatch):
+    """`flier sweep` writes each row as it finishes (sweep.partial.csv): interrupted at its
+    second run (planted), the first run's row is on disk; a whole sweep leaves only its table."""
+    from co_sim import mii
+    from flier_model.cli import main
+
+    spec = tmp_path / "two.toml"
+    spec.write_text('minutes = 0.05\nsea_states = [6]\nheadings_deg = [0.0, 90.0]\nseeds = [7]\npersons = ["block"]\n')
+    out = tmp_path / "out"
+    real, calls = mii.run_mii, []
+
+    def interrupted(case, **kw):
+        calls.append(case)
+        if len(calls) == 2:
+            raise KeyboardInterrupt  # what a user's Ctrl-C or a killed run leaves
+        return real(case, **kw)
+
+    monkeypatch.setattr(mii, "run_mii", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        main(["sweep", str(spec), "--serial", "--out", str(out), "--quiet"])
+    with open(out / "sweep.partial.csv", newline="") as fh:
+        kept = list(csv.DictReader(fh))
+    assert [(r["heading_deg"], r["status"]) for r in kept] == [("0", "ok")]
+    monkeypatch.setattr(mii, "run_mii", real)
+    assert main(["sweep", str(spec), "--serial", "--out", str(out), "--quiet"]) == 0
+    assert (out / "sweep.csv").is_file() and not (out / "sweep.partial.csv").exists()
