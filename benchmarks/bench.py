@@ -61,6 +61,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import math
 import os
 import platform
@@ -356,6 +357,7 @@ def counted_evaluations():
         Simulator._rhs, KernelDOP853._step_impl = rhs, native_step
 
 
+@functools.lru_cache(maxsize=None)  # a 0.3 s run each time otherwise; every floor line asks
 def contact_kernel_times() -> tuple[float, float]:
     """C++ microseconds per call of crba + nonLinearEffects alone and of the whole kernel
     evaluation, for the paper humanoid in full-sole contact (the demonstration at t = 0.3 s)."""

@@ -4,7 +4,7 @@ never a timed test; target >= 1.8x).
     python benchmarks/sweep_throughput.py [--runs N] [--minutes M] [--workers W]
 
 The same grid (the rigid block at ShipDeck's default deck point in sea state 6, N headings
-from 0 to 90 deg, M minutes each) runs twice: serially in this process (`run_sweep(serial=True)`)
+from 0 to 90 deg, M minutes each) runs twice: serially in this process (`run_point` on each)
 and on a LocalCluster of W single-threaded worker processes. Each side first runs one point
 untimed (imports, the compiled kernel's load), so both time the runs themselves; the cluster's
 start is timed apart and printed. Throughput = runs per minute of wall time.

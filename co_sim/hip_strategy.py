@@ -39,9 +39,9 @@ import math
 import numpy as np
 
 from flier_model.objects import rpy_to_matrix
+from flier_model.spatial import GRAVITY
 
 HIP_PITCH = (5, 11)   # the paper humanoid's hip pitch joints (right, left), 1-based
-GRAVITY = 9.81        # m/s^2
 
 # [choice] see README "Posture.fmu": hip.gain 0 = the ankle-only controller, bit for bit
 PARAMETERS = (

@@ -52,7 +52,8 @@ def human_person(table: dict) -> HumanPerson:
     if missing:
         raise ValueError(f"person.model = \"human\" needs {', '.join('person.' + k for k in missing)} "
                          f"(stature m, body mass kg, sex), e.g. stature = 1.80, mass = 80.0, sex = \"male\"")
-    stature, mass, sex = float(table["stature"]), float(table["mass"]), table["sex"]
+    # the checks of models.human.check_person (its ranges, its spelling of sex), with the case's key names
+    stature, mass, sex = float(table["stature"]), float(table["mass"]), table["sex"].strip().lower()
     if not HEIGHT_RANGE[0] <= stature <= HEIGHT_RANGE[1]:
         raise ValueError(f"person.stature = {stature:g} m is outside the model's {HEIGHT_RANGE[0]:g} to "
                          f"{HEIGHT_RANGE[1]:g} m; give the stature (sole to vertex) in metres, e.g. 1.80")
@@ -60,7 +61,7 @@ def human_person(table: dict) -> HumanPerson:
         raise ValueError(f"person.mass = {mass:g} kg is outside the model's {MASS_RANGE[0]:g} to {MASS_RANGE[1]:g} kg; "
                          "give the body mass in kilograms, e.g. 80")
     if sex not in SEXES:
-        raise ValueError(f"person.sex = {sex!r} is not one of {', '.join(SEXES)} (de Leva's two tables)")
+        raise ValueError(f"person.sex = {table['sex']!r} is not one of {', '.join(SEXES)} (de Leva's two tables)")
     return HumanPerson(stature, mass, sex)
 
 

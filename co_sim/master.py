@@ -42,7 +42,7 @@ sets name[1..n], one number sets every name[i], and for a family of joint angles
 initial.q, q_ref) a string names a posture. Named postures are the `POSTURES` dicts of
 flier_model/models/<model>.py; the model of an FMU is found from its modelIdentifier
 (POSTURE_MODELS: Flier and Posture -> paper_humanoid, Bioloid -> bioloid, Human -> human) and checked against
-its numberof joints (the length of the family).
+its number of joints (the length of the family).
 
 Errors. Anything the master cannot run (an unknown key, a wrong type, a list of the wrong
 length, an unknown variable or posture, a missing FMU) raises CaseError naming the file, the

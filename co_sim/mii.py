@@ -37,6 +37,7 @@ import tomllib
 
 from flier_model.contact import Character
 from flier_model.cosim import TOLERANCE_RANGE
+from flier_model.simulator import Settings
 from flier_model.results import Progress
 
 from .humans import HumanPerson, human_fmu, human_person
@@ -78,7 +79,7 @@ class MiiRun:
     """The simulated MIIs of one run and the time they were counted over."""
 
     miis: list[Mii]
-    observed: float             # s of standing the counts are over
+    observed: float             # s the counts are over (the humanoid's: until its fall; the block's: the whole run)
     duration: float             # s asked for
     note: str = ""
     stands: list[float] = field(default_factory=list)  # s: when the block was stood up (first, then after falls)
@@ -97,8 +98,8 @@ class MiiRun:
 def count_from_outputs(columns: list[str], rows: list[list], *, prefix: str = "", soles=("right_foot", "left_foot")
                        ) -> MiiRun:
     """MIIs from a flier's sampled outputs (Flier.fmu's, through the master: `columns` names
-    them as `prefix + variable`): tipping onsets where every touching sole was FULL and one
-    leaves it, sliding onsets where no sole slipped and one does, at the flier's exact event
+    them as `prefix + variable`): tipping onsets where every sole was FULL and one leaves it
+    (onto an edge, a corner or off the deck), sliding onsets where no sole slipped and one does, at the flier's exact event
     time when it reports one inside the step (`event.time`), else at the sample. The count
     stops at the first sample with `fallen` = 1."""
     index = {name: i for i, name in enumerate(columns)}
@@ -113,8 +114,7 @@ def count_from_outputs(columns: list[str], rows: list[list], *, prefix: str = ""
     clock = index.get(prefix + "event.time")
 
     def full(row):
-        touching = [int(row[i]) for i in contact if int(row[i]) != Character.NONE]
-        return bool(touching) and all(c == Character.FULL for c in touching) and len(touching) == len(contact)
+        return all(int(row[i]) == Character.FULL for i in contact)
 
     def slipping(row):
         return any(int(row[i]) == 1 for i in slip)
@@ -125,9 +125,8 @@ def count_from_outputs(columns: list[str], rows: list[list], *, prefix: str = ""
         if clock is not None and before[0] < after[clock] <= after[0]:
             t = after[clock]
         if full(before) and not full(after):
-            left = [s for s, i in zip(soles, contact) if int(after[i]) != Character.FULL]
-            miis.append(Mii(t, "tip", "+".join(f"{s} {Character(int(after[index[f'{prefix}{s}.contact']])).name}"
-                                              for s in left)))
+            left = [(s, int(after[i])) for s, i in zip(soles, contact) if int(after[i]) != Character.FULL]
+            miis.append(Mii(t, "tip", "+".join(f"{s} {Character(c).name}" for s, c in left)))
         if not slipping(before) and slipping(after):
             miis.append(Mii(t, "slide", "+".join(s for s, i in zip(soles, slip) if int(after[i]) == 1)))
         if fallen is not None and int(after[fallen]) == 1:
@@ -334,7 +333,7 @@ def mii_case(data: dict, *, name: str = "case", where: str = "case", folder: Pat
                        "simulated by the library at its own")
         if not lo <= tolerance <= hi:
             raise fail(f"person.tolerance = {tolerance:g} is outside [{lo:g}, {hi:g}]; e.g. tolerance = 1e-6 "
-                       "(the FMU's default is 1e-10)")
+                       f"(the FMU's default is {Settings.rtol:g})")
         tolerance = float(tolerance)
     return MiiCase(name, data.get("description", ""), 60.0 * float(data["minutes"]), params, model, block, fmu, step,
                    human, tolerance)
@@ -342,8 +341,8 @@ def mii_case(data: dict, *, name: str = "case", where: str = "case", folder: Pat
 
 def simulate_humanoid(case: MiiCase, *, progress: bool | None = None, stop_at_fall: bool = True) -> MiiRun:
     """The paper humanoid (or the case's human, Human.fmu) standing at the deck point (its FMU
-    and ShipDeck.fmu through the master, the ship case's posture, friction and, for the
-    humanoid, its stiffened gains), counted from its outputs. With stop_at_fall the
+    and ShipDeck.fmu through the master, the ship case's posture, friction and stiffened gains,
+    the human's too), counted from its outputs. With stop_at_fall the
     co-simulation ends at the first sample with `fallen` = 1, where the count ends anyway."""
     from .master import run_case
     template = tomllib.loads(HUMANOID_TEMPLATE.read_text())
@@ -363,7 +362,6 @@ def simulate_humanoid(case: MiiCase, *, progress: bool | None = None, stop_at_fa
         run.note = "; ".join(filter(None, (run.note, stop)))
     if not result.completed:
         run.note = (run.note + " " + result.message).strip()
-        run.observed = min(run.observed, result.rows[-1][0])
     return run
 
 

@@ -119,7 +119,7 @@ class PostureController(PortValues):
                   Port("tilt.roll", "real", "output", "rad", "deck roll about the heading's x axis (left side up > 0)"),
                   Port("hip.overshoot", "real", "output", "m", "the worst sole's CoP into the edge margin: > 0 heel, "
                        "< 0 toes, 0 while the mass centre moves away from that edge"),
-                  Port("hip.torque", "real", "output", "N.m", "the hip strategy's hip pitch torque, both joints (> 0 extends)")]
+                  Port("hip.torque", "real", "output", "N.m", "the hip strategy's torque tau_s, both joints (> 0 extends; without the trunk PD added to it)")]
         super().__init__(ports)
         self.t: float | None = None
         self.integral = np.zeros(2)   # lean references (sagittal, frontal), rad

@@ -112,13 +112,18 @@ def build_humans(sweep: dict) -> list:
     return [human_fmu(person) for person in sorted(people, key=lambda h: h.label)]
 
 
+def parameter_columns(point: dict, sweep: dict) -> dict:
+    """A row's parameters: the point's, the person's and the deck point's columns."""
+    return {"sea_state": point["sea_state"], "heading_deg": point["heading_deg"], "seed": point["seed"],
+            **person_columns(point, sweep), **{f"deck.{k}": v for k, v in point["deck"].items()},
+            "minutes": sweep["minutes"]}
+
+
 def run_point(point: dict, sweep: dict) -> dict:
     """One run of the sweep; never raises: a failure is a row with status `failed` and the error."""
     from .mii import mii_case, run_mii
     from .operability import per_minute
-    row = {"sea_state": point["sea_state"], "heading_deg": point["heading_deg"], "seed": point["seed"],
-           **person_columns(point, sweep), **{f"deck.{k}": v for k, v in point["deck"].items()},
-           "minutes": sweep["minutes"]}
+    row = parameter_columns(point, sweep)
     start = time.perf_counter()
     try:
         report = run_mii(mii_case(case_of(point, sweep)), progress=False)
@@ -183,9 +188,7 @@ def run_sweep(sweep: dict, *, progress: bool | None = None, serial: bool = False
             try:
                 rows[i] = future.result()
             except Exception as exc:  # the worker itself died: still a row with the parameters
-                point = points[i]
-                rows[i] = {**point, **person_columns(point, sweep), **{f"deck.{k}": v for k, v in point["deck"].items()},
-                           "status": "failed",
+                rows[i] = {**parameter_columns(points[i], sweep), "status": "failed",
                            "error": f"{type(exc).__name__}: {exc}"}
             if on_row is not None:
                 on_row(rows[i])

@@ -86,11 +86,6 @@ class Segment:
             return np.diag([i_t, i_t, m * r * r / 2])
         return np.zeros((3, 3))
 
-    def z_extent(self) -> tuple[float, float]:
-        """Lowest and highest z of the solids in the link frame (m), for the body height."""
-        extents = [solid.z_extent() for solid in self.geometry()] or [(self.com[2], self.com[2])]
-        return min(lo for lo, _ in extents), max(hi for _, hi in extents)
-
 
 @dataclass(frozen=True)
 class RevoluteJoint:

@@ -20,9 +20,11 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.integrate import DOP853
+from scipy.integrate._ivp import dop853_coefficients
+from scipy.integrate._ivp.rk import Dop853DenseOutput
 
 from ..objects import ObjectKinematics, SecondOrderHold
-from . import KernelEvaluation, NativeKernel, kernel_evaluate, prepared_inputs
+from . import KernelEvaluation, NativeKernel, prepared_inputs
 
 __all__ = ["KernelDOP853", "make_solver"]
 
@@ -126,9 +128,6 @@ class KernelDOP853(DOP853):
     def _dense_output_impl(self):
         if not self._extra_ready:  # scipy's own step: its own extra stages
             return super()._dense_output_impl()
-        from scipy.integrate._ivp import dop853_coefficients
-        from scipy.integrate._ivp.rk import Dop853DenseOutput
-
         K = self.K_extended
         h = self.h_previous
         F = np.empty((dop853_coefficients.INTERPOLATOR_POWER, self.n), dtype=self.y_old.dtype)
@@ -160,7 +159,4 @@ def make_solver(sim, t0, y0, t_bound, **options) -> DOP853:
     """The segment's integrator: KernelDOP853 (the kernel's steps where they apply, else scipy's)."""
     if getattr(sim.settings, "kernel", "auto") == "python":
         return DOP853(sim._rhs, t0, y0, t_bound, **options)
-    solver = KernelDOP853(sim, t0, y0, t_bound, **options)
-    if solver._stepper is None and kernel_evaluate(sim, t0, *sim._split(np.asarray(y0, dtype=float))) is not None:
-        solver._stepper = solver._make_stepper(sim, t0, y0)  # the kernel came with the first evaluation
-    return solver
+    return KernelDOP853(sim, t0, y0, t_bound, **options)  # its first evaluation (scipy's) loads the kernel
