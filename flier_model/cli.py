@@ -222,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
     c = sub.add_parser("cosim", help="run a co-simulation case file with fmpy")
     c.add_argument("case")
     c.add_argument("--out", help="output directory (default results/cosim/NAME; with --export-osp results/osp/NAME)")
-    c.add_argument("--initialization", default="ordered", choices=("ordered", "rounds"),
+    c.add_argument("--initialization", default="ordered",
                    help="ordered (default: the FMUs exit initialisation in the case's order) or rounds (libcosim's)")
     c.add_argument("--export-osp", action="store_true",
                    help="write the case as an Open Simulation Platform OspSystemStructure.xml instead of running it")
