@@ -481,7 +481,7 @@ def b2_library_flier(step: float, ship: bool, tolerance: float | None = None):
     ground), initialised at t = 0 (at `tolerance`; None: the FMU's default) and stepped for
     0.5 s; returns (flier, ship or None, a function that steps both n times)."""
     from co_sim.master import load_case
-    from co_sim.platforms import ShipDeck
+    from flier_model.platforms import ShipDeck
     from flier_model.cosim import CoSimFlier
     from flier_model.models import paper_humanoid
     from flier_model.models.paper_humanoid import DEMO_POSTURE

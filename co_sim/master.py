@@ -39,10 +39,9 @@ working directory; the first file found is used (the shipped cases say "../../bu
 Parameters. A key is a variable of the FMU (a parameter or an input), or the name of a family
 `name[1..n]` of them (initial.q, initial.dq, q_ref, dq_ref, tau_ff, k, b): a list of n values
 sets name[1..n], one number sets every name[i], and for a family of joint angles (unit rad:
-initial.q, q_ref) a string names a posture. Named postures are the `POSTURES` dicts of
-flier_model/models/<model>.py; the model of an FMU is found from its modelIdentifier
-(POSTURE_MODELS: Flier and Posture -> paper_humanoid, Bioloid -> bioloid, Human -> human) and checked against
-its number of joints (the length of the family).
+initial.q, q_ref) a string names a posture. Named postures travel inside the FMU, in
+resources/postures.json ({"model": name, "postures": {name: [q1, ..., qn]}}; `flier build` writes
+it from the model's `POSTURES`), and are checked against its number of joints (the length of the family).
 
 Errors. Anything the master cannot run (an unknown key, a wrong type, a list of the wrong
 length, an unknown variable or posture, a missing FMU) raises CaseError naming the file, the
@@ -54,12 +53,12 @@ import copy
 import csv
 import difflib
 import fnmatch
-import importlib
 import json
 import math
 import os
 import re
 import shutil
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -80,8 +79,7 @@ from flier_model.results import Progress
 ROOT = Path(__file__).resolve().parent.parent
 STATUS = {0: "OK", 1: "WARNING", 2: "DISCARD", 3: "ERROR", 4: "FATAL", 5: "PENDING"}
 PROJECT_FMUS = ("Flier", "Bioloid", "PlatformMotion", "ShipDeck", "Boat", "Posture")   # what `flier build` writes
-# modelIdentifier of an FMU -> the module of flier_model.models whose POSTURES it uses
-POSTURE_MODELS = {"Flier": "paper_humanoid", "Bioloid": "bioloid", "Posture": "paper_humanoid", "Human": "human"}
+POSTURES_FILE = "resources/postures.json"   # an FMU's named postures (written by `flier build`)
 CASE_KEYS = ("description", "stop_time", "step", "tolerance", "fmu", "connection")
 FMU_KEYS = ("name", "path", "parameters")
 CONNECTION_KEYS = ("from", "to", "variables")
@@ -291,7 +289,8 @@ def _check(case: dict, src: _Text) -> dict:
         spec["path"] = str(_resolve(spec["path"], name, src, block, case.get("_file")))
         md = _model_description(spec["path"], name, src, block)
         variables[name] = {v.name: v for v in md.modelVariables}
-        spec["parameters"] = _expand(_flatten(params), md, variables[name], name, src, block)
+        postures = _postures(spec["path"], name, src, block)
+        spec["parameters"] = _expand(_flatten(params), md, variables[name], postures, name, src, block)
     case["_links"] = _links(case["connection"], variables, src)
     return case
 
@@ -334,6 +333,20 @@ def _model_description(path: str, name: str, src: _Text, block):
     return md
 
 
+def _postures(path: str, name: str, src: _Text, block) -> dict | None:
+    """The FMU's {"model": name, "postures": {name: [q1, ..., qn]}} from its resources/postures.json
+    (in the .fmu archive or an extracted FMU's folder), or None when it carries none."""
+    try:
+        if Path(path).is_dir():
+            file = Path(path) / POSTURES_FILE
+            return json.loads(file.read_text()) if file.is_file() else None
+        with zipfile.ZipFile(path) as z:
+            return json.loads(z.read(POSTURES_FILE)) if POSTURES_FILE in z.namelist() else None
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise src.error(f"{path} (instance {name!r}): its {POSTURES_FILE} cannot be read ({exc}); rebuild the FMU",
+                        "path", block) from None
+
+
 def _flatten(params: dict, prefix: str = "") -> dict:
     """{"z": {"amplitude": 1}} (TOML's reading of an unquoted z.amplitude = 1) -> {"z.amplitude": 1}."""
     out = {}
@@ -355,7 +368,7 @@ def _families(variables: dict) -> dict[str, list[str]]:
     return {base: [idx[i] for i in sorted(idx)] for base, idx in found.items() if sorted(idx) == list(range(1, len(idx) + 1))}
 
 
-def _expand(params: dict, md, variables: dict, inst: str, src: _Text, block) -> dict:
+def _expand(params: dict, md, variables: dict, postures: dict | None, inst: str, src: _Text, block) -> dict:
     """One value per scalar variable: a family's list, number or posture written out; an element
     name[i] wins over a value for the whole family name, in whatever order they are written."""
     fmu = Path(md.coSimulation.modelIdentifier + ".fmu").name
@@ -373,7 +386,7 @@ def _expand(params: dict, md, variables: dict, inst: str, src: _Text, block) -> 
         elif key in families:
             members = families[key]
             n = len(members)
-            forms = (f"{n} numbers, one number for every {key}[i], or a posture name{_posture_names(md)}"
+            forms = (f"{n} numbers, one number for every {key}[i], or a posture name{_posture_names(postures)}"
                      if _angles(members, variables) else f"{n} numbers or one number for every {key}[i]")
             if isinstance(value, list):
                 if len(value) != n:
@@ -381,7 +394,7 @@ def _expand(params: dict, md, variables: dict, inst: str, src: _Text, block) -> 
                               f"give {forms}", key)
                 values = [_scalar(x, variables[m], f"{key}[{j + 1}]", err, key) for j, (x, m) in enumerate(zip(value, members))]
             elif isinstance(value, str):
-                values = _posture(value, key, members, variables, md, err, forms)
+                values = _posture(value, key, members, variables, md, postures, err, forms)
             else:
                 values = [_scalar(value, variables[m], key, err) for m in members]
             whole.update(zip(members, values))
@@ -424,22 +437,21 @@ def _scalar(value, v, label: str, err, line_key: str | None = None):
     return value
 
 
-def _posture_names(md) -> str:
-    module = POSTURE_MODELS.get(md.coSimulation.modelIdentifier)
-    return f" ({', '.join(sorted(importlib.import_module(f'flier_model.models.{module}').POSTURES))})" if module else ""
+def _posture_names(postures: dict | None) -> str:
+    return f" ({', '.join(sorted(postures['postures']))})" if postures else ""
 
 
-def _posture(name: str, family: str, members: list[str], variables: dict, md, err, forms: str) -> list[float]:
+def _posture(name: str, family: str, members: list[str], variables: dict, md, postures: dict | None, err,
+             forms: str) -> list[float]:
     ident = md.coSimulation.modelIdentifier
     n = len(members)
     if not _angles(members, variables):
         raise err(f"{family!r} = {name!r}: a string names a posture, and {family} is not a family of joint angles; "
                   f"give {forms}", family)
-    module = POSTURE_MODELS.get(ident)
-    if module is None:
-        raise err(f"{family!r} = {name!r}: no named postures for modelIdentifier {ident!r} (there are for "
-                  f"{', '.join(POSTURE_MODELS)}); give {forms}", family)
-    postures = importlib.import_module(f"flier_model.models.{module}").POSTURES
+    if postures is None:
+        raise err(f"{family!r} = {name!r}: no named postures for modelIdentifier {ident!r} (the FMU carries no "
+                  f"{POSTURES_FILE}); give {forms}", family)
+    module, postures = postures["model"], postures["postures"]
     if name not in postures:
         raise err(f"{family!r} = {name!r}: unknown posture of {module}{_did_you_mean(name, postures)}; "
                   f"its postures are {', '.join(sorted(postures))}", family)

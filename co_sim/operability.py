@@ -56,7 +56,7 @@ from scipy.optimize import brentq
 from flier_model.objects import ObjectKinematics, ObjectMotion
 from flier_model.spatial import GRAVITY
 
-from .platforms import ShipDeck
+from flier_model.platforms import ShipDeck
 
 GRAHAM_HEIGHT = 0.91            # m, mass-centre height of the standing person (Graham 1990)
 GRAHAM_LATERAL = 0.25           # l/h sideways (Graham 1990; STANAG 4154)

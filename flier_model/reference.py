@@ -1,4 +1,4 @@
-"""Pinned reference results (the Reference-FMUs habit: a `*_ref.csv` beside each case).
+"""Pinned reference results (the Reference-FMUs habit: a `*_ref.csv` per case, in flier_model/data/).
 
 Each reference file lists the numbers a case is known for, one per row:
 
@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-FOLDER = HERE.parent / "co_sim" / "cases"   # beside the case files
+FOLDER = HERE / "data"   # package data (pyproject.toml), so the library needs no case folder
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
-"""Boat.fmu: see co_sim/platforms.py for its equations."""
+"""Boat.fmu: see flier_model/platforms.py for its equations."""
 from cosim_slave import CoSimSlave
 
-from co_sim import platforms
+from flier_model import platforms
 
 
 class Boat(CoSimSlave):

@@ -1,7 +1,7 @@
-"""PlatformMotion.fmu: see co_sim/platforms.py for its equations."""
+"""PlatformMotion.fmu: see flier_model/platforms.py for its equations."""
 from cosim_slave import CoSimSlave
 
-from co_sim import platforms
+from flier_model import platforms
 
 
 class PlatformMotion(CoSimSlave):

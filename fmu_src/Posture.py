@@ -1,7 +1,7 @@
-"""Posture.fmu: a posture controller for the standing paper humanoid (see co_sim/posture.py)."""
+"""Posture.fmu: a posture controller for the standing paper humanoid (see flier_model/posture.py)."""
 from cosim_slave import CoSimSlave
 
-from co_sim import posture
+from flier_model import posture
 
 
 class Posture(CoSimSlave):

@@ -1,7 +1,7 @@
-"""ShipDeck.fmu: see co_sim/platforms.py for its equations."""
+"""ShipDeck.fmu: see flier_model/platforms.py for its equations."""
 from cosim_slave import CoSimSlave
 
-from co_sim import platforms
+from flier_model import platforms
 
 
 class ShipDeck(CoSimSlave):

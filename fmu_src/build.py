@@ -1,8 +1,9 @@
 """Building the FMUs with pythonfmu: `flier build` and `flier build --urdf FILE`.
 
-Each FMU gets its script, the shared `cosim_slave.py`, the `flier_model` package (and
-`co_sim/platforms.py` for the platform FMUs) in resources/, and a requirements.txt naming the
-third-party packages the host Python must have (the FMU runs inside the host's Python).
+Each FMU gets its script, the shared `cosim_slave.py` and the `flier_model` package in resources/,
+a requirements.txt naming the third-party packages the host Python must have (the FMU runs inside
+the host's Python) and, for a model with named postures, resources/postures.json (`postures_json`):
+the master reads a case's `"initial.q" = "stand"` from there.
 """
 from __future__ import annotations
 
@@ -24,17 +25,34 @@ STATE_OPTIONS = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True, canHa
 
 FLIER_FMUS = ("Flier", "Bioloid")
 PLATFORM_FMUS = ("PlatformMotion", "ShipDeck", "Boat")
-CONTROLLER_FMUS = ("Posture",)   # co_sim/posture.py
+CONTROLLER_FMUS = ("Posture",)   # flier_model/posture.py
+# FMU -> the module of flier_model.models whose POSTURES go into its resources/postures.json
+POSTURE_MODELS = {"Flier": "paper_humanoid", "Bioloid": "bioloid", "Posture": "paper_humanoid", "Human": "human"}
+POSTURES_FILE = "postures.json"
 
 
-def _build(script: Path, dest: Path, project_files: list[Path], requirements: str) -> Path:
+def postures_json(model: str) -> str:
+    """resources/postures.json of an FMU of `model` (a module of flier_model.models): the model's
+    name and its named postures, {"model": model, "postures": {name: [q1, ..., qn] (rad)}}."""
+    from flier_model.models import bioloid, human, paper_humanoid
+
+    postures = {"paper_humanoid": paper_humanoid, "bioloid": bioloid, "human": human}[model].POSTURES
+    return json.dumps({"model": model, "postures": {k: [float(x) for x in q] for k, q in postures.items()}}, indent=2)
+
+
+def _build(script: Path, dest: Path, project_files: list[Path], requirements: str,
+           postures_model: str | None = None) -> Path:
     from pythonfmu import FmuBuilder
 
     library = compile_export_library(BUILD / ".native")
     with tempfile.TemporaryDirectory(prefix="flier_build_") as tmp:
         req = Path(tmp) / "requirements.txt"
         req.write_text(requirements)
-        fmu = Path(FmuBuilder.build_FMU(script, dest=dest, project_files=[*project_files, req], **STATE_OPTIONS))
+        extra = [req]
+        if postures_model is not None:
+            extra.append(Path(tmp) / POSTURES_FILE)
+            extra[-1].write_text(postures_json(postures_model))
+        fmu = Path(FmuBuilder.build_FMU(script, dest=dest, project_files=[*project_files, *extra], **STATE_OPTIONS))
     install_export_library(fmu, library)  # our FMI layer in place of pythonfmu's (see export_library.py)
     if requirements == FLIER_REQUIREMENTS:
         install_kernel(fmu)
@@ -65,10 +83,11 @@ def build_all(dest: Path = BUILD) -> list[Path]:
     """Build Flier.fmu, Bioloid.fmu, the platform FMUs and the controller FMUs into `dest`."""
     dest.mkdir(parents=True, exist_ok=True)
     flier_files = [FMU_SRC / "cosim_slave.py", ROOT / "flier_model"]
-    out = [_build(FMU_SRC / f"{name}.py", dest, flier_files, FLIER_REQUIREMENTS) for name in FLIER_FMUS]
-    platform_files = [FMU_SRC / "cosim_slave.py", ROOT / "co_sim", ROOT / "flier_model"]  # ports.py only
-    out += [_build(FMU_SRC / f"{name}.py", dest, platform_files, PLATFORM_REQUIREMENTS) for name in PLATFORM_FMUS]
-    out += [_build(FMU_SRC / f"{name}.py", dest, platform_files, CONTROLLER_REQUIREMENTS) for name in CONTROLLER_FMUS]
+    out = [_build(FMU_SRC / f"{name}.py", dest, flier_files, FLIER_REQUIREMENTS, POSTURE_MODELS.get(name))
+           for name in FLIER_FMUS]
+    out += [_build(FMU_SRC / f"{name}.py", dest, flier_files, PLATFORM_REQUIREMENTS) for name in PLATFORM_FMUS]
+    out += [_build(FMU_SRC / f"{name}.py", dest, flier_files, CONTROLLER_REQUIREMENTS, POSTURE_MODELS.get(name))
+            for name in CONTROLLER_FMUS]
     return out
 
 
@@ -148,4 +167,4 @@ def build_human(height: float, mass: float, sex: str, dest: Path = BUILD, *, ini
         script.write_text((FMU_SRC / "human_template.py").read_text())
         shutil.copy2(FMU_SRC / "cosim_slave.py", tmp)  # the builder imports the script from its folder
         files = [tmp / "cosim_slave.py", ROOT / "flier_model", tmp / "human_model.json"]
-        return _build(script, dest, files, FLIER_REQUIREMENTS)
+        return _build(script, dest, files, FLIER_REQUIREMENTS, POSTURE_MODELS["Human"])

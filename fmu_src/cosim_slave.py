@@ -2,7 +2,7 @@
 
 `CoSimSlave` translates FMI calls onto a *core*: an FMI-free object with `ports`, `get`, `set`,
 `problems`, `refusal`, `initialized`, `initialize(t0)`, `step(t, h)`, `get_state`, `set_state`
-(a `CoSimFlier` from `flier_model.cosim`, or a platform from `co_sim.platforms`).
+(a `CoSimFlier` from `flier_model.cosim`, or a platform from `flier_model.platforms`).
 
 The FMU's binary is this project's own export library (fmu_src/native/fmi2_python.c), which
 forwards every FMI call to one `fmi_*` method here and returns the status that method returns.

@@ -195,7 +195,7 @@ def test_a_sampled_touch_down_is_off_by_the_holds_third_order_error(exact):
     first touch-down's error is c s^3, s the time from the last communication point to it
     (measured c = 0.22..0.24 s^-2: jerk of the support under the corner over 6, over the speed
     of approach). Through the FMU's core, whose event log shows every impact."""
-    from co_sim.platforms import PlatformMotion
+    from flier_model.platforms import PlatformMotion
     touch = exact[0]
     errors = {}
     for h in (0.01, 0.005, 0.002, 0.001, 0.0005):
@@ -223,7 +223,7 @@ def test_a_polynomial_platform_motion_is_held_across_communication_points():
     """A platform accelerating at constant rates (x, z and yaw ramps) continues the running hold
     at every communication point: no restart, so the event log and the state do not depend on
     the step (1 ms, 10 ms, irregular: equal to the bit)."""
-    from co_sim.platforms import PlatformMotion
+    from flier_model.platforms import PlatformMotion
     rng = np.random.default_rng(11)
     runs = []
     for steps in ([0.001] * 300, [0.01] * 30, list(rng.uniform(0.001, 0.02, size=40))):

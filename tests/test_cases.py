@@ -20,7 +20,7 @@ STAND = [0.0, 0.0, 0.0, 0.0, -0.05, 0.1, -0.05, 0.0, 0.0, 0.0, -0.05, 0.1, -0.05
 
 
 def _cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "flier_model.cli", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "co_sim.cli", *map(str, args)], capture_output=True, text=True,
                           cwd=cwd, timeout=300)
 
 

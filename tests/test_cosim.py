@@ -11,7 +11,7 @@ from fmpy.validation import validate_fmu
 from test_fmu import Slave
 
 from co_sim.master import CaseError, load_case, run_case
-from co_sim.platforms import Boat, PlatformMotion, ShipDeck, jonswap
+from flier_model.platforms import Boat, PlatformMotion, ShipDeck, jonswap
 from flier_model.models import example_robot_data_file, paper_humanoid
 
 CASES = ("paper_drop", "heave", "ship_sea_state_5", "boat_two_way")
@@ -129,13 +129,13 @@ def test_bad_case_files_are_refused_with_a_reason(tmp_path):
     bad.write_text('stop_time = 1\nstep = 0.01\n[[fmu]]\nname = "a"\npath = "build/Nope.fmu"\n')
     with pytest.raises(CaseError, match="build it with `flier build`"):
         run_case(bad, progress=False)
-    proc = subprocess.run([sys.executable, "-m", "flier_model.cli", "cosim", str(bad)], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "co_sim.cli", "cosim", str(bad)], capture_output=True, text=True)
     assert proc.returncode == 2 and "does not exist" in proc.stderr
 
 
 def test_urdf_fmu_builds_validates_and_stands(tmp_path):
     urdf = example_robot_data_file("talos_data/robots/talos_reduced.urdf")
-    proc = subprocess.run([sys.executable, "-m", "flier_model.cli", "build", "--urdf", str(urdf), "--dest", str(tmp_path),
+    proc = subprocess.run([sys.executable, "-m", "co_sim.cli", "build", "--urdf", str(urdf), "--dest", str(tmp_path),
                            "--sole", "right_foot:right_sole_link:0.21:0.138", "--sole", "left_foot:left_sole_link:0.21:0.138"],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
@@ -151,7 +151,7 @@ def test_urdf_fmu_builds_validates_and_stands(tmp_path):
 
 def test_export_urdf_round_trip(tmp_path):
     out = tmp_path / "h.urdf"
-    proc = subprocess.run([sys.executable, "-m", "flier_model.cli", "export-urdf", "paper_humanoid", str(out)],
+    proc = subprocess.run([sys.executable, "-m", "co_sim.cli", "export-urdf", "paper_humanoid", str(out)],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     pm = pin.buildModelFromUrdf(str(out), pin.JointModelFreeFlyer())

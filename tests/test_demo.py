@@ -49,7 +49,7 @@ def test_demo_impact_impulse_is_of_the_papers_magnitude(demo):
 
 def test_cli_writes_csv_and_event_log(tmp_path):
     out = tmp_path / "drop"
-    proc = subprocess.run([sys.executable, "-m", "flier_model.cli", "simulate", "paper-drop", "--t-end", "0.3",
+    proc = subprocess.run([sys.executable, "-m", "co_sim.cli", "simulate", "paper-drop", "--t-end", "0.3",
                            "--out", str(out), "--quiet"], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     with open(out / "results.csv") as fh:
@@ -66,8 +66,8 @@ def test_cli_writes_csv_and_event_log(tmp_path):
 
 
 def test_cli_bad_arguments_exit_non_zero():
-    proc = subprocess.run([sys.executable, "-m", "flier_model.cli", "simulate", "paper-drop", "--dt", "-1", "--quiet"],
+    proc = subprocess.run([sys.executable, "-m", "co_sim.cli", "simulate", "paper-drop", "--dt", "-1", "--quiet"],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "dt must be finite and > 0" in proc.stderr
-    proc = subprocess.run([sys.executable, "-m", "flier_model.cli", "simulate", "nonsense"], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "co_sim.cli", "simulate", "nonsense"], capture_output=True, text=True)
     assert proc.returncode != 0 and "invalid choice" in proc.stderr

@@ -388,7 +388,7 @@ def test_fmu_friction_model_decides_whether_a_box_slides_on_an_accelerating_deck
     from test_restitution import BOX_URDF
     urdf = tmp_path / "box.urdf"
     urdf.write_text(BOX_URDF)
-    proc = subprocess.run([sys.executable, "-m", "flier_model.cli", "build", "--urdf", str(urdf), "--dest",
+    proc = subprocess.run([sys.executable, "-m", "co_sim.cli", "build", "--urdf", str(urdf), "--dest",
                            str(tmp_path), "--sole", "bottom:box:0.3:0.2:0,0,-0.2", "--height", "0"],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr

@@ -1,4 +1,4 @@
-"""Posture.fmu's sagittal hip strategy (co_sim/hip_strategy.py): off at hip.gain 0 to the bit,
+"""Posture.fmu's sagittal hip strategy (flier_model/hip_strategy.py): off at hip.gain 0 to the bit,
 and on, the soles back in full contact right after the saturating push's release where the
 ankle-only controller rocks on its heels for half a second."""
 import math
@@ -7,7 +7,7 @@ import numpy as np
 
 from co_sim import hip_study
 from co_sim import posture_study as study
-from co_sim.posture import PostureController
+from flier_model.posture import PostureController
 
 HIP_ON = {"hip.gain": 4.0}          # README "Posture.fmu": the tested gain
 PUSH = {"push_torque": 120.0, "push_duration": 0.3}   # the saturation test's push (tests/test_posture.py)

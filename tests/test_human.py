@@ -28,7 +28,7 @@ PEOPLE = [(1.80, 80.0, "male"), (1.80, 80.0, "female"), (1.55, 48.0, "female"), 
 
 
 def flier(*args):
-    return subprocess.run([sys.executable, "-m", "flier_model.cli", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "co_sim.cli", *map(str, args)], capture_output=True, text=True,
                           timeout=600, check=False)
 
 

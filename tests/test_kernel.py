@@ -481,7 +481,7 @@ def test_a_restart_for_new_inputs_starts_with_the_step_reached(monkeypatch):
     first-step heuristic, which ignores stiffness and overshoots) takes fewer evaluations for
     the same trajectory. Oracle: the same run with the hint taken out (counted, not timed)."""
     import flier_model.simulator as simulator
-    from co_sim.platforms import PlatformMotion
+    from flier_model.platforms import PlatformMotion
     from flier_model.cosim import CoSimFlier
     from flier_model.models.paper_humanoid import STAND_POSTURE
 

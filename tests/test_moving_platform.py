@@ -4,7 +4,7 @@ The paper humanoid stands on both flat soles (the "stand" posture of the co-simu
 knees bent 0.1 rad; k = 3000, b = 60 on joints 1..14 as co_sim/cases/heave.toml) on a platform
 that heaves, surges, rolls and pitches (sinusoids) with a pitch ramp, so that its angular
 velocity and angular acceleration are never zero. The platform follows the law of
-co_sim/platforms.PlatformMotion (per axis offset + A sin(2 pi t / T + phase) + ramp t^2 / 2).
+flier_model/platforms.PlatformMotion (per axis offset + A sin(2 pi t / T + phase) + ramp t^2 / 2).
 The same case runs through the library (the motion written here as a PrescribedMotion with
 exact derivatives) and through Flier.fmu coupled to PlatformMotion.fmu with fmpy.
 
@@ -40,7 +40,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from scipy.spatial import ConvexHull
 
-from co_sim.platforms import PlatformMotion
+from flier_model.platforms import PlatformMotion
 from flier_model.contact import Character
 from flier_model.models import paper_humanoid
 from flier_model.models.paper_humanoid import STAND_POSTURE
@@ -113,7 +113,7 @@ def _rot(axis: int, angle: float) -> np.ndarray:
 
 def law_kinematics(params: dict, t: float) -> ObjectKinematics:
     """The platform's pose, twist and acceleration (world axes), written here, not taken from
-    co_sim/platforms.py: R = Rz(yaw) Ry(pitch) Rx(roll); its world angular velocity is
+    flier_model/platforms.py: R = Rz(yaw) Ry(pitch) Rx(roll); its world angular velocity is
     yaw' z + pitch' Rz y + roll' Rz Ry x, and alpha its time derivative."""
     lin = [_axis(params, a, t) for a in "xyz"]
     (ph, dph, ddph), (th, dth, ddth), (ps, dps, ddps) = (_axis(params, a, t) for a in ("roll", "pitch", "yaw"))

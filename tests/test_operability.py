@@ -20,7 +20,7 @@ from co_sim.operability import (
     sea_state,
     ship_deck,
 )
-from flier_model.cli import main
+from co_sim.cli import main
 from flier_model.objects import rpy_to_matrix
 
 
@@ -268,7 +268,7 @@ def test_an_interrupted_sweep_keeps_the_rows_it_finished(tmp_path, monkeypatch):
     """`flier sweep` writes each row as it finishes (sweep.partial.csv): interrupted at its
     second run (planted), the first run's row is on disk; a whole sweep leaves only its table."""
     from co_sim import mii
-    from flier_model.cli import main
+    from co_sim.cli import main
 
     spec = tmp_path / "two.toml"
     spec.write_text('minutes = 0.05\nsea_states = [6]\nheadings_deg = [0.0, 90.0]\nseeds = [7]\npersons = ["block"]\n')

@@ -76,7 +76,7 @@ def test_two_way_boat_in_libcosim_agrees_with_the_master_in_libcosims_initialisa
 
 def test_the_export_says_what_the_case_says_and_libcosim_checks_it_against_its_schema(fmus, tmp_path):
     case = load_case(CASES / "heave.toml")
-    run = subprocess.run([sys.executable, "-m", "flier_model.cli", "cosim", "--export-osp", CASES / "heave.toml",
+    run = subprocess.run([sys.executable, "-m", "co_sim.cli", "cosim", "--export-osp", CASES / "heave.toml",
                           "--out", tmp_path, "--stop-time", "0.5"], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
     path = tmp_path / FILE_NAME
@@ -130,7 +130,7 @@ def test_what_osp_cannot_express_is_an_error_naming_it(fmus, tmp_path, body, ste
         export_osp(path, out_dir=tmp_path / "osp")
     assert message in str(err.value), str(err.value)
     assert not (tmp_path / "osp" / FILE_NAME).exists()
-    run = subprocess.run([sys.executable, "-m", "flier_model.cli", "cosim", "--export-osp", path, "--out",
+    run = subprocess.run([sys.executable, "-m", "co_sim.cli", "cosim", "--export-osp", path, "--out",
                           tmp_path / "osp"], capture_output=True, text=True, timeout=120)
     assert run.returncode == 2 and message.split(":")[0] in run.stderr, run.stderr
 
@@ -190,7 +190,7 @@ def test_the_cli_runs_the_master_in_libcosims_initialisation(fmus, tmp_path):
     """`flier cosim CASE --initialization rounds` is run_case(..., initialization="rounds"): the
     boat's first rows equal, and unlike the default's (the boat starts loaded)."""
     case = CASES / "boat_two_way.toml"
-    run = subprocess.run([sys.executable, "-m", "flier_model.cli", "cosim", case, "--stop-time", "0.002", "--quiet",
+    run = subprocess.run([sys.executable, "-m", "co_sim.cli", "cosim", case, "--stop-time", "0.002", "--quiet",
                           "--initialization", "rounds", "--out", tmp_path], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
     rows = np.genfromtxt(tmp_path / "results.csv", delimiter=",", names=True, deletechars="")
@@ -198,6 +198,6 @@ def test_the_cli_runs_the_master_in_libcosims_initialisation(fmus, tmp_path):
         ref = columns(run_case(case, stop_time=0.002, progress=False, initialization=scheme))
         written = rows["boat.platform.az"][1:]  # the CSV's 12 significant digits
         assert np.allclose(written, ref["boat.platform.az"], rtol=1e-11, atol=0) == same, scheme
-    bad = subprocess.run([sys.executable, "-m", "flier_model.cli", "cosim", case, "--initialization", "iterated"],
+    bad = subprocess.run([sys.executable, "-m", "co_sim.cli", "cosim", case, "--initialization", "iterated"],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "give one of ordered, rounds" in bad.stderr

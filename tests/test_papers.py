@@ -48,7 +48,7 @@ def test_rerooted_model_matches_the_flier_statically():
 
 
 def test_flier_verify_prints_the_deviation_and_writes_figs_4_to_6(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "flier_model.cli", "verify", "--out", str(tmp_path)],
+    proc = subprocess.run([sys.executable, "-m", "co_sim.cli", "verify", "--out", str(tmp_path)],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     value = float(re.search(r"deviation of the general model = ([0-9.e+-]+) m", proc.stdout).group(1))

@@ -10,7 +10,7 @@ import pytest
 
 from co_sim import humans
 from co_sim.mii import load_mii_case, simulate_humanoid
-from flier_model.cli import main
+from co_sim.cli import main
 from flier_model.spatial import GRAVITY
 
 DECK = '[deck]\nx = 10.0\ny = 3.0\nz = 2.0\n'

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from test_fmu import Slave
 
-from co_sim.platforms import Boat, ShipDeck
+from flier_model.platforms import Boat, ShipDeck
 from flier_model.spatial import GRAVITY
 
 G = 9.81  # m/s^2, deep-water dispersion k = w^2 / g

@@ -1,4 +1,4 @@
-"""Fresh runs of the reference cases against their pinned `*_ref.csv` (co_sim/cases/): the
+"""Fresh runs of the reference cases against their pinned `*_ref.csv` (flier_model/data/): the
 demonstration's event times and Table 1, the Bioloid squat's hip drop and ZMP range, the
 Sec. 6 verification's deviation. A failure names every quantity that moved, by how much."""
 import pytest

@@ -317,7 +317,7 @@ def test_box_fmu_bounces_to_e2_times_the_drop_height(tmp_path):
     with its bottom face as the sole, dropped from 0.1 m with restitution 0.5."""
     urdf = tmp_path / "box.urdf"
     urdf.write_text(BOX_URDF)
-    proc = subprocess.run([sys.executable, "-m", "flier_model.cli", "build", "--urdf", str(urdf), "--dest",
+    proc = subprocess.run([sys.executable, "-m", "co_sim.cli", "build", "--urdf", str(urdf), "--dest",
                            str(tmp_path), "--sole", "bottom:box:0.3:0.2:0,0,-0.2", "--height", str(DROP)],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr

@@ -87,7 +87,7 @@ def test_an_mii_case_runs_the_humanoid_at_its_tolerance_and_counts_the_same(fmus
     same MIIs as at the default, each within 1e-6 s (the pose differs by about 1e-10 m, B2)."""
     import csv
 
-    from flier_model.cli import main
+    from co_sim.cli import main
 
     runs = {}
     for name, person in (("default", 'model = "humanoid"\n'), ("loose", 'model = "humanoid"\ntolerance = 1e-6\n')):

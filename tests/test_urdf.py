@@ -34,7 +34,7 @@ TALOS_SOLES = ["--sole", "right_foot:right_sole_link:0.21:0.138", "--sole", "lef
 
 
 def flier(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "flier_model.cli", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "co_sim.cli", *map(str, args)], capture_output=True, text=True,
                           timeout=timeout)
 
 

@@ -25,7 +25,7 @@ README "Posture.fmu: a posture controller"]:
   mass centre is back where it stood over the soles.
 - Trunk: a PD on the torso's attitude in the world (`trunk.kp`, `trunk.kd`) through the waist
   joints, towards the nominal posture's trunk attitude over level soles.
-- Sagittal hip strategy (co_sim/hip_strategy.py; Horak & Nashner 1986, Kuo & Zajac 1993), on
+- Sagittal hip strategy (flier_model/hip_strategy.py; Horak & Nashner 1986, Kuo & Zajac 1993), on
   while `hip.gain` > 0 (default 0: then not one operation of it runs, the law above to the bit):
   the hip pitch joints become torque sources, a low-gain PD on the trunk's world pitch plus a
   hip extension (flexion) torque while a sole's CoP is within `hip.margin` of its heel (toe) edge
@@ -43,7 +43,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from co_sim import hip_strategy
+from flier_model import hip_strategy
 from flier_model.models import paper_humanoid
 from flier_model.models.paper_humanoid import STAND_POSTURE
 from flier_model.objects import rpy_to_matrix

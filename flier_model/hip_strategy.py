@@ -1,4 +1,4 @@
-"""The sagittal hip strategy of Posture.fmu (co_sim/posture.py), on while `hip.gain` > 0.
+"""The sagittal hip strategy of Posture.fmu (flier_model/posture.py), on while `hip.gain` > 0.
 
 The hip pitch joints become torque sources: their PD references follow the measured joint state
 (the flier's stiff hip PD let go, one communication step behind), and their torque, total over

@@ -19,7 +19,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .scenarios import SCENARIOS, scenario
+from flier_model.scenarios import SCENARIOS, scenario
 
 
 def _simulate(args) -> int:
@@ -160,7 +160,7 @@ def _sweep(args) -> int:
 
 
 def _export_urdf(args) -> int:
-    from .models import load_model
+    from flier_model.models import load_model
     model = load_model(args.model)
     if not model.urdf_text:
         raise ValueError(f"model {args.model!r} has no URDF text")
@@ -171,8 +171,8 @@ def _export_urdf(args) -> int:
 
 
 def _verify(args) -> int:
-    from .plots import verification_figures
-    from .verification import verify
+    from flier_model.plots import verification_figures
+    from flier_model.verification import verify
     vr = verify()
     paths = verification_figures(vr, args.out)
     print(f"semi-inverse verification (Sec. 6): largest ZMP deviation of the general model = {vr.max_deviation:.3e} m")
@@ -182,7 +182,7 @@ def _verify(args) -> int:
 
 
 def _plot(args) -> int:
-    from .plots import Result, write_figures
+    from flier_model.plots import Result, write_figures
     paths = write_figures(Result.load(args.result), args.out)
     for name, files in paths.items():
         print(f"  {name}: {', '.join(str(f) for f in files)}")
@@ -190,7 +190,7 @@ def _plot(args) -> int:
 
 
 def _report(args) -> int:
-    from .plots import Result, report
+    from flier_model.plots import Result, report
     path = report(Result.load(args.result), args.out)
     print(f"report: {path.resolve()}")
     return 0
