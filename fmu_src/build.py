@@ -34,9 +34,11 @@ POSTURES_FILE = "postures.json"
 def postures_json(model: str) -> str:
     """resources/postures.json of an FMU of `model` (a module of flier_model.models): the model's
     name and its named postures, {"model": model, "postures": {name: [q1, ..., qn] (rad)}}."""
-    from flier_model.models import bioloid, human, paper_humanoid
+    from flier_model.models.bioloid import POSTURES as BIOLOID
+    from flier_model.models.human import POSTURES as HUMAN
+    from flier_model.models.paper_humanoid import POSTURES as PAPER_HUMANOID
 
-    postures = {"paper_humanoid": paper_humanoid, "bioloid": bioloid, "human": human}[model].POSTURES
+    postures = {"paper_humanoid": PAPER_HUMANOID, "bioloid": BIOLOID, "human": HUMAN}[model]
     return json.dumps({"model": model, "postures": {k: [float(x) for x in q] for k, q in postures.items()}}, indent=2)
 
 

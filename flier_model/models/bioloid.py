@@ -29,7 +29,7 @@ GAIN_K, GAIN_B = 10.0, 0.05  # N m/rad, N m s/rad: a linearised AX-12A position 
 # Reference posture: knees bent (hip pitch -0.3, knee 0.6, ankle pitch -0.3 rad, soles flat),
 # as the robot stands; straight legs in double support make the 12 sole constraints redundant.
 STANCE = (0.0, -0.3, 0.6, -0.3, 0.0) * 2
-# Named postures, q1..q10 (rad), for case files: `"initial.q" = "stand"` (co_sim/master.py).
+# Named postures, q1..q10 (rad), for case files: `"initial.q" = "stand"` (each FMU carries them: fmu_src/build.py).
 POSTURES = {"stand": STANCE}
 
 JOINT_LABELS = tuple(f"q{i + 1} {side}_{j}" for i, (side, j) in enumerate(

@@ -322,7 +322,7 @@ def human_model(height: float, mass: float, sex: str, *, q_reference=None, k=Non
     return model
 
 
-# POSTURES (imported): the paper humanoid's named postures, which the person shares (co_sim/master.py)
+# POSTURES (imported): the paper humanoid's named postures, which the person shares (Human.fmu carries them)
 __all__ = [
     "DE_LEVA",
     "POSTURES",

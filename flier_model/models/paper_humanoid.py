@@ -52,7 +52,7 @@ DEMO_POSTURE = (
 # Standing on both soles, knees bent 0.1 rad (hip and ankle pitch -0.05 each), the rest 0: the
 # posture of the standing co-simulation cases (co_sim/cases/).
 STAND_POSTURE = (0.0, 0.0) + (0.0, 0.0, -0.05, 0.1, -0.05, 0.0) * 2 + (0.0,) * 4
-# Named postures, q1..q18 (rad), for case files: `"initial.q" = "stand"` (co_sim/master.py).
+# Named postures, q1..q18 (rad), for case files: `"initial.q" = "stand"` (each FMU carries them: fmu_src/build.py).
 POSTURES = {"stand": STAND_POSTURE, "demo": DEMO_POSTURE}
 # ------------------------------------------------------------------------------------------
 
