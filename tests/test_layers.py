@@ -20,8 +20,8 @@ def _dynamic_name(call: ast.Call) -> str | None:
     """The literal module name of importlib.import_module("x.y") or __import__("x") (the leading
     literal part of an f-string), else None."""
     f = call.func
-    named = (isinstance(f, ast.Attribute) and f.attr == "import_module") or (isinstance(f, ast.Name)
-                                                                              and f.id in ("import_module", "__import__"))
+    named = ((isinstance(f, ast.Attribute) and f.attr == "import_module")
+             or (isinstance(f, ast.Name) and f.id in ("import_module", "__import__")))
     if not named or not call.args:
         return None
     arg = call.args[0]
