@@ -1,11 +1,12 @@
-# The two commands: `make demo` (the main job) and `make test` (the whole suite).
+# The two commands: `make demo` (the main job) and `make test` (the whole suite); `make test-fast`
+# leaves out the tests marked slow, for everyday work.
 # Both create the virtual environment on first use and install the package into it.
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test venv chromium bench clean
+.PHONY: demo test test-fast lint venv chromium bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -29,8 +30,15 @@ demo: $(STAMP)
 # The report test opens the HTML report in Debian's chromium: `chromium` installs it when it is
 # missing (as root or with sudo), or stops at once with the command that does. It comes first,
 # so a machine that cannot run the suite is told so before the environment is built.
-test: chromium $(STAMP)
+test: chromium lint
 	$(PY) -m pytest -q
+
+# About two minutes: the tests not marked `slow` (pyproject.toml's markers).
+test-fast: chromium lint
+	$(PY) -m pytest -q -m "not slow"
+
+lint: $(STAMP)
+	$(PY) -m ruff check .
 
 chromium:
 	@sh .ci/ensure-chromium

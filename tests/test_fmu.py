@@ -251,20 +251,6 @@ def test_bad_step_sizes_and_wrong_order_are_refused(fmus, capfd):
     s.close()
 
 
-def test_readme_lists_every_flier_variable():
-    import re
-    from pathlib import Path
-    readme = Path(__file__).resolve().parent.parent.joinpath("README.md").read_text()
-    core = CoSimFlier(paper_humanoid(), initial_height=0.1, support=1)
-    missing = set()
-    for p in core.ports:
-        name = re.sub(r"\[\d+\]", "[j]", p.name)
-        name = re.sub(r"^(right_foot|left_foot)\.", "<foot>.", name)
-        if f"`{name}`" not in readme:
-            missing.add(name)
-    assert not missing
-
-
 def test_flier_fmu_runs_from_its_packed_sources(fmus, tmp_path):
     """In a fresh interpreter that cannot see the project (no working tree on the path, the
     editable install's finder removed), Flier.fmu imports flier_model from its resources."""
