@@ -56,6 +56,7 @@ def test_ship_deck_signals_are_consistent_and_the_spectrum_has_its_hs():
     assert 4 * eta.std() == pytest.approx(3.25, rel=0.1)
 
 
+@pytest.mark.slow
 def test_boat_settles_under_a_constant_push_where_the_spring_says():
     boat = Boat()
     assert boat.initialize(0.0) == []
@@ -90,6 +91,7 @@ def test_platform_fmus_through_fmpy(fmus):
         s.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", CASES)
 def test_each_case_runs_through_the_master(fmus, case, tmp_path):
     result = run_case(f"co_sim/cases/{case}.toml", stop_time=0.25, out_dir=tmp_path, progress=False)
@@ -108,6 +110,7 @@ def test_each_case_runs_through_the_master(fmus, case, tmp_path):
         assert np.ptp(z) > 0.01 and np.all(fz > 0)
 
 
+@pytest.mark.slow
 def test_two_way_boat_sinks_under_the_fliers_weight(fmus, tmp_path):
     result = run_case("co_sim/cases/boat_two_way.toml", stop_time=2.0, out_dir=tmp_path, progress=False)
     assert result.completed, result.message
@@ -164,6 +167,7 @@ def test_export_urdf_round_trip(tmp_path):
     assert np.allclose(np.triu(H)[:6, :6], np.triu(H0)[:6, :6], atol=1e-9)
 
 
+@pytest.mark.slow
 def test_the_slippery_rolling_deck_case_shows_a_sole_sliding(fmus, tmp_path):
     """rolling_deck_slippery.toml (roll 0.25 rad / 8 s, mu 0.2 / 0.15) through the master: the body
     tips onto its soles' edges and a sole slides (its `slip` output goes to 1 with a slip speed),

@@ -28,7 +28,6 @@ def test_readme_is_short_and_its_examples_are_five_lines_at_most():
         assert f"\n{command} " in text
 
 
-@pytest.mark.slow
 def test_readme_code_blocks_run_and_print_what_they_say(fmus, tmp_path, monkeypatch, capsys):
     """Each ```python block of README.md, run as written from a fresh folder that has the built
     FMUs at build/: the library's first event and Flier.fmu's `impact.time` are the touch-down
@@ -91,7 +90,6 @@ def _page_variables(page: str) -> dict[str, set[tuple[str, str, str]]]:
     return out
 
 
-@pytest.mark.slow
 def test_fmu_interface_page_lists_every_variable_of_every_built_fmu(fmus, tmp_path):
     """The page against the model descriptions pythonfmu wrote into the built FMUs (read by
     fmpy): the same variables, with the same causality and FMI type (Integer marked), for every

@@ -142,6 +142,7 @@ def test_events_and_states_do_not_depend_on_the_communication_step(fmus):
 POSITIONS = {f"base.{a}" for a in ("x", "y", "z", "roll", "pitch", "yaw")} | {f"com.{a}" for a in "xyz"}
 
 
+@pytest.mark.slow
 def test_fmu_reproduces_the_library(fmus):
     """Flier.fmu through fmpy against flier_model's own continuous run of the same case (the
     paper demonstration) and against the library's co-simulation core stepped in-process."""

@@ -449,6 +449,7 @@ def leaning_ladder(alpha: float, mu_s: float):
     return sim, mu_c
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("alpha", [1.0, 1.2])
 def test_ladder_against_a_frictionless_wall_slips_when_tan_alpha_is_below_one_over_2_mu(alpha):
     """The classic ladder: with friction mu at the floor only it slips when

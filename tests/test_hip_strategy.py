@@ -4,6 +4,7 @@ ankle-only controller rocks on its heels for half a second."""
 import math
 
 import numpy as np
+import pytest
 
 from co_sim import hip_study
 from co_sim import posture_study as study
@@ -45,6 +46,7 @@ def test_at_zero_hip_gain_nothing_of_the_hip_strategy_reaches_the_outputs():
     assert on[-1]["tau_ff[5]"] != base[-1]["tau_ff[5]"] and on[-1]["hip.torque"] > 0.0
 
 
+@pytest.mark.slow
 def test_with_the_hip_strategy_the_saturating_push_rocks_the_soles_a_third_as_long(fmus):
     # Oracle: the ankle-only controller on the same push, and the foot statics of the release.
     # The push is an ankle torque (posture_study), so its end is a step of -120 N m in the ankle
@@ -69,6 +71,7 @@ def test_with_the_hip_strategy_the_saturating_push_rocks_the_soles_a_third_as_lo
     assert np.min(hips["flier.base.pitch"]) > -0.1
 
 
+@pytest.mark.slow
 def test_a_larger_push_with_the_hip_strategy_rocks_less_and_does_not_fall(fmus):
     # Oracle: the ankle-only controller. 180 N m for 0.3 s lifts the heels already at the push's
     # start (the CoP 0.26 m forward at once, past the toes) and then rocks the soles on the heels.

@@ -203,6 +203,7 @@ def test_bad_person_is_refused_with_the_fix(height, mass, sex, words):
     assert any(fix in str(info.value) for fix in ("1.0..2.3", "20..250", "'male', 'female'", "numbers"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args, words", [
     (["--height", "1.8", "--mass", "80", "--sex", "robot"], "sex 'robot'"),
     (["--height", "180", "--mass", "80", "--sex", "male"], "1.0..2.3 m"),
@@ -308,6 +309,7 @@ def test_segment_mass_comparison_writes_plot_and_table(tmp_path):
 
 
 # -- a collapse ends on the spheres ------------------------------------------------------------
+@pytest.mark.slow
 def test_a_person_who_collapses_lies_on_the_spheres_and_compliant_soles_stay_compliant():
     """Knees and hips too weak to stand (k = 20 N m/rad, b = 5 N m s/rad): the person buckles and
     falls, its soles tip onto edges and corners and, where no rigid contact is consistent, go on
@@ -346,6 +348,7 @@ def test_a_person_who_collapses_lies_on_the_spheres_and_compliant_soles_stay_com
     assert 0 < deepest < soft.impact_penetration_bound(com0), deepest
 
 
+@pytest.mark.slow
 def test_case_files_name_the_paper_humanoids_postures_for_human_fmu(human_fmu, tmp_path):
     """The master maps the modelIdentifier Human to the paper humanoid's named postures: "demo"
     (left leg lifted, knee 1.2 rad) reaches the FMU as initial.q."""

@@ -368,6 +368,7 @@ def demo_logs():
 KNIFE_EDGE = 1.1256
 
 
+@pytest.mark.slow
 def test_paper_demo_event_log_kernel_against_reference(demo_logs):
     """The paper demonstration with the kernel gives the reference's event log (kinds, soles,
     characters, and times to 1e-9 s) up to and including the lift-off at 1.1256 s."""
@@ -378,6 +379,7 @@ def test_paper_demo_event_log_kernel_against_reference(demo_logs):
     assert max(abs(a[0] - b[0]) for a, b in zip(upto(got), upto(ref))) < 1e-9
 
 
+@pytest.mark.slow
 def test_paper_demo_whole_event_log_kernel_against_reference(demo_logs):
     """The whole log, to the documented stop: measured equal, times within 5e-13 s. Beyond
     1.1256 s this holds because the kernel's round-off at the released corners happens to have

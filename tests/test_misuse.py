@@ -230,6 +230,7 @@ def test_misuses_never_kill_the_instance_or_the_host(fmus):
     assert out["bad step"] == 2 and out["wrong time"] == 2  # fmi2Discard: that step did not happen
 
 
+@pytest.mark.slow
 def test_soak_200_instances_one_after_another_and_20_side_by_side(fmus):
     code, out, log = run_child("""
         for i in range(200):

@@ -87,6 +87,7 @@ def test_exact_block_criterion_linearises_to_grahams_estimator_for_a_slender_blo
         assert np.max(np.abs(d - extra)) < 1e-3 * np.max(np.abs(extra))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sea, heading, seconds", [(6, 90.0, 110.0), (5, 0.0, 80.0)])
 def test_simulated_block_tips_where_its_exact_condition_crosses_and_near_grahams(sea, heading, seconds):
     # The stiff block (library, no-slip sole, no controller) on the exact deck motion: every
@@ -150,6 +151,7 @@ def test_counter_from_outputs_tips_slides_and_stops_at_the_fall():
         count_from_outputs(cols[:4], [r[:4] for r in rows], prefix="f.")
 
 
+@pytest.mark.slow
 def test_flier_mii_cli_writes_table_and_plot_and_refuses_bad_cases(tmp_path, capsys):
     case = tmp_path / "c.toml"
     case.write_text('minutes = 0.75\nsea_state = 6\nheading_deg = 90.0\nseed = 7\n[deck]\nx = 10.0\ny = 3.0\n'
@@ -179,6 +181,7 @@ def test_flier_mii_cli_writes_table_and_plot_and_refuses_bad_cases(tmp_path, cap
         assert message in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_dask_workers_run_the_projects_modules_after_an_fmu_was_loaded_here(tmp_path, monkeypatch):
     """A host that loaded one of the FMUs in-process has the FMU's resource folder (copies of
     the project's packages) first on sys.path, and spawned workers inherit it: the sweep's
@@ -199,6 +202,7 @@ def test_dask_workers_run_the_projects_modules_after_an_fmu_was_loaded_here(tmp_
     assert sys.path[0] == str(fake)  # this process's path as it was
 
 
+@pytest.mark.slow
 def test_sweep_on_dask_equals_serial_and_reports_a_failed_run(tmp_path, monkeypatch):
     from co_sim import mii, sweep
     spec = sweep.check_sweep({"minutes": 0.1, "sea_states": [6], "headings_deg": [60.0, 90.0], "seeds": [7],
@@ -235,6 +239,7 @@ def test_sweep_on_dask_equals_serial_and_reports_a_failed_run(tmp_path, monkeypa
         sweep.check_sweep({"sea_states": [2]})
 
 
+@pytest.mark.slow
 def test_humanoid_case_runs_the_fmus_on_the_case_sea_and_counts_their_contact_events(fmus):
     # 3 s of the humanoid (Flier.fmu + ShipDeck.fmu through the master, about 45 s of wall):
     # the ship FMU moves as the case's sea state, heading, seed and deck point say (its roll

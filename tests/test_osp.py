@@ -37,6 +37,7 @@ def _deviation(osp, fmpy, case) -> tuple[float, str]:
     return deviation(osp, fmpy, case)
 
 
+@pytest.mark.slow
 def test_heave_in_libcosim_agrees_with_the_fmpy_master_to_round_off(fmus, tmp_path):
     """One-way coupling (deck -> flier): both masters step Jacobi (every input of a step is an
     output at the step's start) and initialise alike, since the deck's outputs do not depend on
@@ -53,6 +54,7 @@ def test_heave_in_libcosim_agrees_with_the_fmpy_master_to_round_off(fmus, tmp_pa
     assert np.ptp(a["deck.platform.z"]) > 0.01  # and the deck heaves under it (0.05 sin(pi t))
 
 
+@pytest.mark.slow
 def test_two_way_boat_in_libcosim_agrees_with_the_master_in_libcosims_initialisation(fmus, tmp_path):
     """Two-way coupling (boat <-> flier). libcosim initialises in N rounds of "read every
     connected output, set every input" in initialisation mode before any FMU exits, so the
@@ -74,6 +76,7 @@ def test_two_way_boat_in_libcosim_agrees_with_the_master_in_libcosims_initialisa
         run_case(case, stop_time=STOP, initialization="iterated")
 
 
+@pytest.mark.slow
 def test_the_export_says_what_the_case_says_and_libcosim_checks_it_against_its_schema(fmus, tmp_path):
     case = load_case(CASES / "heave.toml")
     run = subprocess.run([sys.executable, "-m", "flier_model.cli", "cosim", "--export-osp", CASES / "heave.toml",
@@ -113,6 +116,7 @@ def _case(tmp_path, fmus, body: str, step: float = 0.001) -> Path:
     return path
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("body, step, message", [
     ('[fmu.parameters]\n"initial.height" = nan\n', 0.001, "parameter 'initial.height' = nan: not a finite number"),
     ("[fmu.parameters]\nsupport = 3000000000\n", 0.001, "parameter 'support' = 3000000000: outside OSP's Integer range"),
@@ -186,6 +190,7 @@ def test_an_initialisation_the_fmu_refuses_is_an_error_with_its_reason_not_a_dea
         run_in_libcosim(export_osp(path, out_dir=tmp_path), progress=False, log_level="FATAL")
 
 
+@pytest.mark.slow
 def test_the_cli_runs_the_master_in_libcosims_initialisation(fmus, tmp_path):
     """`flier cosim CASE --initialization rounds` is run_case(..., initialization="rounds"): the
     boat's first rows equal, and unlike the default's (the boat starts loaded)."""

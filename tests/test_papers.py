@@ -47,6 +47,7 @@ def test_rerooted_model_matches_the_flier_statically():
         assert np.allclose([-n[1] / F[2], n[0] / F[2]], classical.zmp(q, np.zeros(18), np.zeros(18)), atol=1e-12)
 
 
+@pytest.mark.slow
 def test_flier_verify_prints_the_deviation_and_writes_figs_4_to_6(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "flier_model.cli", "verify", "--out", str(tmp_path)],
                           capture_output=True, text=True, timeout=600)
@@ -123,6 +124,7 @@ def _phases_from_event_log(result: Result) -> list[tuple]:
     return seq
 
 
+@pytest.mark.slow
 def test_figures_shade_the_phases_of_the_event_log_and_table1_is_the_impact(demo_dir):
     result = Result.load(demo_dir)
     expected = _phases_from_event_log(result)
@@ -156,6 +158,7 @@ def test_animation_has_frames(demo_dir):
     assert gif.n_frames == 11  # 1.0 s at 10 frames per second, both ends
 
 
+@pytest.mark.slow
 def test_report_is_self_contained_and_loads_in_headless_chromium(demo_dir):
     path = report(Result.load(demo_dir))
     page = path.read_text()

@@ -55,6 +55,7 @@ def fresh_humans(tmp_path, monkeypatch):
     return builds
 
 
+@pytest.mark.slow
 def test_humanoid_mii_run_stops_at_the_fall_with_the_counts_of_the_full_run(fmus, tmp_path, capsys):
     """Sea state 6, beam seas: the humanoid (Flier.fmu) falls at 1.00 s. `flier mii` stops the
     co-simulation at that sample and says so; run on to 1.01 s without the stop it counts the
@@ -86,6 +87,7 @@ def test_humanoid_mii_run_stops_at_the_fall_with_the_counts_of_the_full_run(fmus
             assert float(written[name]) == pytest.approx(x, rel=1e-11, abs=1e-12, nan_ok=True), (row[0], name)
 
 
+@pytest.mark.slow
 def test_flier_mii_runs_a_human_built_once_for_its_stature_mass_and_sex(fmus, fresh_humans, tmp_path, capsys):
     """A 1.60 m, 55 kg woman, 2 s of sea state 5 in beam seas through `flier mii` (about 5 s of
     wall with the build): Human.fmu is built for her into the cache and reused by the next run;
@@ -136,6 +138,7 @@ def test_bad_people_stop_flier_mii_with_the_file_the_problem_and_exit_2(person, 
     assert fresh_humans == []                                               # refused before any build
 
 
+@pytest.mark.slow
 def test_flier_sweep_runs_people_as_a_dimension_built_once_each(fmus, fresh_humans, tmp_path, capsys, monkeypatch):
     """Two people (1.60 m / 55 kg woman, 1.90 m / 95 kg man), sea state 5, beam seas, 2 s each:
     `flier sweep --serial` builds each Human.fmu once before the runs (the runs find them built),

@@ -82,6 +82,7 @@ def test_zero_gains_are_the_flier_s_own_pd_hold_to_the_bit(fmus):
     assert not np.array_equal(controlled["flier.q[8]"], alone["flier.q[8]"][:len(controlled.t)])
 
 
+@pytest.mark.slow
 def test_on_a_slowly_tilting_deck_the_soles_stay_flat_beyond_the_stiff_body_s_tilt(fmus):
     # Oracle: the stiff body's own tipping on the same deck (roll 0.03 t^2 rad). Measured: its
     # left sole goes onto its edge at roll 0.069 rad (1.52 s); the statics of a rigid body on
@@ -103,6 +104,7 @@ def test_on_a_slowly_tilting_deck_the_soles_stay_flat_beyond_the_stiff_body_s_ti
     assert abs(np.interp(t_stiff, stiff.t, stiff["flier.com.y"] - stiff["flier.com.y"][0])) > 0.04
 
 
+@pytest.mark.slow
 def test_on_a_slowly_pitching_deck_toes_up_the_ankles_hold_the_body_over_the_soles(fmus):
     # Oracle: the stiff body's tipping on the same deck pitching toes up (pitch -0.03 t^2 rad):
     # its mass centre stands 55 mm behind the sole centres, 65 mm in front of the heels, 1.04 m
@@ -120,6 +122,7 @@ def test_on_a_slowly_pitching_deck_toes_up_the_ankles_hold_the_body_over_the_sol
     assert np.max(np.abs(held["flier.com.x"] - held["flier.com.x"][0])) < 0.015
 
 
+@pytest.mark.slow
 def test_after_a_push_on_a_still_deck_the_body_is_upright_again_within_1_2_s(fmus):
     # Oracle: the stance before the push. A pulse of 8 N m s about the ankles (study.PUSH_*);
     # upright again = the mass centre within 2 mm of its place before the push and slower than
@@ -176,6 +179,7 @@ def test_posture_fmu_state_is_restored_to_the_bit_and_bad_inputs_are_refused_not
     assert r.status(r.fmu.doStep, currentCommunicationPoint=0.0, communicationStepSize=0.01) == 0
 
 
+@pytest.mark.slow
 def test_a_larger_push_saturates_the_ankle_strategy_the_soles_rock_on_their_heels(fmus):
     # The push the sagittal hip strategy is measured on (co_sim/hip_strategy.py, tests/test_hip_strategy.py): 120 N m
     # for 0.3 s (36 N m s, 4.5 times the recovery test's). Oracle: the statics of a foot rocking

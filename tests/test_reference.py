@@ -6,6 +6,7 @@ import pytest
 from flier_model import reference
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", reference.CASES)
 def test_a_fresh_run_gives_the_pinned_values(case):
     path = reference.path_of(case)

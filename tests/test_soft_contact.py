@@ -180,6 +180,7 @@ class Crawl:
         return 1.0
 
 
+@pytest.mark.slow
 def test_humanoid_fall_ends_lying_at_rest_on_its_spheres():
     """The paper's humanoid in its demonstration posture dropped 0.1034 m with friction at the
     soles and soft contact on every body part: it falls over and comes to rest lying down."""
@@ -224,6 +225,7 @@ def test_humanoid_fall_ends_lying_at_rest_on_its_spheres():
     assert np.linalg.norm(f - np.array([0.0, 0.0, m * g])) < 1e-3 * m * g, f
 
 
+@pytest.mark.slow
 def test_the_papers_demonstration_runs_on_past_its_end_to_lying_at_rest():
     """paper-fall: the demonstration with soft contact for every body part: the same log as
     paper-drop's pinned one until a sphere first touches (1.138 s; to 1e-9 s), then on: it lands,

@@ -82,6 +82,7 @@ def _mii_case(tmp_path, name, person):
     return case
 
 
+@pytest.mark.slow
 def test_an_mii_case_runs_the_humanoid_at_its_tolerance_and_counts_the_same(fmus, tmp_path, capsys):
     """The humanoid in beam seas, sea state 5, 1.8 s (tips from 0.08 s): at tolerance 1e-6 the
     same MIIs as at the default, each within 1e-6 s (the pose differs by about 1e-10 m, B2)."""

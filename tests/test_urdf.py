@@ -177,6 +177,7 @@ def _plain_model(path):
     return pm, pm.createData()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("soles", [
     [Sole("right_foot", "right_foot"), Sole("left_foot", "left_foot")],  # found from the foot mesh
     [Sole("right_foot", "right_foot", (0.07, -0.075, 0.0), 0.25, 0.1, normal="-y"),
