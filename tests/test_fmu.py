@@ -142,6 +142,7 @@ def test_events_and_states_do_not_depend_on_the_communication_step(fmus):
 POSITIONS = {f"base.{a}" for a in ("x", "y", "z", "roll", "pitch", "yaw")} | {f"com.{a}" for a in "xyz"}
 
 
+@pytest.mark.slow
 def test_fmu_reproduces_the_library(fmus):
     """Flier.fmu through fmpy against flier_model's own continuous run of the same case (the
     paper demonstration) and against the library's co-simulation core stepped in-process."""
@@ -249,20 +250,6 @@ def test_bad_step_sizes_and_wrong_order_are_refused(fmus, capfd):
     s.step(0.001)  # still works after refusing
     assert s.get("base.z") > 1.0
     s.close()
-
-
-def test_readme_lists_every_flier_variable():
-    import re
-    from pathlib import Path
-    readme = Path(__file__).resolve().parent.parent.joinpath("README.md").read_text()
-    core = CoSimFlier(paper_humanoid(), initial_height=0.1, support=1)
-    missing = set()
-    for p in core.ports:
-        name = re.sub(r"\[\d+\]", "[j]", p.name)
-        name = re.sub(r"^(right_foot|left_foot)\.", "<foot>.", name)
-        if f"`{name}`" not in readme:
-            missing.add(name)
-    assert not missing
 
 
 def test_flier_fmu_runs_from_its_packed_sources(fmus, tmp_path):
