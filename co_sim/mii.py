@@ -37,7 +37,7 @@ import tomllib
 
 from flier_model.contact import Character
 from flier_model.cosim import TOLERANCE_RANGE
-from flier_model.simulator import Settings
+from flier_model.simulator import NO_CONSISTENT_CONTACT, Settings
 from flier_model.results import Progress
 
 from .humans import HumanPerson, human_fmu, human_person
@@ -173,8 +173,8 @@ def simulate_block(ship, block: StandingBlock, duration: float, *, progress: boo
                 miis.append(Mii(e.t, "tip", EDGE_SIDES.get(where, where)))
         if sim.t >= duration:
             break
-        if sim.stop_reason not in (None, "stop condition"):
-            note += f" the simulation stopped at {sim.t:.3f} s ({sim.stop_reason}); re-stood;"
+        if sim.stopped is not None and sim.stopped.reason == NO_CONSISTENT_CONTACT:
+            note += f" the simulation stopped at {sim.t:.3f} s ({sim.stopped.message}); re-stood;"
         else:
             miis.append(Mii(sim.t, "fall", "body"))
         # a run that stopped where it began would stop there again: stand it a step later

@@ -240,18 +240,18 @@ class CoSimFlier(PortValues):
         refusals = self.step_refusals(t, h, self.sim.t if self.sim is not None else None)
         if refusals:
             return refusals
-        if self.sim.stop_reason:
-            return [f"the simulation stopped at t = {self.sim.t} s: {self.sim.stop_reason}"]
+        if self.sim.stopped is not None:
+            return [f"the simulation stopped at t = {self.sim.t} s: {self.sim.stopped.message}"]
         saved = self.sim.get_state()
         try:
             self.sim.set_inputs(self._platform(self.sim.t), self._reference(), t + h)
-            self.sim.advance(t + h)
+            status = self.sim.advance(t + h)
             self._update_outputs()
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
             self.sim.set_state(saved)  # a refused step leaves the state as it was
             return [f"step from t = {t} s failed: {exc}"]
-        if self.sim.stop_reason:
-            return [f"the simulation stopped at t = {self.sim.t} s: {self.sim.stop_reason}"]
+        if status.stopped:
+            return [f"the simulation stopped at t = {self.sim.t} s: {status.message}"]
         return []
 
     def _update_outputs(self) -> None:

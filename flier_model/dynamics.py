@@ -12,13 +12,14 @@ restricted coordinates at zero over long runs; see `Settings`].
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 import pinocchio as pin
 from scipy.linalg import cho_factor, cho_solve
 
 from .contact import Character, ConstraintRows, FootKinematics, SoleContact, constraint_rows, corner_gaps, foot_kinematics
-from .friction import Friction, rows_in_mode
+from .contact_modes import ContactMode, ForceInputs, rows_in_modes
 from .model import FlierModel
 from .objects import ObjectKinematics, SupportRegion
 from .soft_contact import SoftContact, SoftContactResult
@@ -64,6 +65,7 @@ class Evaluation:
     soft: SoftContactResult | None = None  # the soft contact of the other body parts, if modelled
     contacts: list = field(default_factory=list)  # the contact set it was solved for
     compliant: frozenset = frozenset()  # the soles in compliant contact (their corner spheres act)
+    source: str = "reference"  # who computed it: "reference" (this module) or "kernel" (flier_model/kernel)
 
 
 def mass_matrix_and_bias(model: FlierModel, data: pin.Data, q: np.ndarray, v: np.ndarray):
@@ -102,7 +104,7 @@ def kinematics(model: FlierModel, data: pin.Data, q: np.ndarray, v: np.ndarray) 
 
 def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.ndarray,
              obj: ObjectKinematics, tau: np.ndarray, contacts, *, omega: float, zeta: float,
-             soft: SoftContact | None = None, friction: Friction | None = None,
+             soft: SoftContact | None = None, modes: Sequence[ContactMode] = (),
              compliant_soles=frozenset(), walls=(), support: SupportRegion = SupportRegion.plane()) -> Evaluation:
     """Solve the dynamics at one instant: free flier when no contact, else (17)+(18).
 
@@ -112,20 +114,25 @@ def evaluate(model: FlierModel, data: pin.Data, t: float, q: np.ndarray, v: np.n
         omega, zeta: Baumgarte stabilisation frequency (rad/s) and damping ratio.
         soft: the soft contact of the other body parts (its forces are applied forces, known
             before the solve, like the joint torques).
-        friction: Coulomb friction of the rigid contacts (None: no slip, the paper's contact);
-            a contact whose `slip` is set takes its slip rows (friction.py).
+        modes: the contact modes beyond the paper's no-slip contact (contact_modes.py), e.g.
+            Coulomb friction (friction.StickSlip: a contact whose `slip` is set takes its slip
+            rows): their rows and applied forces.
         compliant_soles: indices of the soles in compliant contact (their corner spheres act).
         walls, support: the object's walls (objects.Wall) and support region, for the soft contact.
     """
     H, h_velocity = mass_matrix_and_velocity_bias(model, data, q, v)
     feet = kinematics(model, data, q, v)
     T = np.concatenate([np.zeros(6), tau])
-    held = {i: c.corners for i, c in enumerate(contacts) if c is not None}
-    soft_result = soft.evaluate(data, obj, compliant_soles, walls, support, held) if soft is not None else None
+    inputs = ForceInputs(data, obj, v, contacts, feet, compliant_soles, walls, support)
+    soft_result = soft.result(inputs) if soft is not None else None
     if soft_result is not None:
         T = T + soft_result.generalized_force
-    rows = [rows_in_mode(c, constraint_rows(fk, c, obj, v), sole, friction) if c is not None else None
-            for fk, c, sole in zip(feet, contacts, model.soles)]
+    for mode in modes:
+        force = mode.applied_force(inputs)
+        if force is not None:
+            T = T + force
+    rows = [rows_in_modes(modes, c, constraint_rows(fk, c, obj, v), i) if c is not None else None
+            for i, (fk, c) in enumerate(zip(feet, contacts))]
     active = [r for r in rows if r is not None]
     chol = cho_factor(H)
     a0 = gravity_acceleration(q, model.nv) + cho_solve(chol, T - h_velocity)

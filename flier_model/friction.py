@@ -35,6 +35,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .contact import Character, ConstraintRows, SoleContact, free_axis_of_edge, new_contact
+from .contact_modes import ContactMode, ModeEvent
 from .model import Sole
 from .spatial import GRAVITY
 
@@ -159,10 +160,9 @@ def rows_in_mode(contact: SoleContact, rows: ConstraintRows, sole: Sole, frictio
     return slip_rows(contact, rows, friction, rho, direction)
 
 
-class StickSlip:
-    """The friction automaton of the rigid sole contacts: the events it arms, what they do,
-    and which mode is consistent. The simulator asks it generically (its tags are kinds of
-    its own), so this mode adds no branch to the simulator's main loop.
+class StickSlip(ContactMode):
+    """The friction automaton of the rigid sole contacts, a contact mode (contact_modes.py): the
+    rows of a slipping contact, the events it arms, what they do, and which mode is consistent.
 
     Events (each a function falling through zero, located like every other):
         "slip"   a sticking contact's tangential reaction reaches the cone: mu_s F_n - |f|;
@@ -171,13 +171,20 @@ class StickSlip:
                  slip from rest and delays the stop by STOP_OFFSET / deceleration, ~1e-12 s).
     """
 
-    KINDS = ("slip", "stick")
+    kinds = ("slip", "stick")
     STOP_OFFSET = 1e-12      # m/s
     TURN_SPEED = 1e-6        # m/s: at a "stick" event faster than this the slip only turned
 
     def __init__(self, model, friction: Friction):
         self.model = model
         self.friction = friction
+
+    def rows(self, contact: SoleContact, rows: ConstraintRows, i: int) -> ConstraintRows:
+        return rows_in_mode(contact, rows, self.model.soles[i], self.friction)
+
+    def kernel_covers(self, contacts, walls) -> bool:
+        """The kernel evaluates sticking contacts (the no-slip rows), not slipping ones."""
+        return all(c is None or c.slip is None for c in contacts)
 
     def radius(self, contact: SoleContact, i: int) -> float:
         return contact_radius(contact, self.model.soles[i])
@@ -186,19 +193,18 @@ class StickSlip:
         rho = self.radius(contact, i)
         return tangential(contact, ev.rows[i].all_rows, ev.reactions[i].F, 1.0 / rho if rho > 0 else 0.0)
 
-    def tags(self, contacts, ev, arm: float) -> list[tuple]:
-        """The events armed now (only while their function is clearly positive)."""
+    def event_tags(self, contacts, ev, arm: float) -> list[ModeEvent]:
         out = []
         for i, c in enumerate(contacts):
             if c is None:
                 continue
-            kind = "slip" if c.slip is None else "stick"
-            if self.value((kind, i, None), ev) > (arm if kind == "slip" else 0.0):
-                out.append((kind, i, None))
+            tag = ModeEvent("slip" if c.slip is None else "stick", i)
+            if self.value(tag, ev) > (arm if tag.kind == "slip" else 0.0):
+                out.append(tag)
         return out
 
-    def value(self, tag, ev) -> float:
-        kind, i, _ = tag
+    def value(self, tag: ModeEvent, ev) -> float:
+        kind, i = tag.kind, tag.sole
         c = ev.contacts[i]
         if kind == "slip":
             return stick_margin(c, ev.rows[i].all_rows, ev.reactions[i].F, self.friction, self.radius(c, i))
@@ -221,7 +227,7 @@ class StickSlip:
         outside the cone, else None."""
         if contact.slip is not None:
             return None
-        if self.value(("slip", i, None), ev) < -tol:
+        if self.value(ModeEvent("slip", i), ev) < -tol:
             return self.slipping(contact, i, ev, "the tangential reaction lies outside the friction cone")
         return None
 
@@ -258,11 +264,9 @@ class StickSlip:
         n = normal_row(rows)
         return float(rows.J[n] @ np.linalg.solve(ev.H, rows.G[n]))
 
-    # -- what the simulator asks of a contact mode (see Simulator: modes) --------------------
-    def on_event(self, tag, contact: SoleContact, ev):
-        """(the contact after this mode's event, the event-log kind or None, detail)."""
-        kind, i, _ = tag
-        if kind == "slip":
+    def on_event(self, tag: ModeEvent, contact: SoleContact, ev):
+        i = tag.sole
+        if tag.kind == "slip":
             new, detail = self.slipping(contact, i, ev, "the tangential reaction reached the friction cone")
             return new, "slip", detail
         w, speed = self.slip_speed(contact, i, ev)
@@ -292,8 +296,8 @@ class StickSlip:
                 f"pushing on it accelerates it into the surface (normal compliance {compliance:.3g} <= 0), so no normal "
                 "force is consistent with rigid sliding")
 
-    def impulse_outside_cone(self, contact: SoleContact, i: int, rows_full: ConstraintRows, P: np.ndarray,
-                             tol: float) -> SoleContact | None:
+    def impact_mode(self, contact: SoleContact, i: int, rows_full: ConstraintRows, P: np.ndarray,
+                    tol: float) -> SoleContact | None:
         """A sticking contact whose impact impulse P (its full rows) lies outside the static
         cone slides through the impact instead: the friction impulse mu_k P_n against the
         direction the sticking impulse would have pushed [choice]."""
@@ -305,8 +309,7 @@ class StickSlip:
         p_t = tangential(contact, rows_full, P, 1.0 / rho if rho > 0 else 0.0)
         return replace(contact, slip=tuple(float(x) for x in -p_t / np.linalg.norm(p_t)))
 
-    @staticmethod
-    def carry(old: SoleContact | None, new: SoleContact | None) -> SoleContact | None:
+    def carry(self, old: SoleContact | None, new: SoleContact | None) -> SoleContact | None:
         """A contact that changes character while it slips goes on slipping the same way."""
         if old is None or new is None or old.slip is None:
             return new

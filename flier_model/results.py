@@ -216,8 +216,8 @@ def run_and_record(sim, t_end: float, *, dt: float = 1e-3, progress: bool | None
 
     record(sim.reached())
     n = int(np.floor((t_end - t0) / dt + 1e-9))
-    sim.advance(t_end, sample_times=t0 + dt * np.arange(1, n + 1), on_sample=record, stop=stop)
+    status = sim.advance(t_end, sample_times=t0 + dt * np.arange(1, n + 1), on_sample=record, stop=stop)
     bar.close()
     result.events, result.impacts = list(sim.events), list(sim.impacts)
-    result.stop_reason = sim.stop_reason or "end time reached"
+    result.stop_reason = status.message
     return result

@@ -36,6 +36,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.optimize import brentq
 
+from .contact_modes import ContactMode, ForceInputs
 from .model import FlierModel
 from .objects import ObjectKinematics, SupportRegion
 from .spatial import GRAVITY
@@ -125,8 +126,9 @@ class SoftContactResult:
     velocities: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # their slip velocities u (world)
 
 
-class SoftContact:
-    """The soft-contact spheres of one model and their law (constant, like FlierModel).
+class SoftContact(ContactMode):
+    """The soft-contact spheres of one model and their law (constant, like FlierModel), a contact
+    mode (contact_modes.py) that applies the spheres' forces; it arms no events of its own.
 
     Args:
         model: the flier.
@@ -169,6 +171,19 @@ class SoftContact:
         else:
             raise ValueError(f"model {model.name!r} has neither segment solids nor URDF collision geometry")
         return cls(model, _above_the_soles(model, spheres) + _sole_spheres(model), law)
+
+    def applied_force(self, inputs: ForceInputs) -> np.ndarray:
+        return self.result(inputs).generalized_force
+
+    def result(self, inputs: ForceInputs) -> SoftContactResult:
+        """The spheres' forces at `inputs` (see `evaluate`); the rigid contacts' corners stand aside."""
+        held = {i: c.corners for i, c in enumerate(inputs.contacts) if c is not None}
+        return self.evaluate(inputs.data, inputs.obj, inputs.compliant, inputs.walls, inputs.support, held)
+
+    def kernel_covers(self, contacts, walls) -> bool:
+        """kernel.cpp transcribes `evaluate` on the support plane with its region and held
+        corners, not walls: with walls the Python reference evaluates."""
+        return not walls
 
     def sphere_centers(self, data: pin.Data) -> np.ndarray:
         """World centres (K x 3) of every sphere; needs forwardKinematics done."""

@@ -298,7 +298,7 @@ def test_painleve_without_soft_contact_stops_with_the_reason_and_returns():
     start = time.perf_counter()
     sim.advance(0.3)  # must return (a short advance bounds the wall time)
     assert time.perf_counter() - start < 30.0
-    assert sim.stop_reason is not None and "Painleve" in sim.stop_reason
+    assert sim.stopped is not None and "Painleve" in sim.stopped.message
     kinds = [e.kind for e in sim.events]
     assert kinds[0] == "slip" and kinds[-1] == "stop", kinds
     t_event = sim.events[0].t
@@ -334,7 +334,7 @@ def test_painleve_with_soft_contact_goes_on_compliant():
     start = time.perf_counter()
     sim.advance(0.3)
     assert time.perf_counter() - start < 30.0
-    assert sim.stop_reason is None and sim.t == 0.3
+    assert sim.stopped is None and sim.t == 0.3
     events = [e for e in sim.events if e.kind == "painleve"]
     assert len(events) == 1, [e.describe() for e in sim.events]
     assert "Painleve" in events[0].detail["reason"] and "compliant" in events[0].detail["resolution"]

@@ -334,7 +334,7 @@ def test_a_person_who_collapses_lies_on_the_spheres_and_compliant_soles_stay_com
         deepest = max(deepest, ev.soft.penetration if getattr(ev, "soft", None) is not None else 0.0)
 
     sim.advance(1.6, sample_times=list(np.arange(1, 161) * 0.01), on_sample=sample)
-    assert sim.t == pytest.approx(1.6) and sim.stop_reason is None
+    assert sim.t == pytest.approx(1.6) and sim.stopped is None
     for sole in model.soles:
         kinds = [e.kind for e in sim.events if e.sole == sole.name]
         if "compliant" in kinds:

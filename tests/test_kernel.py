@@ -298,9 +298,10 @@ def test_no_soft_contact_and_free_flight(models):
         assert _err(got.a, ref.a, np.max(np.abs(ref.a))) <= TOL
 
 
-def test_slipping_contacts_and_unknown_fields_fall_back(models, kernels):
-    """A slipping contact is left to the Python reference (None); a field the kernel does not
-    provide comes from the reference, evaluated on access."""
+def test_slipping_contacts_fall_back_and_unknown_fields_are_refused(models, kernels):
+    """A slipping contact is left to the Python reference (None); the kernel's evaluation says
+    it is the kernel's, gives the reference's of the same instant on request (once), and refuses
+    a field it does not have, by name, instead of guessing it from the reference."""
     model, soft = models["paper_humanoid"]
     rng = np.random.default_rng(5)
     q, v, tau, obj = random_state(model, soft, rng, moving=False)
@@ -317,7 +318,10 @@ def test_slipping_contacts_and_unknown_fields_fall_back(models, kernels):
     got = kernels["paper_humanoid"].evaluate(0.0, q, v, obj, tau, contacts, omega=OMEGA, zeta=ZETA, python=python)
     _ = (got.a, got.reactions, got.gaps, got.soft, got.feet, got.rows, got.H)
     assert not calls  # everything above is the kernel's
+    assert got.source == "kernel" and got.reference().source == "reference"
     assert got.reference() is got.reference() and calls == [1]
+    with pytest.raises(AttributeError, match="no attribute 'velocity_of_the_moon'"):
+        got.velocity_of_the_moon
 
 
 def test_model_check_refuses_a_different_model(models):
@@ -409,7 +413,7 @@ def test_without_a_compiler_the_reference_runs_with_one_warning(monkeypatch):
             sim.advance(0.15)
     msgs = [str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)]
     assert len(msgs) == 1 and "no C++ compiler" in msgs[0], msgs
-    assert sim.__dict__.get("_native_kernel") is False
+    assert sim.evaluator.kernel is None and sim.current().source == "reference"
     assert [e.kind for e in sim.events] == ["impact"]
 
 
@@ -443,9 +447,11 @@ def test_kernel_stepper_takes_scipys_dop853_step():
     sim = _standing_on_a_moving_deck()("auto")
     s = sim.settings
     y0 = np.concatenate([sim.q, sim.v])
-    native = KernelDOP853(sim, 0.0, y0, np.inf, rtol=s.rtol, atol=s.atol, max_step=s.max_step)
+    ev = sim.evaluator
+    native = KernelDOP853(ev.rate, 0.0, y0, np.inf, native=ev.native_step, rtol=s.rtol, atol=s.atol,
+                          max_step=s.max_step)
     assert native._stepper is not None, "the kernel stepper does not apply to a held contact on a hold"
-    ref = DOP853(sim._rhs, 0.0, y0, np.inf, rtol=s.rtol, atol=s.atol, max_step=s.max_step)
+    ref = DOP853(ev.rate, 0.0, y0, np.inf, rtol=s.rtol, atol=s.atol, max_step=s.max_step)
     assert native.h_abs == ref.h_abs  # the first step: scipy's own selection in both
     for _ in range(3):
         native.step()
@@ -472,7 +478,7 @@ def test_kernel_stepper_runs_the_simulation_as_scipy_does():
     assert all(abs(x.t - y.t) < 1e-9 for x, y in zip(a.events, b.events))
     scale = np.max(np.abs(np.concatenate([a.q, a.v]))) + 1.0
     assert np.max(np.abs(np.concatenate([a.q - b.q, a.v - b.v]))) < 1e-9 * scale
-    assert b._segment.solver._stepper is not None and a._segment.solver._stepper is None
+    assert b._run.integrator.solver._stepper is not None and a._run.integrator.solver._stepper is None
 
 
 def test_a_restart_for_new_inputs_starts_with_the_step_reached(monkeypatch):
@@ -480,21 +486,20 @@ def test_a_restart_for_new_inputs_starts_with_the_step_reached(monkeypatch):
     Starting it with the step the interrupted integration reached on its own (not scipy's
     first-step heuristic, which ignores stiffness and overshoots) takes fewer evaluations for
     the same trajectory. Oracle: the same run with the hint taken out (counted, not timed)."""
-    import flier_model.simulator as simulator
+    import flier_model.event_integrator as event_integrator
     from co_sim.platforms import PlatformMotion
     from flier_model.cosim import CoSimFlier
     from flier_model.models.paper_humanoid import STAND_POSTURE
 
     def run(hint: bool):
-        solvers, make = [], simulator.make_solver
+        solvers = []
 
-        def recording(*args, **options):
-            if not hint:
-                options.pop("first_step", None)
-            solvers.append(make(*args, **options))
-            return solvers[-1]
+        class Recording(event_integrator.DOP853Events):
+            def __init__(self, *args, first_step=None, **options):
+                super().__init__(*args, first_step=first_step if hint else None, **options)
+                solvers.append(self.solver)
 
-        monkeypatch.setattr(simulator, "make_solver", recording)
+        monkeypatch.setitem(event_integrator.INTEGRATORS, "dop853", Recording)
         deck, flier = PlatformMotion(), CoSimFlier(paper_humanoid(q_reference=STAND_POSTURE))
         for name, value in {"z.amplitude": 0.05, "z.period": 2.0, "roll.amplitude": 0.02, "roll.period": 3.0}.items():
             deck.set(name, value)

@@ -268,7 +268,7 @@ def test_bouncing_box_comes_to_rest_on_the_support():
     sim.advance(0.6, sample_times=np.linspace(0.01, 0.6, 60), on_sample=lambda ev: bottom.append(ev.q[2] - 0.2))
     assert min(bottom) > -1e-9, f"the box went {-min(bottom):.3g} m into the support"
     # the bounces (total time 2 e v0 / g / (1 - e) = 0.29 s after the first touch) have ended
-    assert sim.stop_reason is None and sim.t == 0.6
+    assert sim.stopped is None and sim.t == 0.6
     assert sim.contacts[0] is not None and sim.contacts[0].character == Character.FULL
 
 

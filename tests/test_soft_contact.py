@@ -203,7 +203,7 @@ def test_humanoid_fall_ends_lying_at_rest_on_its_spheres():
 
     t_end = 3.5  # the creep of regularised friction has settled (at 3 s the reactions are 1.4e-3 off the weight)
     sim.advance(t_end, sample_times=np.arange(0.01, t_end + 1e-9, 0.01), on_sample=check, stop=Crawl(600.0))
-    assert sim.stop_reason is None and sim.t == t_end, sim.stop_reason
+    assert sim.stopped is None and sim.t == t_end, sim.stopped
     # depths of every sphere, the soles' own corner spheres included (a rigid sole sinking
     # without touching down would show too); while it falls: no deeper than one sphere storing the whole fall's energy (the mass
     # centre's height above the support, at most, all into one sphere: 5 cm here; measured 9 mm)

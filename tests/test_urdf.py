@@ -101,7 +101,7 @@ def test_talos_library_stands_two_seconds_in_half_sitting():
         characters.append([c.character if c is not None else None for c in sim.contacts])
 
     sim.advance(2.0, sample_times=list(np.arange(1, 201) * 0.01), on_sample=sample)
-    assert sim.t == pytest.approx(2.0) and sim.stop_reason is None
+    assert sim.t == pytest.approx(2.0) and sim.stopped is None
     assert len(sim.impacts) <= 2
     assert all(c == [Character.FULL, Character.FULL] for c in characters) and len(characters) == 200
     assert max(drift) < 0.005  # m; measured 2.9 mm (KAPPA = 30)

@@ -8,8 +8,8 @@ spheres (`SoftContact`) including the corner spheres of compliant soles, Baumgar
 contact that slips (`SoleContact.slip` set) is evaluated by the Python reference entirely.
 
 Everything an `Evaluation` holds is computed by the kernel (a, H, feet, rows, reactions, gaps,
-soft); the numpy views on its output buffer are made on first access. An attribute the kernel
-does not provide falls back to the Python reference, evaluated lazily then.
+soft); the numpy views on its output buffer are made on first access; its `source` is "kernel".
+The Python reference's evaluation of the same instant is there on request (`reference()`).
 
 Interface: ctypes with raw double pointers (no new dependency, no Python headers): one input
 buffer (q, v, tau, the object's kinematics, the contact set, omega, zeta) and one output buffer
@@ -21,7 +21,8 @@ The integrator's steps over a segment the kernel covers are taken in C++ too: st
 
 `Settings.kernel`: "auto" (the kernel where it applies and can be built, else Python, with one
 warning), "python" (always the reference), "native" (the kernel, an error if it cannot be built).
-The environment variable FLIER_KERNEL (python or native) decides what "auto" means.
+The environment variable FLIER_KERNEL (python or native) decides what "auto" means. The choice
+is the simulation's evaluator's (flier_model/evaluator.py).
 """
 from __future__ import annotations
 
@@ -37,7 +38,7 @@ from ..dynamics import Evaluation, SoleReaction
 from ..objects import SupportRegion
 from ..soft_contact import SoftContactResult
 
-__all__ = ["KernelUnavailable", "NativeKernel", "kernel_evaluate", "load_library", "prepared_inputs"]
+__all__ = ["KernelEvaluation", "KernelUnavailable", "NativeKernel", "load_library", "warn_once"]
 
 
 class KernelUnavailable(RuntimeError):
@@ -47,6 +48,13 @@ class KernelUnavailable(RuntimeError):
 _LIB = None
 _LIB_ERROR: str | None = None
 _WARNED: set[str] = set()
+
+
+def warn_once(message: str) -> None:
+    """A RuntimeWarning, once per message and process (the kernel cannot be used, and why)."""
+    if message not in _WARNED:
+        _WARNED.add(message)
+        warnings.warn(message, RuntimeWarning, stacklevel=3)
 
 
 def load_library():
@@ -254,6 +262,12 @@ class NativeKernel:
             return None
         return KernelEvaluation(self, out, t, q, v, obj, tau, list(contacts), python, frozenset(compliant))
 
+    def packed_inputs(self, q, v, obj, tau, contacts, *, omega, zeta, compliant, support) -> np.ndarray:
+        """A copy of the input buffer of an evaluation (what one integration segment holds fixed:
+        the contact set, Baumgarte terms, soft contact, support; stepper.py)."""
+        self._pack(q, v, obj, tau, contacts, omega, zeta, compliant, support)
+        return self._in.copy()
+
     def _pack(self, q, v, obj, tau, contacts, omega, zeta, compliant, support) -> None:
         """The input buffer of an evaluation (kernel.cpp's evaluate: q, v, tau, the object's
         kinematics, the contact set, the tail), re-packing only what changed since the last."""
@@ -294,15 +308,14 @@ class NativeKernel:
 
 
 class KernelEvaluation(Evaluation):
-    """An Evaluation whose fields are views on the kernel's output, made on first access.
-
-    An attribute that is not among them is taken from the Python reference, evaluated then."""
+    """An Evaluation whose fields are views on the kernel's output, made on first access."""
 
     def __init__(self, kernel: NativeKernel, out: np.ndarray, t, q, v, obj, tau, contacts, python,
                  compliant=frozenset()):
         d = self.__dict__
         d["t"], d["q"], d["v"], d["obj"], d["tau"], d["contacts"] = t, q, v, obj, tau, contacts
         d["compliant"] = compliant  # the soles in compliant contact
+        d["source"] = "kernel"
         nq, nv = kernel.nq, kernel.nv
         d["a"] = out[nq:nq + nv]
         d["dy"] = out[:nq + nv]  # [configuration_rate(q, v), a]: the integrator's right-hand side
@@ -409,65 +422,7 @@ class KernelEvaluation(Evaluation):
             d["_reference"] = self._python()
         return d["_reference"]
 
-    def __getattr__(self, name):  # only for attributes not found otherwise: the Python reference's
-        if name.startswith("_"):
-            raise AttributeError(name)
-        return getattr(self.reference(), name)
-
-
-# kernel.cpp's soft pass transcribes SoftContact.evaluate on the support plane with its support
-# region and held corners, not walls: with walls the Python reference evaluates.
-def _soft_mirrored(sim) -> bool:
-    return not sim.obj.walls
-
-
-def prepared_inputs(sim, kern: NativeKernel, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray | None:
-    """A copy of the kernel's input for `sim` at (t, q, v) with the simulator's contact set,
-    Baumgarte terms, soft contact and support packed (what one integration segment holds
-    fixed: stepper.py), or None where the kernel does not apply."""
-    if not NativeKernel.supports(sim.contacts) or (sim.soft is not None and not _soft_mirrored(sim)):
-        return None
-    s = sim.settings
-    kern._pack(q, v, sim.obj.motion.at(t), sim.torque(t, q, v), sim.contacts, s.baumgarte_omega, s.baumgarte_zeta,
-               sim.compliant, sim.obj.support)
-    return kern._in.copy()
-
-
-def kernel_evaluate(sim, t: float, q: np.ndarray, v: np.ndarray):
-    """`sim.evaluate(t, q, v)` by the kernel where it applies (Settings.kernel), else None."""
-    mode = getattr(sim.settings, "kernel", "auto")
-    if mode == "python" or not NativeKernel.supports(sim.contacts):
-        return None
-    if sim.soft is not None and not _soft_mirrored(sim):
-        return None
-    kern = sim.__dict__.get("_native_kernel")
-    if kern is False:
-        return None
-    if kern is None:
-        if mode == "auto":  # FLIER_KERNEL=python (or native) decides "auto", e.g. for a test suite
-            mode = os.environ.get("FLIER_KERNEL", "auto")
-        if mode == "python":
-            sim.__dict__["_native_kernel"] = False
-            return None
-        try:
-            kern = NativeKernel(sim.model, sim.soft)
-        except KernelUnavailable as exc:
-            if mode == "native":
-                raise
-            msg = str(exc)
-            if msg not in _WARNED:
-                _WARNED.add(msg)
-                warnings.warn(msg, RuntimeWarning, stacklevel=3)
-            sim.__dict__["_native_kernel"] = False
-            return None
-        sim.__dict__["_native_kernel"] = kern
-    s = sim.settings
-    obj = sim.obj.motion.at(t)
-    tau = sim.torque(t, q, v)
-    contacts = sim.contacts
-
-    def python():  # the simulator's own call of the reference, whatever it passes
-        return sim.evaluate(t, q, v, contacts)
-
-    return kern.evaluate(t, q, v, obj, tau, contacts, omega=s.baumgarte_omega, zeta=s.baumgarte_zeta,
-                         compliant=sim.compliant, python=python, support=sim.obj.support)
+    def __getattr__(self, name):  # only for attributes not found otherwise
+        raise AttributeError(f"the kernel's evaluation has no attribute {name!r}: it holds the fields of an "
+                             "Evaluation (t, q, v, obj, tau, a, H, feet, rows, reactions, gaps, soft, contacts, "
+                             "compliant, source) and dy; reference() gives the Python reference's evaluation")

@@ -1,6 +1,6 @@
 """The integrator's inner loop in C++ (issue 10): scipy's DOP853 with its steps taken by the kernel.
 
-`KernelDOP853` is scipy's `DOP853` (the same object the simulator's `_Segment` steps, saves and
+`KernelDOP853` is scipy's `DOP853` (the same object the event integrator steps, saves and
 restores: t, y, f, h_abs, t_old, h_previous, y_old, status, t_bound, nfev) whose `_step_impl` is
 one call into kernel.cpp (`dop853_step`: scipy's step-size control, error norm and stages,
 transcribed) instead of twelve Python right-hand sides, and whose dense output takes the three
@@ -10,8 +10,8 @@ gains, the object's motion (a second-order hold, or a still object). Where any o
 hold (a slipping contact, walls, time-varying references, another kind of motion, the kernel not
 built) the step is scipy's own, with the Python right-hand side; so is any step whose C++
 evaluation fails (the Python one then says why). The last stage of every step is its end state's
-evaluation (DOP853 is FSAL): it goes into the simulator's cache, so the event functions at the
-step's end cost no further evaluation.
+evaluation (DOP853 is FSAL): it goes into the evaluator's cache (`NativeStep.on_end`), so the
+event functions at the step's end cost no further evaluation.
 
 `Settings.stepper`: "auto" (this where it applies) or "python" (scipy's own steps always: the
 reference, and the comparison of tests/test_kernel.py).
@@ -23,10 +23,10 @@ from scipy.integrate import DOP853
 from scipy.integrate._ivp import dop853_coefficients
 from scipy.integrate._ivp.rk import Dop853DenseOutput
 
-from ..objects import ObjectKinematics, SecondOrderHold
-from . import KernelEvaluation, NativeKernel, prepared_inputs
+from ..objects import SecondOrderHold
+from . import NativeKernel
 
-__all__ = ["KernelDOP853", "make_solver"]
+__all__ = ["KernelDOP853", "NativeStep", "native_step"]
 
 _COEFFS = np.concatenate([DOP853.A.reshape(-1), DOP853.B, DOP853.C, DOP853.E3, DOP853.E5,
                           DOP853.A_EXTRA.reshape(-1), DOP853.C_EXTRA]).astype(float)
@@ -45,38 +45,18 @@ def _hold_of(motion, t0: float) -> np.ndarray | None:
 
 
 class KernelDOP853(DOP853):
-    """scipy's DOP853 whose steps the kernel takes (see the module's docstring)."""
+    """scipy's DOP853 whose steps the kernel takes (see the module's docstring).
 
-    def __init__(self, sim, t0, y0, t_bound, **options):
-        super().__init__(sim._rhs, t0, y0, t_bound, **options)
-        self._sim = sim
+    Args:
+        fun: the right-hand side (t, y) -> dy/dt, for scipy's own steps.
+        native: (t0, y0) -> NativeStep or None, asked once after scipy's first evaluation
+            (which loads the kernel): the kernel's step for this integration, if it applies.
+    """
+
+    def __init__(self, fun, t0, y0, t_bound, *, native=None, **options):
+        super().__init__(fun, t0, y0, t_bound, **options)
         self._extra_ready = False
-        self._stepper = self._make_stepper(sim, t0, y0)
-
-    @staticmethod
-    def _make_stepper(sim, t0, y0):
-        kern = sim.__dict__.get("_native_kernel")
-        if not isinstance(kern, NativeKernel) or getattr(sim.settings, "stepper", "auto") == "python":
-            return None
-        ref = sim.reference
-        if any(callable(x) for x in (ref.q_ref, ref.dq_ref, ref.tau_ff)):
-            return None
-        hold = _hold_of(sim.obj.motion, t0)
-        if hold is None:
-            return None
-        q, v = sim._split(np.asarray(y0, dtype=float))
-        template = prepared_inputs(sim, kern, t0, q, v)
-        if template is None:
-            return None
-        q_ref, dq_ref, tau_ff = ref.at(t0)
-        n = sim.model.n
-        pd = np.concatenate([np.broadcast_to(np.asarray(x, dtype=float), (n,)) for x in (q_ref, dq_ref, tau_ff, sim.k,
-                                                                                         sim.b)])
-        handle = kern.lib.flier_stepper_create(kern.handle, template.ctypes.data, len(template), hold.ctypes.data,
-                                               pd.ctypes.data, _COEFFS.ctypes.data)
-        if not handle:
-            return None
-        return _Handle(kern, handle)
+        self._stepper = native(t0, y0) if native is not None else None
 
     def _step_impl(self):
         st = self._stepper
@@ -103,27 +83,8 @@ class KernelDOP853(DOP853):
         self.h_abs = float(io[7])
         self.f = f_new
         self._extra_ready = True
-        self._remember_end(st)
+        st.step_end(self.t, self.y)
         return True, None
-
-    def _remember_end(self, st) -> None:
-        """The step's last stage is the evaluation at its end: the simulator's cache keeps it."""
-        sim = self._sim
-        t, y = self.t, self.y
-        q, v = sim._split(y)
-        o = st.fsal[st.size:].copy()  # the object's kinematics the kernel evaluated with (p, R, v, w, a, alpha)
-        obj = ObjectKinematics(o[0:3], o[3:12].reshape(3, 3), o[12:15], o[15:18], o[18:21], o[21:24])
-        tau = sim.torque(t, q, v)
-        contacts = list(sim.contacts)
-
-        def python():
-            return sim.evaluate(t, q, v, contacts)
-
-        ev = KernelEvaluation(st.kernel, st.fsal[:st.size].copy(), t, q, v, obj, tau, contacts, python, sim.compliant)
-        cache = sim._cache
-        if len(cache) > 16:
-            cache.clear()
-        cache[(t, y.tobytes())] = ev
 
     def _dense_output_impl(self):
         if not self._extra_ready:  # scipy's own step: its own extra stages
@@ -140,14 +101,20 @@ class KernelDOP853(DOP853):
         return Dop853DenseOutput(self.t_old, self.t, self.y_old, F)
 
 
-class _Handle:
-    """One C++ stepper (freed with this object) and its buffers."""
+class NativeStep:
+    """One C++ stepper (freed with this object), its buffers, and what becomes of the evaluation
+    at each step's end (its last stage): `on_end(t, y, out, object_kinematics)`."""
 
-    def __init__(self, kernel: NativeKernel, handle):
-        self.kernel, self.handle = kernel, handle
+    def __init__(self, kernel: NativeKernel, handle, on_end):
+        self.kernel, self.handle, self.on_end = kernel, handle, on_end
         self.io = np.zeros(10)
         self.size = kernel.L["size"]
         self.fsal = np.empty(self.size + 24)
+
+    def step_end(self, t: float, y: np.ndarray) -> None:
+        """The step's last stage is the evaluation at its end (and the object's kinematics the
+        kernel evaluated with: p, R, v, w, a, alpha): handed on, copied."""
+        self.on_end(t, y, self.fsal[:self.size].copy(), self.fsal[self.size:].copy())
 
     def __del__(self):
         if self.handle:
@@ -155,8 +122,18 @@ class _Handle:
             self.handle = None
 
 
-def make_solver(sim, t0, y0, t_bound, **options) -> DOP853:
-    """The segment's integrator: KernelDOP853 (the kernel's steps where they apply, else scipy's)."""
-    if getattr(sim.settings, "kernel", "auto") == "python":
-        return DOP853(sim._rhs, t0, y0, t_bound, **options)
-    return KernelDOP853(sim, t0, y0, t_bound, **options)  # its first evaluation (scipy's) loads the kernel
+def native_step(kern: NativeKernel, template: np.ndarray, motion, t0: float, references, k, b,
+                on_end) -> NativeStep | None:
+    """The kernel's stepper for an integration from t0 with the kernel input `template` (the
+    contact set and terms it holds fixed), the object's `motion`, constant joint `references`
+    (q_ref, dq_ref, tau_ff) and gains k, b; None where the kernel cannot follow the motion."""
+    hold = _hold_of(motion, t0)
+    if hold is None:
+        return None
+    n = len(k)
+    pd = np.concatenate([np.broadcast_to(np.asarray(x, dtype=float), (n,)) for x in (*references, k, b)])
+    handle = kern.lib.flier_stepper_create(kern.handle, template.ctypes.data, len(template), hold.ctypes.data,
+                                           pd.ctypes.data, _COEFFS.ctypes.data)
+    if not handle:
+        return None
+    return NativeStep(kern, handle, on_end)
