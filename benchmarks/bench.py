@@ -333,42 +333,42 @@ def counted_evaluations():
     """Counts the right-hand-side evaluations of every Simulator in this process (the FMUs
     loaded here use this tree's modules), Python's and the kernel stepper's, while the block
     runs: yields a one-element list."""
+    from flier_model.evaluator import Evaluator
     from flier_model.kernel.stepper import KernelDOP853
-    from flier_model.simulator import Simulator
 
     count = [0]
-    rhs, native_step = Simulator._rhs, KernelDOP853._step_impl
+    rhs, native_step = Evaluator.rate, KernelDOP853._step_impl
 
     def counted(self, t, y):
         count[0] += 1
         return rhs(self, t, y)
 
-    def counted_step(self):  # the kernel's own steps evaluate in C++, not through _rhs
+    def counted_step(self):  # the kernel's own steps evaluate in C++, not through Evaluator.rate
         before = self.nfev
         result = native_step(self)
         if self._extra_ready:
             count[0] += self.nfev - before
         return result
 
-    Simulator._rhs, KernelDOP853._step_impl = counted, counted_step
+    Evaluator.rate, KernelDOP853._step_impl = counted, counted_step
     try:
         yield count
     finally:
-        Simulator._rhs, KernelDOP853._step_impl = rhs, native_step
+        Evaluator.rate, KernelDOP853._step_impl = rhs, native_step
 
 
 @functools.lru_cache(maxsize=None)  # a 0.3 s run each time otherwise; every floor line asks
 def contact_kernel_times() -> tuple[float, float]:
     """C++ microseconds per call of crba + nonLinearEffects alone and of the whole kernel
     evaluation, for the paper humanoid in full-sole contact (the demonstration at t = 0.3 s)."""
-    from flier_model.kernel import KernelUnavailable, kernel_evaluate
+    from flier_model.kernel import KernelUnavailable
     from flier_model.scenarios import scenario
 
     sim = scenario("paper-drop").simulator()
     sim.advance(0.3)
-    if kernel_evaluate(sim, sim.t, sim.q, sim.v) is None:
+    if sim.current().source != "kernel":  # the evaluation also packs the kernel's last input
         raise KernelUnavailable("the kernel does not cover the contact state")
-    return sim.__dict__["_native_kernel"].time_last_input()
+    return sim.evaluator.kernel.time_last_input()
 
 
 def floor_lines(evaluations_per_s: float, verdict) -> str:
@@ -523,15 +523,21 @@ def b2_implicit(step: float, seconds: float = 1.0, tolerance: float = B2_LOOSE_T
     second, wall, and the final pose's difference from DOP853's."""
     from scipy.integrate import BDF, Radau
 
-    import flier_model.simulator as simulator
+    import flier_model.event_integrator as event_integrator
 
     note(f"  B2's body in the library, {seconds:g} s at tolerance {tolerance:g}, other integrators in DOP853's place:")
     base = None
     for name, method in (("DOP853 (kernel)", None), ("Radau", Radau), ("BDF", BDF)):
-        make, state = simulator.make_solver, simulator._Segment.state
+        dop853 = event_integrator.INTEGRATORS["dop853"]
         if method is not None:
-            simulator.make_solver = lambda sim, t0, y0, t_bound, m=method, **o: m(sim._rhs, t0, y0, t_bound, **o)
-            simulator._Segment.state = lambda self: None  # the FMU core's rollback copy holds DOP853's fields
+            class Scipy(dop853):  # the method in DOP853's place, events and all
+                @staticmethod
+                def _make_solver(problem, t0, y0, t_bound, m=method, **o):
+                    return m(problem.rhs, t0, y0, t_bound, **o)
+
+                def state(self):  # the FMU core's rollback copy holds DOP853's fields
+                    return None
+            event_integrator.INTEGRATORS["dop853"] = Scipy
         try:
             flier, _, advance = b2_library_flier(step, ship=True, tolerance=tolerance)
             with counted_evaluations() as count:
@@ -539,7 +545,7 @@ def b2_implicit(step: float, seconds: float = 1.0, tolerance: float = B2_LOOSE_T
                 advance(round(seconds / step))
                 wall = time.perf_counter() - start
         finally:
-            simulator.make_solver, simulator._Segment.state = make, state
+            event_integrator.INTEGRATORS["dop853"] = dop853
         pose = np.concatenate([flier.sim.q[:3], flier.sim.q[7:]])
         base = pose if base is None else base
         note(f"    {name:16s} {count[0] / seconds:8.0f} evaluations per simulated s, wall {wall / seconds:.2f} s/s, "
@@ -555,7 +561,8 @@ def b2_stability_floor(step: float) -> None:
     sim = flier.sim
     y, t = np.concatenate([sim.q, sim.v]), sim.t
     eps, n = 1e-7, y.size
-    J = np.column_stack([(sim._rhs(t, y + eps * e) - sim._rhs(t, y - eps * e)) / (2 * eps) for e in np.eye(n)])
+    rhs = sim.evaluator.rate
+    J = np.column_stack([(rhs(t, y + eps * e) - rhs(t, y - eps * e)) / (2 * eps) for e in np.eye(n)])
     w, V = np.linalg.eig(J)
     fastest = int(np.argmax(np.abs(w)))
     lam, nq = w[fastest], sim.q.size

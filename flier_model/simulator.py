@@ -30,33 +30,36 @@ contact_modes.py's interface.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
 import pinocchio as pin
 
-from .contact import Character, SoleContact, corner_normal_accelerations, new_contact
-from .contact_modes import ContactMode, CopAtBoundary, EventTag, LiftOff, ModeEvent, StopCondition, Touch
-from .contact_solve import (
-    ImpactRecord,
-    consistent_corners,
-    corners_at_surface,
-    corners_resting,
-    plastic_impact,
-    project,
+from .automaton import (
+    NO_CONSISTENT_CONTACT,
+    REACHED_END,
+    STOP_CONDITION,
+    ContactAutomaton,
+    EventRecord,
+    SimulationState,
+    SimulatorStatus,
+    _OfState,
 )
+from .contact import SoleContact
+from .contact_modes import ContactMode, CopAtBoundary, EventTag, LiftOff, ModeEvent, StopCondition, Touch
+from .contact_solve import ImpactRecord, consistent_corners
 from .dynamics import Evaluation
 from .evaluator import Evaluator, configuration_rate
 from .event_integrator import EventProblem, make_integrator, restore_integrator
 from .friction import Friction, StickSlip
-from .model import CORNER_NAMES, EDGE_NAMES, FlierModel
+from .model import FlierModel
 from .objects import ContactObject, SupportRegion, rpy_to_matrix
 from .soft_contact import SoftContact
-from .spatial import GRAVITY
 
-__all__ = ["EventRecord", "ImpactRecord", "JointReference", "Settings", "SimulationState", "Simulator",
-           "SimulatorStatus", "configuration_rate", "consistent_corners", "place_on_object", "support_under_sole"]
+__all__ = ["NO_CONSISTENT_CONTACT", "REACHED_END", "STOP_CONDITION", "EventRecord", "ImpactRecord", "JointReference",
+           "Settings", "SimulationState", "Simulator", "SimulatorStatus", "configuration_rate", "consistent_corners",
+           "place_on_object", "support_under_sole"]
 
 
 @dataclass(frozen=True)
@@ -99,78 +102,6 @@ class JointReference:
 
     def at(self, t: float):
         return tuple(x(t) if callable(x) else x for x in (self.q_ref, self.dq_ref, self.tau_ff))
-
-
-@dataclass
-class EventRecord:
-    """One entry of the event log."""
-
-    t: float
-    kind: str
-    sole: str
-    before: Character
-    after: Character
-    detail: dict = field(default_factory=dict)
-
-    def describe(self) -> str:
-        return f"t={self.t:.9f} s  {self.kind:11s} {self.sole:12s} {self.before.name} -> {self.after.name}"
-
-
-
-# SimulatorStatus.reason
-REACHED_END, STOP_CONDITION, NO_CONSISTENT_CONTACT = "end time", "stop condition", "no consistent contact"
-
-
-@dataclass(frozen=True)
-class SimulatorStatus:
-    """Why `advance` returned (after Drake's SimulatorStatus): `reason` one of REACHED_END,
-    STOP_CONDITION, NO_CONSISTENT_CONTACT; `time` (s) where; `message` what to tell a user."""
-
-    reason: str
-    time: float
-    message: str
-
-    @property
-    def stopped(self) -> bool:
-        """Whether the simulation stopped for good (a stop condition or no way on)."""
-        return self.reason != REACHED_END
-
-
-@dataclass
-class SimulationState:
-    """Everything the automaton evolves, and the inputs it runs with (the evaluator reads them).
-
-    t (s), q, v (Pinocchio coordinates); obj, reference: the inputs; contacts: per sole;
-    compliant: soles in compliant contact; bounced: soles a bounce released at the last impact;
-    stopped: the status once the simulation has stopped, else None; horizon (s), first_step (s):
-    the bound and first step of the next restart for new inputs (`Simulator.set_inputs`)."""
-
-    t: float
-    q: np.ndarray
-    v: np.ndarray
-    obj: ContactObject
-    reference: JointReference
-    contacts: list = field(default_factory=list)
-    compliant: frozenset = frozenset()
-    bounced: frozenset = frozenset()
-    events: list = field(default_factory=list)
-    impacts: list = field(default_factory=list)
-    stopped: SimulatorStatus | None = None
-    horizon: float = np.inf
-    first_step: float | None = None
-
-
-class _OfState:
-    """A Simulator attribute that is its state's field of the same name."""
-
-    def __set_name__(self, owner, name):
-        self.name = name
-
-    def __get__(self, sim, owner=None):
-        return self if sim is None else getattr(sim.state, self.name)
-
-    def __set__(self, sim, value):
-        setattr(sim.state, self.name, value)
 
 
 @dataclass
@@ -224,8 +155,10 @@ class Simulator:
         self.evaluator = Evaluator(model, settings, self.state, soft=soft, modes=self.modes,
                                    k=model.k if k is None else np.asarray(k, dtype=float),
                                    b=model.b if b is None else np.asarray(b, dtype=float))
+        self.automaton = ContactAutomaton(model, settings, self.state, self.evaluator, self.modes, soft=soft,
+                                          friction=friction)
         self._run: _Run | None = None
-        self.contacts = list(self._touching_contacts() if contacts is None else contacts)
+        self.contacts = list(self.automaton.touching_contacts() if contacts is None else contacts)
 
     @property
     def stopped(self) -> SimulatorStatus | None:
@@ -339,7 +272,7 @@ class Simulator:
         tags: list[EventTag] = []
         ev = self.current()
         ev0 = None  # the touch offsets' evaluation, only after a bounce: see below
-        arm = self._force_tolerance() * 1e-3
+        arm = self.automaton.force_tolerance() * 1e-3
         for i, c in enumerate(st.contacts):
             touching = c.corners if c is not None else frozenset()
             if i in st.bounced and ev0 is None:
@@ -444,8 +377,8 @@ class Simulator:
                 st.t = float(t_ev)
                 st.q, st.v = self.evaluator.split(integ.dense(t_ev))
                 self._run = None
-                self._handle(run.tags[j])
-                self._stop_if_stuck()
+                self.automaton.handle(run.tags[j])
+                self.automaton.stop_if_stuck()
                 self.evaluator.clear()
             elif integ.t >= t_end:
                 emit(t_end, integ)
@@ -455,29 +388,15 @@ class Simulator:
                 emit(integ.t, integ)
                 st.q, st.v = self.evaluator.split(integ.y)
                 st.t = float(integ.t)
-                if integ.crawling:
-                    self._stop_crawling(integ)
+                if integ.crawling and self.automaton.stop_crawling(integ):
+                    self._run = None
         return st.stopped or SimulatorStatus(REACHED_END, st.t, "end time reached")
-
-    def _stop_crawling(self, integ) -> None:
-        """The integration crawls (integ.CRAWL_STEPS accepted steps within CRAWL_SPAN) while rigid
-        contacts slip: a slip whose direction the coupled dynamics do not follow (the stored
-        direction against a velocity that nears zero sideways; docs/method.md §9). Those soles go
-        on in compliant contact when the body has soft contact [choice, as for a chatter]; a
-        crawl without a slipping contact is left to run (stiff soft contact is slow, not wrong)."""
-        slipping = [i for i, c in enumerate(self.contacts) if c is not None and c.slip is not None]
-        for i in slipping:
-            self._resolve_paradox(i, self.contacts[i], f"the integration crawls ({integ.CRAWL_STEPS} steps "
-                                  f"within {integ.CRAWL_SPAN} s) while the sole slips: no slip direction the "
-                                  "dynamics follow", kind="compliant")
-        if slipping:
-            self._run = None
 
     def _restart(self, stop) -> _Run:
         """A new integration from the current state: settle the contact set, arm the events."""
         st, s = self.state, self.settings
         self.evaluator.clear()
-        self._settle()
+        self.automaton.settle()
         tags = self._event_tags()
         funcs = [self._event_function(tag) for tag in tags]
         if stop is not None:
@@ -489,245 +408,6 @@ class Simulator:
                                      horizon if horizon > st.t else np.inf, rtol=s.rtol, atol=s.atol,
                                      max_step=s.max_step, first_step=first_step)
         return _Run(integrator, tags, stop)
-
-    STUCK_EVENTS = 12
-    STUCK_TIME = 1e-5  # s: a corner dragged on the surface by a no-slip contact re-touches every 2e-7 s
-
-    def _stop_if_stuck(self) -> None:
-        """Contact changes that repeat at one instant or nearly (STUCK_EVENTS within STUCK_TIME),
-        release and re-touch alternating: without friction the contact would have to slide (a
-        tangential reaction without a normal one), with it no mode of the rigid contact is
-        consistent. The sole goes on in compliant contact when the body has soft contact
-        [choice, as for Painleve's paradox], else the run stops. The log says which."""
-        recent = self.events[-self.STUCK_EVENTS:]
-        if not (len(recent) == self.STUCK_EVENTS and recent[-1].t - recent[0].t < self.STUCK_TIME):
-            return
-        why = ("contact cannot continue without sliding (tangential reaction with zero normal reaction), "
-               "which the no-slip contact does not model" if self.friction is None else
-               f"no consistent rigid contact: release and re-touch alternate within {self.STUCK_TIME} s")
-        i = self.model.sole_index[recent[-1].sole]
-        self._resolve_paradox(i, self.contacts[i], why, kind="compliant")
-
-    def _handle(self, tag: EventTag) -> None:
-        if isinstance(tag, StopCondition):
-            self.state.stopped = SimulatorStatus(STOP_CONDITION, self.t, "stop condition")
-            self.events.append(EventRecord(self.t, "stop", "", Character.NONE, Character.NONE))
-            return
-        if isinstance(tag, Touch):
-            self._impact()
-            return
-        i = tag.sole
-        c = self.contacts[i]
-        if isinstance(tag, ModeEvent):
-            self.contacts[i], logged, detail = self._mode_of[tag.kind].on_event(tag, c, self.current())
-            if logged:
-                self._log(logged, i, c.character, **detail)
-            return
-        if isinstance(tag, LiftOff):
-            self._change(i, frozenset(), "lift-off")
-        elif c.character == Character.FULL:  # the CoP reached edge k
-            k = tag.boundary
-            self._change(i, frozenset([k, (k + 1) % 4]), "to-edge", edge=EDGE_NAMES[k])
-        else:  # the CoP reached the end of the edge: corner b (boundary 0) or a (boundary 1)
-            a, b = c.edge_corners()
-            corner = b if tag.boundary == 0 else a
-            self._change(i, frozenset([corner]), "to-corner", corner=CORNER_NAMES[corner])
-
-    def _change(self, i: int, corners: frozenset[int], kind: str, **detail) -> bool:
-        """Give sole i the corner set `corners`, unless a corner it releases would be pushed into
-        the surface at once (without friction the change would need sliding; with it, that mode
-        of the smaller set is not consistent either): the contact is then held. Returns whether
-        the change was made."""
-        c = self.contacts[i]
-        before = c.character if c is not None else Character.NONE
-        ev = self.current()
-        obj = ev.obj
-        trial = list(self.contacts)
-        trial[i] = new_contact(ev.feet[i], corners, obj) if corners else None
-        for mode in self.modes:
-            trial[i] = mode.carry(c, trial[i])
-        released = ((c.corners - corners) & corners_resting(self.settings, self.obj.support, ev, i)
-                    if c is not None and corners else frozenset())
-        if released:
-            ev_trial = self.evaluate(self.t, self.q, self.v, trial)
-            acc = corner_normal_accelerations(ev_trial.feet[i], obj, ev_trial.v, ev_trial.a)
-            if min(acc[k] for k in released) < -1e-6:
-                why = ("needs sliding, which the no-slip contact does not model" if self.friction is None else
-                       "no contact set with that corner released is consistent in the contact's friction mode")
-                self.events.append(EventRecord(self.t, "held", self.model.soles[i].name, before, before,
-                                               {"instead_of": kind, "reason": "a released corner would be pushed "
-                                                f"into the surface ({why})", **detail}))
-                return False
-        self.contacts[i] = trial[i]
-        self._log(kind, i, before, **detail)
-        return True
-
-    def _log(self, kind: str, i: int, before: Character, **detail) -> None:
-        c = self.contacts[i]
-        after = c.character if c is not None else Character.NONE
-        self.events.append(EventRecord(self.t, kind, self.model.soles[i].name, before, after, detail))
-
-    # -- contact consistency ---------------------------------------------------------------
-    def _touching_contacts(self) -> list[SoleContact | None]:
-        """Contacts of the soles whose corners touch the support at the current state."""
-        ev = self.evaluate(self.t, self.q, self.v, [None] * len(self.model.soles))
-        return [new_contact(fk, corners, ev.obj) if corners else None for fk, corners in
-                ((fk, corners_at_surface(self.settings, self.obj.support, ev, i) if i not in self.compliant
-                  else frozenset()) for i, fk in enumerate(ev.feet))]
-
-    def _force_tolerance(self) -> float:
-        return 1e-9 * self.model.total_mass * GRAVITY
-
-    def _project(self) -> None:
-        """Newton projection of q onto s^c = 0 and H-metric projection of v onto s_dot^c = 0."""
-        st = self.state
-        st.q, st.v = project(self.model, self.evaluator.data, self.modes, st.q, st.v, st.contacts,
-                             st.obj.motion.at(st.t))
-
-    def _settle(self) -> None:
-        """Project drift away and make the contact set consistent at force level: release a
-        pulling contact, turn a CoP outside the sole into an edge or corner contact, and add a
-        corner at the surface that is pushed into it."""
-        seen = {self._configuration()}
-        self._slip_moving_contacts()
-        for _ in range(12):
-            self._project()
-            before = list(self.contacts)
-            ev = self.current()
-            changed = False
-            tol = self._force_tolerance()
-            for i, (c, r) in enumerate(zip(self.contacts, ev.reactions)):
-                if c is None:
-                    continue
-                proposal = consistent_corners(c, r.normal, r.margins, tol)
-                if proposal != c.corners:
-                    changed |= self._change(i, proposal, "lift-off" if not proposal else "settle")
-                    continue
-                joining = corners_resting(self.settings, self.obj.support, ev, i) - c.corners
-                if joining:
-                    acc = corner_normal_accelerations(ev.feet[i], ev.obj, ev.v, ev.a)
-                    # at a switch to EDGE/CORNER the released corners' acceleration is zero up
-                    # to round-off; only a clear push into the surface counts
-                    joining = frozenset(k for k in joining if acc[k] < -1e-6)
-                    if joining:
-                        changed |= self._change(i, c.corners | joining, "settle")
-                        continue
-                changed |= self._settle_modes(i, c, ev, tol)
-                if self.state.stopped is not None:
-                    return
-            if not changed:
-                return
-            if self._configuration() in seen:
-                # The changes go round in a cycle (EDGE -> CORNER because the CoP is beyond the
-                # edge's end, CORNER -> EDGE because the released corner is pushed back in):
-                # no set of these is consistent; keep the larger one and say so.
-                self.contacts = [max(pair, key=lambda x: len(x.corners) if x is not None else -1)
-                                 for pair in zip(self.contacts, before)]
-                self.events.append(EventRecord(self.t, "held", "", Character.NONE, Character.NONE,
-                                               {"reason": "the contact changes go round in a cycle; the larger "
-                                                "contact set is kept"}))
-                self._project()
-                return
-            seen.add(self._configuration())
-        raise RuntimeError(f"no consistent contact set found at t = {self.t} s")
-
-    def _slip_moving_contacts(self) -> None:
-        """A contact at rest in its mode whose point moves (before the projection would zero it)
-        changes mode (a sticking contact slips).
-
-        At new inputs (a co-simulation step's hold, `set_inputs`) the object's velocity jumps by
-        the old hold's error, O(h^2) for a second-order hold: a sticking contact absorbs the jump
-        (the projection) when friction could have given it over the step, a slip speed up to
-        mu_s g h [choice], instead of slipping at every communication point."""
-        if not self.modes:
-            return
-        ev = self.current()
-        horizon = self.state.horizon
-        step = horizon - self.t if np.isfinite(horizon) else 0.0
-        for i, c in enumerate(self.contacts):
-            for mode in self.modes:
-                got = mode.moving(c, i, ev, absorbed=mode.absorbable_speed(step)) if c is not None else None
-                if got is not None:
-                    self.contacts[i], detail = got
-                    self._log("slip", i, c.character, **detail)
-
-    def _configuration(self):
-        return tuple((c.corners, c.slip is None) if c is not None else None for c in self.contacts)
-
-    def _settle_modes(self, i: int, c: SoleContact, ev: Evaluation, tol: float) -> bool:
-        """The contact modes' consistency (a sticking reaction outside the friction cone slips;
-        a slip's direction follows its velocity); a contact with no consistent mode at all
-        (Painleve) is handed to compliant contact [choice], which always has a solution."""
-        for mode in self.modes:
-            paradox = mode.paradox(c, i, ev)
-            if paradox is not None:
-                self._resolve_paradox(i, c, paradox)
-                return True
-            proposal = mode.consistent(c, i, ev, tol)
-            if proposal is not None and self._just_stuck(i):
-                # it stuck a moment ago because its slip stopped at once, and sticking is
-                # inconsistent again: no slip direction the dynamics follow (stick/slip chatter)
-                self._resolve_paradox(i, c, f"no consistent friction mode at {self.model.soles[i].name}: it "
-                                      "sticks outside the friction cone, and a slip against the tangential "
-                                      "reaction stops at once (the slip direction the dynamics would follow "
-                                      "is not that one)")
-                return True
-            if proposal is not None:
-                self.contacts[i], detail = proposal
-                self._log("slip", i, c.character, **detail)
-                return True
-            turned = mode.refresh(c, i, ev)
-            if turned is not None:
-                self.contacts[i] = turned
-                return True
-        return False
-
-    CHATTER_TIME = 1e-6  # s: a slip that stops within this is one the dynamics do not follow
-
-    def _just_stuck(self, i: int) -> bool:
-        """Whether sole i's last two log entries are a slip and a stick within CHATTER_TIME."""
-        mine = [e for e in self.events[-6:] if e.sole == self.model.soles[i].name]
-        return (len(mine) >= 2 and mine[-1].kind == "stick" and mine[-2].kind == "slip"
-                and self.t - mine[-2].t < self.CHATTER_TIME)
-
-    def _resolve_paradox(self, i: int, c: SoleContact | None, message: str, kind: str = "painleve") -> None:
-        """Sole i has no consistent rigid contact: it goes on in compliant contact when the body
-        has soft contact (an event of `kind`), else the run stops; the log says which and why."""
-        before = c.character if c is not None else Character.NONE
-        if self.soft is None:
-            status = SimulatorStatus(NO_CONSISTENT_CONTACT, self.t,
-                                     message + "; give the simulator a soft contact model to go on")
-            self.state.stopped = status
-            self.events.append(EventRecord(self.t, "stop", self.model.soles[i].name, before, before,
-                                           {"reason": status.message}))
-            return
-        self.contacts[i] = None
-        self.compliant = self.compliant | {i}
-        self.events.append(EventRecord(self.t, kind, self.model.soles[i].name, before, Character.NONE,
-                                       {"reason": message, "resolution": "the sole goes on in compliant contact "
-                                        "(spheres at its corners, soft_contact.py)"}))
-
-    # -- impacts ---------------------------------------------------------------------------
-    def _impact(self) -> None:
-        """Plastic impact (19)+(21) with every sole that touches now, re-solved until consistent."""
-        st = self.state
-        out = plastic_impact(self.model, self.settings, self.modes, self.evaluate(st.t, st.q, st.v), st.contacts,
-                             st.compliant, st.obj.support, self._force_tolerance())
-        if out is None:
-            # The gap function jumped: a corner already below the surface entered the support
-            # region from the side. Side contact with the support is not modelled; go on.
-            st.events.append(EventRecord(st.t, "side-entry", "", Character.NONE, Character.NONE))
-            return
-        st.v = out.v
-        st.contacts = out.contacts
-        if out.restitution > 0:
-            for i in out.impacting:
-                st.contacts[i] = None
-        st.bounced = frozenset(out.impacting) if out.restitution > 0 else frozenset()
-        st.impacts.append(out.record)
-        for i in out.impacting:
-            self._log("impact", i, out.before[i], impulse=out.record.impulse.copy(), warnings=list(out.warnings))
-
 
 def _same_kinematics(a, b, tol: float) -> bool:
     if a is b:
