@@ -84,7 +84,7 @@ class SimulationState:
     first_step: float | None = None
 
 
-class _OfState:
+class StateField:
     """A Simulator attribute that is its state's field of the same name."""
 
     def __set_name__(self, owner, name):
@@ -109,12 +109,16 @@ class ContactAutomaton:
         modes: the contact modes beyond the paper's contact; `soft`, `friction` as Simulator's.
     """
 
-    t, q, v, obj, contacts, compliant, events, impacts = (_OfState() for _ in range(8))
+    t, q, v, obj, contacts, compliant, events, impacts = (StateField() for _ in range(8))
 
     def __init__(self, model, settings, state: SimulationState, evaluator, modes, *, soft, friction):
         self.model, self.settings, self.state, self.evaluator = model, settings, state, evaluator
         self.modes, self.soft, self.friction = list(modes), soft, friction
         self._mode_of = {kind: mode for mode in self.modes for kind in mode.kinds}
+
+    def mode_of(self, tag: ModeEvent):
+        """The contact mode that owns an event of its kind."""
+        return self._mode_of[tag.kind]
 
     def current(self) -> Evaluation:
         """The evaluation at the current state (the kernel's where it applies)."""
@@ -163,7 +167,7 @@ class ContactAutomaton:
         i = tag.sole
         c = self.contacts[i]
         if isinstance(tag, ModeEvent):
-            self.contacts[i], logged, detail = self._mode_of[tag.kind].on_event(tag, c, self.current())
+            self.contacts[i], logged, detail = self.mode_of(tag).on_event(tag, c, self.current())
             if logged:
                 self._log(logged, i, c.character, **detail)
             return

@@ -44,7 +44,7 @@ from .automaton import (
     EventRecord,
     SimulationState,
     SimulatorStatus,
-    _OfState,
+    StateField,
 )
 from .contact import SoleContact
 from .contact_modes import ContactMode, CopAtBoundary, EventTag, LiftOff, ModeEvent, StopCondition, Touch
@@ -132,7 +132,7 @@ class Simulator:
         modes: further contact modes (contact_modes.ContactMode), after friction's.
     """
 
-    t, q, v, obj, contacts, compliant, events, impacts = (_OfState() for _ in range(8))
+    t, q, v, obj, contacts, compliant, events, impacts = (StateField() for _ in range(8))
 
     def __init__(self, model: FlierModel, obj: ContactObject, q: np.ndarray, v: np.ndarray, *,
                  t: float = 0.0, contacts: Sequence[SoleContact | None] | None = None,
@@ -146,7 +146,6 @@ class Simulator:
         # Contact modes beyond the paper's no-slip contact, each its own module; the automaton
         # asks them generically for their events, their handling and their consistency.
         self.modes = ([StickSlip(model, friction)] if friction is not None else []) + list(modes)
-        self._mode_of = {kind: mode for mode in self.modes for kind in mode.kinds}
         if compliant_soles and soft is None:
             raise ValueError("compliant soles need the soft contact model (soft=SoftContact.of_model(model))")
         self.state = SimulationState(float(t), np.array(q, dtype=float), np.array(v, dtype=float), obj,
@@ -297,7 +296,7 @@ class Simulator:
     def _event_function(self, tag: EventTag):
         at = self.evaluator.at_state
         if isinstance(tag, ModeEvent):
-            mode = self._mode_of[tag.kind]
+            mode = self.automaton.mode_of(tag)
             return lambda t, y: mode.value(tag, at(t, y))
         if isinstance(tag, Touch):
             i, k, hyst = tag.sole, tag.corner, self.settings.gap_hysteresis + tag.offset
