@@ -97,8 +97,6 @@ class StateField:
         setattr(sim.state, self.name, value)
 
 
-
-
 class ContactAutomaton:
     """The events and consistency of one simulation's contacts (see the module's docstring).
 
@@ -359,8 +357,9 @@ class ContactAutomaton:
     def _impact(self) -> None:
         """Plastic impact (19)+(21) with every sole that touches now, re-solved until consistent."""
         st = self.state
-        out = plastic_impact(self.model, self.settings, self.modes, self.evaluator.reference(st.t, st.q, st.v), st.contacts,
-                             st.compliant, st.obj.support, self.force_tolerance())
+        ev = self.evaluator.reference(st.t, st.q, st.v)
+        out = plastic_impact(self.model, self.settings, self.modes, ev, st.contacts, st.compliant, st.obj.support,
+                             self.force_tolerance())
         if out is None:
             # The gap function jumped: a corner already below the surface entered the support
             # region from the side. Side contact with the support is not modelled; go on.
