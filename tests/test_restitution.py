@@ -1,6 +1,6 @@
 """Impacts with restitution e > 0 (Settings.restitution, the FMU parameter `restitution`).
 
-The law (docs/method.md §3, Simulator._impact): the normal row of each hitting sole's target is
+The law (docs/method.md §3, contact_solve.plastic_impact): the normal row of each hitting sole's target is
 multiplied by 1 + e, so the normal velocity of the sole's reference point (sole centre for a
 FULL contact, edge midpoint for EDGE, the corner for CORNER) after the impact is -e times the
 one before; tangential and rotational rows still go to zero; the hitting soles are released.
@@ -33,6 +33,7 @@ import pinocchio as pin
 import pytest
 from test_fmu import Slave
 
+from flier_model.automaton import ContactAutomaton
 from flier_model.contact import Character
 from flier_model.model import GRAVITY
 from flier_model.models import bioloid, paper_humanoid, rigid_box
@@ -68,12 +69,12 @@ def world_velocity(q, v):
 def recording(monkeypatch):
     """Record q at every impact (an impact does not change q), for energies computed here."""
     seen = []
-    original = Simulator._impact
+    original = ContactAutomaton._impact
 
     def impact(self):
         seen.append(self.q.copy())
         original(self)
-    monkeypatch.setattr(Simulator, "_impact", impact)
+    monkeypatch.setattr(ContactAutomaton, "_impact", impact)
     return seen
 
 
