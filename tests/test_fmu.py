@@ -309,7 +309,7 @@ def test_a_late_parameter_is_refused_without_blocking_and_a_failed_step_keeps_th
     def fail_after_the_event():  # the impact at 0.145 s is applied, then the step fails
         raise RuntimeError("injected failure")
 
-    core.sim._stop_if_stuck = fail_after_the_event
+    core.sim.automaton.stop_if_stuck = fail_after_the_event
     problems = core.step(0.14, 0.01)
     assert problems and "injected failure" in problems[0]
     after = core.get_state()
