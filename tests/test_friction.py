@@ -68,9 +68,11 @@ def run_ramp(rpy=(0.0, 0.0, 0.0), position=(0.0, 0.0, 0.0), sample_times=()):
     deck = polynomial_motion(position=position, jerk=R @ np.array([C, 0.0, 0.0]), rpy=rpy)
     obj = ContactObject(deck)
     q, v = place_on_object(box, obj, height=0.0)
-    # rtol 1e-11: the relative velocity after re-sticking is held to 1e-9 m/s at a 9 m/s deck, the
-    # integration's own global error at rtol 1e-10 (measured 1e-10 to 2e-8 m/s, by round-off)
-    sim = Simulator(box, obj, q, v, friction=Friction(MU_S, MU_K), settings=Settings(rtol=1e-11))
+    # rtol 1e-12, atol 1e-13: the sliding box's normal gap drifts by the integration's global error,
+    # and its Baumgarte term (400 s + 40 s_dot) enters the friction mu_k F_n. At atol 1e-11 the drift
+    # is 1e-10 m (8e-8 m/s^2 across, the re-stick 1.4e-9 s late, round-off-dependent: it changes with
+    # the Pinocchio release); at 1e-13 it is 3e-13 m (measured: 1e-10 m/s^2 across, 4e-11 along).
+    sim = Simulator(box, obj, q, v, friction=Friction(MU_S, MU_K), settings=Settings(rtol=1e-12, atol=1e-13))
     data = box.pin_model.createData()
     samples = []
 
