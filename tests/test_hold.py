@@ -83,7 +83,6 @@ def fmu_run(fmus, kind: str, streamed: bool) -> dict:
     s = Slave(fmus["Flier"], kind).init(**PAPER_CONTACT)
     for k in range(int(round(T_ON / DT))):  # still platform, held inputs: the library's k * 1 ms
         s.fmu.doStep(currentCommunicationPoint=k * DT, communicationStepSize=DT)
-    t = T_ON
     points = [T_ON + j * H for j in range(int(round((T_END - T_ON) / H)) + 1)] if streamed else [T_ON, T_END]
     for t, t_next in zip(points, points[1:]):
         for name, x in motion_signals(kind, t).items():
