@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from co_sim.operability import SEA_STATES, StandingBlock, graham_ratios
-from co_sim.platforms import ShipDeck
 from flier_model.models.human_comparison import GAIT2392, RAJAGOPAL
+from flier_model.platforms import ShipDeck
 
 # STANAG 4154 / Bales (1983), open-ocean North Atlantic: state, Hs range (m), Hs mean (m), most
 # probable modal period (s), WMO description
