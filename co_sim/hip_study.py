@@ -74,13 +74,16 @@ def main(argv=None) -> int:
     ax[0].legend()
     fig.tight_layout()
     fig.savefig(out / "hip.png", dpi=120)
-    print(f"pushes about the ankles for {PUSH_DURATION} s from t = {study.PUSH_START} s, still deck, {STOP_TIME} s runs:")
-    print("| push (N m) | controller | off full contact (s) | last off (s) | mass centre back / forward (mm) | fallen | upright after (s) |")
+    print(f"pushes about the ankles for {PUSH_DURATION} s from t = {study.PUSH_START} s, still deck, "
+          f"{STOP_TIME} s runs:")
+    print("| push (N m) | controller | off full contact (s) | last off (s) | mass centre back / forward (mm) "
+          "| fallen | upright after (s) |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for (T, name), r in runs.items():
         m = measure(r)
-        print(f"| {T:g} | {name} | {m['off']:.2f} | {m['last']:.2f} | {1e3 * m['back']:.1f} / {1e3 * m['forward']:.1f} | "
-              f"{'yes' if m['fallen'] else 'no'} | {m['upright']:.2f} |")
+        print(f"| {T:g} | {name} | {m['off']:.2f} | {m['last']:.2f} "
+              f"| {1e3 * m['back']:.1f} / {1e3 * m['forward']:.1f} "
+              f"| {'yes' if m['fallen'] else 'no'} | {m['upright']:.2f} |")
     print(f"figure: {out / 'hip.png'}")
     return 0
 

@@ -69,7 +69,10 @@ def sources_digest() -> str:
     """SHA-256 of the files a Human.fmu is built from (names and contents, in a stable order)."""
     digest = hashlib.sha256()
     for source in SOURCES:
-        files = sorted(p for p in source.rglob("*") if p.suffix in (".py", ".cpp", ".c")) if source.is_dir() else [source]
+        if source.is_dir():
+            files = sorted(p for p in source.rglob("*") if p.suffix in (".py", ".cpp", ".c"))
+        else:
+            files = [source]
         for f in files:
             if "__pycache__" not in f.parts:
                 digest.update(str(f.relative_to(ROOT)).encode() + b"\0" + f.read_bytes() + b"\0")

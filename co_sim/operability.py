@@ -54,9 +54,8 @@ import numpy as np
 from scipy.optimize import brentq
 
 from flier_model.objects import ObjectKinematics, ObjectMotion
-from flier_model.spatial import GRAVITY
-
 from flier_model.platforms import ShipDeck
+from flier_model.spatial import GRAVITY
 
 GRAHAM_HEIGHT = 0.91            # m, mass-centre height of the standing person (Graham 1990)
 GRAHAM_LATERAL = 0.25           # l/h sideways (Graham 1990; STANAG 4154)
@@ -192,7 +191,10 @@ def deck_motion(ship: ShipDeck, t, *, above: float = 0.0) -> DeckMotion:
     r_ship = np.array([v["deck.x"], v["deck.y"], v["deck.z"] + above])
     r = R @ r_ship
     a = np.stack([zero, zero, hv2], -1) + np.cross(alpha, r) + np.cross(w, np.cross(w, r))
-    to_ship = lambda x: np.einsum("nji,nj->ni", R, x)  # R^T x
+    def to_ship(x):
+        """World vectors (n, 3) into the ship frame: R^T x, one rotation per sample."""
+        return np.einsum("nji,nj->ni", R, x)
+
     gravity = to_ship(np.broadcast_to([0.0, 0.0, -GRAVITY], a.shape))
     return DeckMotion(t, to_ship(a), to_ship(w), to_ship(alpha), gravity, ph, ddph, th, ddth, hv)
 
@@ -285,8 +287,10 @@ def tipping_crossings(ratios, t_grid: np.ndarray, thresholds: dict[str, float], 
             f = sign * x - c
             idx = np.nonzero((f[:-1] < 0) & (f[1:] >= 0))[0]
             for i in idx:
-                g = lambda s, axis=axis, sign=sign, c=c: float(sign * ratios(np.array([s]))[axis][0] - c)
-                t = brentq(g, t_grid[i], t_grid[i + 1], xtol=tol, rtol=4 * np.finfo(float).eps)
+                def excess_over_threshold(s, axis=axis, sign=sign, c=c):
+                    return float(sign * ratios(np.array([s]))[axis][0] - c)
+
+                t = brentq(excess_over_threshold, t_grid[i], t_grid[i + 1], xtol=tol, rtol=4 * np.finfo(float).eps)
                 found.append(Crossing(float(t), axis, SIDES[(axis, sign)]))
     return sorted(found, key=lambda c: c.t)
 

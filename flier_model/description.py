@@ -37,7 +37,8 @@ class Solid:
 
     def z_extent(self) -> tuple[float, float]:
         """Lowest and highest z of the solid in the link frame (m)."""
-        half = {"box": lambda s: s[2] / 2, "cylinder": lambda s: s[1] / 2, "sphere": lambda s: s[0]}[self.shape](self.size)
+        half_height = {"box": lambda s: s[2] / 2, "cylinder": lambda s: s[1] / 2, "sphere": lambda s: s[0]}
+        half = half_height[self.shape](self.size)
         return self.center[2] - half, self.center[2] + half
 
 
@@ -139,7 +140,8 @@ class Description:
                 raise ValueError(f"joint {j.name!r}: parent {j.parent!r} must come earlier in the list")
             axis = np.array(j.axis, dtype=float)
             jm = pin.JointModelRevoluteUnaligned(axis / np.linalg.norm(axis))
-            jid = model.addJoint(joint_of_link[j.parent], jm, pin.SE3(np.eye(3), np.array(j.origin, dtype=float)), j.name,
+            placement = pin.SE3(np.eye(3), np.array(j.origin, dtype=float))
+            jid = model.addJoint(joint_of_link[j.parent], jm, placement, j.name,
                                  np.array([100.0]), np.array([1000.0]), np.array([j.limit[0]]), np.array([j.limit[1]]))
             model.addJointFrame(jid, frame_of_link[j.parent])
             joint_of_link[j.child] = jid
@@ -160,7 +162,8 @@ class Description:
                     "    <inertial>",
                     f'      <origin xyz="{vec(seg.com)}" rpy="0 0 0"/>',
                     f'      <mass value="{seg.mass:.12g}"/>',
-                    f'      <inertia ixx="{inertia[0, 0]:.12g}" ixy="0" ixz="0" iyy="{inertia[1, 1]:.12g}" iyz="0" izz="{inertia[2, 2]:.12g}"/>',
+                    f'      <inertia ixx="{inertia[0, 0]:.12g}" ixy="0" ixz="0" '
+                    f'iyy="{inertia[1, 1]:.12g}" iyz="0" izz="{inertia[2, 2]:.12g}"/>',
                     "    </inertial>",
                 ]
             for solid in seg.geometry():

@@ -18,7 +18,15 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg import cho_factor, cho_solve
 
-from .contact import Character, ConstraintRows, FootKinematics, SoleContact, constraint_rows, corner_gaps, foot_kinematics
+from .contact import (
+    Character,
+    ConstraintRows,
+    FootKinematics,
+    SoleContact,
+    constraint_rows,
+    corner_gaps,
+    foot_kinematics,
+)
 from .contact_modes import ContactMode, ForceInputs, rows_in_modes
 from .model import FlierModel
 from .objects import ObjectKinematics, SupportRegion

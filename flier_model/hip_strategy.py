@@ -45,12 +45,14 @@ HIP_PITCH = (5, 11)   # the paper humanoid's hip pitch joints (right, left), 1-b
 
 # [choice] see README "Posture.fmu": hip.gain 0 = the ankle-only controller, bit for bit
 PARAMETERS = (
-    ("hip.gain", "", "hip pitch torque per m g x the CoP's overshoot into the edge margin (0: no hip strategy; 4 tested)", 0.0),
+    ("hip.gain", "", "hip pitch torque per m g x the CoP's overshoot into the edge margin "
+     "(0: no hip strategy; 4 tested)", 0.0),
     ("hip.margin", "m", "the strategy torque acts when a sole's CoP is nearer than this to its heel or toe edge", 0.03),
     ("hip.ankle", "", "ankle pitch torque (both ankles) the ankles give up per N m of hip strategy torque", 1.5),
     ("hip.max", "N.m", "bound of the hip strategy's torque (total over both hip pitch joints)", 100.0),
     ("hip.release", "s", "time constant with which the hip torque falls back once the demand drops", 0.1),
-    ("hip.kp", "N.m/rad", "hip pitch torque (both joints) per rad of trunk pitch error (world): hold and return", 1200.0),
+    ("hip.kp", "N.m/rad", "hip pitch torque (both joints) per rad of trunk pitch error (world): hold and return",
+     1200.0),
     ("hip.kd", "N.m.s/rad", "hip pitch torque (both joints) per rad/s of trunk pitch rate (world)", 120.0),
 )
 

@@ -269,7 +269,8 @@ class FlierModel:
             oM = data.oMf[self.pin_model.getBodyId(seg.name)]
             for solid in seg.geometry():
                 hi = solid.z_extent()[1]
-                top = max(top, (oM * pin.SE3(np.eye(3), np.array([solid.center[0], solid.center[1], hi]))).translation[2])
+                solid_top = pin.SE3(np.eye(3), np.array([solid.center[0], solid.center[1], hi]))
+                top = max(top, (oM * solid_top).translation[2])
         bottom = min(data.oMf[f].translation[2] for ids in self.corner_frame_ids for f in ids)
         return float(top - bottom)
 

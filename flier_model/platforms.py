@@ -124,16 +124,18 @@ class PlatformMotion(PlatformCore):
     def signals(self, t: float) -> dict[str, float]:
         q, dq, ddq = np.zeros(6), np.zeros(6), np.zeros(6)
         for i, axis in enumerate(AXES):
-            g = lambda k: self.values[f"{axis}.{k}"]
-            q[i] = g("offset") + 0.5 * g("ramp") * t * t
-            dq[i] = g("ramp") * t
-            ddq[i] = g("ramp")
-            if g("period") > 0:
-                om = 2 * math.pi / g("period")
-                arg = om * t + g("phase")
-                q[i] += g("amplitude") * math.sin(arg)
-                dq[i] += g("amplitude") * om * math.cos(arg)
-                ddq[i] -= g("amplitude") * om * om * math.sin(arg)
+            def value(k, axis=axis):
+                return self.values[f"{axis}.{k}"]
+
+            q[i] = value("offset") + 0.5 * value("ramp") * t * t
+            dq[i] = value("ramp") * t
+            ddq[i] = value("ramp")
+            if value("period") > 0:
+                om = 2 * math.pi / value("period")
+                arg = om * t + value("phase")
+                q[i] += value("amplitude") * math.sin(arg)
+                dq[i] += value("amplitude") * om * math.cos(arg)
+                ddq[i] -= value("amplitude") * om * om * math.sin(arg)
         return platform_signals(q[:3], q[3:], dq[:3], dq[3:], ddq[:3], ddq[3:])
 
 
@@ -164,24 +166,28 @@ class ShipDeck(PlatformCore):
     """
 
     def __init__(self):
-        P = lambda n, u, d, s, **bounds: Port(n, "real", "parameter", u, d, s, **bounds)
+        def real_parameter(n, u, d, s, **bounds):
+            return Port(n, "real", "parameter", u, d, s, **bounds)
+
         period = dict(min=POSITIVE_PERIOD)
         damping = dict(min=0.0, max=MAX_DAMPING_RATIO)
         params = [
-            P("Hs", "m", "significant wave height", 3.25, min=0.0), P("Tp", "s", "peak period", 9.7, **period),
-            P("gamma", "", "JONSWAP peak enhancement", 3.3, min=1.0),
-            P("heading", "rad", "wave heading relative to the bow (0: head seas, pi/2: beam seas)", math.pi / 4),
+            real_parameter("Hs", "m", "significant wave height", 3.25, min=0.0),
+            real_parameter("Tp", "s", "peak period", 9.7, **period),
+            real_parameter("gamma", "", "JONSWAP peak enhancement", 3.3, min=1.0),
+            real_parameter("heading", "rad", "wave heading relative to the bow (0: head seas, pi/2: beam seas)",
+                           math.pi / 4),
             Port("seed", "integer", "parameter", "", "random seed of the phases", 1),
             Port("components", "integer", "parameter", "", "number of wave components", 60, min=1, max=2000),
-            P("heave.period", "s", "heave natural period", 8.0, **period),
-            P("heave.damping", "", "heave damping ratio", 0.3, **damping),
-            P("roll.period", "s", "roll natural period", 12.0, **period),
-            P("roll.damping", "", "roll damping ratio", 0.08, **damping),
-            P("pitch.period", "s", "pitch natural period", 7.0, **period),
-            P("pitch.damping", "", "pitch damping ratio", 0.25, **damping),
-            P("deck.x", "m", "deck point forward of the motion centre", 10.0),
-            P("deck.y", "m", "deck point to port of the motion centre", 3.0),
-            P("deck.z", "m", "deck point above the motion centre", 2.0),
+            real_parameter("heave.period", "s", "heave natural period", 8.0, **period),
+            real_parameter("heave.damping", "", "heave damping ratio", 0.3, **damping),
+            real_parameter("roll.period", "s", "roll natural period", 12.0, **period),
+            real_parameter("roll.damping", "", "roll damping ratio", 0.08, **damping),
+            real_parameter("pitch.period", "s", "pitch natural period", 7.0, **period),
+            real_parameter("pitch.damping", "", "pitch damping ratio", 0.25, **damping),
+            real_parameter("deck.x", "m", "deck point forward of the motion centre", 10.0),
+            real_parameter("deck.y", "m", "deck point to port of the motion centre", 3.0),
+            real_parameter("deck.z", "m", "deck point above the motion centre", 2.0),
         ]
         super().__init__(params)
         self._components = None
@@ -203,7 +209,8 @@ class ShipDeck(PlatformCore):
         self._components = {
             "omega": omega, "phase": phase, "amp": amp,
             "heave": amp * second_order_response(omega, v["heave.period"], v["heave.damping"]),
-            "pitch": -slope * math.cos(v["heading"]) * second_order_response(omega, v["pitch.period"], v["pitch.damping"]),
+            "pitch": (-slope * math.cos(v["heading"])
+                      * second_order_response(omega, v["pitch.period"], v["pitch.damping"])),
             "roll": slope * math.sin(v["heading"]) * second_order_response(omega, v["roll.period"], v["roll.damping"]),
         }
         return None

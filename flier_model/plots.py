@@ -95,7 +95,8 @@ def _shade(ax, result: Result) -> int:
 def _legend_phases(fig, result: Result) -> None:
     import matplotlib.patches as mpatches
     present = sorted({chars[0] for _, _, chars in phases(result)})
-    handles = [mpatches.Patch(color=PHASE_COLOURS[c], label=f"{result.soles()[0]}: {Character(c).name}") for c in present]
+    handles = [mpatches.Patch(color=PHASE_COLOURS[c], label=f"{result.soles()[0]}: {Character(c).name}")
+               for c in present]
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
 
 
@@ -144,7 +145,8 @@ def configuration(result: Result, k: int) -> np.ndarray:
     n = result.n_joints()
     R = pin.rpy.rpyToMatrix(c["base.roll"][k], c["base.pitch"][k], c["base.yaw"][k])
     quat = pin.Quaternion(R).coeffs()
-    return np.concatenate([[c["base.x"][k], c["base.y"][k], c["base.z"][k]], quat, [c[f"q[{j}]"][k] for j in range(1, n + 1)]])
+    return np.concatenate([[c["base.x"][k], c["base.y"][k], c["base.z"][k]], quat,
+                           [c[f"q[{j}]"][k] for j in range(1, n + 1)]])
 
 
 def _draw_body(ax, model, q, plane: tuple[int, int], colour="k"):
@@ -268,15 +270,18 @@ def figures(result: Result) -> dict:
         "fig10_joint_velocities": _time_figure(result, "Fig. 10: joint velocities", [
             ("dq", [f"dq[{j}]" for j in range(1, n + 1)], "rad/s")]),
         "fig11_base_coordinates": _time_figure(result, "Fig. 11: basic body coordinates (torso mass centre)", [
-            ("position", ["base.x", "base.y", "base.z"], "m"), ("angles", ["base.roll", "base.pitch", "base.yaw"], "rad")]),
+            ("position", ["base.x", "base.y", "base.z"], "m"),
+            ("angles", ["base.roll", "base.pitch", "base.yaw"], "rad")]),
         "fig12_base_velocities": _time_figure(result, "Fig. 12: basic body velocities (world)", [
-            ("velocity", ["base.vx", "base.vy", "base.vz"], "m/s"), ("angular", ["base.wx", "base.wy", "base.wz"], "rad/s")]),
+            ("velocity", ["base.vx", "base.vy", "base.vz"], "m/s"),
+            ("angular", ["base.wx", "base.wy", "base.wz"], "rad/s")]),
         "fig13_14_zmp_cop": sole_path(result, model),
         "fig15_edge_rotation": _time_figure(result, "Fig. 15: free rotation about the edge / tilt at the corner", [
             ("rotation", [f"{s}.rotation" for s in soles], "rad")]),
         "fig16_reactions": _time_figure(result, "Fig. 16: reaction forces on the soles (object axes)", [
             (s, [f"{s}.fx", f"{s}.fy", f"{s}.fz"], "N") for s in soles]),
-        "joint_torques": _time_figure(result, "Joint torques", [("tau", [f"tau[{j}]" for j in range(1, n + 1)], "N m")]),
+        "joint_torques": _time_figure(result, "Joint torques", [
+            ("tau", [f"tau[{j}]" for j in range(1, n + 1)], "N m")]),
     }
     if "hip_mid.dz" in result.columns:
         figs["hip_midpoint"] = _time_figure(result, "Displacement of the hip mid-point", [
@@ -349,14 +354,18 @@ def report(result: Result, path: str | Path | None = None) -> Path:
     gif = animation(result, result.path / "animation.gif")
     gif_uri = "data:image/gif;base64," + base64.b64encode(gif.read_bytes()).decode()
     parts = [f"<h1>{html.escape(result.meta.get('scenario', result.path.name))}</h1>",
-             f"<p>model: {html.escape(result.meta.get('model', '?'))}; stop: {html.escape(result.meta.get('stop_reason', ''))}</p>",
+             f"<p>model: {html.escape(result.meta.get('model', '?'))}; "
+             f"stop: {html.escape(result.meta.get('stop_reason', ''))}</p>",
              f'<h2>Animation</h2><img class="figure" alt="animation" src="{gif_uri}">']
     for name, fig in figures(result).items():
-        parts.append(f'<h2>{html.escape(name)}</h2><img class="figure" alt="{html.escape(name)}" src="{_png_data_uri(fig)}">')
+        parts.append(f'<h2>{html.escape(name)}</h2>'
+                     f'<img class="figure" alt="{html.escape(name)}" src="{_png_data_uri(fig)}">')
         plt.close(fig)
-    parts.append("<h2>Event log</h2><table><tr><th>t (s)</th><th>event</th><th>sole</th><th>before</th><th>after</th></tr>")
+    parts.append("<h2>Event log</h2>"
+                 "<table><tr><th>t (s)</th><th>event</th><th>sole</th><th>before</th><th>after</th></tr>")
     for e in result.events:
-        parts.append("<tr>" + "".join(f"<td>{html.escape(str(e[k]))}</td>" for k in ("t", "kind", "sole", "before", "after")) + "</tr>")
+        cells = "".join(f"<td>{html.escape(str(e[k]))}</td>" for k in ("t", "kind", "sole", "before", "after"))
+        parts.append("<tr>" + cells + "</tr>")
     parts.append("</table>")
     t1 = table1(result)
     if t1:

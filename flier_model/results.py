@@ -64,7 +64,8 @@ def slip_speed(contact, rows) -> float:
 @functools.lru_cache(maxsize=None)
 def _vector_names(n: int) -> dict[str, tuple[str, ...]]:
     """The output names of the vector quantities of a flier with n joints (built once)."""
-    return {"base": tuple(f"base.{k}" for k in ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz")),
+    return {"base": tuple(f"base.{k}"
+                          for k in ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz")),
             "q": tuple(f"q[{j}]" for j in range(1, n + 1)), "dq": tuple(f"dq[{j}]" for j in range(1, n + 1)),
             "tau": tuple(f"tau[{j}]" for j in range(1, n + 1)),
             "com": tuple(f"com.{k}" for k in ("x", "y", "z", "vx", "vy", "vz"))}
@@ -173,7 +174,8 @@ class RunResult:
             impacts.append({
                 "t": imp.t, "impulse_world": imp.impulse.tolist(), "energy_lost": imp.energy_lost,
                 "velocity_jump": imp.dv.tolist(),
-                "sole_impulses": {k: {"force": f.tolist(), "torque": tq.tolist()} for k, (f, tq) in imp.sole_impulses.items()},
+                "sole_impulses": {k: {"force": f.tolist(), "torque": tq.tolist()}
+                                  for k, (f, tq) in imp.sole_impulses.items()},
             })
         paths["impacts"].write_text(json.dumps({"stop_reason": self.stop_reason, "impacts": impacts}, indent=2))
         return paths

@@ -13,12 +13,17 @@ import pinocchio as pin
 
 from .model import FlierModel
 from .models import bioloid, named, paper_humanoid
-from .models.paper_humanoid import (DEMO_DROP_HEIGHT, DEMO_END_TIME, DEMO_FALL_END_TIME, DEMO_POSTURE,
-                                    DEMO_SUPPORT_MARGIN)
+from .models.paper_humanoid import (
+    DEMO_DROP_HEIGHT,
+    DEMO_END_TIME,
+    DEMO_FALL_END_TIME,
+    DEMO_POSTURE,
+    DEMO_SUPPORT_MARGIN,
+)
 from .objects import ContactObject
 from .results import RunResult, run_and_record
-from .soft_contact import SoftContact
 from .simulator import JointReference, Settings, Simulator, place_on_object, support_under_sole
+from .soft_contact import SoftContact
 
 
 @dataclass
@@ -114,7 +119,8 @@ def bioloid_squat() -> Scenario:
                     reference=reference, extra=hip_midpoint)
 
 
-SCENARIOS = {"paper-drop": paper_drop, "paper-fall": paper_fall, "bioloid-stand": bioloid_stand, "bioloid-squat": bioloid_squat}
+SCENARIOS = {"paper-drop": paper_drop, "paper-fall": paper_fall,
+             "bioloid-stand": bioloid_stand, "bioloid-squat": bioloid_squat}
 
 
 def scenario(name: str) -> Scenario:

@@ -100,7 +100,8 @@ def root_link(robot) -> tuple[str, list]:
     if not roots:
         raise ValueError("the URDF has no root link (every link is some joint's child)")
     root = roots[0]
-    return root, [j for j in robot.findall("joint") if j.find("parent") is not None and j.find("parent").get("link") == root]
+    return root, [j for j in robot.findall("joint")
+                  if j.find("parent") is not None and j.find("parent").get("link") == root]
 
 
 def refuse_fixed_base(robot, name: str) -> None:
@@ -269,7 +270,8 @@ def _resolve_with_up(soles, frames, boxes, up) -> list:
         if not (length > 0 and width > 0):
             raise ValueError(f"sole {s.name!r}: length and width must be > 0 m, got {length} x {width}")
         out.append(dataclasses.replace(s, center=tuple(float(x) for x in center), length=float(length),
-                                       width=float(width), rotation=tuple(tuple(float(x) for x in row) for row in R_new),
+                                       width=float(width),
+                                       rotation=tuple(tuple(float(x) for x in row) for row in R_new),
                                        rpy=None, normal=None, how=how))
     return out
 
@@ -298,8 +300,12 @@ def _down_face(boxes: list[Box], outward: np.ndarray, R_given: np.ndarray | None
         R = np.column_stack([x, np.cross(z, x), z])
     else:
         R = R_given
-    extent = lambda axis: float(2 * sum(box.half[i] * abs(axis @ box.R[:, i]) for i in others))
-    return centre, R, extent(R[:, 0]), extent(R[:, 1]), box.source
+
+    def extent_along(axis):
+        """Length (m) of the face's projection onto a unit axis."""
+        return float(2 * sum(box.half[i] * abs(axis @ box.R[:, i]) for i in others))
+
+    return centre, R, extent_along(R[:, 0]), extent_along(R[:, 1]), box.source
 
 
 def sole_placements(pm: pin.Model, data: pin.Data, soles) -> list[pin.SE3]:
@@ -408,13 +414,15 @@ def standing_posture(model, joints: np.ndarray) -> np.ndarray:
     lo = np.concatenate([np.full(6, -np.inf), pm.lowerPositionLimit[7:] - q0[7:]])
     hi = np.concatenate([np.full(6, np.inf), pm.upperPositionLimit[7:] - q0[7:]])
     lo, hi = np.minimum(lo, -1e-12), np.maximum(hi, 1e-12)  # a reference posture on a limit stays feasible
-    fun = lambda x: np.concatenate([WEIGHT * conditions(pin.integrate(pm, q0, x)), weights * x])
+
+    def residuals(x):
+        return np.concatenate([WEIGHT * conditions(pin.integrate(pm, q0, x)), weights * x])
 
     def jac(x):
         _, J = conditions(pin.integrate(pm, q0, x), True)
         return np.vstack([WEIGHT * J @ pin.dIntegrate(pm, q0, x, pin.ARG1), np.diag(weights)])
 
-    sol = least_squares(fun, np.zeros(pm.nv), jac=jac, bounds=(lo, hi), xtol=1e-12, ftol=1e-12, gtol=1e-12,
+    sol = least_squares(residuals, np.zeros(pm.nv), jac=jac, bounds=(lo, hi), xtol=1e-12, ftol=1e-12, gtol=1e-12,
                         max_nfev=200)
     x = sol.x
     # polish: the conditions exactly, by minimum-norm Gauss-Newton steps in the joints that are

@@ -42,7 +42,8 @@ def multibody_gravito_inertial_wrench(model: FlierModel, data: pin.Data, q, v, a
     return F, R @ tau[3:6] + cross(q[:3] - point, F)
 
 
-def gravito_inertial_wrench(pm: pin.Model, data: pin.Data, q, v, a, point: np.ndarray, *, include_universe: bool = False):
+def gravito_inertial_wrench(pm: pin.Model, data: pin.Data, q, v, a, point: np.ndarray, *,
+                            include_universe: bool = False):
     """The gravito-inertial wrench of any Pinocchio model's links (docs/method.md §4), world axes.
     include_universe: also count the bodies fixed to the universe (a fixed-base model's root)."""
     pin.forwardKinematics(pm, data, q, v, a)

@@ -19,7 +19,8 @@ class Human(CoSimSlave):
     def make_core(self):
         # this instance's own resources: another Human.fmu (another person) loaded in the same host
         # shares this module (Python imports it once) but not its files
-        here = Path(self.resources) if self.resources and (Path(self.resources) / "human_model.json").is_file() else HERE
+        has_own_files = self.resources and (Path(self.resources) / "human_model.json").is_file()
+        here = Path(self.resources) if has_own_files else HERE
         spec = json.loads((here / "human_model.json").read_text())
         model = human_model(spec["height"], spec["mass"], spec["sex"])
         return CoSimFlier(model, initial_height=spec["initial_height"], support=spec["support"])

@@ -19,11 +19,12 @@ class UrdfFlier(CoSimSlave):
     def make_core(self):
         # this instance's own resources: another URDF FMU of the same class name loaded in the
         # same host shares this module (Python imports it once) but not its files
-        here = Path(self.resources) if self.resources and (Path(self.resources) / "urdf_model.json").is_file() else HERE
+        has_own_files = self.resources and (Path(self.resources) / "urdf_model.json").is_file()
+        here = Path(self.resources) if has_own_files else HERE
         spec = json.loads((here / "urdf_model.json").read_text())
-        soles = [Sole(s["name"], s["link"], tuple(s.get("center", (0.0, 0.0, 0.0))), float(s["length"]), float(s["width"]),
-                      rpy=tuple(s["rpy"]) if "rpy" in s else None)
+        soles = [Sole(s["name"], s["link"], tuple(s.get("center", (0.0, 0.0, 0.0))),
+                      float(s["length"]), float(s["width"]), rpy=tuple(s["rpy"]) if "rpy" in s else None)
                  for s in spec["soles"]]
-        model = FlierModel.from_urdf(here / "model.urdf", soles=soles, name=spec["name"], q_reference=spec.get("q_reference"),
-                                     k=spec.get("k"), b=spec.get("b"))
+        model = FlierModel.from_urdf(here / "model.urdf", soles=soles, name=spec["name"],
+                                     q_reference=spec.get("q_reference"), k=spec.get("k"), b=spec.get("b"))
         return CoSimFlier(model, initial_height=spec["initial_height"], support=spec["support"])

@@ -37,7 +37,8 @@ def test_a_relative_path_is_relative_to_the_case_file_and_runs_from_another_dire
     (case_dir / "fmus").mkdir(parents=True)
     elsewhere.mkdir()
     shutil.copy(fmus["Flier"], case_dir / "fmus" / "MyFlier.fmu")
-    (case_dir / "drop.toml").write_text('stop_time = 0.05\nstep = 0.001\n[[fmu]]\nname = "me"\npath = "fmus/MyFlier.fmu"\n')
+    (case_dir / "drop.toml").write_text('stop_time = 0.05\nstep = 0.001\n'
+                                        '[[fmu]]\nname = "me"\npath = "fmus/MyFlier.fmu"\n')
     proc = _cli("cosim", "../case/drop.toml", "--out", "out", "--quiet", cwd=elsewhere)
     assert proc.returncode == 0, proc.stderr
     with open(elsewhere / "out" / "results.csv") as fh:
@@ -140,7 +141,8 @@ def test_vectors_scalars_and_postures_expand_to_the_explicit_values(fmus, tmp_pa
                     'parameters = { "initial.q" = "stand", q_ref = "stand" }\n')
     params = load_case(case)["fmu"]
     expected = {f"k[{i}]": (20.0 if i == 15 else 3000.0) for i in range(1, 19)}
-    expected |= {f"initial.q[{i}]": q for i, q in enumerate(_starts(fmus["Flier"], "initial.q"), 1)}  # the FMU's default: demo
+    # the FMU's default: demo
+    expected |= {f"initial.q[{i}]": q for i, q in enumerate(_starts(fmus["Flier"], "initial.q"), 1)}
     expected |= {f"q_ref[{i}]": q for i, q in enumerate(STAND, 1)}
     expected |= {f"tau_ff[{i}]": x for i, x in enumerate(tau, 1)}
     expected |= {f"initial.dq[{i}]": 0.25 for i in range(1, 19)}
@@ -161,9 +163,10 @@ def test_the_shipped_cases_set_exactly_the_values_they_wrote_out_before(fmus, na
     k0, b0 = _starts(fmus["Flier"], "k"), _starts(fmus["Flier"], "b")
     flier |= {f"k[{i}]": k0[i - 1] for i in range(15, 19)} | {f"b[{i}]": b0[i - 1] for i in range(15, 19)}
     other = {"heave": {"z.amplitude": 0.05, "z.period": 2.0},
-             "ship_sea_state_5": {"Hs": 3.25, "Tp": 9.7, "gamma": 3.3, "heading": 0.785398, "seed": 7, "components": 60},
+             "ship_sea_state_5": {"Hs": 3.25, "Tp": 9.7, "gamma": 3.3, "heading": 0.785398, "seed": 7,
+                                  "components": 60},
              "boat_two_way": {"mass": 300.0, "stiffness": 40000.0, "damping": 4000.0}}[name]
-    if name == "ship_sea_state_5":  # since issue 9 it sets friction on: the soles slide, then the body falls
+    if name == "ship_sea_state_5":  # the case sets friction on: the soles slide, then the body falls
         flier["friction.model"] = 1
     got = {spec["name"]: spec["parameters"] for spec in case["fmu"]}
     assert got["flier"] == flier
@@ -201,10 +204,14 @@ variables = "platform.*"
 MALFORMED = [  # (old text, new text, line, what the message must say)
     ("stop_time = 0.01", "stop_tme = 0.01", 2, "unknown key 'stop_tme' (did you mean 'stop_time'?)"),
     ("step = 0.001", 'step = "1ms"', 3, "'step' must be a number > 0 (seconds), got '1ms'; write e.g. step = 0.001"),
-    ('name = "flier"', 'nmae = "flier"', 11, "unknown key 'nmae' (did you mean 'name'?); the keys of an [[fmu]] are name, path, parameters"),
-    ('"z.period" = 2.0', '"z.perod" = 2.0', 8, "'z.perod' is not a parameter or input of PlatformMotion.fmu (did you mean 'z.period'"),
-    ('"initial.q" = "stand"', '"initial.q" = "stnad"', 15, "unknown posture of paper_humanoid (did you mean 'stand'?); its postures are demo, stand"),
-    ("20.0, 20.0, 20.0, 20.0]", "20.0, 20.0, 20.0]", 16, "'k' has 17 values, but Flier.fmu has k[1..18]; give 18 numbers"),
+    ('name = "flier"', 'nmae = "flier"', 11,
+     "unknown key 'nmae' (did you mean 'name'?); the keys of an [[fmu]] are name, path, parameters"),
+    ('"z.period" = 2.0', '"z.perod" = 2.0', 8,
+     "'z.perod' is not a parameter or input of PlatformMotion.fmu (did you mean 'z.period'"),
+    ('"initial.q" = "stand"', '"initial.q" = "stnad"', 15,
+     "unknown posture of paper_humanoid (did you mean 'stand'?); its postures are demo, stand"),
+    ("20.0, 20.0, 20.0, 20.0]", "20.0, 20.0, 20.0]", 16,
+     "'k' has 17 values, but Flier.fmu has k[1..18]; give 18 numbers"),
     ('"initial.height" = 0.0', '"inital.q[1]" = 0.0', 14, "(did you mean 'initial.q[1]'"),
     ('"initial.height" = 0.0', '"initial.height" = "low"', 14, "'initial.height' is a number (m), got 'low'"),
     ('"initial.height" = 0.0', '"zmp.x" = 0.0', 14, "'zmp.x' is an output of Flier.fmu, not a parameter or input"),
@@ -212,7 +219,8 @@ MALFORMED = [  # (old text, new text, line, what the message must say)
     ('"initial.height" = 0.0', 'k = "stand"', 14, "k is not a family of joint angles"),
     ("support = 3", "support = 2.5", 19, "'support' is an integer, got 2.5"),
     ('variables = "platform.*"', 'variable = "platform.*"', 24, "unknown key 'variable' (did you mean 'variables'?)"),
-    ('to = "flier"', 'to = "fleir"', 23, "'to' = 'fleir' is not an instance; the instances are deck, flier (did you mean 'flier'?)"),
+    ('to = "flier"', 'to = "fleir"', 23,
+     "'to' = 'fleir' is not an instance; the instances are deck, flier (did you mean 'flier'?)"),
 ]
 
 

@@ -11,8 +11,8 @@ from fmpy.validation import validate_fmu
 from test_fmu import Slave
 
 from co_sim.master import CaseError, load_case, run_case
-from flier_model.platforms import Boat, PlatformMotion, ShipDeck, jonswap
 from flier_model.models import example_robot_data_file, paper_humanoid
+from flier_model.platforms import Boat, PlatformMotion, ShipDeck, jonswap
 
 CASES = ("paper_drop", "heave", "ship_sea_state_5", "boat_two_way")
 
@@ -32,9 +32,13 @@ def _derivative_check(core_factory, params, t_values, tol):
             assert fd == pytest.approx(s0[f"platform.{da}"], abs=tol), (t, a)
         # angular velocity from the rotation matrices
         from flier_model.objects import rpy_to_matrix
-        R = lambda s: rpy_to_matrix(s["platform.roll"], s["platform.pitch"], s["platform.yaw"])
-        W = (R(sp) - R(sm)) / (2 * h) @ R(s0).T
-        assert np.allclose([W[2, 1], W[0, 2], W[1, 0]], [s0["platform.wx"], s0["platform.wy"], s0["platform.wz"]], atol=tol)
+
+        def rotation(s):
+            return rpy_to_matrix(s["platform.roll"], s["platform.pitch"], s["platform.yaw"])
+
+        W = (rotation(sp) - rotation(sm)) / (2 * h) @ rotation(s0).T
+        assert np.allclose([W[2, 1], W[0, 2], W[1, 0]], [s0["platform.wx"], s0["platform.wy"], s0["platform.wz"]],
+                           atol=tol)
 
 
 def test_platform_motion_signals_are_consistent():
@@ -139,7 +143,8 @@ def test_bad_case_files_are_refused_with_a_reason(tmp_path):
 def test_urdf_fmu_builds_validates_and_stands(tmp_path):
     urdf = example_robot_data_file("talos_data/robots/talos_reduced.urdf")
     proc = subprocess.run([sys.executable, "-m", "co_sim.cli", "build", "--urdf", str(urdf), "--dest", str(tmp_path),
-                           "--sole", "right_foot:right_sole_link:0.21:0.138", "--sole", "left_foot:left_sole_link:0.21:0.138"],
+                           "--sole", "right_foot:right_sole_link:0.21:0.138",
+                           "--sole", "left_foot:left_sole_link:0.21:0.138"],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     path = tmp_path / "TalosReduced.fmu"

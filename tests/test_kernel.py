@@ -97,7 +97,8 @@ def random_state(model, soft, rng, *, moving: bool, depth: float = 0.003):
     p = n * (heights.min() + depth) + R @ np.array([*rng.normal(size=2) * 0.1, 0.0])
     z = np.zeros(3)
     if moving:
-        obj = ObjectKinematics(p, R, rng.normal(size=3), rng.normal(size=3), rng.normal(size=3) * 3, rng.normal(size=3) * 3)
+        obj = ObjectKinematics(p, R, rng.normal(size=3), rng.normal(size=3),
+                               rng.normal(size=3) * 3, rng.normal(size=3) * 3)
     else:
         obj = ObjectKinematics(p, R, z, z, z, z)
     return q, v, tau, obj
@@ -138,15 +139,19 @@ def compare(model, soft, kernel, q, v, tau, obj, contacts, compliant=frozenset()
         alt = evaluate(model, data, 0.0, q, v, obj, tau, contacts, omega=OMEGA, zeta=ZETA, soft=soft,
                        compliant_soles=compliant, support=support)
     rng = np.random.default_rng(0)
-    bump = lambda x: x * (1 + np.finfo(float).eps * rng.uniform(-1, 1, size=np.shape(x)))
+
+    def nudged_by_eps(x):
+        """x with each element moved by a random fraction of one machine epsilon."""
+        return x * (1 + np.finfo(float).eps * rng.uniform(-1, 1, size=np.shape(x)))
+
     from flier_model.simulator import configuration_rate
 
     dy = np.concatenate([configuration_rate(q, v), ref.a])
     assert np.max(np.abs(got.dy - dy)) <= TOL * np.max(np.abs(dy)) + 64 * np.max(np.abs(got.a - ref.a))
     floor = _errors(alt, ref, obj)
     for _ in range(4):
-        nudged = evaluate(model, data, 0.0, bump(q), bump(v), obj, bump(tau), contacts, omega=OMEGA, zeta=ZETA,
-                          soft=soft, compliant_soles=compliant, support=support)
+        nudged = evaluate(model, data, 0.0, nudged_by_eps(q), nudged_by_eps(v), obj, nudged_by_eps(tau), contacts,
+                          omega=OMEGA, zeta=ZETA, soft=soft, compliant_soles=compliant, support=support)
         floor = {k: max(x, y) for (k, x), y in zip(floor.items(), _errors(nudged, ref, obj).values())}
     errs = _errors(got, ref, obj)
     tol = {k: max(TOL, 64 * floor[k]) for k in errs}
@@ -306,7 +311,8 @@ def test_slipping_contacts_fall_back_and_unknown_fields_are_refused(models, kern
     rng = np.random.default_rng(5)
     q, v, tau, obj = random_state(model, soft, rng, moving=False)
     contacts = make_contacts(model, q, v, obj, [frozenset(range(4)), None], rng)
-    slipping = [SoleContact(contacts[0].corners, contacts[0].anchor_p, contacts[0].anchor_R, slip=(1.0, 0.0, 0.0)), None]
+    slipping = [SoleContact(contacts[0].corners, contacts[0].anchor_p, contacts[0].anchor_R, slip=(1.0, 0.0, 0.0)),
+                None]
     assert kernels["paper_humanoid"].evaluate(0.0, q, v, obj, tau, slipping, omega=OMEGA, zeta=ZETA) is None
     calls = []
 
@@ -365,10 +371,9 @@ def demo_logs():
 # this happens at 1.1292 s: a right-sole corner 1.6 cm below the support by 1.146 s, 5 cm by
 # 1.29 s, with no contact). Which branch a run takes is decided by the sign of that round-off,
 # so no implementation that is not bit-identical to the reference can promise its log beyond
-# that instant (the kernel's first version, with the configuration rate still in Python, took
-# the other branch at 1.1256 s: 6 events); `Simulator._touch_offset` (applied after bounces only) is the fix for it, left
-# to the simulator's owner (applied after lift-offs too it makes the two logs agree to 6e-13 s
-# with 18 events each, but changes the reference's documented log).
+# that instant. `Simulator._touch_offset`, applied after bounces only, would cover it: applied
+# after lift-offs too it makes the two logs agree to 6e-13 s with 18 events each, but changes
+# the reference's documented log.
 KNIFE_EDGE = 1.1256
 
 
@@ -377,10 +382,14 @@ def test_paper_demo_event_log_kernel_against_reference(demo_logs):
     """The paper demonstration with the kernel gives the reference's event log (kinds, soles,
     characters, and times to 1e-9 s) up to and including the lift-off at 1.1256 s."""
     ref, got = demo_logs
-    upto = lambda log: log[:5]  # touch-down, to-edge, to-corner, the corner impact and its lift-off
-    assert upto(ref)[-1][1] == "lift-off" and abs(upto(ref)[-1][0] - KNIFE_EDGE) < 1e-4
-    assert [e[1:] for e in upto(got)] == [e[1:] for e in upto(ref)]
-    assert max(abs(a[0] - b[0]) for a, b in zip(upto(got), upto(ref))) < 1e-9
+
+    def up_to_knife_edge(log):
+        """Touch-down, to-edge, to-corner, the corner impact and its lift-off."""
+        return log[:5]
+
+    assert up_to_knife_edge(ref)[-1][1] == "lift-off" and abs(up_to_knife_edge(ref)[-1][0] - KNIFE_EDGE) < 1e-4
+    assert [e[1:] for e in up_to_knife_edge(got)] == [e[1:] for e in up_to_knife_edge(ref)]
+    assert max(abs(a[0] - b[0]) for a, b in zip(up_to_knife_edge(got), up_to_knife_edge(ref))) < 1e-9
 
 
 @pytest.mark.slow
@@ -489,9 +498,9 @@ def test_a_restart_for_new_inputs_starts_with_the_step_reached(monkeypatch):
     first-step heuristic, which ignores stiffness and overshoots) takes fewer evaluations for
     the same trajectory. Oracle: the same run with the hint taken out (counted, not timed)."""
     import flier_model.event_integrator as event_integrator
-    from flier_model.platforms import PlatformMotion
     from flier_model.cosim import CoSimFlier
     from flier_model.models.paper_humanoid import STAND_POSTURE
+    from flier_model.platforms import PlatformMotion
 
     def run(hint: bool):
         solvers = []

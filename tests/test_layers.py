@@ -125,7 +125,7 @@ def test_the_master_takes_named_postures_from_the_fmu(fmus, tmp_path):
     n = len(POSTURES["stand"])
     other = [0.01 * (i + 1) for i in range(n)]
     case = tmp_path / "case.toml"
-    case.write_text(f'stop_time = 0.01\nstep = 0.001\n[[fmu]]\nname = "flier"\npath = "{{}}"\n'
+    case.write_text('stop_time = 0.01\nstep = 0.001\n[[fmu]]\nname = "flier"\npath = "{}"\n'
                     '[fmu.parameters]\n"initial.q" = "stand"\n')
     text = case.read_text()
     case.write_text(text.format(rewritten("other", {"model": "mine", "postures": {"stand": other}})))

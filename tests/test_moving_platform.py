@@ -40,11 +40,11 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from scipy.spatial import ConvexHull
 
-from flier_model.platforms import PlatformMotion
 from flier_model.contact import Character
 from flier_model.models import paper_humanoid
 from flier_model.models.paper_humanoid import STAND_POSTURE
 from flier_model.objects import ContactObject, ObjectKinematics, PrescribedMotion
+from flier_model.platforms import PlatformMotion
 from flier_model.simulator import Simulator, place_on_object
 from flier_model.zmp import cop, zmp
 
@@ -94,14 +94,16 @@ def law(yaw: float = 0.0, shift=(0.0, 0.0, 0.0), axes: dict = LAW) -> dict:
 
 
 def _axis(params: dict, axis: str, t: float):
-    g = lambda k: params[f"{axis}.{k}"]
-    x, dx, ddx = g("offset") + g("ramp") * t * t / 2, g("ramp") * t, g("ramp")
-    if g("period") > 0:
-        w = 2 * math.pi / g("period")
-        arg = w * t + g("phase")
-        x += g("amplitude") * math.sin(arg)
-        dx += g("amplitude") * w * math.cos(arg)
-        ddx -= g("amplitude") * w * w * math.sin(arg)
+    def value(k):
+        return params[f"{axis}.{k}"]
+
+    x, dx, ddx = value("offset") + value("ramp") * t * t / 2, value("ramp") * t, value("ramp")
+    if value("period") > 0:
+        w = 2 * math.pi / value("period")
+        arg = w * t + value("phase")
+        x += value("amplitude") * math.sin(arg)
+        dx += value("amplitude") * w * math.cos(arg)
+        ddx -= value("amplitude") * w * w * math.sin(arg)
     return x, dx, ddx
 
 
@@ -209,7 +211,8 @@ def _library_run(model, params):
             t=ev.t, characters=[r.character for r in ev.reactions],
             linear=np.linalg.norm(f - F), angular=np.linalg.norm(m_c - dh_ang),
             drift=np.max(np.linalg.norm(corners - start, axis=2)),
-            zmp_cop=np.linalg.norm(p_zmp - cop(ev)), zmp_centroidal=np.linalg.norm(centroidal_zmp(F, n_O, kin) - cop(ev)),
+            zmp_cop=np.linalg.norm(p_zmp - cop(ev)),
+            zmp_centroidal=np.linalg.norm(centroidal_zmp(F, n_O, kin) - cop(ev)),
             hull=hull_margin(corners.reshape(-1, 3)[:, :2], p_zmp),
             edge=min(float(np.min(r.margins) / r.normal) for r in ev.reactions),
             relative=np.concatenate([ev.q[7:], ev.v[6:], p_zmp, corners.ravel()]
@@ -351,10 +354,13 @@ def deck_pose(out: dict, s: float = 0.0):
     """The deck's pose from its outputs; with s > 0 the flier's second-order hold of them s
     seconds later (p0 + v0 s + a0 s^2/2, exp([w0 s + alpha0 s^2/2]x) R0), as method.md §7
     states it."""
-    vec = lambda *names: np.array([out[f"platform.{n}"] for n in names])
-    p = vec("x", "y", "z") + vec("vx", "vy", "vz") * s + vec("ax", "ay", "az") * s * s / 2
-    R = pin.exp3(vec("wx", "wy", "wz") * s + vec("alphax", "alphay", "alphaz") * s * s / 2) @ \
-        pin.rpy.rpyToMatrix(*vec("roll", "pitch", "yaw"))
+
+    def outputs(*names):
+        return np.array([out[f"platform.{n}"] for n in names])
+
+    p = outputs("x", "y", "z") + outputs("vx", "vy", "vz") * s + outputs("ax", "ay", "az") * s * s / 2
+    R = pin.exp3(outputs("wx", "wy", "wz") * s + outputs("alphax", "alphay", "alphaz") * s * s / 2) @ \
+        pin.rpy.rpyToMatrix(*outputs("roll", "pitch", "yaw"))
     z = np.zeros(3)
     return ObjectKinematics(p, R, z, z, z, z)
 
@@ -402,7 +408,8 @@ def _cosim_run(fmus, model, params, t_end, probes):
                 f = -np.array([out[f"platform_wrench.{a}"] for a in ("fx", "fy", "fz")])
                 m_O = -np.array([out[f"platform_wrench.{a}"] for a in ("tx", "ty", "tz")])
                 m_c = m_O + np.cross(hold.p - mid[2], f)
-                probed.append(dict(t=t + H_FMU / 2, linear=np.linalg.norm(f - (rate_lin - m * model.pin_model.gravity.linear)),
+                probed.append(dict(t=t + H_FMU / 2,
+                                   linear=np.linalg.norm(f - (rate_lin - m * model.pin_model.gravity.linear)),
                                    angular=np.linalg.norm(m_c - rate_ang), q=mid[3], hold=hold,
                                    zmp_cop=math.hypot(out["zmp.x"] - out["cop.x"], out["zmp.y"] - out["cop.y"])))
             flier.step(t, H_FMU)

@@ -119,7 +119,8 @@ def _case(tmp_path, fmus, body: str, step: float = 0.001) -> Path:
 @pytest.mark.slow
 @pytest.mark.parametrize("body, step, message", [
     ('[fmu.parameters]\n"initial.height" = nan\n', 0.001, "parameter 'initial.height' = nan: not a finite number"),
-    ("[fmu.parameters]\nsupport = 3000000000\n", 0.001, "parameter 'support' = 3000000000: outside OSP's Integer range"),
+    ("[fmu.parameters]\nsupport = 3000000000\n", 0.001,
+     "parameter 'support' = 3000000000: outside OSP's Integer range"),
     ('[[connection]]\nfrom = "flier.fallen"\nto = "boat.wrench.fz"\n', 0.001,
      "connection flier.fallen -> boat.wrench.fz: joins an output of type Integer to an input of type Real"),
     ("", 1.5e-10, "step = 1.5e-10 s is not a whole number of nanoseconds"),
@@ -144,7 +145,8 @@ def test_stop_time_between_steps_and_typed_values():
         export_osp(CASES / "heave.toml", out_dir="/nonexistent-never-written", stop_time=0.0105)
     # No project FMU has String, Boolean or Enumeration variables; the typed forms the schema takes:
     assert _typed("stand", "String", "p") == "stand" and _typed(True, "Boolean", "p") == "true"
-    with pytest.raises(OspExportError, match="p is an Enumeration: OSP's initial values are Real, Integer, Boolean, String"):
+    with pytest.raises(OspExportError,
+                       match="p is an Enumeration: OSP's initial values are Real, Integer, Boolean, String"):
         _typed(1, "Enumeration", "p")
 
 

@@ -39,14 +39,19 @@ def rotation(out: dict, prefix: str = "base") -> np.ndarray:
 
 def derivative_errors(before: dict, at: dict, after: dict, dt: float) -> dict[str, float]:
     """Largest |velocity output - central difference of its position output| per group."""
-    fd = lambda names: np.array([(after[n] - before[n]) / dt for n in names])
-    val = lambda names: np.array([at[n] for n in names])
+
+    def central_difference(names):
+        return np.array([(after[n] - before[n]) / dt for n in names])
+
+    def values_at(names):
+        return np.array([at[n] for n in names])
+
     out = {}
     for group, pos, vel in (("base.v", [f"base.{a}" for a in "xyz"], [f"base.v{a}" for a in "xyz"]),
                             ("com.v", [f"com.{a}" for a in "xyz"], [f"com.v{a}" for a in "xyz"]),
                             ("dq", [f"q[{j}]" for j in range(1, N + 1) if f"q[{j}]" in at],
                              [f"dq[{j}]" for j in range(1, N + 1) if f"dq[{j}]" in at])):
-        out[group] = float(np.max(np.abs(fd(pos) - val(vel))))
+        out[group] = float(np.max(np.abs(central_difference(pos) - values_at(vel))))
     # world angular velocity: R(t+h) R(t-h)^T = exp([w] 2h) + O(h^3)
     w = pin.log3(rotation(after) @ rotation(before).T) / dt
     out["base.w"] = float(np.max(np.abs(w - np.array([at[f"base.w{a}"] for a in "xyz"]))))

@@ -166,7 +166,8 @@ def test_report_is_self_contained_and_loads_in_headless_chromium(demo_dir):
     assert page.count("<tr>") > 20 and "Table 1" in page
     assert page.index("<img ") < page.index("<table>")  # users look before they read
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
-    assert chromium, "Debian's chromium is needed for this test: apt-get install chromium (make test installs it: .ci/ensure-chromium)"
+    assert chromium, ("Debian's chromium is needed for this test: apt-get install chromium "
+                      "(make test installs it: .ci/ensure-chromium)")
     proc = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                            "--disable-background-networking", "--disable-component-update", "--disable-sync",
                            f"--user-data-dir={demo_dir / 'chromium-profile'}", "--virtual-time-budget=10000",

@@ -49,7 +49,8 @@ def jonswap_density(w, hs, tp, gamma):
     wp = 2 * math.pi / tp
     sigma = 0.07 if w <= wp else 0.09
     r = math.exp(-(w - wp) ** 2 / (2 * sigma ** 2 * wp ** 2))
-    return (1 - 0.287 * math.log(gamma)) * 5 / 16 * hs ** 2 * wp ** 4 / w ** 5 * math.exp(-1.25 * (wp / w) ** 4) * gamma ** r
+    return ((1 - 0.287 * math.log(gamma)) * 5 / 16 * hs ** 2 * wp ** 4 / w ** 5 * math.exp(-1.25 * (wp / w) ** 4)
+            * gamma ** r)
 
 
 def single_wave():

@@ -10,8 +10,8 @@ from test_fmu import Slave, same
 from test_misuse import ERROR, Recorder
 
 from co_sim import posture_study as study
-from flier_model.posture import GAINS, PostureController
 from flier_model.objects import rpy_to_matrix
+from flier_model.posture import GAINS, PostureController
 
 ZERO_GAINS = {name: 0.0 for name, *_ in GAINS}
 
@@ -181,9 +181,10 @@ def test_posture_fmu_state_is_restored_to_the_bit_and_bad_inputs_are_refused_not
 
 @pytest.mark.slow
 def test_a_larger_push_saturates_the_ankle_strategy_the_soles_rock_on_their_heels(fmus):
-    # The push the sagittal hip strategy is measured on (flier_model/hip_strategy.py, tests/test_hip_strategy.py): 120 N m
-    # for 0.3 s (36 N m s, 4.5 times the recovery test's). Oracle: the statics of a foot rocking
-    # on its heel. The ankle axis is 0.06 m in front of the heel, the foot's mass centre 0.12 m;
+    # The push the sagittal hip strategy is measured on (flier_model/hip_strategy.py,
+    # tests/test_hip_strategy.py): 120 N m for 0.3 s (36 N m s, 4.5 times the recovery test's).
+    # Oracle: the statics of a foot rocking on its heel. The ankle axis is 0.06 m in front of the
+    # heel, the foot's mass centre 0.12 m;
     # the body above the ankles (70.53 - 2 x 1.53 kg) presses each ankle down, so the ankle
     # torques that hold the feet on their heel edges total -(0.06 x 67.47 + 0.12 x 3.06) x 9.81
     # = -43.3 N m: the most the ankles can give before the soles rotate. Measured -38.2 to

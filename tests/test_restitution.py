@@ -196,14 +196,17 @@ def test_rocking_block_slap_with_restitution(e):
     assert np.max(np.abs(imp.v_after[4:])) < 1e-9 * abs(w_minus)
     # normal velocity of the slapping (left, +y) corners: -e times the approach; the pivot lifts
     corners = [np.array([sx * 0.125, sy * HB, -HH]) for sx in (1, -1) for sy in (1, -1)]
-    normal = lambda v, c: v[2] + np.cross(v[3:6], c)[2]
+
+    def normal_velocity(v, c):
+        return v[2] + np.cross(v[3:6], c)[2]
+
     for c in corners:
         if c[1] > 0:
-            assert normal(imp.v_before, c) == pytest.approx(2 * HB * w_minus, rel=1e-9)
-            assert normal(imp.v_after, c) == pytest.approx(-e * 2 * HB * w_minus, abs=1e-9)
+            assert normal_velocity(imp.v_before, c) == pytest.approx(2 * HB * w_minus, rel=1e-9)
+            assert normal_velocity(imp.v_after, c) == pytest.approx(-e * 2 * HB * w_minus, abs=1e-9)
         else:
-            assert normal(imp.v_before, c) == pytest.approx(0.0, abs=1e-9)
-            assert normal(imp.v_after, c) >= -1e-12
+            assert normal_velocity(imp.v_before, c) == pytest.approx(0.0, abs=1e-9)
+            assert normal_velocity(imp.v_after, c) >= -1e-12
     # energy: (1 - e^2) of the plastic (Housner) loss, never a gain; I_O = 4/3 m (b^2 + h^2)
     T_minus = 0.5 * 4 / 3 * 10.0 * (HB ** 2 + HH ** 2) * w_minus ** 2
     plastic_loss = T_minus * (1 - (1 - 1.5 * sin2) ** 2)

@@ -6,8 +6,8 @@ the paper's humanoid falling from its drop height comes to rest lying on the gro
 body part held by its spheres.
 """
 import math
-from dataclasses import replace
 import time
+from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
@@ -189,7 +189,7 @@ def test_humanoid_fall_ends_lying_at_rest_on_its_spheres():
     q, v = place_on_object(model, obj, height=0.1034)
     soft = SoftContact.of_model(model)
     # the default integrator accuracy (rtol 1e-10): at rtol 1e-8 the run stops at a stick/slip
-    # chatter (issue 9); a 3.5 s fall in about three minutes
+    # chatter; a 3.5 s fall in about three minutes
     sim = Simulator(model, obj, q, v, soft=soft, friction=Friction())
     ev0_ground = obj.motion.at(0.0).p[2]
     data = model.pin_model.createData()
@@ -206,10 +206,12 @@ def test_humanoid_fall_ends_lying_at_rest_on_its_spheres():
     sim.advance(t_end, sample_times=np.arange(0.01, t_end + 1e-9, 0.01), on_sample=check, stop=Crawl(600.0))
     assert sim.stopped is None and sim.t == t_end, sim.stopped
     # depths of every sphere, the soles' own corner spheres included (a rigid sole sinking
-    # without touching down would show too); while it falls: no deeper than one sphere storing the whole fall's energy (the mass
-    # centre's height above the support, at most, all into one sphere: 5 cm here; measured 9 mm)
+    # without touching down would show too); while it falls: no deeper than one sphere storing
+    # the whole fall's energy (the mass centre's height above the support, at most, all into one
+    # sphere: 5 cm here; measured 9 mm)
     com_height = pin.centerOfMass(model.pin_model, data, q)[2] - ev0_ground
-    assert max(worst)[0] < soft.impact_penetration_bound(com_height), (max(worst), soft.impact_penetration_bound(com_height))
+    bound = soft.impact_penetration_bound(com_height)
+    assert max(worst)[0] < bound, (max(worst), bound)
     # at rest: no deeper than one sphere carrying the whole weight (3.8 mm; measured 1.6 mm)
     assert worst[-1][0] < scale, (worst[-1], scale)
     ev = sim.current()

@@ -342,7 +342,8 @@ class KernelEvaluation(Evaluation):
             s = self._sole
             d["feet"] = [FootKinematics(s(i, "R_S", 9).reshape(3, 3), s(i, "p_center", 3),
                                         s(i, "J_center", 6 * nv).reshape(6, nv), s(i, "drift_center", 6),
-                                        s(i, "p_corners", 12).reshape(4, 3), s(i, "J_corners", 12 * nv).reshape(4, 3, nv),
+                                        s(i, "p_corners", 12).reshape(4, 3),
+                                        s(i, "J_corners", 12 * nv).reshape(4, 3, nv),
                                         s(i, "drift_corners", 12).reshape(4, 3))
                          for i in range(self._kernel.nsoles)]
         return d["feet"]

@@ -47,7 +47,8 @@ def description() -> Description:
             Segment(f"{side}_thigh", THIGH_MASS, "box", (0.035, 0.035, THIGH_LENGTH), (0, 0, -THIGH_LENGTH / 2)),
             Segment(f"{side}_shank", SHANK_MASS, "box", (0.035, 0.035, SHANK_LENGTH), (0, 0, -SHANK_LENGTH / 2)),
             Segment(f"{side}_ankle_link", ANKLE_LINK_MASS, "box", (0.03, 0.03, 0.03), (0, 0, 0)),
-            Segment(f"{side}_foot", FOOT_MASS, "box", (SOLE_LENGTH, SOLE_WIDTH, ANKLE_HEIGHT), (0, 0, -ANKLE_HEIGHT / 2)),
+            Segment(f"{side}_foot", FOOT_MASS, "box", (SOLE_LENGTH, SOLE_WIDTH, ANKLE_HEIGHT),
+                    (0, 0, -ANKLE_HEIGHT / 2)),
         ]
         hip = (0, sign * HIP_HALF_SPACING, -TORSO_SIZE[2] / 2 - HIP_DROP)
         joints += [

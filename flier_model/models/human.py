@@ -143,11 +143,11 @@ def check_person(height: float, mass: float, sex: str) -> tuple[float, float, st
     except (TypeError, ValueError):
         raise ValueError(f"human: height and mass must be numbers (m, kg), got {height!r}, {mass!r}") from None
     if not (math.isfinite(h) and HEIGHT_RANGE[0] <= h <= HEIGHT_RANGE[1]):
-        raise ValueError(f"human: height {height!r} m must be a finite number within {HEIGHT_RANGE[0]}..{HEIGHT_RANGE[1]} m; "
-                         "give the stature in metres (e.g. 1.80)")
+        raise ValueError(f"human: height {height!r} m must be a finite number within "
+                         f"{HEIGHT_RANGE[0]}..{HEIGHT_RANGE[1]} m; give the stature in metres (e.g. 1.80)")
     if not (math.isfinite(m) and MASS_RANGE[0] <= m <= MASS_RANGE[1]):
-        raise ValueError(f"human: mass {mass!r} kg must be a finite number within {MASS_RANGE[0]:g}..{MASS_RANGE[1]:g} kg; "
-                         "give the body mass in kilograms (e.g. 80)")
+        raise ValueError(f"human: mass {mass!r} kg must be a finite number within "
+                         f"{MASS_RANGE[0]:g}..{MASS_RANGE[1]:g} kg; give the body mass in kilograms (e.g. 80)")
     s = str(sex).strip().lower() if isinstance(sex, str) else sex
     if s not in SEXES:
         raise ValueError(f"human: sex {sex!r} is not one of {list(SEXES)}; de Leva's tables are for these two")
@@ -216,7 +216,11 @@ def description(height: float, mass: float, sex: str) -> Description:
                                        part("middle_trunk", L_mid, -1.0)])
     pelvis_m, pelvis_z, pelvis_i = _lump([part("lower_trunk", 0.0, -1.0)])
     chest_width, hip_width = CHEST_WIDTH_RATIO * height, HIP_WIDTH_RATIO * height
-    box_depth = lambda m, w, h: m / (BODY_DENSITY * w * h)
+
+    def box_depth(m, w, h):
+        """Depth (m) of a box of mass m, width w and height h at the body's density."""
+        return m / (BODY_DENSITY * w * h)
+
     torso_mass = seg["upper_trunk"][1] + seg["middle_trunk"][1]
     head_radius = (3 * seg["head"][1] / (4 * math.pi * BODY_DENSITY)) ** (1 / 3)
     trunk_solids = (

@@ -26,7 +26,8 @@ ROWS = (
      ("torso",), ("torso",)),
     ("pelvis", "pelvis", ("middle_pelvis",), ("pelvis",), ("pelvis",)),
     ("upper arm (each)", "right_upper_arm", ("right_upperarm",), (), ("humerus_r",)),
-    ("forearm and hand (each)", "right_forearm", ("right_lowerarm", "right_hand"), (), ("ulna_r", "radius_r", "hand_r")),
+    ("forearm and hand (each)", "right_forearm", ("right_lowerarm", "right_hand"), (),
+     ("ulna_r", "radius_r", "hand_r")),
     ("thigh (each)", "right_thigh", ("right_upperleg",), ("femur_r",), ("femur_r",)),
     ("shank (each)", "right_shank", ("right_lowerleg",), ("tibia_r",), ("tibia_r", "patella_r")),
     ("foot (each)", "right_foot", ("right_foot",), ("talus_r", "calcn_r", "toes_r"), ("talus_r", "calcn_r", "toes_r")),
@@ -129,7 +130,8 @@ def plot(labels: list[str], table: dict[str, list], path: Path) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", default="results/human", help="directory of the plot and table (default results/human)")
+    parser.add_argument("--out", default="results/human",
+                        help="directory of the plot and table (default results/human)")
     parser.add_argument("--height", type=float, default=1.80, help="stature, m")
     parser.add_argument("--mass", type=float, default=80.0, help="body mass, kg")
     parser.add_argument("--sex", default="male", help="male or female")

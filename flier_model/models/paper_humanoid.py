@@ -102,7 +102,8 @@ def _arm(side: str, sign: float) -> tuple[list[Segment], list[RevoluteJoint]]:
     p = side
     shoulder_z = TRUNK_HEIGHT / 2 - SHOULDER_BELOW_TRUNK_TOP
     segs = [
-        Segment(f"{p}_upper_arm", UPPER_ARM_MASS, "cylinder", (ARM_RADIUS, UPPER_ARM_LENGTH), (0, 0, -UPPER_ARM_LENGTH / 2)),
+        Segment(f"{p}_upper_arm", UPPER_ARM_MASS, "cylinder", (ARM_RADIUS, UPPER_ARM_LENGTH),
+                (0, 0, -UPPER_ARM_LENGTH / 2)),
         Segment(f"{p}_forearm", FOREARM_MASS, "cylinder", (ARM_RADIUS, FOREARM_LENGTH), (0, 0, -FOREARM_LENGTH / 2)),
     ]
     joints = [
