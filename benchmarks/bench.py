@@ -475,11 +475,13 @@ def dop853_real_stability_bound() -> float:
     return float(-z[np.argmax(np.abs(R) > 1.0)])
 
 
-def b2_library_flier(step: float, ship: bool, tolerance: float | None = None):
+def b2_library_flier(step: float, ship: bool, tolerance: float | None = None, integrator: str = "dop853"):
     """B2's flier as the library's CoSimFlier with the ship case's parameters (as
     fmu_src/Flier.py makes it), and ShipDeck's core with the case's sea (ship=True; else still
-    ground), initialised at t = 0 (at `tolerance`; None: the FMU's default) and stepped for
-    0.5 s; returns (flier, ship or None, a function that steps both n times)."""
+    ground), initialised at t = 0 (at `tolerance`; None: the FMU's default) with `integrator`
+    (Settings.integrator) and stepped for 0.5 s; returns (flier, ship or None, a function that
+    steps both n times)."""
+    from flier_model.simulator import Settings
     from co_sim.master import load_case
     from co_sim.platforms import ShipDeck
     from flier_model.cosim import CoSimFlier
@@ -488,7 +490,8 @@ def b2_library_flier(step: float, ship: bool, tolerance: float | None = None):
 
     case = load_case(SHIP_CASE)
     specs = {Path(f["path"]).stem: f for f in case["fmu"]}
-    flier, deck = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE)), ShipDeck() if ship else None
+    flier = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE), settings=Settings(integrator=integrator))
+    deck = ShipDeck() if ship else None
     for core, spec in ((flier, specs["Flier"]), (deck, specs["ShipDeck"])):
         for name, value in (spec["parameters"].items() if core is not None else ()):
             if not core.set(name, value):

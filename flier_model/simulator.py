@@ -42,7 +42,7 @@ from .dynamics import (
 )
 from .friction import Friction, StickSlip, rows_in_mode
 from .kernel import kernel_evaluate
-from .kernel.stepper import make_solver
+from .kernel.stepper import INTEGRATORS, integrator_kind, make_solver
 from .model import CORNER_NAMES, EDGE_NAMES, FlierModel
 from .objects import ContactObject, SupportRegion, rpy_to_matrix
 from .soft_contact import SoftContact
@@ -68,6 +68,13 @@ class Settings:
     #                                 else the Python reference; "python": always the reference
     stepper: str = "auto"           # "auto": the kernel takes the integrator's steps where it applies
     #                                 (kernel/stepper.py); "python": scipy's DOP853 steps them
+    integrator: str = "dop853"      # "dop853"; "rosenbrock": ROS34PW2 (flier_model/integrators); "auto":
+    #                                 per segment, the one that needs fewer evaluations (docs/integrators.md)
+
+    def __post_init__(self):
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"Settings.integrator {self.integrator!r} is not known: give one of "
+                             f"{', '.join(INTEGRATORS)}")
 
 
 @dataclass
@@ -810,7 +817,8 @@ class _Segment:
     EPS = np.finfo(float).eps
     CRAWL_STEPS, CRAWL_SPAN = 200, 1e-6  # accepted steps, s: steps below 5e-9 s are a crawl
 
-    def __init__(self, sim: Simulator, funcs, tags, stop, horizon: float, *, y0=None, t0=None, first_step=None):
+    def __init__(self, sim: Simulator, funcs, tags, stop, horizon: float, *, y0=None, t0=None, first_step=None,
+                 integrator=None):
         s = sim.settings
         self.sim, self.funcs, self.tags, self.stop = sim, funcs, tags, stop
         t0 = sim.t if t0 is None else t0
@@ -818,7 +826,7 @@ class _Segment:
         options = dict(rtol=s.rtol, atol=s.atol, max_step=s.max_step)
         if first_step is not None and first_step > 0 and horizon > t0:
             options["first_step"] = min(first_step, horizon - t0, s.max_step)  # else scipy's heuristic
-        self.solver = make_solver(sim, t0, y0, horizon, **options)
+        self.solver = make_solver(sim, t0, y0, horizon, integrator=integrator, **options)
         self.g = [f(t0, self.solver.y) for f in funcs]
         self.dense = None
         self.hit = None
@@ -866,7 +874,7 @@ class _Segment:
         sv = self.solver
         out = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k in self.SOLVER_STATE
                for v in [getattr(sv, k)]}
-        return {"solver": out, "tags": list(self.tags), "g": list(self.g), "dense": self.dense, "hit": self.hit,
+        return {"solver": out, "integrator": integrator_kind(sv), "tags": list(self.tags), "g": list(self.g), "dense": self.dense, "hit": self.hit,
                 "crawl": self.crawl, "free_step": self.free_step}
 
     @classmethod
@@ -876,7 +884,7 @@ class _Segment:
         tags = [tag for tag in state["tags"] if tag[0] != "stop"]
         keep = [j for j, tag in enumerate(state["tags"]) if tag[0] != "stop"]
         st = state["solver"]
-        seg = cls(sim, funcs, tags, None, st["t_bound"], y0=st["y"], t0=st["t"])
+        seg = cls(sim, funcs, tags, None, st["t_bound"], y0=st["y"], t0=st["t"], integrator=state.get("integrator"))
         for k, v in st.items():
             setattr(seg.solver, k, v.copy() if isinstance(v, np.ndarray) else v)
         seg.g = [state["g"][j] for j in keep]

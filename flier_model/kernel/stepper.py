@@ -26,7 +26,7 @@ from scipy.integrate._ivp.rk import Dop853DenseOutput
 from ..objects import ObjectKinematics, SecondOrderHold
 from . import KernelEvaluation, NativeKernel, prepared_inputs
 
-__all__ = ["KernelDOP853", "make_solver"]
+__all__ = ["INTEGRATORS", "KernelDOP853", "integrator_kind", "make_solver"]
 
 _COEFFS = np.concatenate([DOP853.A.reshape(-1), DOP853.B, DOP853.C, DOP853.E3, DOP853.E5,
                           DOP853.A_EXTRA.reshape(-1), DOP853.C_EXTRA]).astype(float)
@@ -155,8 +155,37 @@ class _Handle:
             self.handle = None
 
 
-def make_solver(sim, t0, y0, t_bound, **options) -> DOP853:
-    """The segment's integrator: KernelDOP853 (the kernel's steps where they apply, else scipy's)."""
+INTEGRATORS = ("dop853", "rosenbrock", "auto")
+
+
+def integrator_kind(solver) -> str:
+    """The name (Settings.integrator) of the integrator `solver` is."""
+    from ..integrators import RosenbrockW
+
+    return "rosenbrock" if isinstance(solver, RosenbrockW) else "dop853"
+
+
+def make_solver(sim, t0, y0, t_bound, *, integrator: str | None = None, **options):
+    """The segment's integrator (`integrator`, else Settings.integrator): DOP853 (KernelDOP853:
+    the kernel's steps where they apply, else scipy's), ROS34PW2 with the W of the PD gains
+    projected on the contacts (flier_model/integrators), or "auto": the one `choose` picks."""
+    kind = integrator or getattr(sim.settings, "integrator", "dop853")
+    if kind == "rosenbrock":
+        return _rosenbrock(sim, t0, y0, t_bound, options)
     if getattr(sim.settings, "kernel", "auto") == "python":
-        return DOP853(sim._rhs, t0, y0, t_bound, **options)
-    return KernelDOP853(sim, t0, y0, t_bound, **options)  # its first evaluation (scipy's) loads the kernel
+        dop853 = DOP853(sim._rhs, t0, y0, t_bound, **options)
+    else:
+        dop853 = KernelDOP853(sim, t0, y0, t_bound, **options)  # its first evaluation (scipy's) loads the kernel
+    if kind == "auto":
+        from ..integrators.stiffness import choose
+
+        if choose(sim, dop853)[0] == "rosenbrock":
+            return _rosenbrock(sim, t0, y0, t_bound, options)
+    return dop853
+
+
+def _rosenbrock(sim, t0, y0, t_bound, options):
+    from ..integrators import RosenbrockW
+    from ..integrators.stiffness import contact_pd_w
+
+    return RosenbrockW(sim._rhs, t0, y0, t_bound, jacobian=contact_pd_w(sim), **options)

@@ -1,0 +1,166 @@
+"""What makes the flier stiff, as the W of a Rosenbrock-W step, and which integrator a segment takes.
+
+The joint PD law tau = -K (q_j - q_ref) - B (v_j - dq_ref) is stiff through the joints' small
+effective inertias (standing on the deck the pelvis between the waist and hip-pitch dampers
+moves at about -2,700 1/s; a foot on its ankle damper in flight at about -13,400 1/s). Its
+exact Jacobian in the contact-constrained dynamics a = P (tau + ...) is
+
+    W = [[0, G(q)], [-P S^T K S G+(q), -P S^T B S]]
+
+with G(q) the configuration rate dq/dt = G(q) v, G+ its left inverse (G+ G = I), S the
+selection of the joint coordinates, and P = M^-1 - M^-1 G_c^T (J_c M^-1 G_c^T)^-1 J_c M^-1 the
+inverse inertia projected on the active contact rows (J_c; G_c their force rows, = J_c unless a
+contact slips). Everything W needs (M, the rows) is in the evaluation at the step's start, so
+it costs no further evaluation. The velocity-product and gravity terms, the contact
+stabilisation (omega 20 rad/s) and the object's motion are left out: they are not stiff.
+[choice] The soft-contact spheres' stiffness is not in W yet: with rigid soles (the FMU's
+default) they carry nothing while the body stands; a body resting on its spheres is then
+stepped within their stability by the error control (docs/integrators.md).
+
+`choose` picks the integrator of a segment: DOP853 where its step is bounded by accuracy, not
+by stability, else ROS34PW2, by the evaluations per simulated second each would need.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg import cho_factor, cho_solve, lu_factor, lu_solve
+
+__all__ = ["ContactPDW", "DOP853_REAL_STABILITY_BOUND", "choose", "contact_pd_w"]
+
+# h |lambda| <= 6.39 on the negative real axis for DOP853's stability function (scipy's tableau;
+# benchmarks/bench.py computes it: dop853_real_stability_bound).
+DOP853_REAL_STABILITY_BOUND = 6.39
+EVALUATIONS_PER_STEP = {"dop853": 12, "rosenbrock": 4}  # accepted steps: stages + the end's evaluation
+
+
+def configuration_rate_matrix(q: np.ndarray, nv: int) -> tuple[np.ndarray, np.ndarray]:
+    """G(q) (dq/dt = G v: base position rate R v_lin, quaternion rate 0.5 quat * (w, 0), joint
+    rates) and its left inverse G+ (for a unit quaternion: R^T, 4 G_quat^T, I)."""
+    x, y, z, w = q[3:7]
+    R = pin.Quaternion(w, x, y, z).toRotationMatrix()
+    u_cross = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    G_quat = 0.5 * np.vstack([w * np.eye(3) + u_cross, -np.array([[x, y, z]])])
+    nq = nv + 1
+    G = np.zeros((nq, nv))
+    G[:3, :3] = R
+    G[3:7, 3:6] = G_quat
+    G[7:, 6:] = np.eye(nv - 6)
+    G_plus = np.zeros((nv, nq))
+    G_plus[:3, :3] = R.T
+    G_plus[3:6, 3:7] = 4.0 * G_quat.T
+    G_plus[6:, 7:] = np.eye(nv - 6)
+    return G, G_plus
+
+
+def projected_inverse_inertia(ev) -> np.ndarray:
+    """P = M^-1 - M^-1 G_c^T (J_c M^-1 G_c^T)^-1 J_c M^-1 on the evaluation's active contact rows."""
+    H = np.asarray(ev.H)
+    M_inv = cho_solve(cho_factor(H), np.eye(len(H)))
+    rows = [r for r in ev.rows if r is not None]
+    if not rows:
+        return M_inv
+    J = np.vstack([r.J for r in rows])
+    G = np.vstack([r.G for r in rows])
+    X = M_inv @ G.T
+    try:
+        return M_inv - X @ np.linalg.solve(J @ X, J @ M_inv)
+    except np.linalg.LinAlgError:  # redundant rows: the least-squares projection
+        return M_inv - X @ np.linalg.lstsq(J @ X, J @ M_inv, rcond=None)[0]
+
+
+class ContactPDW:
+    """W of the PD law projected on the contacts at one evaluation (see the module's docstring).
+
+    (c I - W) u = r is solved by eliminating the position block: with u = (x, z), r = (r1, r2),
+    x = (r1 + G z) / c and (c I + P S^T (B + K / c) S) z = r2 - P S^T K S G+ r1 / c, an nv x nv
+    system (G+ G = I; S G+ picks the joint coordinates of q)."""
+
+    def __init__(self, ev, k: np.ndarray, b: np.ndarray):
+        nv = len(ev.v)
+        self.nv = nv
+        self.P = projected_inverse_inertia(ev)
+        self.G, self.G_plus = configuration_rate_matrix(ev.q, nv)
+        self.k, self.b = np.asarray(k, dtype=float), np.asarray(b, dtype=float)
+        self.P_joints = self.P[:, 6:]
+
+    def solver(self, c: float):
+        E = c * np.eye(self.nv)
+        E[:, 6:] += self.P_joints * (self.b + self.k / c)
+        lu = lu_factor(E, check_finite=False)
+        PK = self.P_joints * (self.k / c)
+        G, nv = self.G, self.nv
+
+        def solve(r: np.ndarray) -> np.ndarray:
+            r1, r2 = r[:nv + 1], r[nv + 1:]
+            z = lu_solve(lu, r2 - PK @ r1[7:], check_finite=False)
+            return np.concatenate([(r1 + G @ z) / c, z])
+        return solve
+
+    def matrix(self) -> np.ndarray:
+        """W itself (for tests and the spectral estimate's check)."""
+        nv = self.nv
+        W = np.zeros((2 * nv + 1, 2 * nv + 1))
+        W[:nv + 1, nv + 1:] = self.G
+        W[nv + 1:, :nv + 1] = -(self.P_joints * self.k) @ self.G_plus[6:]
+        W[nv + 1:, nv + 7:] = -self.P_joints * self.b
+        return W
+
+    def fastest_rate(self) -> float:
+        """An estimate of the largest |lambda| of W: the modes of lambda^2 + lambda P_jj B + P_jj K
+        = 0 (P_jj the joint block of P), from the largest eigenvalues of P_jj B and P_jj K: the
+        overdamped root rho_B / 2 + sqrt(rho_B^2 / 4 - ...) bounded by rho_B / 2 + sqrt(rho_B^2 / 4
+        + rho_K) (exact for one mode)."""
+        P_jj = self.P[6:, 6:]
+        rho_b = float(np.max(np.abs(np.linalg.eigvals(P_jj * self.b))))
+        rho_k = float(np.max(np.abs(np.linalg.eigvals(P_jj * self.k))))
+        return 0.5 * rho_b + np.sqrt(0.25 * rho_b ** 2 + rho_k)
+
+
+def contact_pd_w(sim):
+    """The `jacobian(t, y)` of RosenbrockW for `sim`: ContactPDW at the evaluation the step
+    has just made there (the simulator's cache holds it: no further evaluation)."""
+    def jacobian(t: float, y: np.ndarray) -> ContactPDW:
+        return ContactPDW(sim._evaluate_y(t, y), sim.k, sim.b)
+    return jacobian
+
+
+def accuracy_steps(fun, t0: float, y0: np.ndarray, f0: np.ndarray, t_bound: float, rtol: float, atol: float,
+                   orders) -> list[float]:
+    """scipy's first-step heuristic (Hairer, Norsett & Wanner I, II.4) for several orders from
+    one further evaluation: the step each order's accuracy alone allows (stiffness ignored)."""
+    scale = atol + np.abs(y0) * rtol
+    d0, d1 = (float(np.linalg.norm(x / scale) / np.sqrt(x.size)) for x in (y0, f0))
+    h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
+    interval = abs(t_bound - t0)
+    h0 = min(h0, interval)
+    f1 = fun(t0 + h0, y0 + h0 * f0)
+    d2 = float(np.linalg.norm((f1 - f0) / scale) / np.sqrt(y0.size)) / h0
+    out = []
+    for order in orders:
+        if d1 <= 1e-15 and d2 <= 1e-15:
+            h1 = max(1e-6, h0 * 1e-3)
+        else:
+            h1 = (0.01 / max(d1, d2)) ** (1 / (order + 1))
+        out.append(min(100 * h0, h1, interval))
+    return out
+
+
+def choose(sim, solver_dop853) -> tuple[str, float]:
+    """"dop853" or "rosenbrock" for a segment starting where `solver_dop853` (just made) starts,
+    and the estimate of the fastest rate |lambda| (1/s) it went by.
+
+    Evaluations per simulated second: DOP853 12 / min(h_D, 6.39 / |lambda|), ROS34PW2 4 / h_R,
+    h_D and h_R the steps accuracy alone allows (scipy's heuristic at each method's error order,
+    7 and 2) and |lambda| the fastest rate of W (`ContactPDW.fastest_rate`): where DOP853's step
+    is within its stability bound (h_D |lambda| <= 6.39) and cheaper, DOP853."""
+    sv = solver_dop853
+    t0, y0 = sv.t, sv.y
+    w = ContactPDW(sim._evaluate_y(t0, y0), sim.k, sim.b)
+    rate = w.fastest_rate()
+    h_d, h_r = accuracy_steps(sv.fun, t0, y0, sv.f, sv.t_bound if np.isfinite(sv.t_bound) else t0 + 1.0,
+                              float(sv.rtol), float(np.max(sv.atol)), (7, 2))
+    h_d = min(h_d, DOP853_REAL_STABILITY_BOUND / rate) if rate > 0 else h_d
+    cost_d = EVALUATIONS_PER_STEP["dop853"] / h_d
+    cost_r = EVALUATIONS_PER_STEP["rosenbrock"] / h_r
+    return ("rosenbrock" if cost_r < cost_d else "dop853"), rate
