@@ -332,15 +332,18 @@ def bench_b1_b4(fmu_dir: Path, seconds: float, repeat: int, parts: set, mujoco_o
 def counted_evaluations():
     """Counts the right-hand-side evaluations of every Simulator in this process (the FMUs
     loaded here use this tree's modules), Python's and the kernel stepper's, while the block
-    runs: yields a one-element list."""
+    runs: yields a one-element list. A ROS34PW2 step's are its nfev (its right-hand side may
+    be a Simulator's _rhs bound before the block: counted there, not twice)."""
+    from flier_model.integrators import RosenbrockW
     from flier_model.kernel.stepper import KernelDOP853
     from flier_model.simulator import Simulator
 
     count = [0]
-    rhs, native_step = Simulator._rhs, KernelDOP853._step_impl
+    in_rosenbrock = [False]
+    rhs, native_step, rosenbrock_step = Simulator._rhs, KernelDOP853._step_impl, RosenbrockW._step_impl
 
     def counted(self, t, y):
-        count[0] += 1
+        count[0] += not in_rosenbrock[0]
         return rhs(self, t, y)
 
     def counted_step(self):  # the kernel's own steps evaluate in C++, not through _rhs
@@ -350,11 +353,20 @@ def counted_evaluations():
             count[0] += self.nfev - before
         return result
 
-    Simulator._rhs, KernelDOP853._step_impl = counted, counted_step
+    def counted_rosenbrock_step(self):
+        before = self.nfev
+        in_rosenbrock[0] = True
+        try:
+            return rosenbrock_step(self)
+        finally:
+            in_rosenbrock[0] = False
+            count[0] += self.nfev - before
+
+    Simulator._rhs, KernelDOP853._step_impl, RosenbrockW._step_impl = counted, counted_step, counted_rosenbrock_step
     try:
         yield count
     finally:
-        Simulator._rhs, KernelDOP853._step_impl = rhs, native_step
+        Simulator._rhs, KernelDOP853._step_impl, RosenbrockW._step_impl = rhs, native_step, rosenbrock_step
 
 
 @functools.lru_cache(maxsize=None)  # a 0.3 s run each time otherwise; every floor line asks
@@ -533,7 +545,8 @@ def b2_implicit(step: float, seconds: float = 1.0, tolerance: float = B2_LOOSE_T
     for name, method in (("DOP853 (kernel)", None), ("Radau", Radau), ("BDF", BDF)):
         make, state = simulator.make_solver, simulator._Segment.state
         if method is not None:
-            simulator.make_solver = lambda sim, t0, y0, t_bound, m=method, **o: m(sim._rhs, t0, y0, t_bound, **o)
+            simulator.make_solver = lambda sim, t0, y0, t_bound, m=method, integrator=None, **o: m(sim._rhs, t0, y0,
+                                                                                                   t_bound, **o)
             simulator._Segment.state = lambda self: None  # the FMU core's rollback copy holds DOP853's fields
         try:
             flier, _, advance = b2_library_flier(step, ship=True, tolerance=tolerance)
@@ -547,6 +560,59 @@ def b2_implicit(step: float, seconds: float = 1.0, tolerance: float = B2_LOOSE_T
         base = pose if base is None else base
         note(f"    {name:16s} {count[0] / seconds:8.0f} evaluations per simulated s, wall {wall / seconds:.2f} s/s, "
              f"final pose {np.max(np.abs(pose - base)):.1e} from DOP853's")
+
+
+def b2_rosenbrock(step: float, seconds: float = 1.0, repeat: int = 1) -> None:
+    """B2's body in the library (as b2_implicit) with Settings.integrator dop853, rosenbrock
+    (ROS34PW2, flier_model/integrators) and auto, on the deck and on still ground, at the
+    default tolerance and at B2_LOOSE_TOLERANCE: evaluations and wall per simulated second
+    (best of `repeat`, interleaved), the ratios to DOP853's, and the final pose's difference
+    from DOP853's; and where the wall of one 10 ms window goes (cProfile of one run, by function)."""
+    note(f"  B2's body in the library, {seconds:g} s, Settings.integrator (evaluations, wall per simulated s; "
+         f"ratio = DOP853 / this; best of {repeat}):")
+    for ship in (True, False):
+        for tolerance in (None, B2_LOOSE_TOLERANCE):
+            runs: dict[str, list] = {}
+            for _ in range(repeat):
+                for kind in ("dop853", "rosenbrock", "auto"):
+                    flier, _, advance = b2_library_flier(step, ship=ship, tolerance=tolerance, integrator=kind)
+                    with counted_evaluations() as count:
+                        start = time.perf_counter()
+                        advance(round(seconds / step))
+                        wall = time.perf_counter() - start
+                    pose = np.concatenate([flier.sim.q[:3], flier.sim.q[7:]])
+                    best = runs.get(kind)
+                    runs[kind] = [min(wall, best[0]) if best else wall, count[0], pose, len(flier.sim.events)]
+            base = runs["dop853"]
+            where = "deck SS5" if ship else "still ground"
+            for kind, (wall, evaluations, pose, events) in runs.items():
+                note(f"    {where:12s} tol {'1e-10' if tolerance is None else format(tolerance, 'g'):5s} {kind:10s} "
+                     f"{evaluations / seconds:7.0f} ev/s ({base[1] / evaluations:5.2f}x)  wall {wall / seconds:6.3f} s/s "
+                     f"({base[0] / wall:5.2f}x)  pose {np.max(np.abs(pose - base[2])):.1e} from DOP853's, "
+                     f"{events} events")
+
+
+def b2_window_profile(step: float, windows: int = 100, integrator: str = "rosenbrock",
+                      tolerance: float = B2_LOOSE_TOLERANCE) -> None:
+    """Where the microseconds of one 10 ms window of B2's body in the library go: cProfile of
+    `windows` windows on the deck, the functions with the most own time, per window."""
+    import cProfile
+    import pstats
+
+    flier, _, advance = b2_library_flier(step, ship=True, tolerance=tolerance, integrator=integrator)
+    profile = cProfile.Profile()
+    start = time.perf_counter()
+    profile.enable()
+    advance(windows)
+    profile.disable()
+    wall = time.perf_counter() - start
+    stats = pstats.Stats(profile)
+    rows = sorted(((v[2], v[3], v[1], k) for k, v in stats.stats.items()), reverse=True)[:14]
+    note(f"  one window of B2's body ({integrator}, tolerance {tolerance:g}): {wall / windows * 1e6:.0f} us of wall "
+         f"(profiled; own time per window, cumulative, calls per window):")
+    for own, cumulative, calls, (path, line, name) in rows:
+        note(f"    {own / windows * 1e6:8.0f} us own {cumulative / windows * 1e6:8.0f} us cum {calls / windows:7.1f} "
+             f"x  {Path(path).name}:{line} {name}")
 
 
 def b2_stability_floor(step: float) -> None:
@@ -852,6 +918,8 @@ def main(argv=None) -> int:
                      f"{a['reached']:g} s; {b['evaluations']:.0f} against {a['evaluations']:.0f} evaluations per s")
             b2_stability_floor(0.01)
             b2_implicit(0.01, seconds=0.1 if args.quick else 1.0)
+            b2_rosenbrock(0.01, seconds=0.1 if args.quick else 1.0, repeat=1 if args.quick else 2)
+            b2_window_profile(0.01, windows=10 if args.quick else 100)
 
         if "B3" in parts:
             if not mujoco_ok:

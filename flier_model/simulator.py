@@ -191,7 +191,8 @@ class Simulator:
                 "events": list(self.events), "impacts": list(self.impacts), "stop_reason": self.stop_reason,
                 "compliant": self.compliant, "bounced": self._bounced,
                 "segment": self._segment.state() if self._segment is not None else None,
-                "obj": self.obj, "reference": self._reference, "horizon": self._horizon, "first_step": self._first_step}
+                "obj": self.obj, "reference": self._reference, "horizon": self._horizon, "first_step": self._first_step,
+                "integrator_memory": dict(self.__dict__.get("integrator_memory", {}))}  # Settings.integrator "auto"
 
     def set_state(self, state: dict) -> None:
         self.t = float(state["t"])
@@ -208,6 +209,7 @@ class Simulator:
         if "obj" in state:
             self.obj, self._reference, self._horizon = state["obj"], state["reference"], state["horizon"]
             self._first_step = state.get("first_step")
+            self.__dict__["integrator_memory"] = dict(state.get("integrator_memory", {}))
         if state.get("segment") is not None:
             self._segment = _Segment.restore(self, state["segment"])
 

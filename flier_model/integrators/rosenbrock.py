@@ -171,7 +171,10 @@ class RosenbrockW(OdeSolver):
                     U[i] = solve(fi + (tb.C[i, :i] @ U[:i]) / h if i else fi)
                 y_new = y + tb.m @ U
                 scale = atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol
-                error_norm = _rms((tb.e @ U) / scale)
+                # [choice] the estimate filtered by (I - h gamma W)^-1 (as Hairer & Wanner's RADAU5,
+                # II IV.8 (8.20)): the embedded method is not L-stable (|R_hat(-inf)| = 0.48), so
+                # unfiltered it reports the stiff modes' transient that the solution damps
+                error_norm = _rms(solve((tb.e @ U) / (h * tb.gamma)) / scale)
                 f_new = self.fun(t_new, y_new) if error_norm < 1 else None
             if error_norm < 1 and np.all(np.isfinite(f_new)):
                 factor = self.MAX_FACTOR if error_norm == 0 else min(self.MAX_FACTOR,

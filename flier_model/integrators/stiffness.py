@@ -146,21 +146,43 @@ def accuracy_steps(fun, t0: float, y0: np.ndarray, f0: np.ndarray, t_bound: floa
     return out
 
 
-def choose(sim, solver_dop853) -> tuple[str, float]:
+def choose(sim, solver_dop853, first_step: float | None) -> tuple[str, float]:
     """"dop853" or "rosenbrock" for a segment starting where `solver_dop853` (just made) starts,
     and the estimate of the fastest rate |lambda| (1/s) it went by.
 
-    Evaluations per simulated second: DOP853 12 / min(h_D, 6.39 / |lambda|), ROS34PW2 4 / h_R,
-    h_D and h_R the steps accuracy alone allows (scipy's heuristic at each method's error order,
-    7 and 2) and |lambda| the fastest rate of W (`ContactPDW.fastest_rate`): where DOP853's step
-    is within its stability bound (h_D |lambda| <= 6.39) and cheaper, DOP853."""
+    DOP853's steps are bounded by h_s = 6.39 / |lambda| (|lambda| the fastest rate of W,
+    `ContactPDW.fastest_rate`); ROS34PW2 costs 4 evaluations a step against DOP853's 12, so it
+    pays where its own (accuracy-bounded) step h_R exceeds h_s / 3. What the rule goes by is
+    measured where it can be: `first_step`, the free step the previous segment reached (a
+    restart for new inputs), is DOP853's or ROS34PW2's according to the kind that ran, kept in
+    the simulator's `integrator_memory` (part of its state) with ROS34PW2's last free step:
+    - after ROS34PW2: ROS34PW2 while h_R > h_s / 3;
+    - after DOP853: ROS34PW2 when DOP853 ran at its stability bound (its step >= 0.8 h_s)
+      unless ROS34PW2's last free step says it would cost more;
+    - with nothing measured (the first segment): scipy's first-step heuristic for each method's
+      error order (7, 2), stiffness ignored, in the same comparison: 12 / min(h_D, h_s)
+      against 4 / h_R evaluations per simulated second.
+    After an event (no free step carried over) the kind that ran goes on."""
     sv = solver_dop853
     t0, y0 = sv.t, sv.y
-    w = ContactPDW(sim._evaluate_y(t0, y0), sim.k, sim.b)
-    rate = w.fastest_rate()
-    h_d, h_r = accuracy_steps(sv.fun, t0, y0, sv.f, sv.t_bound if np.isfinite(sv.t_bound) else t0 + 1.0,
-                              float(sv.rtol), float(np.max(sv.atol)), (7, 2))
-    h_d = min(h_d, DOP853_REAL_STABILITY_BOUND / rate) if rate > 0 else h_d
-    cost_d = EVALUATIONS_PER_STEP["dop853"] / h_d
-    cost_r = EVALUATIONS_PER_STEP["rosenbrock"] / h_r
-    return ("rosenbrock" if cost_r < cost_d else "dop853"), rate
+    rate = ContactPDW(sim._evaluate_y(t0, y0), sim.k, sim.b).fastest_rate()
+    h_s = DOP853_REAL_STABILITY_BOUND / rate if rate > 0 else np.inf
+    memory = dict(sim.__dict__.get("integrator_memory") or {})
+    last, h_r = memory.get("kind"), memory.get("rosenbrock_step")
+    per = EVALUATIONS_PER_STEP
+    if last == "rosenbrock" and first_step is not None:
+        h_r = memory["rosenbrock_step"] = first_step
+    if last is None:
+        h_d, h_r0 = accuracy_steps(sv.fun, t0, y0, sv.f, sv.t_bound if np.isfinite(sv.t_bound) else t0 + 1.0,
+                                   float(sv.rtol), float(np.max(sv.atol)), (7, 2))
+        kind = "rosenbrock" if per["rosenbrock"] / h_r0 < per["dop853"] / min(h_d, h_s) else "dop853"
+    elif first_step is None:
+        kind = last
+    elif last == "rosenbrock":
+        kind = "rosenbrock" if per["rosenbrock"] / first_step < per["dop853"] / h_s else "dop853"
+    else:
+        bound = first_step >= 0.8 * h_s
+        kind = "rosenbrock" if bound and (h_r is None or per["rosenbrock"] / h_r < per["dop853"] / h_s) else "dop853"
+    memory["kind"] = kind
+    sim.__dict__["integrator_memory"] = memory
+    return kind, rate

@@ -179,7 +179,7 @@ def make_solver(sim, t0, y0, t_bound, *, integrator: str | None = None, **option
     if kind == "auto":
         from ..integrators.stiffness import choose
 
-        if choose(sim, dop853)[0] == "rosenbrock":
+        if choose(sim, dop853, options.get("first_step"))[0] == "rosenbrock":
             return _rosenbrock(sim, t0, y0, t_bound, options)
     return dop853
 

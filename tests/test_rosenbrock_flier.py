@@ -1,0 +1,135 @@
+"""ROS34PW2 (Settings.integrator, flier_model/integrators) on the library's bodies: the touch-down
+instant of the paper drop against sqrt(2h/g), the standing humanoid of the ship case (B2's body)
+on still ground and on the deck against DOP853, its W's fastest rate against the right-hand
+side's Jacobian by differences, and a restored state that continues bit for bit."""
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flier_model.integrators.stiffness import ContactPDW
+from flier_model.kernel.stepper import integrator_kind, make_solver
+from flier_model.simulator import Settings, Simulator
+
+ROOT = Path(__file__).resolve().parent.parent
+SHIP_CASE = ROOT / "co_sim" / "cases" / "ship_sea_state_5.toml"
+STEP = 0.01
+
+
+def paper_drop():
+    from flier_model.models.paper_humanoid import DEMO_DROP_HEIGHT
+    from flier_model.scenarios import scenario
+
+    return scenario("paper-drop"), math.sqrt(2 * DEMO_DROP_HEIGHT / 9.81)
+
+
+@pytest.mark.parametrize("integrator", ["rosenbrock", "auto"])
+def test_touch_down_instant_to_1e9_s(integrator):
+    s, exact = paper_drop()
+    sim = Simulator(s.model, s.obj, s.q, s.v, reference=s.reference, settings=Settings(integrator=integrator))
+    sim.advance(exact + 0.002)
+    assert sim.impacts, "no impact"
+    assert abs(sim.impacts[0].t - exact) < 1e-9
+
+
+def ship_flier(integrator: str, ship: bool, tolerance: float = 1e-6):
+    """B2's body (the ship case's parameters) as the library's CoSimFlier on ShipDeck's core (or
+    on still ground), initialised at t = 0 and stepped 0.3 s; returns (flier, step n windows)."""
+    from co_sim.platforms import ShipDeck
+    from flier_model.cosim import CoSimFlier
+    from flier_model.models import paper_humanoid
+    from flier_model.models.paper_humanoid import DEMO_POSTURE, POSTURES
+
+    specs = {Path(f["path"]).stem: f for f in tomllib.loads(SHIP_CASE.read_text())["fmu"]}
+    flier = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE), settings=Settings(integrator=integrator))
+    deck = ShipDeck() if ship else None
+    for core, spec in ((flier, specs["Flier"]), (deck, specs["ShipDeck"])):
+        for name, value in (spec["parameters"].items() if core is not None else ()):
+            values = POSTURES[value] if isinstance(value, str) else value  # a family, as the master writes it out
+            pairs = [(f"{name}[{i + 1}]", x) for i, x in enumerate(values)] if np.ndim(values) else [(name, value)]
+            for scalar, x in pairs:
+                assert core.set(scalar, x), core.refusal
+    assert deck is None or not deck.initialize(0.0)
+
+    def feed(t):
+        for name, value in (deck.signals(t).items() if deck is not None else ()):
+            flier.set(name, value)
+
+    feed(0.0)
+    assert not flier.set_tolerance(tolerance) and not flier.initialize(0.0), flier.problems
+
+    def advance(n):
+        for _ in range(n):
+            t = flier.sim.t
+            if deck is not None:
+                deck.step(t, STEP)
+            flier.step(t, STEP)
+            feed(t + STEP)
+
+    advance(30)
+    return flier, advance
+
+
+@pytest.mark.parametrize("ship", [False, True], ids=["still-ground", "ship-deck"])
+def test_standing_pose_as_dop853s_within_the_tolerance(ship):
+    poses = {}
+    for integrator in ("dop853", "rosenbrock"):
+        flier, advance = ship_flier(integrator, ship)
+        advance(20)
+        sim = flier.sim
+        assert sim.stop_reason is None and all(c is not None for c in sim.contacts)
+        poses[integrator] = np.concatenate([sim.q[:3], sim.q[7:]])
+    # both within tolerance 1e-6 of the exact trajectory: their difference is of that order
+    assert np.max(np.abs(poses["rosenbrock"] - poses["dop853"])) < 1e-5
+
+
+def test_w_holds_the_fastest_eigenvalue_of_the_standing_body():
+    flier, _ = ship_flier("dop853", ship=False)
+    sim = flier.sim
+    y, t = np.concatenate([sim.q, sim.v]), sim.t
+    eps = 1e-7
+    J = np.column_stack([(sim._rhs(t, y + eps * e) - sim._rhs(t, y - eps * e)) / (2 * eps) for e in np.eye(y.size)])
+    fastest = np.max(np.abs(np.linalg.eigvals(J)))
+    w = ContactPDW(sim._evaluate_y(t, y), sim.k, sim.b)
+    assert fastest > 1000  # stiff: DOP853 is bounded to h <= 6.39 / |lambda| < 6.4 ms
+    assert abs(np.max(np.abs(np.linalg.eigvals(w.matrix()))) - fastest) < 0.05 * fastest
+    assert abs(w.fastest_rate() - fastest) < 0.25 * fastest
+
+
+def test_auto_takes_rosenbrock_on_the_deck_at_1e6_and_dop853_at_the_default_tolerance():
+    """B2's body on the deck: DOP853 runs at its stability bound, so "auto" takes ROS34PW2 at
+    tolerance 1e-6 (its free step, about 3.6 ms, beyond a third of DOP853's bound, 2.3 ms)
+    and DOP853 at 1e-10 (ROS34PW2's free step there about 0.1 ms)."""
+    for tolerance, want in ((1e-6, "rosenbrock"), (1e-10, "dop853")):
+        flier, advance = ship_flier("auto", ship=True, tolerance=tolerance)
+        advance(3)
+        assert integrator_kind(flier.sim._segment.solver) == want, tolerance
+
+
+def test_auto_keeps_dop853_in_the_paper_drops_soft_flight():
+    s, _ = paper_drop()  # Table 3's soft gains, in flight
+    sim = Simulator(s.model, s.obj, s.q, s.v, reference=s.reference, settings=Settings(integrator="auto"))
+    assert integrator_kind(make_solver(sim, 0.0, np.concatenate([s.q, s.v]), 1.0, rtol=1e-10, atol=1e-11)) == "dop853"
+
+
+@pytest.mark.parametrize("integrator", ["rosenbrock", "auto"])
+def test_restored_state_continues_bit_for_bit(integrator):
+    s, _ = paper_drop()
+    sim = Simulator(s.model, s.obj, s.q, s.v, reference=s.reference, settings=Settings(integrator=integrator,
+                                                                                   rtol=1e-6, atol=1e-7))
+    sim.advance(0.1)
+    state = sim.get_state()
+    sim.advance(0.4)  # across the impact and into contact
+    first = (sim.t, sim.q.copy(), sim.v.copy(), [e.describe() for e in sim.events])
+    sim.set_state(state)
+    sim.advance(0.4)
+    again = (sim.t, sim.q.copy(), sim.v.copy(), [e.describe() for e in sim.events])
+    assert first[0] == again[0] and first[3] == again[3]
+    assert np.array_equal(first[1], again[1]) and np.array_equal(first[2], again[2])
+
+
+def test_unknown_integrator_is_refused_with_the_choices():
+    with pytest.raises(ValueError, match="give one of dop853, rosenbrock, auto"):
+        Settings(integrator="euler")
