@@ -42,7 +42,7 @@ from .dynamics import (
 )
 from .friction import Friction, StickSlip, rows_in_mode
 from .kernel import kernel_evaluate
-from .kernel.stepper import INTEGRATORS, integrator_kind, make_solver
+from .kernel.stepper import INTEGRATORS, continue_solver, integrator_kind, make_solver
 from .model import CORNER_NAMES, EDGE_NAMES, FlierModel
 from .objects import ContactObject, SupportRegion, rpy_to_matrix
 from .soft_contact import SoftContact
@@ -846,7 +846,7 @@ class _Segment:
     def step(self) -> None:
         sv = self.solver
         if sv.status == "finished":  # reached its bound with the inputs held: go on
-            sv.t_bound, sv.status = np.inf, "running"
+            sv = self.solver = continue_solver(self.sim, sv, self.free_step)
         free = sv.t + sv.h_abs < sv.t_bound  # a step its bound does not cut short
         message = sv.step()
         if sv.status == "failed":

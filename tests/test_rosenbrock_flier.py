@@ -75,7 +75,7 @@ def ship_flier(integrator: str, ship: bool, tolerance: float = 1e-6):
 @pytest.mark.parametrize("ship", [False, True], ids=["still-ground", "ship-deck"])
 def test_standing_pose_as_dop853s_within_the_tolerance(ship):
     poses = {}
-    for integrator in ("dop853", "rosenbrock"):
+    for integrator in ("dop853", "rosenbrock", "auto"):
         flier, advance = ship_flier(integrator, ship)
         advance(20)
         sim = flier.sim
@@ -83,6 +83,7 @@ def test_standing_pose_as_dop853s_within_the_tolerance(ship):
         poses[integrator] = np.concatenate([sim.q[:3], sim.q[7:]])
     # both within tolerance 1e-6 of the exact trajectory: their difference is of that order
     assert np.max(np.abs(poses["rosenbrock"] - poses["dop853"])) < 1e-5
+    assert np.max(np.abs(poses["auto"] - poses["dop853"])) < 1e-5
 
 
 def test_w_holds_the_fastest_eigenvalue_of_the_standing_body():
@@ -98,14 +99,16 @@ def test_w_holds_the_fastest_eigenvalue_of_the_standing_body():
     assert abs(w.fastest_rate() - fastest) < 0.25 * fastest
 
 
-def test_auto_takes_rosenbrock_on_the_deck_at_1e6_and_dop853_at_the_default_tolerance():
-    """B2's body on the deck: DOP853 runs at its stability bound, so "auto" takes ROS34PW2 at
-    tolerance 1e-6 (its free step, about 3.6 ms, beyond a third of DOP853's bound, 2.3 ms)
-    and DOP853 at 1e-10 (ROS34PW2's free step there about 0.1 ms)."""
+def test_auto_takes_rosenbrock_standing_at_1e6_and_dop853_at_the_default_tolerance():
+    """B2's body on still ground (one segment: the inputs are held): DOP853 runs at its
+    stability bound, "auto" tries ROS34PW2 after AUTO_SPAN and keeps it at tolerance 1e-6
+    (its free step about 17 ms, far beyond DOP853's bound of 2.3 ms), and goes back to DOP853
+    at 1e-10 (ROS34PW2's free step there about 0.2 ms)."""
     for tolerance, want in ((1e-6, "rosenbrock"), (1e-10, "dop853")):
-        flier, advance = ship_flier("auto", ship=True, tolerance=tolerance)
-        advance(3)
+        flier, advance = ship_flier("auto", ship=False, tolerance=tolerance)
+        advance(5)
         assert integrator_kind(flier.sim._segment.solver) == want, tolerance
+        assert flier.sim.__dict__["integrator_memory"]["rosenbrock_step"] > 0
 
 
 def test_auto_keeps_dop853_in_the_paper_drops_soft_flight():

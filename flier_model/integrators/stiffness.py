@@ -26,7 +26,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg import cho_factor, cho_solve, lu_factor, lu_solve
 
-__all__ = ["ContactPDW", "DOP853_REAL_STABILITY_BOUND", "choose", "contact_pd_w"]
+__all__ = ["AUTO_SPAN", "ContactPDW", "DOP853_REAL_STABILITY_BOUND", "choose", "contact_pd_w"]
 
 # h |lambda| <= 6.39 on the negative real axis for DOP853's stability function (scipy's tableau;
 # benchmarks/bench.py computes it: dop853_real_stability_bound).
@@ -125,59 +125,44 @@ def contact_pd_w(sim):
     return jacobian
 
 
-def accuracy_steps(fun, t0: float, y0: np.ndarray, f0: np.ndarray, t_bound: float, rtol: float, atol: float,
-                   orders) -> list[float]:
-    """scipy's first-step heuristic (Hairer, Norsett & Wanner I, II.4) for several orders from
-    one further evaluation: the step each order's accuracy alone allows (stiffness ignored)."""
-    scale = atol + np.abs(y0) * rtol
-    d0, d1 = (float(np.linalg.norm(x / scale) / np.sqrt(x.size)) for x in (y0, f0))
-    h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
-    interval = abs(t_bound - t0)
-    h0 = min(h0, interval)
-    f1 = fun(t0 + h0, y0 + h0 * f0)
-    d2 = float(np.linalg.norm((f1 - f0) / scale) / np.sqrt(y0.size)) / h0
-    out = []
-    for order in orders:
-        if d1 <= 1e-15 and d2 <= 1e-15:
-            h1 = max(1e-6, h0 * 1e-3)
-        else:
-            h1 = (0.01 / max(d1, d2)) ** (1 / (order + 1))
-        out.append(min(100 * h0, h1, interval))
-    return out
+AUTO_SPAN = 0.05  # s: with held inputs, "auto" decides again after this much of one integrator
+# [choice, measured] A ROS34PW2 evaluation (Python: the evaluation's Python side, W, the solves)
+# costs about 5 of the compiled DOP853 stepper's (benchmarks/bench.py, B2's body: 1.6 ms against
+# 0.29 ms per evaluation on the deck at tolerance 1e-6): the rule weighs evaluations by it.
+ROSENBROCK_EVALUATION_COST = 5.0
 
 
-def choose(sim, solver_dop853, first_step: float | None) -> tuple[str, float]:
-    """"dop853" or "rosenbrock" for a segment starting where `solver_dop853` (just made) starts,
-    and the estimate of the fastest rate |lambda| (1/s) it went by.
+def choose(sim, solver, first_step: float | None) -> tuple[str, float]:
+    """"dop853" or "rosenbrock" for the integration from where `solver` (just made, or just
+    run to the end of its span) is, and the estimate of the fastest rate |lambda| (1/s) it went by.
 
     DOP853's steps are bounded by h_s = 6.39 / |lambda| (|lambda| the fastest rate of W,
-    `ContactPDW.fastest_rate`); ROS34PW2 costs 4 evaluations a step against DOP853's 12, so it
-    pays where its own (accuracy-bounded) step h_R exceeds h_s / 3. What the rule goes by is
-    measured where it can be: `first_step`, the free step the previous segment reached (a
-    restart for new inputs), is DOP853's or ROS34PW2's according to the kind that ran, kept in
-    the simulator's `integrator_memory` (part of its state) with ROS34PW2's last free step:
-    - after ROS34PW2: ROS34PW2 while h_R > h_s / 3;
-    - after DOP853: ROS34PW2 when DOP853 ran at its stability bound (its step >= 0.8 h_s)
-      unless ROS34PW2's last free step says it would cost more;
-    - with nothing measured (the first segment): scipy's first-step heuristic for each method's
-      error order (7, 2), stiffness ignored, in the same comparison: 12 / min(h_D, h_s)
-      against 4 / h_R evaluations per simulated second.
-    After an event (no free step carried over) the kind that ran goes on."""
-    sv = solver_dop853
-    t0, y0 = sv.t, sv.y
+    `ContactPDW.fastest_rate`); ROS34PW2 costs 4 evaluations a step against DOP853's 12, each
+    ROSENBROCK_EVALUATION_COST of the compiled DOP853's where DOP853's steps are compiled, so it
+    pays where its own (accuracy-bounded) step h_R exceeds h_s / 3 (h_s * 5 / 3 against the
+    compiled DOP853). The rule goes by steps
+    measured on the run: `first_step`, the free step the integration before reached, is
+    DOP853's or ROS34PW2's according to the kind that ran, kept in the simulator's
+    `integrator_memory` (part of its state) with ROS34PW2's last free step:
+    - after ROS34PW2: ROS34PW2 while it is the cheaper by h_R;
+    - after DOP853: ROS34PW2 when DOP853 ran at its stability bound (its step >= 0.8 h_s),
+      unless ROS34PW2's last free step says it costs more;
+    - with nothing measured (the first integration), and after an event (no free step carried
+      over): DOP853 first, the kind that ran after an event.
+    With held inputs an integration runs AUTO_SPAN at most before the rule is asked again
+    (`continue_solver`), so a long segment takes the cheaper method too."""
+    t0, y0 = solver.t, solver.y
     rate = ContactPDW(sim._evaluate_y(t0, y0), sim.k, sim.b).fastest_rate()
     h_s = DOP853_REAL_STABILITY_BOUND / rate if rate > 0 else np.inf
     memory = dict(sim.__dict__.get("integrator_memory") or {})
     last, h_r = memory.get("kind"), memory.get("rosenbrock_step")
-    per = EVALUATIONS_PER_STEP
+    compiled = getattr(solver, "_stepper", None) is not None  # DOP853's steps in C++ (KernelDOP853)
+    per = {"dop853": EVALUATIONS_PER_STEP["dop853"],
+           "rosenbrock": EVALUATIONS_PER_STEP["rosenbrock"] * (ROSENBROCK_EVALUATION_COST if compiled else 1.0)}
     if last == "rosenbrock" and first_step is not None:
         h_r = memory["rosenbrock_step"] = first_step
-    if last is None:
-        h_d, h_r0 = accuracy_steps(sv.fun, t0, y0, sv.f, sv.t_bound if np.isfinite(sv.t_bound) else t0 + 1.0,
-                                   float(sv.rtol), float(np.max(sv.atol)), (7, 2))
-        kind = "rosenbrock" if per["rosenbrock"] / h_r0 < per["dop853"] / min(h_d, h_s) else "dop853"
-    elif first_step is None:
-        kind = last
+    if first_step is None:
+        kind = last or "dop853"
     elif last == "rosenbrock":
         kind = "rosenbrock" if per["rosenbrock"] / first_step < per["dop853"] / h_s else "dop853"
     else:

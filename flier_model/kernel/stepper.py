@@ -26,7 +26,7 @@ from scipy.integrate._ivp.rk import Dop853DenseOutput
 from ..objects import ObjectKinematics, SecondOrderHold
 from . import KernelEvaluation, NativeKernel, prepared_inputs
 
-__all__ = ["INTEGRATORS", "KernelDOP853", "integrator_kind", "make_solver"]
+__all__ = ["INTEGRATORS", "KernelDOP853", "continue_solver", "integrator_kind", "make_solver"]
 
 _COEFFS = np.concatenate([DOP853.A.reshape(-1), DOP853.B, DOP853.C, DOP853.E3, DOP853.E5,
                           DOP853.A_EXTRA.reshape(-1), DOP853.C_EXTRA]).astype(float)
@@ -168,24 +168,42 @@ def integrator_kind(solver) -> str:
 def make_solver(sim, t0, y0, t_bound, *, integrator: str | None = None, **options):
     """The segment's integrator (`integrator`, else Settings.integrator): DOP853 (KernelDOP853:
     the kernel's steps where they apply, else scipy's), ROS34PW2 with the W of the PD gains
-    projected on the contacts (flier_model/integrators), or "auto": the one `choose` picks."""
+    projected on the contacts (flier_model/integrators), or "auto": the one `choose` picks,
+    bounded to AUTO_SPAN (see continue_solver)."""
     kind = integrator or getattr(sim.settings, "integrator", "dop853")
-    if kind == "rosenbrock":
-        return _rosenbrock(sim, t0, y0, t_bound, options)
-    if getattr(sim.settings, "kernel", "auto") == "python":
-        dop853 = DOP853(sim._rhs, t0, y0, t_bound, **options)
-    else:
-        dop853 = KernelDOP853(sim, t0, y0, t_bound, **options)  # its first evaluation (scipy's) loads the kernel
     if kind == "auto":
-        from ..integrators.stiffness import choose
+        from ..integrators.stiffness import AUTO_SPAN, choose
 
-        if choose(sim, dop853, options.get("first_step"))[0] == "rosenbrock":
-            return _rosenbrock(sim, t0, y0, t_bound, options)
-    return dop853
+        t_bound = min(t_bound, t0 + AUTO_SPAN)
+        measured = options.get("first_step")
+        if measured is not None:
+            options = {**options, "first_step": min(measured, t_bound - t0)}
+        probe = _dop853(sim, t0, y0, t_bound, options)
+        if choose(sim, probe, measured)[0] == "dop853":
+            return probe
+        kind = "rosenbrock"
+    if kind == "rosenbrock":
+        from ..integrators import RosenbrockW
+        from ..integrators.stiffness import contact_pd_w
+
+        return RosenbrockW(sim._rhs, t0, y0, t_bound, jacobian=contact_pd_w(sim), **options)
+    return _dop853(sim, t0, y0, t_bound, options)
 
 
-def _rosenbrock(sim, t0, y0, t_bound, options):
-    from ..integrators import RosenbrockW
-    from ..integrators.stiffness import contact_pd_w
+def _dop853(sim, t0, y0, t_bound, options):
+    if getattr(sim.settings, "kernel", "auto") == "python":
+        return DOP853(sim._rhs, t0, y0, t_bound, **options)
+    return KernelDOP853(sim, t0, y0, t_bound, **options)  # its first evaluation (scipy's) loads the kernel
 
-    return RosenbrockW(sim._rhs, t0, y0, t_bound, jacobian=contact_pd_w(sim), **options)
+
+def continue_solver(sim, solver, free_step: float | None):
+    """The integrator that goes on where `solver` reached its bound with the inputs held: the
+    same one, unbounded; in "auto" the one `choose` picks from the step it reached, for the
+    next AUTO_SPAN (a new one from (t, y) with that first step if the kind changes)."""
+    if getattr(sim.settings, "integrator", "dop853") != "auto":
+        solver.t_bound, solver.status = np.inf, "running"
+        return solver
+    options = dict(rtol=solver.rtol, atol=solver.atol, max_step=solver.max_step)
+    if free_step:
+        options["first_step"] = free_step
+    return make_solver(sim, solver.t, solver.y, np.inf, **options)
