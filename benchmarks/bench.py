@@ -573,23 +573,34 @@ def b2_rosenbrock(step: float, seconds: float = 1.0, repeat: int = 1) -> None:
     for ship in (True, False):
         for tolerance in (None, B2_LOOSE_TOLERANCE):
             runs: dict[str, list] = {}
+            # ROS34PW2 alone at the default tolerance: its order-3 steps there cost about 15 times
+            # DOP853's wall, so it runs a tenth of the span (its pose then against DOP853's there)
+            span = {kind: seconds / 10 if kind == "rosenbrock" and tolerance is None else seconds
+                    for kind in ("dop853", "rosenbrock", "auto")}
             for _ in range(repeat):
                 for kind in ("dop853", "rosenbrock", "auto"):
                     flier, _, advance = b2_library_flier(step, ship=ship, tolerance=tolerance, integrator=kind)
                     with counted_evaluations() as count:
                         start = time.perf_counter()
-                        advance(round(seconds / step))
+                        advance(round(span[kind] / step))
                         wall = time.perf_counter() - start
                     pose = np.concatenate([flier.sim.q[:3], flier.sim.q[7:]])
+                    if kind == "dop853" and span["rosenbrock"] < seconds:
+                        flier, _, advance = b2_library_flier(step, ship=ship, tolerance=tolerance)
+                        advance(round(span["rosenbrock"] / step))
+                        runs["dop853 short"] = np.concatenate([flier.sim.q[:3], flier.sim.q[7:]])
                     best = runs.get(kind)
-                    runs[kind] = [min(wall, best[0]) if best else wall, count[0], pose, len(flier.sim.events)]
+                    runs[kind] = [min(wall, best[0]) if best else wall, count[0] / span[kind], pose,
+                                  len(flier.sim.events)]
             base = runs["dop853"]
             where = "deck SS5" if ship else "still ground"
-            for kind, (wall, evaluations, pose, events) in runs.items():
+            for kind in ("dop853", "rosenbrock", "auto"):
+                wall, per_s, pose, events = runs[kind]
+                ref = runs["dop853 short"] if span[kind] < seconds else base[2]
                 note(f"    {where:12s} tol {'1e-10' if tolerance is None else format(tolerance, 'g'):5s} {kind:10s} "
-                     f"{evaluations / seconds:7.0f} ev/s ({base[1] / evaluations:5.2f}x)  wall {wall / seconds:6.3f} s/s "
-                     f"({base[0] / wall:5.2f}x)  pose {np.max(np.abs(pose - base[2])):.1e} from DOP853's, "
-                     f"{events} events")
+                     f"{per_s:7.0f} ev/s ({base[1] / per_s:5.2f}x)  wall {wall / span[kind]:6.3f} s/s "
+                     f"({base[0] / seconds / (wall / span[kind]):5.2f}x)  pose {np.max(np.abs(pose - ref)):.1e} from "
+                     f"DOP853's, {events} events" + (f" ({span[kind]:g} s)" if span[kind] < seconds else ""))
 
 
 def b2_window_profile(step: float, windows: int = 100, integrator: str = "rosenbrock",

@@ -107,7 +107,7 @@ class HermiteDenseOutput(DenseOutput):
 
 
 def _rms(x: np.ndarray) -> float:
-    return float(np.linalg.norm(x) / x.size ** 0.5)
+    return float(np.sqrt(np.dot(x, x) / x.size))
 
 
 class RosenbrockW(OdeSolver):

@@ -23,8 +23,7 @@ by stability, else ROS34PW2, by the evaluations per simulated second each would 
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
-from scipy.linalg import cho_factor, cho_solve, lu_factor, lu_solve
+from scipy.linalg.lapack import dgetrf, dgetrs  # LAPACK directly: scipy.linalg's checks cost more than the solve
 
 __all__ = ["AUTO_SPAN", "ContactPDW", "DOP853_REAL_STABILITY_BOUND", "choose", "contact_pd_w"]
 
@@ -38,30 +37,31 @@ def configuration_rate_matrix(q: np.ndarray, nv: int) -> tuple[np.ndarray, np.nd
     """G(q) (dq/dt = G v: base position rate R v_lin, quaternion rate 0.5 quat * (w, 0), joint
     rates) and its left inverse G+ (for a unit quaternion: R^T, 4 G_quat^T, I)."""
     x, y, z, w = q[3:7]
-    R = pin.Quaternion(w, x, y, z).toRotationMatrix()
-    u_cross = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    G_quat = 0.5 * np.vstack([w * np.eye(3) + u_cross, -np.array([[x, y, z]])])
+    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    G_quat = 0.5 * np.array([[w, -z, y], [z, w, -x], [-y, x, w], [-x, -y, -z]])
     nq = nv + 1
     G = np.zeros((nq, nv))
     G[:3, :3] = R
     G[3:7, 3:6] = G_quat
-    G[7:, 6:] = np.eye(nv - 6)
     G_plus = np.zeros((nv, nq))
     G_plus[:3, :3] = R.T
     G_plus[3:6, 3:7] = 4.0 * G_quat.T
-    G_plus[6:, 7:] = np.eye(nv - 6)
+    joints = np.arange(6, nv)
+    G[joints + 1, joints] = 1.0
+    G_plus[joints, joints + 1] = 1.0
     return G, G_plus
 
 
 def projected_inverse_inertia(ev) -> np.ndarray:
     """P = M^-1 - M^-1 G_c^T (J_c M^-1 G_c^T)^-1 J_c M^-1 on the evaluation's active contact rows."""
-    H = np.asarray(ev.H)
-    M_inv = cho_solve(cho_factor(H), np.eye(len(H)))
+    M_inv = np.linalg.inv(np.asarray(ev.H))
     rows = [r for r in ev.rows if r is not None]
     if not rows:
         return M_inv
-    J = np.vstack([r.J for r in rows])
-    G = np.vstack([r.G for r in rows])
+    J = np.vstack([r.J for r in rows]) if len(rows) > 1 else rows[0].J
+    G = np.vstack([r.G for r in rows]) if len(rows) > 1 else rows[0].G
     X = M_inv @ G.T
     try:
         return M_inv - X @ np.linalg.solve(J @ X, J @ M_inv)
@@ -85,16 +85,24 @@ class ContactPDW:
         self.P_joints = self.P[:, 6:]
 
     def solver(self, c: float):
-        E = c * np.eye(self.nv)
-        E[:, 6:] += self.P_joints * (self.b + self.k / c)
-        lu = lu_factor(E, check_finite=False)
+        nv = self.nv
+        E = np.zeros((nv, nv))
+        E[:, 6:] = self.P_joints * (self.b + self.k / c)
+        E.flat[::nv + 1] += c
+        lu, piv, info = dgetrf(E)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"c I - W is singular (c = {c:g})")
         PK = self.P_joints * (self.k / c)
-        G, nv = self.G, self.nv
+        G = self.G
+        out = np.empty(2 * nv + 1)
 
         def solve(r: np.ndarray) -> np.ndarray:
-            r1, r2 = r[:nv + 1], r[nv + 1:]
-            z = lu_solve(lu, r2 - PK @ r1[7:], check_finite=False)
-            return np.concatenate([(r1 + G @ z) / c, z])
+            r1 = r[:nv + 1]
+            z = dgetrs(lu, piv, r[nv + 1:] - PK @ r1[7:])[0]
+            x = out.copy()
+            x[:nv + 1] = (r1 + G @ z) / c
+            x[nv + 1:] = z
+            return x
         return solve
 
     def matrix(self) -> np.ndarray:
