@@ -495,7 +495,7 @@ def b2_library_flier(step: float, ship: bool, tolerance: float | None = None, in
     steps both n times)."""
     from flier_model.simulator import Settings
     from co_sim.master import load_case
-    from co_sim.platforms import ShipDeck
+    from flier_model.platforms import ShipDeck
     from flier_model.cosim import CoSimFlier
     from flier_model.models import paper_humanoid
     from flier_model.models.paper_humanoid import DEMO_POSTURE
