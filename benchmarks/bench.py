@@ -562,45 +562,46 @@ def b2_implicit(step: float, seconds: float = 1.0, tolerance: float = B2_LOOSE_T
              f"final pose {np.max(np.abs(pose - base)):.1e} from DOP853's")
 
 
-def b2_rosenbrock(step: float, seconds: float = 1.0, repeat: int = 1) -> None:
+def b2_rosenbrock(step: float, seconds: float = 1.0, repeat: int = 1, quick: bool = False) -> None:
     """B2's body in the library (as b2_implicit) with Settings.integrator dop853, rosenbrock
     (ROS34PW2, flier_model/integrators) and auto, on the deck and on still ground, at the
-    default tolerance and at B2_LOOSE_TOLERANCE: evaluations and wall per simulated second
-    (best of `repeat`, interleaved), the ratios to DOP853's, and the final pose's difference
-    from DOP853's; and where the wall of one 10 ms window goes (cProfile of one run, by function)."""
+    default tolerance and at B2_LOOSE_TOLERANCE (quick: the deck at the latter only): evaluations
+    and wall per simulated second (best of `repeat`, interleaved), the ratios to DOP853's, and
+    the final pose's difference from DOP853's."""
     note(f"  B2's body in the library, {seconds:g} s, Settings.integrator (evaluations, wall per simulated s; "
          f"ratio = DOP853 / this; best of {repeat}):")
-    for ship in (True, False):
-        for tolerance in (None, B2_LOOSE_TOLERANCE):
-            runs: dict[str, list] = {}
-            # ROS34PW2 alone at the default tolerance: its order-3 steps there cost about 15 times
-            # DOP853's wall, so it runs a tenth of the span (its pose then against DOP853's there)
-            span = {kind: seconds / 10 if kind == "rosenbrock" and tolerance is None else seconds
-                    for kind in ("dop853", "rosenbrock", "auto")}
-            for _ in range(repeat):
-                for kind in ("dop853", "rosenbrock", "auto"):
-                    flier, _, advance = b2_library_flier(step, ship=ship, tolerance=tolerance, integrator=kind)
-                    with counted_evaluations() as count:
-                        start = time.perf_counter()
-                        advance(round(span[kind] / step))
-                        wall = time.perf_counter() - start
-                    pose = np.concatenate([flier.sim.q[:3], flier.sim.q[7:]])
-                    if kind == "dop853" and span["rosenbrock"] < seconds:
-                        flier, _, advance = b2_library_flier(step, ship=ship, tolerance=tolerance)
-                        advance(round(span["rosenbrock"] / step))
-                        runs["dop853 short"] = np.concatenate([flier.sim.q[:3], flier.sim.q[7:]])
-                    best = runs.get(kind)
-                    runs[kind] = [min(wall, best[0]) if best else wall, count[0] / span[kind], pose,
-                                  len(flier.sim.events)]
-            base = runs["dop853"]
-            where = "deck SS5" if ship else "still ground"
+    cases = [(True, B2_LOOSE_TOLERANCE)] if quick else [(ship, tolerance) for ship in (True, False)
+                                                         for tolerance in (None, B2_LOOSE_TOLERANCE)]
+    for ship, tolerance in cases:
+        runs: dict[str, list] = {}
+        # ROS34PW2 alone at the default tolerance: its order-3 steps there cost about 15 times
+        # DOP853's wall, so it runs a tenth of the span (its pose then against DOP853's there)
+        span = {kind: seconds / 10 if kind == "rosenbrock" and tolerance is None else seconds
+                for kind in ("dop853", "rosenbrock", "auto")}
+        for _ in range(repeat):
             for kind in ("dop853", "rosenbrock", "auto"):
-                wall, per_s, pose, events = runs[kind]
-                ref = runs["dop853 short"] if span[kind] < seconds else base[2]
-                note(f"    {where:12s} tol {'1e-10' if tolerance is None else format(tolerance, 'g'):5s} {kind:10s} "
-                     f"{per_s:7.0f} ev/s ({base[1] / per_s:5.2f}x)  wall {wall / span[kind]:6.3f} s/s "
-                     f"({base[0] / seconds / (wall / span[kind]):5.2f}x)  pose {np.max(np.abs(pose - ref)):.1e} from "
-                     f"DOP853's, {events} events" + (f" ({span[kind]:g} s)" if span[kind] < seconds else ""))
+                flier, _, advance = b2_library_flier(step, ship=ship, tolerance=tolerance, integrator=kind)
+                with counted_evaluations() as count:
+                    start = time.perf_counter()
+                    advance(round(span[kind] / step))
+                    wall = time.perf_counter() - start
+                pose = np.concatenate([flier.sim.q[:3], flier.sim.q[7:]])
+                events = len(flier.sim.events)
+                if kind == "dop853" and span["rosenbrock"] < seconds:
+                    flier, _, advance = b2_library_flier(step, ship=ship, tolerance=tolerance)
+                    advance(round(span["rosenbrock"] / step))
+                    runs["dop853 short"] = np.concatenate([flier.sim.q[:3], flier.sim.q[7:]])
+                best = runs.get(kind)
+                runs[kind] = [min(wall, best[0]) if best else wall, count[0] / span[kind], pose, events]
+        base = runs["dop853"]
+        where = "deck SS5" if ship else "still ground"
+        for kind in ("dop853", "rosenbrock", "auto"):
+            wall, per_s, pose, events = runs[kind]
+            ref = runs["dop853 short"] if span[kind] < seconds else base[2]
+            note(f"    {where:12s} tol {'1e-10' if tolerance is None else format(tolerance, 'g'):5s} {kind:10s} "
+                 f"{per_s:7.0f} ev/s ({base[1] / per_s:5.2f}x)  wall {wall / span[kind]:6.3f} s/s "
+                 f"({base[0] / seconds / (wall / span[kind]):5.2f}x)  pose {np.max(np.abs(pose - ref)):.1e} from "
+                 f"DOP853's, {events} events" + (f" ({span[kind]:g} s)" if span[kind] < seconds else ""))
 
 
 def b2_window_profile(step: float, windows: int = 100, integrator: str = "rosenbrock",
@@ -929,8 +930,10 @@ def main(argv=None) -> int:
                      f"{a['reached']:g} s; {b['evaluations']:.0f} against {a['evaluations']:.0f} evaluations per s")
             b2_stability_floor(0.01)
             b2_implicit(0.01, seconds=0.1 if args.quick else 1.0)
-            b2_rosenbrock(0.01, seconds=0.1 if args.quick else 1.0, repeat=1 if args.quick else 2)
-            b2_window_profile(0.01, windows=10 if args.quick else 100)
+            b2_rosenbrock(0.01, seconds=0.05 if args.quick else 1.0, repeat=1 if args.quick else 2, quick=args.quick)
+            if not args.quick:
+                for kind in ("dop853", "rosenbrock"):
+                    b2_window_profile(0.01, windows=100, integrator=kind)
 
         if "B3" in parts:
             if not mujoco_ok:

@@ -37,7 +37,7 @@ def test_touch_down_instant_to_1e9_s(integrator):
 def ship_flier(integrator: str, ship: bool, tolerance: float = 1e-6):
     """B2's body (the ship case's parameters) as the library's CoSimFlier on ShipDeck's core (or
     on still ground), initialised at t = 0 and stepped 0.3 s; returns (flier, step n windows)."""
-    from co_sim.platforms import ShipDeck
+    from flier_model.platforms import ShipDeck
     from flier_model.cosim import CoSimFlier
     from flier_model.models import paper_humanoid
     from flier_model.models.paper_humanoid import DEMO_POSTURE, POSTURES
