@@ -69,7 +69,7 @@ class Settings:
     stepper: str = "auto"           # "auto": the kernel takes the integrator's steps where it applies
     #                                 (kernel/stepper.py); "python": scipy's DOP853 steps them
     integrator: str = "dop853"      # "dop853"; "rosenbrock": ROS34PW2 (flier_model/integrators); "auto":
-    #                                 per segment, the one that needs fewer evaluations (docs/integrators.md)
+    #                                 per segment, the one that costs less by the steps measured (docs/integrators.md)
 
     def __post_init__(self):
         if self.integrator not in INTEGRATORS:
@@ -876,8 +876,8 @@ class _Segment:
         sv = self.solver
         out = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k in self.SOLVER_STATE
                for v in [getattr(sv, k)]}
-        return {"solver": out, "integrator": integrator_kind(sv), "tags": list(self.tags), "g": list(self.g), "dense": self.dense, "hit": self.hit,
-                "crawl": self.crawl, "free_step": self.free_step}
+        return {"solver": out, "integrator": integrator_kind(sv), "tags": list(self.tags), "g": list(self.g),
+                "dense": self.dense, "hit": self.hit, "crawl": self.crawl, "free_step": self.free_step}
 
     @classmethod
     def restore(cls, sim: Simulator, state: dict) -> "_Segment":
