@@ -135,8 +135,8 @@ def contact_pd_w(sim):
 
 AUTO_SPAN = 0.05  # s: with held inputs, "auto" decides again after this much of one integrator
 # [choice, measured] A ROS34PW2 evaluation (Python: the evaluation's Python side, W, the solves)
-# costs about 5 of the compiled DOP853 stepper's (benchmarks/bench.py, B2's body: 1.6 ms against
-# 0.29 ms per evaluation on the deck at tolerance 1e-6): the rule weighs evaluations by it.
+# costs about 5 of the compiled DOP853 stepper's (benchmarks/bench.py, B2's body: 1.45 ms against
+# 0.31 ms per evaluation on the deck at tolerance 1e-6): the rule weighs evaluations by it.
 ROSENBROCK_EVALUATION_COST = 5.0
 
 
