@@ -136,3 +136,37 @@ def test_restored_state_continues_bit_for_bit(integrator):
 def test_unknown_integrator_is_refused_with_the_choices():
     with pytest.raises(ValueError, match="give one of dop853, rosenbrock, auto"):
         Settings(integrator="euler")
+
+
+def resting_on_spheres():
+    """The paper humanoid standing in its stand posture on compliant soles (their corner
+    spheres carry it), settled for 0.3 s."""
+    from flier_model.models import paper_humanoid
+    from flier_model.models.paper_humanoid import STAND_POSTURE
+    from flier_model.objects import ContactObject
+    from flier_model.simulator import place_on_object
+    from flier_model.soft_contact import SoftContact
+
+    model = paper_humanoid(q_reference=STAND_POSTURE)
+    obj = ContactObject.ground()
+    q, v = place_on_object(model, obj, height=0.0)
+    sim = Simulator(model, obj, q, v, soft=SoftContact.of_model(model), compliant_soles=frozenset({0, 1}),
+                    settings=Settings(rtol=1e-6, atol=1e-7))
+    sim.advance(0.3)
+    return sim
+
+
+def test_w_holds_the_spheres_stiffness_of_a_body_resting_on_them():
+    from flier_model.integrators.stiffness import contact_pd_w
+
+    sim = resting_on_spheres()
+    y, t = np.concatenate([sim.q, sim.v]), sim.t
+    assert len(sim._evaluate_y(t, y).soft.spheres) >= 4
+    eps = 1e-7
+    J = np.column_stack([(sim._rhs(t, y + eps * e) - sim._rhs(t, y - eps * e)) / (2 * eps) for e in np.eye(y.size)])
+    want = sorted(np.abs(np.linalg.eigvals(J)), reverse=True)[:4]
+    w = contact_pd_w(sim)(t, y)
+    got = sorted(np.abs(np.linalg.eigvals(w.matrix())), reverse=True)[:4]
+    assert want[0] > 2e4  # the spheres' damping: far stiffer than the joints' PD
+    np.testing.assert_allclose(got, want, rtol=1e-3)
+    assert abs(w.fastest_rate() - want[0]) < 0.25 * want[0]

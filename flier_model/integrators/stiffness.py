@@ -13,9 +13,10 @@ inverse inertia projected on the active contact rows (J_c; G_c their force rows,
 contact slips). Everything W needs (M, the rows) is in the evaluation at the step's start, so
 it costs no further evaluation. The velocity-product and gravity terms, the contact
 stabilisation (omega 20 rad/s) and the object's motion are left out: they are not stiff.
-[choice] The soft-contact spheres' stiffness is not in W yet: with rigid soles (the FMU's
-default) they carry nothing while the body stands; a body resting on its spheres is then
-stepped within their stability by the error control (docs/integrators.md).
+The touching soft-contact spheres add their Hunt-Crossley stiffness and damping along their
+normals and their regularised friction's damping along the tangents (`sphere_gains`), in
+generalised coordinates through their contact points' Jacobians (one Pinocchio pass, only
+while a sphere touches).
 
 `choose` picks the integrator of a segment: DOP853 where its step is bounded by accuracy, not
 by stability, else ROS34PW2, by the evaluations per simulated second each would need.
@@ -70,35 +71,49 @@ def projected_inverse_inertia(ev) -> np.ndarray:
 
 
 class ContactPDW:
-    """W of the PD law projected on the contacts at one evaluation (see the module's docstring).
+    """W of the PD law and the touching soft spheres, projected on the contacts, at one
+    evaluation (see the module's docstring).
 
     (c I - W) u = r is solved by eliminating the position block: with u = (x, z), r = (r1, r2),
-    x = (r1 + G z) / c and (c I + P S^T (B + K / c) S) z = r2 - P S^T K S G+ r1 / c, an nv x nv
-    system (G+ G = I; S G+ picks the joint coordinates of q)."""
+    x = (r1 + G z) / c and (c I + P (B_v + K_v / c)) z = r2 - P K_v G+ r1 / c, an nv x nv system
+    (G+ G = I). K_v, B_v: the joints' K, B on the joint coordinates, plus sum J_n^T k_n J_n and
+    sum J^T d J of the touching spheres (`sphere_gains`)."""
 
-    def __init__(self, ev, k: np.ndarray, b: np.ndarray):
-        nv = len(ev.v)
-        self.nv = nv
+    def __init__(self, ev, k: np.ndarray, b: np.ndarray, soft=None, data=None):
+        nv = self.nv = len(ev.v)
         self.P = projected_inverse_inertia(ev)
         self.G, self.G_plus = configuration_rate_matrix(ev.q, nv)
         self.k, self.b = np.asarray(k, dtype=float), np.asarray(b, dtype=float)
         self.P_joints = self.P[:, 6:]
+        self.K_v = self.B_v = None  # the spheres' part: None while none touches
+        result = getattr(ev, "soft", None) if soft is not None else None
+        if result is not None and len(result.spheres):
+            K_s, B_s = sphere_gains(soft, data, ev, result)
+            self.K_v, self.B_v = K_s, B_s
+            self.K_v[6:, 6:] += np.diag(self.k)
+            self.B_v[6:, 6:] += np.diag(self.b)
+            self.PK_v, self.PB_v = self.P @ self.K_v, self.P @ self.B_v
 
     def solver(self, c: float):
         nv = self.nv
-        E = np.zeros((nv, nv))
-        E[:, 6:] = self.P_joints * (self.b + self.k / c)
+        if self.K_v is None:
+            E = np.zeros((nv, nv))
+            E[:, 6:] = self.P_joints * (self.b + self.k / c)
+            PK = self.P_joints * (self.k / c)
+        else:
+            E = self.PB_v + self.PK_v / c
+            PK = (self.PK_v / c) @ self.G_plus
         E.flat[::nv + 1] += c
         lu, piv, info = dgetrf(E)
         if info != 0:
             raise np.linalg.LinAlgError(f"c I - W is singular (c = {c:g})")
-        PK = self.P_joints * (self.k / c)
         G = self.G
+        joints_only = self.K_v is None
         out = np.empty(2 * nv + 1)
 
         def solve(r: np.ndarray) -> np.ndarray:
             r1 = r[:nv + 1]
-            z = dgetrs(lu, piv, r[nv + 1:] - PK @ r1[7:])[0]
+            z = dgetrs(lu, piv, r[nv + 1:] - PK @ (r1[7:] if joints_only else r1))[0]
             x = out.copy()
             x[:nv + 1] = (r1 + G @ z) / c
             x[nv + 1:] = z
@@ -110,8 +125,12 @@ class ContactPDW:
         nv = self.nv
         W = np.zeros((2 * nv + 1, 2 * nv + 1))
         W[:nv + 1, nv + 1:] = self.G
-        W[nv + 1:, :nv + 1] = -(self.P_joints * self.k) @ self.G_plus[6:]
-        W[nv + 1:, nv + 7:] = -self.P_joints * self.b
+        if self.K_v is None:
+            W[nv + 1:, :nv + 1] = -(self.P_joints * self.k) @ self.G_plus[6:]
+            W[nv + 1:, nv + 7:] = -self.P_joints * self.b
+        else:
+            W[nv + 1:, :nv + 1] = -self.PK_v @ self.G_plus
+            W[nv + 1:, nv + 1:] = -self.PB_v
         return W
 
     def fastest_rate(self) -> float:
@@ -119,17 +138,63 @@ class ContactPDW:
         = 0 (P_jj the joint block of P), from the largest eigenvalues of P_jj B and P_jj K: the
         overdamped root rho_B / 2 + sqrt(rho_B^2 / 4 - ...) bounded by rho_B / 2 + sqrt(rho_B^2 / 4
         + rho_K) (exact for one mode)."""
-        P_jj = self.P[6:, 6:]
-        rho_b = float(np.max(np.abs(np.linalg.eigvals(P_jj * self.b))))
-        rho_k = float(np.max(np.abs(np.linalg.eigvals(P_jj * self.k))))
+        if self.K_v is None:
+            P_jj = self.P[6:, 6:]
+            rho_b = float(np.max(np.abs(np.linalg.eigvals(P_jj * self.b))))
+            rho_k = float(np.max(np.abs(np.linalg.eigvals(P_jj * self.k))))
+        else:
+            rho_b = float(np.max(np.abs(np.linalg.eigvals(self.PB_v))))
+            rho_k = float(np.max(np.abs(np.linalg.eigvals(self.PK_v))))
         return 0.5 * rho_b + np.sqrt(0.25 * rho_b ** 2 + rho_k)
+
+
+def sphere_gains(soft, data, ev, result) -> tuple[np.ndarray, np.ndarray]:
+    """K_v, B_v (nv x nv) of the touching soft spheres at the evaluation: for each, the normal
+    stiffness p f_n / delta and damping alpha k delta^p of the Hunt-Crossley law along J_n = n^T J_C,
+    and the regularised friction's damping mu f_n / sqrt(|u_t|^2 + v_s^2) along the two tangents
+    (J_C the Jacobian of the sphere's lowest point, n the support's normal; the support plane
+    only, as the kernel's soft pass)."""
+    import pinocchio as pin
+
+    model = soft.model
+    pm = model.pin_model
+    nv = model.nv
+    law = soft.law
+    joint_of = np.concatenate([[g[0]] * len(g[2]) for g in soft._groups])
+    pin.computeJointJacobians(pm, data, ev.q)
+    obj = ev.obj
+    n = obj.R[:, 2]
+    K_s, B_s = np.zeros((nv, nv)), np.zeros((nv, nv))
+    LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    tangents = np.linalg.svd(n[None, :])[2][1:]  # two unit vectors orthogonal to n
+    for index, C, f in zip(result.spheres, result.points, result.forces):
+        j = int(joint_of[index])
+        J = pin.getJointJacobian(pm, data, j, LWA)
+        r = C - data.oMi[j].translation
+        J_C = J[:3] - np.cross(r, J[3:].T).T  # v_C = v_j + w x r
+        delta = max(float(-(C - obj.p) @ n), 1e-12)
+        fn = float(f @ n)
+        J_n = n @ J_C
+        K_s += np.outer(J_n, J_n) * (law.exponent * fn / delta)
+        B_s += np.outer(J_n, J_n) * (law.dissipation * law.stiffness * delta ** law.exponent)
+        u = J_C @ ev.v - (obj.v + np.cross(obj.w, C - obj.p))
+        u_t = u - (u @ n) * n
+        d_t = law.friction * fn / np.sqrt(u_t @ u_t + law.slip_speed ** 2)
+        for t in tangents:
+            J_t = t @ J_C
+            B_s += np.outer(J_t, J_t) * d_t
+    return K_s, B_s
 
 
 def contact_pd_w(sim):
     """The `jacobian(t, y)` of RosenbrockW for `sim`: ContactPDW at the evaluation the step
     has just made there (the simulator's cache holds it: no further evaluation)."""
+    data = sim.__dict__.get("_w_data")  # the spheres' Jacobians: not the simulator's own Data
+    if data is None:
+        data = sim.__dict__["_w_data"] = sim.model.pin_model.createData()
+
     def jacobian(t: float, y: np.ndarray) -> ContactPDW:
-        return ContactPDW(sim._evaluate_y(t, y), sim.k, sim.b)
+        return ContactPDW(sim._evaluate_y(t, y), sim.k, sim.b, sim.soft, data)
     return jacobian
 
 
@@ -160,7 +225,7 @@ def choose(sim, solver, first_step: float | None) -> tuple[str, float]:
     With held inputs an integration runs AUTO_SPAN at most before the rule is asked again
     (`continue_solver`), so a long segment takes the cheaper method too."""
     t0, y0 = solver.t, solver.y
-    rate = ContactPDW(sim._evaluate_y(t0, y0), sim.k, sim.b).fastest_rate()
+    rate = contact_pd_w(sim)(t0, y0).fastest_rate()
     h_s = DOP853_REAL_STABILITY_BOUND / rate if rate > 0 else np.inf
     memory = dict(sim.__dict__.get("integrator_memory") or {})
     last, h_r = memory.get("kind"), memory.get("rosenbrock_step")
