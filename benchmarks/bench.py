@@ -604,6 +604,41 @@ def b2_rosenbrock(step: float, seconds: float = 1.0, repeat: int = 1, quick: boo
                  f"DOP853's, {events} events" + (f" ({span[kind]:g} s)" if span[kind] < seconds else ""))
 
 
+def resting_on_spheres_rosenbrock(seconds: float = 0.1, tolerance: float = B2_LOOSE_TOLERANCE) -> None:
+    """The paper humanoid standing in the ship case's stand posture on compliant soles (their
+    corner spheres carry it: the fastest eigenvalue about -41,000 1/s), settled 0.3 s, then
+    `seconds` with DOP853 and with ROS34PW2 from the same state: evaluations and wall per
+    simulated second, the final pose's difference."""
+    from dataclasses import replace
+
+    from flier_model.models import paper_humanoid
+    from flier_model.models.paper_humanoid import STAND_POSTURE
+    from flier_model.objects import ContactObject
+    from flier_model.simulator import Settings, Simulator, place_on_object
+    from flier_model.soft_contact import SoftContact
+
+    model = paper_humanoid(q_reference=STAND_POSTURE)
+    obj = ContactObject.ground()
+    q, v = place_on_object(model, obj, height=0.0)
+    sim = Simulator(model, obj, q, v, soft=SoftContact.of_model(model), compliant_soles=frozenset({0, 1}),
+                    settings=Settings(rtol=tolerance, atol=tolerance / 10))
+    sim.advance(0.3)
+    state = {**sim.get_state(), "segment": None}
+    base = None
+    note(f"  standing on compliant soles (the spheres carry it), {seconds:g} s at tolerance {tolerance:g}:")
+    for kind in ("dop853", "rosenbrock"):
+        sim.settings = replace(sim.settings, integrator=kind)
+        sim.set_state(state)
+        with counted_evaluations() as count:
+            start = time.perf_counter()
+            sim.advance(sim.t + seconds)
+            wall = time.perf_counter() - start
+        pose = np.concatenate([sim.q[:3], sim.q[7:]])
+        base = pose if base is None else base
+        note(f"    {kind:10s} {count[0] / seconds:8.0f} ev/s  wall {wall / seconds:6.2f} s/s  "
+             f"pose {np.max(np.abs(pose - base)):.1e} from DOP853's")
+
+
 def b2_window_profile(step: float, windows: int = 100, integrator: str = "rosenbrock",
                       tolerance: float = B2_LOOSE_TOLERANCE) -> None:
     """Where the microseconds of one 10 ms window of B2's body in the library go: cProfile of
@@ -932,6 +967,7 @@ def main(argv=None) -> int:
             b2_implicit(0.01, seconds=0.1 if args.quick else 1.0)
             b2_rosenbrock(0.01, seconds=0.05 if args.quick else 1.0, repeat=1 if args.quick else 2, quick=args.quick)
             if not args.quick:
+                resting_on_spheres_rosenbrock()
                 for kind in ("dop853", "rosenbrock"):
                     b2_window_profile(0.01, windows=100, integrator=kind)
 
