@@ -68,9 +68,11 @@ def run_ramp(rpy=(0.0, 0.0, 0.0), position=(0.0, 0.0, 0.0), sample_times=()):
     deck = polynomial_motion(position=position, jerk=R @ np.array([C, 0.0, 0.0]), rpy=rpy)
     obj = ContactObject(deck)
     q, v = place_on_object(box, obj, height=0.0)
-    # rtol 1e-11: the relative velocity after re-sticking is held to 1e-9 m/s at a 9 m/s deck, the
-    # integration's own global error at rtol 1e-10 (measured 1e-10 to 2e-8 m/s, by round-off)
-    sim = Simulator(box, obj, q, v, friction=Friction(MU_S, MU_K), settings=Settings(rtol=1e-11))
+    # rtol 1e-12, atol 1e-13: the sliding box's normal gap drifts by the integration's global error,
+    # and its Baumgarte term (400 s + 40 s_dot) enters the friction mu_k F_n. At atol 1e-11 the drift
+    # is 1e-10 m (8e-8 m/s^2 across, the re-stick 1.4e-9 s late, round-off-dependent: it changes with
+    # the Pinocchio release); at 1e-13 it is 3e-13 m (measured: 1e-10 m/s^2 across, 4e-11 along).
+    sim = Simulator(box, obj, q, v, friction=Friction(MU_S, MU_K), settings=Settings(rtol=1e-12, atol=1e-13))
     data = box.pin_model.createData()
     samples = []
 
@@ -298,7 +300,7 @@ def test_painleve_without_soft_contact_stops_with_the_reason_and_returns():
     start = time.perf_counter()
     sim.advance(0.3)  # must return (a short advance bounds the wall time)
     assert time.perf_counter() - start < 30.0
-    assert sim.stop_reason is not None and "Painleve" in sim.stop_reason
+    assert sim.stopped is not None and "Painleve" in sim.stopped.message
     kinds = [e.kind for e in sim.events]
     assert kinds[0] == "slip" and kinds[-1] == "stop", kinds
     t_event = sim.events[0].t
@@ -334,7 +336,7 @@ def test_painleve_with_soft_contact_goes_on_compliant():
     start = time.perf_counter()
     sim.advance(0.3)
     assert time.perf_counter() - start < 30.0
-    assert sim.stop_reason is None and sim.t == 0.3
+    assert sim.stopped is None and sim.t == 0.3
     events = [e for e in sim.events if e.kind == "painleve"]
     assert len(events) == 1, [e.describe() for e in sim.events]
     assert "Painleve" in events[0].detail["reason"] and "compliant" in events[0].detail["resolution"]
@@ -449,6 +451,7 @@ def leaning_ladder(alpha: float, mu_s: float):
     return sim, mu_c
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("alpha", [1.0, 1.2])
 def test_ladder_against_a_frictionless_wall_slips_when_tan_alpha_is_below_one_over_2_mu(alpha):
     """The classic ladder: with friction mu at the floor only it slips when

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from flier_model.integrators.stiffness import ContactPDW
-from flier_model.kernel.stepper import integrator_kind, make_solver
+from flier_model.integrators.events import integrator_kind
 from flier_model.simulator import Settings, Simulator
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -79,7 +79,7 @@ def test_standing_pose_as_dop853s_within_the_tolerance(ship):
         flier, advance = ship_flier(integrator, ship)
         advance(20)
         sim = flier.sim
-        assert sim.stop_reason is None and all(c is not None for c in sim.contacts)
+        assert sim.stopped is None and all(c is not None for c in sim.contacts)
         poses[integrator] = np.concatenate([sim.q[:3], sim.q[7:]])
     # both within tolerance 1e-6 of the exact trajectory: their difference is of that order
     assert np.max(np.abs(poses["rosenbrock"] - poses["dop853"])) < 1e-5
@@ -91,9 +91,9 @@ def test_w_holds_the_fastest_eigenvalue_of_the_standing_body():
     sim = flier.sim
     y, t = np.concatenate([sim.q, sim.v]), sim.t
     eps = 1e-7
-    J = np.column_stack([(sim._rhs(t, y + eps * e) - sim._rhs(t, y - eps * e)) / (2 * eps) for e in np.eye(y.size)])
+    J = np.column_stack([(sim.evaluator.rate(t, y + eps * e) - sim.evaluator.rate(t, y - eps * e)) / (2 * eps) for e in np.eye(y.size)])
     fastest = np.max(np.abs(np.linalg.eigvals(J)))
-    w = ContactPDW(sim._evaluate_y(t, y), sim.k, sim.b)
+    w = ContactPDW(sim.evaluator.at_state(t, y), sim.evaluator.k, sim.evaluator.b)
     assert fastest > 1000  # stiff: DOP853 is bounded to h <= 6.39 / |lambda| < 6.4 ms
     assert abs(np.max(np.abs(np.linalg.eigvals(w.matrix()))) - fastest) < 0.05 * fastest
     assert abs(w.fastest_rate() - fastest) < 0.25 * fastest
@@ -107,14 +107,21 @@ def test_auto_takes_rosenbrock_standing_at_1e6_and_dop853_at_the_default_toleran
     for tolerance, want in ((1e-6, "rosenbrock"), (1e-10, "dop853")):
         flier, advance = ship_flier("auto", ship=False, tolerance=tolerance)
         advance(5)
-        assert integrator_kind(flier.sim._segment.solver) == want, tolerance
-        assert flier.sim.__dict__["integrator_memory"]["rosenbrock_step"] > 0
+        assert integrator_kind(flier.sim._run.integrator.solver) == want, tolerance
+        assert flier.sim.stiffness.memory["rosenbrock_step"] > 0
 
 
-def test_auto_keeps_dop853_in_the_paper_drops_soft_flight():
-    s, _ = paper_drop()  # Table 3's soft gains, in flight
+def test_auto_in_the_paper_drop_at_the_default_tolerance():
+    """Table 3's soft gains: in free flight (the joints at rest) ROS34PW2's steps are long and
+    "auto" takes it; in contact at tolerance 1e-10 its order-3 steps are short and "auto" goes
+    back to DOP853. The touch-down instant stays within 1e-9 s."""
+    s, exact = paper_drop()
     sim = Simulator(s.model, s.obj, s.q, s.v, reference=s.reference, settings=Settings(integrator="auto"))
-    assert integrator_kind(make_solver(sim, 0.0, np.concatenate([s.q, s.v]), 1.0, rtol=1e-10, atol=1e-11)) == "dop853"
+    sim.advance(exact - 0.01)
+    assert integrator_kind(sim._run.integrator.solver) == "rosenbrock"
+    sim.advance(0.6)
+    assert integrator_kind(sim._run.integrator.solver) == "dop853"
+    assert abs(sim.impacts[0].t - exact) < 1e-9
 
 
 @pytest.mark.parametrize("integrator", ["rosenbrock", "auto"])
@@ -134,8 +141,10 @@ def test_restored_state_continues_bit_for_bit(integrator):
 
 
 def test_unknown_integrator_is_refused_with_the_choices():
-    with pytest.raises(ValueError, match="give one of dop853, rosenbrock, auto"):
-        Settings(integrator="euler")
+    s, _ = paper_drop()
+    sim = Simulator(s.model, s.obj, s.q, s.v, reference=s.reference, settings=Settings(integrator="euler"))
+    with pytest.raises(ValueError, match="give one of auto, dop853, rosenbrock"):
+        sim.advance(0.01)
 
 
 def resting_on_spheres():
@@ -157,15 +166,13 @@ def resting_on_spheres():
 
 
 def test_w_holds_the_spheres_stiffness_of_a_body_resting_on_them():
-    from flier_model.integrators.stiffness import contact_pd_w
-
     sim = resting_on_spheres()
     y, t = np.concatenate([sim.q, sim.v]), sim.t
-    assert len(sim._evaluate_y(t, y).soft.spheres) >= 4
+    assert len(sim.evaluator.at_state(t, y).soft.spheres) >= 4
     eps = 1e-7
-    J = np.column_stack([(sim._rhs(t, y + eps * e) - sim._rhs(t, y - eps * e)) / (2 * eps) for e in np.eye(y.size)])
+    J = np.column_stack([(sim.evaluator.rate(t, y + eps * e) - sim.evaluator.rate(t, y - eps * e)) / (2 * eps) for e in np.eye(y.size)])
     want = sorted(np.abs(np.linalg.eigvals(J)), reverse=True)[:4]
-    w = contact_pd_w(sim)(t, y)
+    w = sim.stiffness.w(t, y)
     got = sorted(np.abs(np.linalg.eigvals(w.matrix())), reverse=True)[:4]
     assert want[0] > 2e4  # the spheres' damping: far stiffer than the joints' PD
     np.testing.assert_allclose(got, want, rtol=1e-3)

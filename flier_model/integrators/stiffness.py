@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg.lapack import dgetrf, dgetrs  # LAPACK directly: scipy.linalg's checks cost more than the solve
 
-__all__ = ["AUTO_SPAN", "ContactPDW", "DOP853_REAL_STABILITY_BOUND", "choose", "contact_pd_w"]
+__all__ = ["AUTO_SPAN", "ContactPDW", "DOP853_REAL_STABILITY_BOUND", "Stiffness", "choose"]
 
 # h |lambda| <= 6.39 on the negative real axis for DOP853's stability function (scipy's tableau;
 # benchmarks/bench.py computes it: dop853_real_stability_bound).
@@ -186,16 +186,19 @@ def sphere_gains(soft, data, ev, result) -> tuple[np.ndarray, np.ndarray]:
     return K_s, B_s
 
 
-def contact_pd_w(sim):
-    """The `jacobian(t, y)` of RosenbrockW for `sim`: ContactPDW at the evaluation the step
-    has just made there (the simulator's cache holds it: no further evaluation)."""
-    data = sim.__dict__.get("_w_data")  # the spheres' Jacobians: not the simulator's own Data
-    if data is None:
-        data = sim.__dict__["_w_data"] = sim.model.pin_model.createData()
+class Stiffness:
+    """What makes one simulation stiff, for its integrators: `w(t, y)` (the ContactPDW at the
+    evaluation the integrator has just made there: the evaluator's cache holds it, no further
+    evaluation) and the memory of the "auto" rule (`choose`), which the simulator saves."""
 
-    def jacobian(t: float, y: np.ndarray) -> ContactPDW:
-        return ContactPDW(sim._evaluate_y(t, y), sim.k, sim.b, sim.soft, data)
-    return jacobian
+    def __init__(self, evaluator):
+        self.evaluator = evaluator
+        self.data = evaluator.model.pin_model.createData()  # the spheres' Jacobians: not the evaluator's Data
+        self.memory: dict = {}
+
+    def w(self, t: float, y: np.ndarray) -> ContactPDW:
+        ev = self.evaluator
+        return ContactPDW(ev.at_state(t, y), ev.k, ev.b, ev.soft, self.data)
 
 
 AUTO_SPAN = 0.05  # s: with held inputs, "auto" decides again after this much of one integrator
@@ -205,7 +208,7 @@ AUTO_SPAN = 0.05  # s: with held inputs, "auto" decides again after this much of
 ROSENBROCK_EVALUATION_COST = 5.0
 
 
-def choose(sim, solver, first_step: float | None) -> tuple[str, float]:
+def choose(stiffness: Stiffness, solver, first_step: float | None) -> tuple[str, float]:
     """"dop853" or "rosenbrock" for the integration from where `solver` (just made, or just
     run to the end of its span) is, and the estimate of the fastest rate |lambda| (1/s) it went by.
 
@@ -216,18 +219,18 @@ def choose(sim, solver, first_step: float | None) -> tuple[str, float]:
     compiled DOP853). The rule goes by steps
     measured on the run: `first_step`, the free step the integration before reached, is
     DOP853's or ROS34PW2's according to the kind that ran, kept in the simulator's
-    `integrator_memory` (part of its state) with ROS34PW2's last free step:
+    `Stiffness.memory` (part of its state) with ROS34PW2's last free step:
     - after ROS34PW2: ROS34PW2 while it is the cheaper by h_R;
     - after DOP853: ROS34PW2 when DOP853 ran at its stability bound (its step >= 0.8 h_s),
       unless ROS34PW2's last free step says it costs more;
     - with nothing measured (the first integration), and after an event (no free step carried
       over): DOP853 first, the kind that ran after an event.
     With held inputs an integration runs AUTO_SPAN at most before the rule is asked again
-    (`continue_solver`), so a long segment takes the cheaper method too."""
+    (integrators/events.py, AutoEvents), so a long segment takes the cheaper method too."""
     t0, y0 = solver.t, solver.y
-    rate = contact_pd_w(sim)(t0, y0).fastest_rate()
+    rate = stiffness.w(t0, y0).fastest_rate()
     h_s = DOP853_REAL_STABILITY_BOUND / rate if rate > 0 else np.inf
-    memory = dict(sim.__dict__.get("integrator_memory") or {})
+    memory = dict(stiffness.memory)
     last, h_r = memory.get("kind"), memory.get("rosenbrock_step")
     compiled = getattr(solver, "_stepper", None) is not None  # DOP853's steps in C++ (KernelDOP853)
     per = {"dop853": EVALUATIONS_PER_STEP["dop853"],
@@ -242,5 +245,5 @@ def choose(sim, solver, first_step: float | None) -> tuple[str, float]:
         bound = first_step >= 0.8 * h_s
         kind = "rosenbrock" if bound and (h_r is None or per["rosenbrock"] / h_r < per["dop853"] / h_s) else "dop853"
     memory["kind"] = kind
-    sim.__dict__["integrator_memory"] = memory
+    stiffness.memory = memory
     return kind, rate
