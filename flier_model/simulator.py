@@ -52,8 +52,8 @@ from .contact_solve import ImpactRecord, consistent_corners
 from .dynamics import Evaluation
 from .evaluator import Evaluator, configuration_rate
 from .event_integrator import EventProblem, make_integrator, restore_integrator
-from .integrators.stiffness import Stiffness
 from .friction import Friction, StickSlip
+from .integrators.stiffness import Stiffness
 from .model import FlierModel
 from .objects import ContactObject, SupportRegion, rpy_to_matrix
 from .soft_contact import SoftContact

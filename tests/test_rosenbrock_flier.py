@@ -91,7 +91,8 @@ def test_w_holds_the_fastest_eigenvalue_of_the_standing_body():
     sim = flier.sim
     y, t = np.concatenate([sim.q, sim.v]), sim.t
     eps = 1e-7
-    J = np.column_stack([(sim.evaluator.rate(t, y + eps * e) - sim.evaluator.rate(t, y - eps * e)) / (2 * eps) for e in np.eye(y.size)])
+    rate = sim.evaluator.rate
+    J = np.column_stack([(rate(t, y + eps * e) - rate(t, y - eps * e)) / (2 * eps) for e in np.eye(y.size)])
     fastest = np.max(np.abs(np.linalg.eigvals(J)))
     w = ContactPDW(sim.evaluator.at_state(t, y), sim.evaluator.k, sim.evaluator.b)
     assert fastest > 1000  # stiff: DOP853 is bounded to h <= 6.39 / |lambda| < 6.4 ms
@@ -170,7 +171,8 @@ def test_w_holds_the_spheres_stiffness_of_a_body_resting_on_them():
     y, t = np.concatenate([sim.q, sim.v]), sim.t
     assert len(sim.evaluator.at_state(t, y).soft.spheres) >= 4
     eps = 1e-7
-    J = np.column_stack([(sim.evaluator.rate(t, y + eps * e) - sim.evaluator.rate(t, y - eps * e)) / (2 * eps) for e in np.eye(y.size)])
+    rate = sim.evaluator.rate
+    J = np.column_stack([(rate(t, y + eps * e) - rate(t, y - eps * e)) / (2 * eps) for e in np.eye(y.size)])
     want = sorted(np.abs(np.linalg.eigvals(J)), reverse=True)[:4]
     w = sim.stiffness.w(t, y)
     got = sorted(np.abs(np.linalg.eigvals(w.matrix())), reverse=True)[:4]
