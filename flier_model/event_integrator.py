@@ -25,11 +25,13 @@ class EventProblem:
 
     rhs: (t, y) -> dy/dt. events: (t, y) -> float, each an event where it falls through zero.
     native_step: (t0, y0) -> a NativeStep or None (kernel/stepper.py); None: scipy's steps only.
+    stiffness: what makes the problem stiff (w(t, y), the auto rule's memory) or None.
     """
 
     rhs: Callable[[float, np.ndarray], np.ndarray]
     events: Sequence[Callable[[float, np.ndarray], float]]
     native_step: Callable | None = None
+    stiffness: object | None = None  # integrators/stiffness.Stiffness: the W of the implicit integrators
 
 
 class DOP853Events:
@@ -132,6 +134,7 @@ class DOP853Events:
 
 
 INTEGRATORS: dict[str, type] = {"dop853": DOP853Events}
+from .integrators import events as _events  # noqa: E402,F401 - adds "rosenbrock" and "auto" (built on DOP853Events)
 
 
 def make_integrator(name: str, problem: EventProblem, t0: float, y0: np.ndarray, horizon: float, *, rtol: float,

@@ -53,6 +53,7 @@ from .dynamics import Evaluation
 from .evaluator import Evaluator, configuration_rate
 from .event_integrator import EventProblem, make_integrator, restore_integrator
 from .friction import Friction, StickSlip
+from .integrators.stiffness import Stiffness
 from .model import FlierModel
 from .objects import ContactObject, SupportRegion, rpy_to_matrix
 from .soft_contact import SoftContact
@@ -81,7 +82,8 @@ class Settings:
     #                                 else the Python reference; "python": always the reference
     stepper: str = "auto"           # "auto": the kernel takes the integrator's steps where it applies
     #                                 (kernel/stepper.py); "python": scipy's DOP853 steps them
-    integrator: str = "dop853"      # the event integrator (event_integrator.INTEGRATORS)
+    integrator: str = "dop853"      # the event integrator (event_integrator.INTEGRATORS): "dop853"; "rosenbrock"
+    #                                 (ROS34PW2); "auto": the cheaper by the steps measured (docs/integrators.md)
 
 
 @dataclass
@@ -154,6 +156,7 @@ class Simulator:
         self.evaluator = Evaluator(model, settings, self.state, soft=soft, modes=self.modes,
                                    k=model.k if k is None else np.asarray(k, dtype=float),
                                    b=model.b if b is None else np.asarray(b, dtype=float))
+        self.stiffness = Stiffness(self.evaluator)  # the W of the implicit integrators (integrators/stiffness.py)
         self.automaton = ContactAutomaton(model, settings, self.state, self.evaluator, self.modes, soft=soft,
                                           friction=friction)
         self._run: _Run | None = None
@@ -175,7 +178,8 @@ class Simulator:
                 "events": list(st.events), "impacts": list(st.impacts), "stopped": st.stopped,
                 "compliant": st.compliant, "bounced": st.bounced, "obj": st.obj, "reference": st.reference,
                 "horizon": st.horizon, "first_step": st.first_step,
-                "segment": {"integrator": run.integrator.state(), "tags": list(run.tags)} if run else None}
+                "segment": {"integrator": run.integrator.state(), "tags": list(run.tags)} if run else None,
+                "integrator_memory": dict(self.stiffness.memory)}  # Settings.integrator "auto"
 
     def set_state(self, state: dict) -> None:
         st = self.state
@@ -193,6 +197,7 @@ class Simulator:
         if "obj" in state:
             st.obj, st.reference, st.horizon = state["obj"], state["reference"], state["horizon"]
             st.first_step = state.get("first_step")
+            self.stiffness.memory = dict(state.get("integrator_memory", {}))
         saved = state.get("segment")
         if saved is not None:
             keep = [j for j, tag in enumerate(saved["tags"]) if not isinstance(tag, StopCondition)]
@@ -324,7 +329,8 @@ class Simulator:
 
     def _problem(self, events) -> EventProblem:
         ev = self.evaluator
-        return EventProblem(ev.rate, events, ev.native_step if self.settings.kernel != "python" else None)
+        return EventProblem(ev.rate, events, ev.native_step if self.settings.kernel != "python" else None,
+                            self.stiffness)
 
     # -- main loop -------------------------------------------------------------------------
     def advance(self, t_end: float, *, sample_times: Sequence[float] = (), on_sample=None,
