@@ -3,14 +3,14 @@ instant of the paper drop against sqrt(2h/g), the standing humanoid of the ship 
 on still ground and on the deck against DOP853, its W's fastest rate against the right-hand
 side's Jacobian by differences, and a restored state that continues bit for bit."""
 import math
-import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
+import tomllib
 
-from flier_model.integrators.stiffness import ContactPDW
 from flier_model.integrators.events import integrator_kind
+from flier_model.integrators.stiffness import ContactPDW
 from flier_model.simulator import Settings, Simulator
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -37,10 +37,10 @@ def test_touch_down_instant_to_1e9_s(integrator):
 def ship_flier(integrator: str, ship: bool, tolerance: float = 1e-6):
     """B2's body (the ship case's parameters) as the library's CoSimFlier on ShipDeck's core (or
     on still ground), initialised at t = 0 and stepped 0.3 s; returns (flier, step n windows)."""
-    from flier_model.platforms import ShipDeck
     from flier_model.cosim import CoSimFlier
     from flier_model.models import paper_humanoid
     from flier_model.models.paper_humanoid import DEMO_POSTURE, POSTURES
+    from flier_model.platforms import ShipDeck
 
     specs = {Path(f["path"]).stem: f for f in tomllib.loads(SHIP_CASE.read_text())["fmu"]}
     flier = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE), settings=Settings(integrator=integrator))

@@ -127,8 +127,13 @@ class RosenbrockW(OdeSolver):
 
     def __init__(self, fun, t0, y0, t_bound, *, jacobian: Callable[[float, np.ndarray], WMatrix], max_step=np.inf,
                  rtol=1e-3, atol=1e-6, first_step=None, vectorized=False, **extraneous):
-        from scipy.integrate._ivp.common import select_initial_step, validate_first_step, validate_max_step, \
-            validate_tol, warn_extraneous
+        from scipy.integrate._ivp.common import (
+            select_initial_step,
+            validate_first_step,
+            validate_max_step,
+            validate_tol,
+            warn_extraneous,
+        )
 
         warn_extraneous(extraneous)
         super().__init__(fun, t0, y0, t_bound, vectorized)
