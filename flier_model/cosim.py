@@ -102,6 +102,7 @@ class CoSimFlier(PortValues):
                  "0: rigid soles (the paper's contact)", 0, min=0, max=1),
         ]
         self.sim: Simulator | None = None
+        self.start_time = 0.0  # what event.time and impact.time hold before the first event and impact
         self._family: dict[str, tuple[str, ...]] = {}  # "k" -> ("k[1]", ..., "k[n]"), built once (_vector)
         super().__init__(ports + self._output_ports())
         self._outputs = frozenset(p.name for p in self.ports if p.causality == "output")
@@ -120,7 +121,7 @@ class CoSimFlier(PortValues):
         for name, unit in zip(("x", "y", "z", "vx", "vy", "vz"), ("m",) * 3 + ("m/s",) * 3):
             out.append(Port(f"com.{name}", "real", "output", unit, "whole-body mass centre, world"))
         for name in ("zmp.x", "zmp.y", "cop.x", "cop.y"):
-            out.append(Port(name, "real", "output", "m", "platform frame, on its surface (NaN in flight)"))
+            out.append(Port(name, "real", "output", "m", "platform frame, on its surface (0 in flight: see zmp.valid)"))
         for sole in self.model.soles:
             s = sole.name
             out.append(Port(f"{s}.contact", "integer", "output", "", "0 none, 1 full sole, 2 edge, 3 corner"))
@@ -133,9 +134,11 @@ class CoSimFlier(PortValues):
             out.append(Port(f"{s}.slip_speed", "real", "output", "m/s", "slip speed of the sole's contact point "
                             "relative to the platform"))
         out.append(Port("events", "integer", "output", "", "number of entries in the event log so far"))
-        out.append(Port("event.time", "real", "output", "s", "time of the last event-log entry, located to 1e-9 s (NaN before)"))
+        out.append(Port("event.time", "real", "output", "s", "time of the last event-log entry, located to 1e-9 s (the start "
+                        "time while events = 0)"))
         out.append(Port("impacts", "integer", "output", "", "number of impacts so far"))
-        out.append(Port("impact.time", "real", "output", "s", "time of the last impact (NaN before the first)"))
+        out.append(Port("impact.time", "real", "output", "s", "time of the last impact (the start time while "
+                        "impacts = 0)"))
         for a in "xyz":
             out.append(Port(f"impulse.{a}", "real", "output", "N.s", "total impulse of the last impact, world axes"))
         for name, unit in zip(("fx", "fy", "fz", "tx", "ty", "tz"), ("N",) * 3 + ("N.m",) * 3):
@@ -147,6 +150,8 @@ class CoSimFlier(PortValues):
                         "platform, else 0"))
         out.append(Port("soft.contacts", "integer", "output", "", "number of the body's contact spheres touching"))
         out.append(Port("soft.penetration", "real", "output", "m", "deepest penetration of a contact sphere"))
+        out.append(Port("zmp.valid", "integer", "output", "", "1 while a reaction acts on the body (zmp.* and cop.* "
+                        "are defined), 0 in flight"))
         return out
 
     # -- values ----------------------------------------------------------------------------
@@ -156,13 +161,14 @@ class CoSimFlier(PortValues):
 
     def set_tolerance(self, tolerance: float) -> str | None:
         """The master's relative tolerance (fmi2SetupExperiment) for the integrator, before
-        initialisation: rtol = tolerance, atol = tolerance / 10 (the ratio of the defaults).
-        Returns why it is refused, or None."""
+        initialisation: rtol = tolerance, atol = tolerance / 10 (the ratio of the defaults) to 15
+        significant digits, so the default given explicitly is the default to the bit (1e-10 / 10
+        is 1.0000000000000001e-11). Returns why it is refused, or None."""
         lo, hi = TOLERANCE_RANGE
         if not (isinstance(tolerance, float) and math.isfinite(tolerance) and lo <= tolerance <= hi):
             return (f"tolerance {tolerance!r} is outside [{lo:g}, {hi:g}]: give a relative tolerance in that range, "
                     f"or none for the default {Settings.rtol:g}")
-        self.settings = replace(self.settings, rtol=tolerance, atol=tolerance / 10)
+        self.settings = replace(self.settings, rtol=tolerance, atol=float(f"{tolerance / 10:.15g}"))
         return None
 
     def _vector(self, prefix: str) -> np.ndarray:
@@ -202,6 +208,7 @@ class CoSimFlier(PortValues):
             self.support = (SupportRegion.plane() if code == 3 or len(self.model.soles) < 2 else
                             support_under_sole(self.model, q, ground, self.model.soles[code - 1].name, t=t0))
             self.sim = self._simulator(ContactObject(motion, self.support), q, v, t0)
+            self.start_time = t0
             self._still_signals = None
             self._update_outputs()
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
@@ -264,11 +271,17 @@ class CoSimFlier(PortValues):
             self.values.update(snap)
         else:
             self.values.update((name, value) for name, value in snap.items() if name in outputs)
+        # Every Real output finite (masters such as OMSimulator drop a row holding a NaN): what is
+        # undefined holds a documented value, and an Integer output says when it is defined.
+        points = ("zmp.x", "zmp.y", "cop.x", "cop.y")
+        self.values["zmp.valid"] = int(all(math.isfinite(self.values[name]) for name in points))
+        if not self.values["zmp.valid"]:
+            self.values.update(dict.fromkeys(points, 0.0))
         self.values["events"] = len(sim.events)
-        self.values["event.time"] = sim.events[-1].t if sim.events else math.nan
+        self.values["event.time"] = sim.events[-1].t if sim.events else self.start_time
         self.values["impacts"] = len(sim.impacts)
         last = sim.impacts[-1] if sim.impacts else None
-        self.values["impact.time"] = last.t if last else math.nan
+        self.values["impact.time"] = last.t if last else self.start_time
         for a, x in zip("xyz", last.impulse if last else np.zeros(3)):
             self.values[f"impulse.{a}"] = float(x)
         f, m = reaction_at_object(ev)
@@ -282,7 +295,8 @@ class CoSimFlier(PortValues):
     # -- state -----------------------------------------------------------------------------
     def get_state(self) -> dict:
         return {"values": dict(self.values), "problems": dict(self.problems), "settings": self.settings,
-                "sim": self.sim.get_state() if self.sim is not None else None, "support": self.support}
+                "sim": self.sim.get_state() if self.sim is not None else None, "support": self.support,
+                "start_time": self.start_time}
 
     def set_state(self, state: dict) -> None:
         self._still_signals = None
@@ -290,6 +304,7 @@ class CoSimFlier(PortValues):
         self.problems = dict(state["problems"])
         self.support = state["support"]
         self.settings = state.get("settings", self.settings)
+        self.start_time = state.get("start_time", self.start_time)
         if state["sim"] is None:
             self.sim = None
         else:

@@ -43,6 +43,11 @@ def fmi_instantiate(resources: str, instance_name: str, guid: str, visible: int,
     resources/slavemodule.txt, instantiated after checking the GUID against the FMU's own
     model description (a mismatch means the master loaded another FMU's description)."""
     folder = Path(resources)
+    prebuilt = folder / "flier_model" / "kernel" / "prebuilt"
+    if prebuilt.is_dir():  # this FMU's compiled kernel, whichever FMU's flier_model Python imported
+        from flier_model.kernel.build import add_prebuilt_folder
+
+        add_prebuilt_folder(prebuilt)
     module = importlib.import_module((folder / "slavemodule.txt").read_text().strip())
     classes = [c for c in vars(module).values()
                if isinstance(c, type) and issubclass(c, CoSimSlave) and c.__module__ == module.__name__]
@@ -70,6 +75,7 @@ class CoSimSlave(Fmi2Slave):
         self.start_time = 0.0
         self.mode = INSTANTIATED
         self.refused_initialization = ""  # why the last fmi2ExitInitializationMode was refused
+        self.tolerance_given = False  # fmi2SetupExperiment set the integrator's tolerance
         self.messages: list[tuple[int, str, str]] = []
         self._initial_cache: tuple = (None, {})  # (values set, outputs in initialisation mode)
         self.core = self.make_core()
@@ -131,6 +137,7 @@ class CoSimSlave(Fmi2Slave):
             refusal = set_tolerance(float(tolerance))
             if refusal:
                 return self.report(ERROR, f"fmi2SetupExperiment: {refusal} (nothing was changed)")
+            self.tolerance_given = True
         self.start_time = float(start)
         return OK
 
@@ -154,6 +161,11 @@ class CoSimSlave(Fmi2Slave):
             self.report(ERROR, "fmi2ExitInitializationMode refused: " + self.refused_initialization + ". " + self._way_out())
             return ERROR
         self.mode = STEPPING
+        settings = getattr(self.core, "settings", None)  # the cores with an integrator
+        if settings is not None:
+            given = "fmi2SetupExperiment's" if self.tolerance_given else "the default; fmi2SetupExperiment's replaces it"
+            self.report(OK, f"integrator tolerance: rtol = {settings.rtol:g}, atol = {settings.atol:g} ({given}; "
+                        "docs/fmi-masters.md says what each tolerance gives)")
         return OK
 
     def _way_out(self) -> str:
@@ -192,6 +204,7 @@ class CoSimSlave(Fmi2Slave):
         self.start_time = 0.0
         self.mode = INSTANTIATED
         self.refused_initialization = ""
+        self.tolerance_given = False
         return OK
 
     def fmi_free(self) -> int:
@@ -334,13 +347,25 @@ class CoSimSlave(Fmi2Slave):
         if settings is not None and root.find("DefaultExperiment") is None:  # the tolerance it runs with by default
             at = list(root).index(root.find("ModelVariables"))  # FMI 2.0 element order: before ModelVariables
             root.insert(at, Element("DefaultExperiment", {"tolerance": f"{settings.rtol:g}"}))
+        self._declare_dependencies(root)
+        return root
+
+    def _declare_dependencies(self, root: Element) -> None:
+        """ModelStructure with the true dependencies. After fmi2DoStep no output depends on an
+        input: every core computes its outputs in `initialize` and `step` only, and setting an
+        input changes nothing until the next step (dependencies="": a master sees no algebraic
+        loop). In initialisation mode the outputs are computed from every input and parameter
+        set (`_initial_outputs`), so each initial unknown lists them all."""
         structure = root.find("ModelStructure")
         outputs = structure.find("Outputs")
-        if outputs is not None:
-            initial = SubElement(structure, "InitialUnknowns")
-            for unknown_var in outputs:
-                SubElement(initial, "Unknown", {"index": unknown_var.get("index")})
-        return root
+        if outputs is None:
+            return
+        index = {sv.get("name"): str(k) for k, sv in enumerate(root.find("ModelVariables"), start=1)}
+        known = " ".join(index[p.name] for p in self.core.ports if p.causality in ("input", "parameter"))
+        initial = SubElement(structure, "InitialUnknowns")
+        for unknown_var in outputs:
+            unknown_var.set("dependencies", "")
+            SubElement(initial, "Unknown", {"index": unknown_var.get("index"), "dependencies": known})
 
 
 def _shown(x) -> str:

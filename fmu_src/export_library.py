@@ -75,4 +75,7 @@ def install_export_library(fmu: Path, library: Path) -> None:
         for info, data in entries:
             z.writestr(info, data)
         z.write(library, f"binaries/{PLATFORM}/{identifier}.so")
+    umask = os.umask(0)
+    os.umask(umask)
+    rebuilt.chmod(0o666 & ~umask)  # an ordinary file (0644 under the usual umask), not the temporary file's 0600
     rebuilt.replace(fmu)

@@ -5,9 +5,11 @@ against the headers and libraries that the `pin` wheel ships (cmeel.prefix) and 
 (the `cmeel-eigen` wheel, or the system's), and cached by a hash of the source, Pinocchio's
 version and the include paths, so a new source or a new Pinocchio builds a new library and never
 loads a stale one. Where it looks, in order: a library shipped beside this file (`prebuilt/`,
-what a built FMU carries), the repository's build/.native/ (when this package sits in a checkout
-whose build/ is writable), $XDG_CACHE_HOME/flier (default ~/.cache/flier). It compiles into the
-first writable one of the last two.
+what a built FMU carries), the `prebuilt/` of every other FMU instantiated in the process
+(`add_prebuilt_folder`: Python imports this package once, from the first FMU loaded), the
+repository's build/.native/ (when this package sits in a checkout whose build/ is writable),
+$XDG_CACHE_HOME/flier (default ~/.cache/flier). It compiles into the first writable one of the
+last two.
 """
 from __future__ import annotations
 
@@ -22,6 +24,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "kernel.cpp"
 PREBUILT = HERE / "prebuilt"
+_PREBUILT_FOLDERS = [PREBUILT]  # PREBUILT, then those add_prebuilt_folder registered
 DEFINES = ["BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", "BOOST_MPL_LIMIT_LIST_SIZE=30", "BOOST_MPL_LIMIT_VECTOR_SIZE=30",
            "BOOST_FUSION_INVOKE_MAX_ARITY=12", "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION"]
 # -O2 without -march=native and without FMA contraction: the round-off of a generic x86-64
@@ -89,10 +92,17 @@ def cache_dirs() -> list[Path]:
     return out
 
 
+def add_prebuilt_folder(folder: Path) -> None:
+    """Look for a shipped library in `folder` too (another FMU's resources/flier_model/kernel/prebuilt)."""
+    folder = Path(folder)
+    if folder not in _PREBUILT_FOLDERS:
+        _PREBUILT_FOLDERS.append(folder)
+
+
 def find_library() -> Path | None:
     """A built kernel for this source and Pinocchio, if there is one."""
     name = library_name()
-    for d in [PREBUILT, *cache_dirs()]:
+    for d in [*_PREBUILT_FOLDERS, *cache_dirs()]:
         if (d / name).is_file():
             return d / name
     return None

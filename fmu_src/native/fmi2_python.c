@@ -10,7 +10,10 @@
  *   - forwards the Python side's messages to the master's logger;
  *   - starts the interpreter if the host has none and never finalises it (finalising an
  *     interpreter that has loaded numpy or Pinocchio is unsupported, and a second instance
- *     after the first is freed must find it alive).
+ *     after the first is freed must find it alive);
+ *   - refuses every call once the host's interpreter is finalising or gone (a master's exit
+ *     handlers often terminate and free the instances after a Python host has finalised):
+ *     fmi2Error and a line on stderr (the master's logger may itself be Python), never a crash.
  * It replaces pythonfmu's export library, whose setters and getters can fail only with
  * fmi2Fatal. The host must be a Python process (fmpy, libcosimpy) or preload libpython, as
  * for pythonfmu.
@@ -48,6 +51,44 @@ static void start_python(void)
         Py_InitializeEx(0);
         PyEval_SaveThread(); /* release the GIL: every call takes it with PyGILState_Ensure */
     }
+}
+
+/* Set by a Python atexit handler: the interpreter's finalisation has begun, after which taking
+ * the GIL from a master's thread can hang or crash and the slave objects are being torn down. */
+static volatile int python_finalizing = 0;
+static int finalizing_watched = 0; /* the atexit handler is registered (under the GIL) */
+
+static PyObject *mark_finalizing(PyObject *self, PyObject *unused)
+{
+    python_finalizing = 1;
+    Py_RETURN_NONE;
+}
+
+static PyMethodDef finalizing_method = {"flier_fmi_layer_finalizing", mark_finalizing, METH_NOARGS,
+                                        "marks the FMI layer's interpreter as finalising"};
+
+/* Called with the GIL held. */
+static void watch_finalizing(void)
+{
+    if (finalizing_watched) return;
+    PyObject *fn = PyCFunction_New(&finalizing_method, NULL);
+    PyObject *atexit = PyImport_ImportModule("atexit");
+    PyObject *r = (fn && atexit) ? PyObject_CallMethod(atexit, "register", "O", fn) : NULL;
+    if (r == NULL) PyErr_Clear(); else finalizing_watched = 1;
+    Py_XDECREF(r); Py_XDECREF(atexit); Py_XDECREF(fn);
+}
+
+static int python_alive(void)
+{
+    return Py_IsInitialized() && !python_finalizing;
+}
+
+static fmi2Status refuse_without_python(const char *call, const char *name)
+{
+    fprintf(stderr, "%s (instance '%s'): refused with fmi2Error: the host's Python interpreter is finalising "
+            "or finalised; call it before the host exits\n", call, name ? name : "");
+    fflush(stderr);
+    return fmi2Error;
 }
 
 static Instance *find_live(fmi2Component c)
@@ -145,9 +186,10 @@ static fmi2Status call_status(Instance *inst, const char *method, PyObject *args
     return as_status(invoke(inst, method, args));
 }
 
-#define ENTER(c)                                 \
-    Instance *inst = find_live(c);               \
-    if (inst == NULL) return fmi2Error;          \
+#define ENTER(c)                                                    \
+    Instance *inst = find_live(c);                                  \
+    if (inst == NULL) return fmi2Error;                             \
+    if (!python_alive()) return refuse_without_python(__func__, inst->name); \
     PyGILState_STATE gil = PyGILState_Ensure();
 #define LEAVE(status)                            \
     do { fmi2Status s_ = (status); PyGILState_Release(gil); return s_; } while (0)
@@ -203,7 +245,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     pthread_once(&python_once, start_python);
+    if (!python_alive()) {
+        refuse_without_python("fmi2Instantiate", inst->name);
+        free(inst->name); free(inst);
+        return NULL;
+    }
     PyGILState_STATE gil = PyGILState_Ensure();
+    watch_finalizing();
     /* The resources folder holds cosim_slave.py, which does the rest (in Python). */
     PyObject *result = NULL;
     PyObject *sys_path = PySys_GetObject("path"); /* borrowed */
@@ -244,13 +292,15 @@ void fmi2FreeInstance(fmi2Component c)
     for (Instance **p = &live; *p != NULL; p = &(*p)->next)
         if (*p == inst) { *p = inst->next; break; }
     pthread_mutex_unlock(&live_lock);
-    PyGILState_STATE gil = PyGILState_Ensure();
-    PyObject *r = PyObject_CallMethod(inst->slave, "fmi_free", NULL);
-    if (r == NULL) PyErr_Clear();
-    Py_XDECREF(r);
-    Py_XDECREF(inst->strings);
-    Py_DECREF(inst->slave);
-    PyGILState_Release(gil);
+    if (python_alive()) {
+        PyGILState_STATE gil = PyGILState_Ensure();
+        PyObject *r = PyObject_CallMethod(inst->slave, "fmi_free", NULL);
+        if (r == NULL) PyErr_Clear();
+        Py_XDECREF(r);
+        Py_XDECREF(inst->strings);
+        Py_DECREF(inst->slave);
+        PyGILState_Release(gil);
+    } /* else the interpreter owns (or has freed) the Python objects: only the C side is freed */
     inst->magic = 0;
     free(inst->name);
     free(inst);

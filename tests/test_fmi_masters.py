@@ -1,0 +1,272 @@
+"""What any FMI master needs from the FMUs (issue 21), through fmpy, the hosts in child processes:
+every Real output finite from initialisation on, a host that exits with live instances exits 0,
+the compiled kernel whatever FMU is loaded first, outputs declared independent of the inputs
+(and they are), the integrator's tolerance logged and the default given explicitly the default.
+
+Oracles: the FMI 2.0 contract (finite reals, ModelStructure's meaning of dependencies="", the
+status codes), the host's exit code seen from outside, the library's own event and impact
+record, and which file the process loaded its kernel from.
+"""
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+from fmpy import read_model_description
+
+from flier_model.cosim import CoSimFlier
+from flier_model.models import paper_humanoid
+from flier_model.models.paper_humanoid import DEMO_DROP_HEIGHT, DEMO_POSTURE
+from flier_model.simulator import Settings
+from test_misuse import OK, Recorder
+
+FMUS = ("Flier", "Bioloid", "PlatformMotion", "ShipDeck", "Boat", "Posture")
+
+# A child host that cannot import the project from the checkout: the FMUs bring their own copy.
+ISOLATED = """
+import sys
+sys.meta_path = [f for f in sys.meta_path if "editable" not in repr(f).lower()]
+sys.path = [p for p in sys.path if p not in ("", {root!r}) and "__editable__" not in p]
+sys.path_importer_cache.clear()
+import importlib.util
+if importlib.util.find_spec("flier_model") is not None:
+    raise SystemExit("the project is still importable: the test would prove nothing")
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+def load(path, name):
+    md = read_model_description(path)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName=name)
+    fmu.instantiate()
+    return md, fmu
+
+def start(fmu):
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+"""
+
+
+def run_child(script: str, fmus, tmp_path, env=None, timeout=600) -> subprocess.CompletedProcess:
+    code = ISOLATED.format(root=str(Path(fmus["Flier"]).parent.parent)) + textwrap.dedent(script)
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout,
+                          cwd=tmp_path, env=env)
+
+
+# -- 1. every Real output finite at every step --------------------------------------------------
+FINITE = """
+import json, math
+paths = json.loads({paths!r})
+report = {{}}
+for name, path in paths.items():
+    md, fmu = load(path, name)
+    reals = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    ints = {{v.name: v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Integer"}}
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    rows = [fmu.getReal([v.valueReference for v in reals])]  # the initial unknowns
+    fmu.exitInitializationMode()
+    h, steps = (0.005, 60) if name == "Flier" else (0.01, 10)
+    flags = []
+    for k in range(steps + 1):
+        if k:
+            fmu.doStep(currentCommunicationPoint=(k - 1) * h, communicationStepSize=h)
+        rows.append(fmu.getReal([v.valueReference for v in reals]))
+        if name == "Flier":
+            counts = fmu.getInteger([ints["zmp.valid"], ints["events"], ints["impacts"]])
+            named = dict(zip([v.name for v in reals], rows[-1]))
+            flags.append([k * h, *counts, named["zmp.x"], named["event.time"], named["impact.time"]])
+    bad = sorted({{v.name for row in rows for v, x in zip(reals, row) if not math.isfinite(x)}})
+    report[name] = {{"bad": bad, "flags": flags}}
+print("REPORT" + json.dumps(report))
+"""
+
+
+def test_every_real_output_of_every_fmu_is_finite_from_initialisation_on(fmus, tmp_path):
+    """The paper drop through its flight (to 0.145 s), impacts and contact (0.3 s), and every
+    other FMU for 0.1 s: no Real output is ever NaN or infinite; in flight `zmp.valid` = 0 and
+    the points hold 0, `event.time` and `impact.time` hold the start time while their counts are
+    0, and the first impact's time is the library's (0.145191357 s, test_fmu.py)."""
+    paths = json.dumps({name: str(fmus[name]) for name in FMUS})
+    proc = run_child(FINITE.format(paths=paths), fmus, tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    report = json.loads(proc.stdout.split("REPORT", 1)[1])
+    assert {name: r["bad"] for name, r in report.items()} == {name: [] for name in FMUS}
+    flags = report["Flier"]["flags"]
+    flight = [f for f in flags if f[0] < 0.145]
+    assert flight and all(valid == 0 and zmp_x == 0.0 for _, valid, _, _, zmp_x, _, _ in flight)
+    assert all(impact_time == 0.0 for _, _, _, impacts, _, _, impact_time in flags if impacts == 0)
+    assert all(event_time == 0.0 for _, _, events, _, _, event_time, _ in flags if events == 0)
+    contact = [f for f in flags if f[3] > 0]
+    assert contact and all(f[1] == 1 for f in contact)
+    assert abs(contact[0][6] - 0.145191357) < 1e-9
+
+
+def test_the_core_says_when_the_zmp_is_defined():
+    """The library's snapshot keeps NaN in flight (its result tables); the FMU core holds 0 and
+    says so with zmp.valid, and gives the library's ZMP once supported."""
+    core = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE), initial_height=DEMO_DROP_HEIGHT, support=1)
+    assert core.initialize(0.0) == []
+    assert core.get("zmp.valid") == 0 and core.get("zmp.x") == 0.0 and core.get("impact.time") == 0.0
+    for k in range(20):
+        assert core.step(0.01 * k, 0.01) == []
+    assert core.get("zmp.valid") == 1 and core.get("impacts") >= 1
+    from flier_model.results import snapshot
+    snap = snapshot(core.model, core.model.pin_model.createData(), core.sim.reached(), core.sim.contacts, core.sim.soft)
+    assert core.get("zmp.x") == snap["zmp.x"] and math.isfinite(snap["zmp.x"])
+
+
+# -- 2. a host that exits with live instances ----------------------------------------------------
+# The exit handler of a C master (OMSimulator's): fmi2Terminate and fmi2FreeInstance on a live
+# instance from the C library's atexit, after the Python host has been finalised.
+LATE_EXIT_HANDLER = r"""
+#include <stdio.h>
+#include <stdlib.h>
+typedef int (*terminate_fn)(void *);
+typedef void (*free_fn)(void *);
+static terminate_fn terminate_instance;
+static free_fn free_instance;
+static void *component;
+static void late(void)
+{
+    int status = terminate_instance(component);
+    free_instance(component);
+    printf("LATE TERMINATE %d\n", status);
+    fflush(stdout);
+}
+void arm(void *terminate, void *free, void *c)
+{
+    terminate_instance = (terminate_fn)terminate;
+    free_instance = (free_fn)free;
+    component = c;
+    atexit(late);
+}
+"""
+
+LIVE_AT_EXIT = """
+import ctypes, sys
+instances = []
+for name, path in ({paths}):
+    md, fmu = load(path, name)
+    start(fmu)
+    fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.01)
+    instances.append(fmu)
+if {handler!r}:
+    shim = ctypes.CDLL({handler!r})
+    fmu = instances[-1]
+    address = lambda f: ctypes.cast(f, ctypes.c_void_p).value
+    shim.arm.argtypes = [ctypes.c_void_p] * 3
+    shim.arm(address(fmu.dll.fmi2Terminate), address(fmu.dll.fmi2FreeInstance), fmu.component)
+print("EXITING", len(instances), flush=True)
+"""
+
+
+@pytest.mark.parametrize("late_handler", [False, True], ids=["plain-exit", "c-atexit-after-finalisation"])
+def test_a_host_that_exits_with_live_instances_exits_0(fmus, tmp_path, late_handler):
+    """Live instances of two FMUs at exit: the host exits 0; a C exit handler that terminates and
+    frees an instance after Python is finalised gets fmi2Error (3) and a line on stderr."""
+    handler = ""
+    if late_handler:
+        compiler = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+        if not compiler:
+            pytest.skip("no C compiler for the exit-handler shim")
+        handler = str(tmp_path / "late_exit.so")
+        (tmp_path / "late_exit.c").write_text(LATE_EXIT_HANDLER)
+        subprocess.run([compiler, "-shared", "-fPIC", str(tmp_path / "late_exit.c"), "-o", handler], check=True)
+    paths = repr([("deck", str(fmus["PlatformMotion"])), ("flier", str(fmus["Flier"]))])
+    proc = run_child(LIVE_AT_EXIT.format(paths=paths, handler=handler), fmus, tmp_path)
+    assert proc.returncode == 0, (proc.returncode, proc.stdout, proc.stderr)
+    assert "EXITING 2" in proc.stdout
+    if late_handler:
+        assert "LATE TERMINATE 3" in proc.stdout, proc.stdout + proc.stderr
+        assert "fmi2Terminate (instance 'flier'): refused with fmi2Error" in proc.stderr, proc.stderr
+
+
+# -- 3. the compiled kernel whatever the load order -----------------------------------------------
+KERNEL_AFTER_ANOTHER_FMU = """
+import sys
+deck_md, deck = load({deck!r}, "deck")
+md, flier = load({flier!r}, "flier")
+start(deck)
+start(flier)
+for k in range(20):
+    deck.doStep(currentCommunicationPoint=k * 0.01, communicationStepSize=0.01)
+    flier.doStep(currentCommunicationPoint=k * 0.01, communicationStepSize=0.01)
+kernel = sys.modules["flier_model.kernel"]
+print("FLIER_MODEL", sys.modules["flier_model"].__file__)
+print("KERNEL", kernel._LIB._name if kernel._LIB is not None else None)
+print("FLIER_DIR", flier.unzipDirectory)
+"""
+
+
+def test_flier_after_another_fmu_runs_with_its_prebuilt_kernel_without_compiling(fmus, tmp_path):
+    """PlatformMotion.fmu first (Python then imports its flier_model, which has no kernel), then
+    Flier.fmu, with a fresh kernel cache and no compiler: the kernel is Flier.fmu's own."""
+    bin_dir = tmp_path / "bin"  # python only: no compiler to be found on PATH
+    bin_dir.mkdir()
+    (bin_dir / "python").symlink_to(sys.executable)
+    env = {k: v for k, v in os.environ.items() if k not in ("CC", "CXX", "FLIER_KERNEL")}
+    env.update(PATH=str(bin_dir), XDG_CACHE_HOME=str(tmp_path / "cache"), HOME=str(tmp_path))
+    script = KERNEL_AFTER_ANOTHER_FMU.format(deck=str(fmus["PlatformMotion"]), flier=str(fmus["Flier"]))
+    proc = run_child(script, fmus, tmp_path, env=env)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    lines = dict(line.split(" ", 1) for line in proc.stdout.splitlines() if " " in line)
+    assert "not available" not in proc.stderr, proc.stderr
+    assert "flier_model" in lines["FLIER_MODEL"] and not lines["FLIER_MODEL"].startswith(lines["FLIER_DIR"])
+    assert lines["KERNEL"].startswith(lines["FLIER_DIR"]) and "/prebuilt/" in lines["KERNEL"], lines
+    assert not (tmp_path / "cache" / "flier").exists()  # nothing compiled
+
+
+# -- 4. outputs declared independent of the inputs, and they are ----------------------------------
+def test_outputs_declare_no_input_dependency_and_setting_inputs_after_a_step_changes_no_output(fmus):
+    for name in FMUS:
+        md = read_model_description(str(fmus[name]))
+        knowns = {v.name for v in md.modelVariables if v.causality in ("input", "parameter")}
+        assert md.outputs and all(u.dependencies == [] for u in md.outputs), name
+        assert all({v.name for v in u.dependencies} == knowns for u in md.initialUnknowns), name
+        s = Recorder(fmus[name])
+        s.fmu.setupExperiment(startTime=0.0)
+        s.fmu.enterInitializationMode()
+        s.fmu.exitInitializationMode()
+        for k in range(3):
+            s.fmu.doStep(currentCommunicationPoint=0.01 * k, communicationStepSize=0.01)
+        outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+        before = {n: s.get(n) for n in outputs}
+        inputs = [v for v in md.modelVariables if v.causality == "input"]
+        for v in inputs:
+            value = 1 if v.type == "Integer" else 0.01 + 0.5 * float(v.start or 0.0)
+            assert s.set(v.name, value) == OK, (name, v.name, s.last())
+        assert inputs or name in ("PlatformMotion", "ShipDeck")
+        assert {n: s.get(n) for n in outputs} == before, name
+        s.fmu.doStep(currentCommunicationPoint=0.03, communicationStepSize=0.01)
+        if inputs:  # the inputs were taken: the next step sees them
+            assert {n: s.get(n) for n in outputs} != before, name
+
+
+# -- 5. the tolerance ---------------------------------------------------------------------------
+def test_the_default_tolerance_given_explicitly_is_the_default_to_the_bit():
+    core = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE))
+    assert core.set_tolerance(Settings.rtol) is None
+    assert core.settings == Settings() and core.settings.atol == 1e-11
+    assert core.set_tolerance(1e-6) is None and (core.settings.rtol, core.settings.atol) == (1e-6, 1e-7)
+
+
+@pytest.mark.parametrize("tolerance, words", [(None, "rtol = 1e-10, atol = 1e-11 (the default"),
+                                              (1e-4, "rtol = 0.0001, atol = 1e-05 (fmi2SetupExperiment's")])
+def test_the_tolerance_in_use_is_logged_at_initialisation(fmus, tolerance, words):
+    s = Recorder(fmus["Flier"])
+    s.fmu.setDebugLogging(loggingOn=True, categories=[])
+    if tolerance is None:
+        s.fmu.setupExperiment(startTime=0.0)
+    else:
+        s.fmu.setupExperiment(tolerance=tolerance, startTime=0.0)
+    s.fmu.enterInitializationMode()
+    s.fmu.exitInitializationMode()
+    logged = [m for status, m in s.log if "integrator tolerance" in m]
+    assert len(logged) == 1 and words in logged[0], s.log
