@@ -265,14 +265,19 @@ def mii_case(data: dict, *, name: str = "case", where: str = "case", folder: Pat
                 raise fail(f"{label}{key} = {value} must be finite")
 
     check_types(data, CASE_KEYS, "")
-    if "minutes" not in data or not data["minutes"] > 0:
+    if "minutes" not in data:
         raise fail("minutes (of sea, > 0) is required, e.g. minutes = 10")
+    if not data["minutes"] > 0:
+        raise fail(f"minutes = {data['minutes']!r} is out of range: give the minutes of sea, > 0, e.g. minutes = 10")
     if "heading_deg" not in data:
         raise fail("heading_deg is required (degrees: 0 head seas, 90 beam seas, 180 following seas)")
     if "sea_state" in data:
         if "Hs" in data or "Tp" in data:
             raise fail("give sea_state or Hs and Tp, not both")
-        st = sea_state(data["sea_state"])
+        try:
+            st = sea_state(data["sea_state"])
+        except ValueError as exc:
+            raise fail(str(exc)) from None
         hs, tp = st.hs, st.tp
     elif "Hs" in data and "Tp" in data:
         hs, tp = float(data["Hs"]), float(data["Tp"])

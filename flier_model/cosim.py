@@ -20,6 +20,7 @@ import numpy as np
 from .friction import Friction
 from .model import FlierModel
 from .objects import ContactObject, SecondOrderHold, SupportRegion
+from .platform_consistency import PlatformConsistency
 from .ports import PLATFORM_SIGNALS, PLATFORM_UNITS, POSE, Port, PortValues
 from .results import snapshot
 from .simulator import JointReference, Settings, Simulator, place_on_object, support_under_sole
@@ -28,6 +29,7 @@ from .spatial import GRAVITY
 from .zmp import reaction_at_object
 
 MAX_FRICTION = 5.0  # a coefficient above this is a typing error, not a surface
+MAX_INITIAL_HEIGHT = 10.0  # m: a drop from higher is a typing error (1e308 gave com.z = inf), not a fall
 # The paper's no-slip contact stays the default while the stick/slip mode still crawls in some
 # runs (a body with swinging joints in full contact: stick/slip chatter); 1 turns friction on.
 DEFAULT_FRICTION_MODEL = 0
@@ -75,7 +77,7 @@ class CoSimFlier(PortValues):
                   for i in j]
         ports += [
             Port("initial.height", "real", "parameter", "m", "clearance of the lowest sole corner above the support at t0",
-                 initial_height, min=0.0),
+                 initial_height, min=0.0, max=MAX_INITIAL_HEIGHT),
             Port("initial.x", "real", "parameter", "m", "torso position in the platform frame at t0"),
             Port("initial.y", "real", "parameter", "m", "torso position in the platform frame at t0"),
             Port("initial.yaw", "real", "parameter", "rad", "heading of the first sole in the platform frame at t0"),
@@ -103,6 +105,8 @@ class CoSimFlier(PortValues):
         ]
         self.sim: Simulator | None = None
         self.start_time = 0.0  # what event.time and impact.time hold before the first event and impact
+        self.platform_check = PlatformConsistency()
+        self.warnings: list[str] = []  # what the last step found suspicious but ran with (drained by the FMU)
         self._family: dict[str, tuple[str, ...]] = {}  # "k" -> ("k[1]", ..., "k[n]"), built once (_vector)
         super().__init__(ports + self._output_ports())
         self._outputs = frozenset(p.name for p in self.ports if p.causality == "output")
@@ -209,6 +213,8 @@ class CoSimFlier(PortValues):
                             support_under_sole(self.model, q, ground, self.model.soles[code - 1].name, t=t0))
             self.sim = self._simulator(ContactObject(motion, self.support), q, v, t0)
             self.start_time = t0
+            self.platform_check = PlatformConsistency()
+            self.platform_check.check(t0, self.values)
             self._still_signals = None
             self._update_outputs()
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
@@ -257,6 +263,7 @@ class CoSimFlier(PortValues):
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
             self.sim.set_state(saved)  # a refused step leaves the state as it was
             return [f"step from t = {t} s failed: {exc}"]
+        self.warnings += self.platform_check.check(t, self.values)
         if self.sim.stop_reason:
             return [f"the simulation stopped at t = {self.sim.t} s: {self.sim.stop_reason}"]
         return []
@@ -300,6 +307,7 @@ class CoSimFlier(PortValues):
 
     def set_state(self, state: dict) -> None:
         self._still_signals = None
+        self.platform_check.previous = None  # the held inputs of another time
         self.values = dict(state["values"])
         self.problems = dict(state["problems"])
         self.support = state["support"]

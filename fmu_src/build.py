@@ -140,12 +140,40 @@ def build_human(height: float, mass: float, sex: str, dest: Path = BUILD, *, ini
     if support not in (1, 2, 3):
         raise ValueError(f"support {support!r}: 1 (right sole), 2 (left sole) or 3 (both soles)")
     human_model(height, mass, sex)  # fails here, not in the FMU
+    person = f"{sex} of {height:g} m and {mass:g} kg"
+    _say_if_another_person(Path(dest) / "Human.fmu", person)
     with tempfile.TemporaryDirectory(prefix="flier_human_") as tmp:
         tmp = Path(tmp)
         (tmp / "human_model.json").write_text(json.dumps(
             {"height": height, "mass": mass, "sex": sex, "initial_height": initial_height, "support": support}, indent=2))
         script = tmp / "Human.py"
-        script.write_text((FMU_SRC / "human_template.py").read_text())
+        template = (FMU_SRC / "human_template.py").read_text()
+        marker = 'description = "A person from stature'
+        assert marker in template, "human_template.py's description line changed: update build_human"
+        script.write_text(template.replace(marker, f'description = "The {person}: a person from stature'))
         shutil.copy2(FMU_SRC / "cosim_slave.py", tmp)  # the builder imports the script from its folder
         files = [tmp / "cosim_slave.py", ROOT / "flier_model", tmp / "human_model.json"]
         return _build(script, dest, files, FLIER_REQUIREMENTS)
+
+
+def _person_in(fmu: Path) -> str | None:
+    """The person an existing Human.fmu was built for, as build_human names it (None if unreadable)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            spec = json.loads(z.read("resources/human_model.json"))
+        return f"{spec['sex']} of {float(spec['height']):g} m and {float(spec['mass']):g} kg"
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+
+
+def _say_if_another_person(fmu: Path, person: str) -> None:
+    """A rebuild for another person replaces the FMU: said on stderr, never silently."""
+    import sys
+
+    if fmu.is_file():
+        old = _person_in(fmu)
+        if old != person:
+            print(f"flier build --human: replacing {fmu} ({old or 'an unreadable FMU'}) by the {person}; "
+                  "give --dest DIR to keep both", file=sys.stderr)

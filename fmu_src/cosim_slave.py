@@ -190,7 +190,10 @@ class CoSimSlave(Fmi2Slave):
             for p in problems:
                 self.report(DISCARD, p)
             return DISCARD  # the step did not happen; the state is as it was before it
-        return OK
+        warnings, status = getattr(self.core, "warnings", []), OK
+        while warnings:  # the step ran, with inputs that look wrong: said once, by name
+            status = self.report(WARNING, f"fmi2DoStep from t = {t:g} s: " + warnings.pop(0))
+        return status
 
     def fmi_terminate(self) -> int:
         refused = self._wrong_state("fmi2Terminate", (STEPPING,), "terminate only an initialised FMU")

@@ -270,3 +270,121 @@ def test_the_tolerance_in_use_is_logged_at_initialisation(fmus, tolerance, words
     s.fmu.exitInitializationMode()
     logged = [m for status, m in s.log if "integrator tolerance" in m]
     assert len(logged) == 1 and words in logged[0], s.log
+
+
+# -- 7. a platform whose positions move without their derivatives ----------------------------------
+def _deck_signals(h: float, steps: int, sea_state: dict) -> list[dict]:
+    """The ShipDeck core's 18 outputs at every communication point (consistent by construction:
+    analytic JONSWAP components and their derivatives)."""
+    from co_sim.platforms import ShipDeck
+
+    deck = ShipDeck()
+    for name, value in sea_state.items():
+        assert deck.set(name, value), deck.refusal
+    assert deck.initialize(0.0) == []
+    out = [dict(deck.values)]
+    for k in range(steps):
+        assert deck.step(k * h, h) == []
+        out.append(dict(deck.values))
+    return out
+
+
+@pytest.mark.parametrize("h", [0.001, 0.01, 0.1])
+def test_a_consistent_deck_is_never_flagged_and_one_without_derivatives_is(h):
+    from flier_model.platform_consistency import inconsistencies
+
+    rows = _deck_signals(h, int(round(3.0 / h)), {})
+    assert all(inconsistencies(a, b, h) == [] for a, b in zip(rows[:-1], rows[1:]))
+    frozen = [{**r, **{f"platform.{n}": 0.0 for n in ("vx", "vy", "vz", "wx", "wy", "wz", "ax", "ay", "az",
+                                                       "alphax", "alphay", "alphaz")}} for r in rows]
+    found = {m.split(" (", 1)[0] for a, b in zip(frozen[:-1], frozen[1:]) for m in inconsistencies(a, b, h)}
+    assert found == {"the platform's position", "the platform's orientation"}
+
+
+def _drive_flier(fmus, motion):
+    """Flier.fmu on a platform whose inputs are motion(t) -> {input: value}, 10 steps of 0.01 s:
+    the statuses of the steps and the warnings logged."""
+    s = Recorder(fmus["Flier"])
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.enterInitializationMode()
+    s.fmu.exitInitializationMode()
+    statuses = []
+    for k in range(10):
+        t = 0.01 * k
+        for name, value in motion(t).items():
+            assert s.set(name, value) == OK
+        statuses.append(s.fmu.fmi2DoStep(s.fmu.component, t, 0.01, 1))  # the status (fmpy's doStep drops it)
+    return statuses, [m for status, m in s.log if status == 1]
+
+
+def heave(t, derivatives=True):
+    w, amplitude = 2 * math.pi, 0.05
+    out = {"platform.z": amplitude * math.sin(w * t)}
+    if derivatives:
+        out.update({"platform.vz": amplitude * w * math.cos(w * t), "platform.az": -amplitude * w * w * math.sin(w * t)})
+    return out
+
+
+def roll(t):
+    return {"platform.roll": 0.1 * math.sin(2 * math.pi * t)}
+
+
+@pytest.mark.parametrize("motion, words", [
+    (lambda t: heave(t, derivatives=False), "position (platform.x, platform.y, platform.z)"),
+    (roll, "orientation (platform.roll, platform.pitch, platform.yaw)"),
+])
+def test_a_platform_moving_without_its_derivatives_is_warned_about_once_by_name(fmus, motion, words):
+    statuses, warnings = _drive_flier(fmus, motion)
+    assert len(warnings) == 1 and words in warnings[0], warnings
+    assert statuses.count(1) == 1 and set(statuses) == {0, 1}  # fmi2Warning once, the steps ran
+
+
+def test_a_heaving_platform_with_its_derivatives_is_not_warned_about(fmus):
+    statuses, warnings = _drive_flier(fmus, heave)
+    assert warnings == [] and set(statuses) == {0}
+
+
+# -- 9. the small items ----------------------------------------------------------------------------
+def test_an_absurd_initial_height_is_refused_with_its_range():
+    from flier_model.cosim import MAX_INITIAL_HEIGHT
+
+    core = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE))
+    assert not core.set("initial.height", 1e308)
+    assert "outside its range" in core.refusal and f"{MAX_INITIAL_HEIGHT:g}" in core.refusal, core.refusal
+    assert core.set("initial.height", MAX_INITIAL_HEIGHT)
+
+
+@pytest.mark.parametrize("text, words", [
+    ("minutes = 1\nsea_state = 9\nheading_deg = 0\n", "sea_state must be one of"),
+    ("minutes = -1.0\nsea_state = 5\nheading_deg = 0\n", "minutes = -1.0 is out of range"),
+])
+def test_an_mii_case_message_names_the_file_and_the_problem(tmp_path, text, words):
+    from co_sim.mii import load_mii_case
+
+    case = tmp_path / "my_case.toml"
+    case.write_text(text)
+    with pytest.raises(ValueError) as caught:
+        load_mii_case(case)
+    assert str(caught.value).startswith(f"{case}: ") and words in str(caught.value), caught.value
+    assert "required" not in str(caught.value)
+
+
+def test_the_fmus_are_ordinary_files(fmus):
+    umask = os.umask(0)
+    os.umask(umask)
+    for name, path in fmus.items():
+        assert Path(path).stat().st_mode & 0o777 == 0o666 & ~umask, name
+
+
+def test_a_human_fmu_names_its_person_and_a_rebuild_for_another_says_so(tmp_path, capsys):
+    from fmu_src.build import build_human
+
+    first = build_human(1.6, 55.0, "female", tmp_path)
+    assert "female of 1.6 m and 55 kg" in read_model_description(str(first)).description
+    assert capsys.readouterr().err == ""
+    build_human(1.6, 55.0, "female", tmp_path)  # the same person again: nothing to say
+    assert capsys.readouterr().err == ""
+    second = build_human(1.8, 80.0, "male", tmp_path)
+    err = capsys.readouterr().err
+    assert "replacing" in err and "female of 1.6 m and 55 kg" in err and "male of 1.8 m and 80 kg" in err
+    assert "male of 1.8 m and 80 kg" in read_model_description(str(second)).description

@@ -254,7 +254,8 @@ def test_bad_step_sizes_and_wrong_order_are_refused(fmus, capfd):
 def test_readme_lists_every_flier_variable():
     import re
     from pathlib import Path
-    readme = Path(__file__).resolve().parent.parent.joinpath("README.md").read_text()
+    root = Path(__file__).resolve().parent.parent
+    readme = "\n".join(p.read_text() for p in [root / "README.md", *sorted((root / "docs").glob("*.md"))])
     core = CoSimFlier(paper_humanoid(), initial_height=0.1, support=1)
     missing = set()
     for p in core.ports:

@@ -53,34 +53,17 @@ static void start_python(void)
     }
 }
 
-/* Set by a Python atexit handler: the interpreter's finalisation has begun, after which taking
- * the GIL from a master's thread can hang or crash and the slave objects are being torn down. */
-static volatile int python_finalizing = 0;
-static int finalizing_watched = 0; /* the atexit handler is registered (under the GIL) */
-
-static PyObject *mark_finalizing(PyObject *self, PyObject *unused)
-{
-    python_finalizing = 1;
-    Py_RETURN_NONE;
-}
-
-static PyMethodDef finalizing_method = {"flier_fmi_layer_finalizing", mark_finalizing, METH_NOARGS,
-                                        "marks the FMI layer's interpreter as finalising"};
-
-/* Called with the GIL held. */
-static void watch_finalizing(void)
-{
-    if (finalizing_watched) return;
-    PyObject *fn = PyCFunction_New(&finalizing_method, NULL);
-    PyObject *atexit = PyImport_ImportModule("atexit");
-    PyObject *r = (fn && atexit) ? PyObject_CallMethod(atexit, "register", "O", fn) : NULL;
-    if (r == NULL) PyErr_Clear(); else finalizing_watched = 1;
-    Py_XDECREF(r); Py_XDECREF(atexit); Py_XDECREF(fn);
-}
-
+/* Once finalisation has begun (after the host's atexit handlers), taking the GIL from a master's
+ * thread can hang or crash and the slave objects are being torn down; after it there is no
+ * interpreter at all. (No atexit handler of our own: it would outlive this library when the
+ * master unloads it, as fmpy does at fmi2FreeInstance.) */
 static int python_alive(void)
 {
-    return Py_IsInitialized() && !python_finalizing;
+#if PY_VERSION_HEX >= 0x030D0000
+    return Py_IsInitialized() && !Py_IsFinalizing();
+#else
+    return Py_IsInitialized() && !_Py_IsFinalizing();
+#endif
 }
 
 static fmi2Status refuse_without_python(const char *call, const char *name)
@@ -251,7 +234,6 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     PyGILState_STATE gil = PyGILState_Ensure();
-    watch_finalizing();
     /* The resources folder holds cosim_slave.py, which does the rest (in Python). */
     PyObject *result = NULL;
     PyObject *sys_path = PySys_GetObject("path"); /* borrowed */
