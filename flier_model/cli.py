@@ -5,6 +5,7 @@
     flier build --urdf FILE --sole NAME:LINK[:LENGTH:WIDTH[:X,Y,Z]][:rpy=R,P,Y|:normal=AXIS] ...
                 [--srdf FILE [--posture NAME]] [--height M] [--support N]
     flier build --human --height M --mass KG --sex male|female   build/Human.fmu, a person (de Leva 1996)
+    flier build --platform FILE                    a pythonfmu slave script with this project's FMI layer
     flier cosim co_sim/cases/NAME.toml [--out DIR] [--stop-time S] [--initialization ordered|rounds] [--export-osp]
     flier mii CASE.toml [--out DIR] [--minutes M]    MIIs of a person at a deck point, next to Graham's
     flier sweep SWEEP.toml [--out DIR] [--serial]     a grid of MII cases on Dask
@@ -85,9 +86,11 @@ def _parse_sole(text: str) -> dict:
 def _build(args) -> int:
     from pathlib import Path
 
-    from fmu_src.build import BUILD, build_all, build_human, build_urdf
+    from fmu_src.build import BUILD, build_all, build_human, build_platform, build_urdf
     dest = Path(args.dest) if args.dest else BUILD
-    if args.human:
+    if args.platform:
+        paths = [build_platform(Path(args.platform), dest)]
+    elif args.human:
         if args.urdf or args.sole or args.srdf or args.posture:
             raise ValueError("--human builds the person of --height, --mass, --sex: leave out --urdf, --sole, --srdf, --posture")
         missing = [f"--{name}" for name in ("height", "mass", "sex") if getattr(args, name) is None]
@@ -219,6 +222,8 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--mass", type=float, default=None, help="with --human: body mass, kg")
     b.add_argument("--sex", default=None, help="with --human: male or female (de Leva's two tables)")
     b.add_argument("--support", type=int, default=3, help="default support code (1, 2, 3)")
+    b.add_argument("--platform", help="a pythonfmu slave script (your own platform): built with this project's "
+                   "FMI layer (docs/fmi-masters.md)")
     c = sub.add_parser("cosim", help="run a co-simulation case file with fmpy")
     c.add_argument("case")
     c.add_argument("--out", help="output directory (default results/cosim/NAME; with --export-osp results/osp/NAME)")

@@ -50,15 +50,47 @@ def install_kernel(fmu: Path) -> None:
     import warnings
     import zipfile
 
-    from flier_model.kernel.build import KernelBuildError, compile_kernel
+    from flier_model.kernel.build import KernelBuildError
 
     try:
-        kernel = compile_kernel()
+        kernel = compile_kernel_with_progress()
     except KernelBuildError as exc:
         warnings.warn(f"{fmu.name}: built without the compiled kernel ({exc})", RuntimeWarning)
         return
     with zipfile.ZipFile(fmu, "a", zipfile.ZIP_DEFLATED) as z:
         z.write(kernel, f"resources/flier_model/kernel/prebuilt/{kernel.name}")
+
+
+def compile_kernel_with_progress(compile_kernel=None) -> Path:
+    """The compiled kernel; when it has to be compiled (minutes of a core, once per kernel.cpp and
+    Pinocchio), says so on stderr and shows the time elapsed until it is done."""
+    import sys
+    import threading
+
+    from tqdm import tqdm
+
+    from flier_model.kernel import build as kernel_build
+
+    compile_kernel = compile_kernel or kernel_build.compile_kernel
+    if kernel_build.find_library() is not None:
+        return compile_kernel()
+    print("flier build: compiling the evaluation kernel (flier_model/kernel/kernel.cpp against this Pinocchio), "
+          "once per kernel source and Pinocchio: about 4 minutes of a core; the FMUs get it in their resources",
+          file=sys.stderr, flush=True)
+    done = threading.Event()
+    with tqdm(desc="compiling the kernel", bar_format="{desc}: {elapsed} elapsed", file=sys.stderr,
+              mininterval=0) as bar:
+        def tick():
+            while not done.wait(1.0):
+                bar.refresh()
+
+        ticker = threading.Thread(target=tick, daemon=True)
+        ticker.start()
+        try:
+            return compile_kernel()
+        finally:
+            done.set()
+            ticker.join()
 
 
 def build_all(dest: Path = BUILD) -> list[Path]:
@@ -177,3 +209,23 @@ def _say_if_another_person(fmu: Path, person: str) -> None:
         if old != person:
             print(f"flier build --human: replacing {fmu} ({old or 'an unreadable FMU'}) by the {person}; "
                   "give --dest DIR to keep both", file=sys.stderr)
+
+
+def build_platform(script: Path, dest: Path = BUILD) -> Path:
+    """Build a user's pythonfmu slave script (one `pythonfmu.Fmi2Slave` subclass, e.g. a ship deck
+    with the 18 platform outputs) into an FMU whose binary is this project's FMI layer instead of
+    pythonfmu's (`fmu_src/user_slave.py`). The FMU is named after the class, as pythonfmu names it.
+
+    Raises:
+        ValueError: the script does not exist or is not a .py file.
+    """
+    from pythonfmu import FmuBuilder
+
+    script = Path(script)
+    if not script.is_file() or script.suffix != ".py":
+        raise ValueError(f"--platform {script}: give a Python file defining one pythonfmu Fmi2Slave class")
+    library = compile_export_library(BUILD / ".native")
+    fmu = Path(FmuBuilder.build_FMU(script, dest=dest, project_files=[FMU_SRC / "cosim_slave.py",
+                                                                       FMU_SRC / "user_slave.py"]))
+    install_export_library(fmu, library)
+    return fmu

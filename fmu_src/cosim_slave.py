@@ -51,16 +51,27 @@ def fmi_instantiate(resources: str, instance_name: str, guid: str, visible: int,
     module = importlib.import_module((folder / "slavemodule.txt").read_text().strip())
     classes = [c for c in vars(module).values()
                if isinstance(c, type) and issubclass(c, CoSimSlave) and c.__module__ == module.__name__]
+    user = [c for c in vars(module).values()  # a user's pythonfmu class (flier build --platform)
+            if isinstance(c, type) and issubclass(c, Fmi2Slave) and c.__module__ == module.__name__]
+    if not classes and len(user) == 1 and (folder / "user_slave.py").is_file():
+        from user_slave import UserSlave
+
+        _check_guid(folder, guid)
+        return UserSlave(user[0](instance_name=instance_name, resources=str(folder), visible=bool(visible)))
     if len(classes) != 1:
         raise RuntimeError(f"{module.__name__}.py must define exactly one CoSimSlave class, found {len(classes)}")
+    _check_guid(folder, guid)
+    return classes[0](instance_name=instance_name, resources=str(folder), visible=bool(visible),
+                      logging_on=bool(logging_on))
+
+
+def _check_guid(folder: Path, guid: str) -> None:
     description = folder.parent / "modelDescription.xml"
     if guid and description.is_file():
         own = ET.parse(description).getroot().get("guid")
         if own and own != guid:
             raise RuntimeError(f"GUID {guid} given to fmi2Instantiate is not this FMU's ({own}): "
                                f"the master read another FMU's modelDescription.xml")
-    return classes[0](instance_name=instance_name, resources=str(folder), visible=bool(visible),
-                      logging_on=bool(logging_on))
 
 
 class CoSimSlave(Fmi2Slave):

@@ -388,3 +388,97 @@ def test_a_human_fmu_names_its_person_and_a_rebuild_for_another_says_so(tmp_path
     err = capsys.readouterr().err
     assert "replacing" in err and "female of 1.6 m and 55 kg" in err and "male of 1.8 m and 80 kg" in err
     assert "male of 1.8 m and 80 kg" in read_model_description(str(second)).description
+
+
+# -- 8. flier build says what it does while the kernel compiles -------------------------------------
+def test_a_kernel_compile_is_announced_with_the_time_elapsed(monkeypatch, capsys):
+    import time
+
+    from flier_model.kernel import build as kernel_build
+    from fmu_src.build import compile_kernel_with_progress
+
+    def slow_compile():  # stands for the minutes of g++
+        time.sleep(2.5)
+        return Path("flier_kernel-test.so")
+
+    monkeypatch.setattr(kernel_build, "find_library", lambda: None)
+    assert compile_kernel_with_progress(slow_compile) == Path("flier_kernel-test.so")
+    err = capsys.readouterr().err
+    assert "compiling the evaluation kernel" in err and "about 4 minutes" in err
+    assert "compiling the kernel: 00:02 elapsed" in err, err
+    monkeypatch.setattr(kernel_build, "find_library", lambda: Path("found.so"))
+    assert compile_kernel_with_progress(lambda: Path("found.so")) == Path("found.so")
+    assert capsys.readouterr().err == ""  # nothing to compile: nothing said
+
+
+# -- 6. a user's own pythonfmu platform, with this project's FMI layer -------------------------------
+USER_DECK = '''
+import math
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+
+
+class HeaveDeck(Fmi2Slave):
+    """A deck in heave, z = amplitude sin(2 pi t / period), written as pythonfmu's docs teach."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.amplitude, self.period, self.t = 0.05, 2.0, 0.0
+        self.register_variable(Real("amplitude", causality=Fmi2Causality.parameter,
+                                    variability=Fmi2Variability.fixed))
+        self.register_variable(Real("period", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed))
+        w = lambda: 2 * math.pi / self.period
+        for name, f in (("platform.z", lambda: self.amplitude * math.sin(w() * self.t)),
+                        ("platform.vz", lambda: self.amplitude * w() * math.cos(w() * self.t)),
+                        ("platform.az", lambda: -self.amplitude * w() ** 2 * math.sin(w() * self.t))):
+            self.register_variable(Real(name, causality=Fmi2Causality.output, getter=f))
+
+    def do_step(self, current_time, step_size):
+        self.t = current_time + step_size
+        return True
+'''
+
+USER_HOST = """
+import math, sys
+md, fmu = load({path!r}, "deck")
+vr = {{v.name: v.valueReference for v in md.modelVariables}}
+fmu.setupExperiment(startTime=0.0)
+fmu.enterInitializationMode()
+fmu.setReal([vr["amplitude"]], [0.1])
+fmu.exitInitializationMode()
+for k in range(10):
+    fmu.doStep(currentCommunicationPoint=k * 0.01, communicationStepSize=0.01)
+z = fmu.getReal([vr["platform.z"]])[0]
+assert abs(z - 0.1 * math.sin(math.pi * 0.1)) < 1e-15, z
+if {free}:
+    fmu.terminate()
+    fmu.freeInstance()
+print("Z", z)
+"""
+
+
+def test_a_user_platform_built_with_platform_survives_100_host_exits(fmus, tmp_path):
+    """`flier build --platform deck.py` packs a pythonfmu-style class with this project's layer:
+    its binary is ours, it runs (z = A sin(2 pi t / T) to round-off), and 100 hosts (child
+    processes, two at a time) that exit with the instance live or freed all exit 0."""
+    import zipfile
+    from concurrent.futures import ThreadPoolExecutor
+
+    script = tmp_path / "deck.py"
+    script.write_text(USER_DECK)
+    built = subprocess.run([sys.executable, "-m", "flier_model.cli", "build", "--platform", str(script),
+                            "--dest", str(tmp_path / "out")], capture_output=True, text=True, timeout=300)
+    assert built.returncode == 0, built.stdout + built.stderr
+    fmu = tmp_path / "out" / "HeaveDeck.fmu"
+    with zipfile.ZipFile(fmu) as z:
+        binary = z.read("binaries/linux64/HeaveDeck.so")
+    with zipfile.ZipFile(fmus["PlatformMotion"]) as z:
+        assert binary == z.read("binaries/linux64/PlatformMotion.so")  # the project's layer, not pythonfmu's
+
+    def host(k):
+        return run_child(USER_HOST.format(path=str(fmu), free=k % 2 == 0), fmus, tmp_path, timeout=120)
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        runs = list(pool.map(host, range(100)))
+    failed = [(k, r.returncode, r.stderr[-500:]) for k, r in enumerate(runs) if r.returncode != 0 or "Z " not in r.stdout]
+    assert failed == [], failed
