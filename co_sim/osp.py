@@ -153,7 +153,8 @@ def run_in_libcosim(structure: str | Path, *, stop_time: float | None = None, pr
     if log_level not in LOG_LEVELS:
         raise ValueError(f"log_level = {log_level!r}: give one of {', '.join(LOG_LEVELS)}")
     path = Path(structure)
-    path = path / FILE_NAME if path.is_dir() else path
+    if path.is_dir():
+        path = path / ("SystemStructure.ssd" if (path / "SystemStructure.ssd").is_file() else FILE_NAME)
     if not path.is_file():
         raise RuntimeError(f"{path} does not exist; write it with `flier cosim --export-osp CASE`")
     if progress is None:
@@ -198,13 +199,22 @@ def _run_here(path: Path, stop_time: float | None, progress: bool, log_level: st
     except ImportError:
         raise RuntimeError("libcosimpy is not installed: pip install libcosimpy (the project's dev extra)") from None
     root = ET.parse(path).getroot()
-    q = lambda tag: root.find(f"{{{OSP_NAMESPACE}}}{tag}")
-    step = float(q("BaseStepSize").text)
-    stop = float(stop_time if stop_time is not None else q("EndTime").text)
+    if path.suffix == ".ssd":  # an SSP package's (co_sim/ssp.py)
+        from co_sim.ssp import OSP_ANNOTATIONS, SSD
+        step = float(root.find(f".//{{{OSP_ANNOTATIONS}}}FixedStepAlgorithm").get("baseStepSize"))
+        stop = float(stop_time if stop_time is not None else root.find(f"{{{SSD}}}DefaultExperiment").get("stopTime"))
+        order = [e.get("name") for e in root.find(f"{{{SSD}}}System/{{{SSD}}}Elements")]
+        create = lambda: CosimExecution.from_ssp_file(str(path.parent.resolve()))
+    else:
+        q = lambda tag: root.find(f"{{{OSP_NAMESPACE}}}{tag}")
+        step = float(q("BaseStepSize").text)
+        stop = float(stop_time if stop_time is not None else q("EndTime").text)
+        order = [sim.get("name") for sim in q("Simulators")]
+        create = lambda: CosimExecution.from_osp_config_file(str(path.resolve()))
     _check_clock(str(path), step, stop)
     log_output_level(CosimLogLevel[log_level])
     try:
-        execution = CosimExecution.from_osp_config_file(str(path.resolve()))
+        execution = create()
     except AssertionError:  # libcosimpy's way of saying it returned no execution
         raise RuntimeError(f"libcosim refused {path}: {get_last_error_message()}") from None
     observer = CosimObserver.create_last_value()
@@ -212,7 +222,7 @@ def _run_here(path: Path, stop_time: float | None, progress: bool, log_level: st
     reads, names = [], ["t"]          # (slave index, getter, [value references])
     kinds = {CosimVariableType.REAL.value: observer.last_real_values,
              CosimVariableType.INTEGER.value: observer.last_integer_values}
-    order = [sim.get("name") for sim in q("Simulators")]       # the case's order, not libcosim's indices
+    # `order`: the case's order, not libcosim's indices
     for info in sorted(execution.slave_infos(), key=lambda i: order.index(i.name.decode())):
         name = info.name.decode()
         for kind, getter in kinds.items():

@@ -482,3 +482,36 @@ def test_a_user_platform_built_with_platform_survives_100_host_exits(fmus, tmp_p
         runs = list(pool.map(host, range(100)))
     failed = [(k, r.returncode, r.stderr[-500:]) for k, r in enumerate(runs) if r.returncode != 0 or "Z " not in r.stdout]
     assert failed == [], failed
+
+
+# -- 10. the system description as an SSP 1.0 package ----------------------------------------------
+@pytest.mark.parametrize("name, initialization", [("heave", "ordered"), ("boat_two_way", "rounds")])
+def test_the_ssp_package_runs_in_libcosim_with_the_fmpy_masters_numbers(fmus, tmp_path, name, initialization):
+    """`flier cosim --export-ssp CASE` writes SystemStructure.ssd, the FMUs and the .ssp archive;
+    libcosim runs the package (FMUs, connections, parameter values and step all from it) with the
+    fmpy master's numbers, to the round-off test_osp.py allows (the two-way boat in libcosim's
+    initialisation, as there)."""
+    pytest.importorskip("libcosimpy")
+    import zipfile
+
+    from co_sim.master import load_case, run_case
+    from co_sim.osp import run_in_libcosim
+    from test_osp import CASES, SAME_SCHEME, STOP, _deviation
+
+    out = tmp_path / name
+    written = subprocess.run([sys.executable, "-m", "flier_model.cli", "cosim", str(CASES / f"{name}.toml"),
+                              "--export-ssp", "--out", str(out), "--stop-time", str(STOP)],
+                             capture_output=True, text=True, timeout=300)
+    assert written.returncode == 0, written.stdout + written.stderr
+    case = load_case(CASES / f"{name}.toml")
+    with zipfile.ZipFile(out / f"{name}.ssp") as z:
+        assert "SystemStructure.ssd" in z.namelist()
+        assert sorted(n for n in z.namelist() if n.startswith("resources/")) == sorted(
+            {f"resources/{Path(spec['path']).name}" for spec in case["fmu"]})
+    ssp = run_in_libcosim(out, progress=False)
+    fmpy = run_case(case, stop_time=STOP, progress=False, initialization=initialization)
+    worst, where = _deviation(ssp, fmpy, case)
+    assert worst < SAME_SCHEME, (worst, where)
+    if initialization == "rounds":  # libcosim ran its own initialisation: the master's ordered one differs
+        ordered = run_case(case, stop_time=STOP, progress=False)
+        assert _deviation(ssp, ordered, case)[0] > 1e-4
