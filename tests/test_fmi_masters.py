@@ -515,3 +515,24 @@ def test_the_ssp_package_runs_in_libcosim_with_the_fmpy_masters_numbers(fmus, tm
     if initialization == "rounds":  # libcosim ran its own initialisation: the master's ordered one differs
         ordered = run_case(case, stop_time=STOP, progress=False)
         assert _deviation(ssp, ordered, case)[0] > 1e-4
+
+
+def test_a_user_slaves_mistakes_are_errors_with_messages_and_its_log_reaches_the_master(tmp_path, monkeypatch):
+    from fmu_src.user_slave import ERROR, UserSlave
+
+    (tmp_path / "deck.py").write_text(USER_DECK.replace("        self.t = current_time + step_size\n",
+                                                        "        self.t = current_time + step_size\n"
+                                                        "        self.log('stepped')\n"))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import deck
+
+    s = UserSlave(deck.HeaveDeck(instance_name="deck"))
+    assert s.fmi_setup_experiment(0, 0.0, 0.0, 0, 0.0) == 0 and s.fmi_do_step(0.0, 0.5, 0) == 0
+    status, values = s.fmi_get("Real", [999])
+    assert status == ERROR and values == [0.0]
+    assert s.fmi_set("Real", [2], [1.0]) == ERROR  # platform.z is an output: no setter
+    messages = s.fmi_messages()
+    assert [m[2] for m in messages if m[0] == 0] == ["stepped"]
+    assert [m[0] for m in messages].count(ERROR) == 2 and all("modelDescription.xml" in m[2] for m in messages if m[0])
+    assert s.fmi_get("Real", [2]) == (0, [pytest.approx(0.05 * math.sin(math.pi * 0.5), abs=1e-15)])
+    assert s.fmi_reset() == ERROR and "instantiate a new one" in s.fmi_messages()[-1][2]
