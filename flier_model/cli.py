@@ -118,7 +118,8 @@ def _build(args) -> int:
 def _cosim(args) -> int:
     if args.export_ssp:
         from co_sim.ssp import export_ssp
-        path = export_ssp(args.case, out_dir=args.out or f"results/ssp/{Path(args.case).stem}", stop_time=args.stop_time)
+        out = args.out or f"results/ssp/{Path(args.case).stem}"
+        path = export_ssp(args.case, out_dir=out, stop_time=args.stop_time)
         print(f"{args.case}: wrote {path} and its SystemStructure.ssd (run it in libcosim: co_sim.osp.run_in_libcosim)")
         return 0
     if args.export_osp:
@@ -236,7 +237,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="ordered (default: the FMUs exit initialisation in the case's order) or rounds (libcosim's)")
     c.add_argument("--export-osp", action="store_true",
                    help="write the case as an Open Simulation Platform OspSystemStructure.xml instead of running it")
-    c.add_argument("--export-ssp", action="store_true", help="write the case as an SSP 1.0 package instead of running it")
+    c.add_argument("--export-ssp", action="store_true",
+                   help="write the case as an SSP 1.0 package instead of running it")
     c.add_argument("--stop-time", type=float, default=None, help="override the case's stop time, s")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     m = sub.add_parser("mii", help="count MIIs of a person at a ship's deck point, next to Graham's estimator")

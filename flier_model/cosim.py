@@ -138,8 +138,8 @@ class CoSimFlier(PortValues):
             out.append(Port(f"{s}.slip_speed", "real", "output", "m/s", "slip speed of the sole's contact point "
                             "relative to the platform"))
         out.append(Port("events", "integer", "output", "", "number of entries in the event log so far"))
-        out.append(Port("event.time", "real", "output", "s", "time of the last event-log entry, located to 1e-9 s (the start "
-                        "time while events = 0)"))
+        out.append(Port("event.time", "real", "output", "s", "time of the last event-log entry, located to 1e-9 s "
+                        "(the start time while events = 0)"))
         out.append(Port("impacts", "integer", "output", "", "number of impacts so far"))
         out.append(Port("impact.time", "real", "output", "s", "time of the last impact (the start time while "
                         "impacts = 0)"))

@@ -174,7 +174,8 @@ class CoSimSlave(Fmi2Slave):
         self.mode = STEPPING
         settings = getattr(self.core, "settings", None)  # the cores with an integrator
         if settings is not None:
-            given = "fmi2SetupExperiment's" if self.tolerance_given else "the default; fmi2SetupExperiment's replaces it"
+            given = ("fmi2SetupExperiment's" if self.tolerance_given
+                     else "the default; fmi2SetupExperiment's replaces it")
             self.report(OK, f"integrator tolerance: rtol = {settings.rtol:g}, atol = {settings.atol:g} ({given}; "
                         "docs/fmi-masters.md says what each tolerance gives)")
         return OK

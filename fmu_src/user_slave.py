@@ -62,7 +62,8 @@ class UserSlave:
 
     def fmi_do_step(self, t: float, h: float, no_set_prior: int) -> int:
         if not self.slave.do_step(float(t), float(h)):
-            return self.report(ERROR, f"fmi2DoStep from t = {t:g} s: {type(self.slave).__name__}.do_step returned False")
+            name = type(self.slave).__name__
+            return self.report(ERROR, f"fmi2DoStep from t = {t:g} s: {name}.do_step returned False")
         self.time = float(t) + float(h)
         return OK
 

@@ -321,7 +321,8 @@ def heave(t, derivatives=True):
     w, amplitude = 2 * math.pi, 0.05
     out = {"platform.z": amplitude * math.sin(w * t)}
     if derivatives:
-        out.update({"platform.vz": amplitude * w * math.cos(w * t), "platform.az": -amplitude * w * w * math.sin(w * t)})
+        out["platform.vz"] = amplitude * w * math.cos(w * t)
+        out["platform.az"] = -amplitude * w * w * math.sin(w * t)
     return out
 
 
@@ -415,6 +416,8 @@ def test_a_kernel_compile_is_announced_with_the_time_elapsed(monkeypatch, capsys
 USER_DECK = '''
 import math
 
+import numpy as np  # noqa: F401 (a real deck's imports: with them pythonfmu's own binary aborted 8 of 100 exits)
+import scipy.linalg  # noqa: F401
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
 
@@ -480,7 +483,8 @@ def test_a_user_platform_built_with_platform_survives_100_host_exits(fmus, tmp_p
 
     with ThreadPoolExecutor(max_workers=2) as pool:
         runs = list(pool.map(host, range(100)))
-    failed = [(k, r.returncode, r.stderr[-500:]) for k, r in enumerate(runs) if r.returncode != 0 or "Z " not in r.stdout]
+    failed = [(k, r.returncode, r.stderr[-500:]) for k, r in enumerate(runs)
+              if r.returncode != 0 or "Z " not in r.stdout]
     assert failed == [], failed
 
 
