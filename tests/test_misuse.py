@@ -68,7 +68,7 @@ class Recorder:
     ("k[1]", -5.0, ">= 0 N.m/rad"),
     ("support", 7, "[1, 3]"),
     ("restitution", 2.0, "[0, 1]"),
-    ("initial.height", -0.2, ">= 0 m"),
+    ("initial.height", -0.2, "[0, 10] m"),
     ("initial.q[3]", math.nan, "any finite value rad"),
 ])
 def test_a_refused_parameter_is_named_at_exit_and_at_every_step_and_a_valid_value_recovers(fmus, name, value, allowed):
