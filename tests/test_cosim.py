@@ -11,7 +11,7 @@ from fmpy.validation import validate_fmu
 from test_fmu import Slave
 
 from co_sim.master import CaseError, load_case, run_case
-from co_sim.platforms import Boat, PlatformMotion, ShipDeck, jonswap
+from flier_model.platforms import Boat, PlatformMotion, ShipDeck, jonswap
 from flier_model.models import example_robot_data_file, paper_humanoid
 
 CASES = ("paper_drop", "heave", "ship_sea_state_5", "boat_two_way")
@@ -56,6 +56,7 @@ def test_ship_deck_signals_are_consistent_and_the_spectrum_has_its_hs():
     assert 4 * eta.std() == pytest.approx(3.25, rel=0.1)
 
 
+@pytest.mark.slow
 def test_boat_settles_under_a_constant_push_where_the_spring_says():
     boat = Boat()
     assert boat.initialize(0.0) == []
@@ -90,6 +91,7 @@ def test_platform_fmus_through_fmpy(fmus):
         s.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", CASES)
 def test_each_case_runs_through_the_master(fmus, case, tmp_path):
     result = run_case(f"co_sim/cases/{case}.toml", stop_time=0.25, out_dir=tmp_path, progress=False)
@@ -108,6 +110,7 @@ def test_each_case_runs_through_the_master(fmus, case, tmp_path):
         assert np.ptp(z) > 0.01 and np.all(fz > 0)
 
 
+@pytest.mark.slow
 def test_two_way_boat_sinks_under_the_fliers_weight(fmus, tmp_path):
     result = run_case("co_sim/cases/boat_two_way.toml", stop_time=2.0, out_dir=tmp_path, progress=False)
     assert result.completed, result.message
@@ -129,13 +132,13 @@ def test_bad_case_files_are_refused_with_a_reason(tmp_path):
     bad.write_text('stop_time = 1\nstep = 0.01\n[[fmu]]\nname = "a"\npath = "build/Nope.fmu"\n')
     with pytest.raises(CaseError, match="build it with `flier build`"):
         run_case(bad, progress=False)
-    proc = subprocess.run([sys.executable, "-m", "flier_model.cli", "cosim", str(bad)], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "co_sim.cli", "cosim", str(bad)], capture_output=True, text=True)
     assert proc.returncode == 2 and "does not exist" in proc.stderr
 
 
 def test_urdf_fmu_builds_validates_and_stands(tmp_path):
     urdf = example_robot_data_file("talos_data/robots/talos_reduced.urdf")
-    proc = subprocess.run([sys.executable, "-m", "flier_model.cli", "build", "--urdf", str(urdf), "--dest", str(tmp_path),
+    proc = subprocess.run([sys.executable, "-m", "co_sim.cli", "build", "--urdf", str(urdf), "--dest", str(tmp_path),
                            "--sole", "right_foot:right_sole_link:0.21:0.138", "--sole", "left_foot:left_sole_link:0.21:0.138"],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
@@ -151,7 +154,7 @@ def test_urdf_fmu_builds_validates_and_stands(tmp_path):
 
 def test_export_urdf_round_trip(tmp_path):
     out = tmp_path / "h.urdf"
-    proc = subprocess.run([sys.executable, "-m", "flier_model.cli", "export-urdf", "paper_humanoid", str(out)],
+    proc = subprocess.run([sys.executable, "-m", "co_sim.cli", "export-urdf", "paper_humanoid", str(out)],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     pm = pin.buildModelFromUrdf(str(out), pin.JointModelFreeFlyer())
@@ -164,6 +167,7 @@ def test_export_urdf_round_trip(tmp_path):
     assert np.allclose(np.triu(H)[:6, :6], np.triu(H0)[:6, :6], atol=1e-9)
 
 
+@pytest.mark.slow
 def test_the_slippery_rolling_deck_case_shows_a_sole_sliding(fmus, tmp_path):
     """rolling_deck_slippery.toml (roll 0.25 rad / 8 s, mu 0.2 / 0.15) through the master: the body
     tips onto its soles' edges and a sole slides (its `slip` output goes to 1 with a slip speed),

@@ -276,7 +276,7 @@ def test_the_tolerance_in_use_is_logged_at_initialisation(fmus, tolerance, words
 def _deck_signals(h: float, steps: int, sea_state: dict) -> list[dict]:
     """The ShipDeck core's 18 outputs at every communication point (consistent by construction:
     analytic JONSWAP components and their derivatives)."""
-    from co_sim.platforms import ShipDeck
+    from flier_model.platforms import ShipDeck
 
     deck = ShipDeck()
     for name, value in sea_state.items():
@@ -469,7 +469,7 @@ def test_a_user_platform_built_with_platform_survives_100_host_exits(fmus, tmp_p
 
     script = tmp_path / "deck.py"
     script.write_text(USER_DECK)
-    built = subprocess.run([sys.executable, "-m", "flier_model.cli", "build", "--platform", str(script),
+    built = subprocess.run([sys.executable, "-m", "co_sim.cli", "build", "--platform", str(script),
                             "--dest", str(tmp_path / "out")], capture_output=True, text=True, timeout=300)
     assert built.returncode == 0, built.stdout + built.stderr
     fmu = tmp_path / "out" / "HeaveDeck.fmu"
@@ -503,7 +503,7 @@ def test_the_ssp_package_runs_in_libcosim_with_the_fmpy_masters_numbers(fmus, tm
     from test_osp import CASES, SAME_SCHEME, STOP, _deviation
 
     out = tmp_path / name
-    written = subprocess.run([sys.executable, "-m", "flier_model.cli", "cosim", str(CASES / f"{name}.toml"),
+    written = subprocess.run([sys.executable, "-m", "co_sim.cli", "cosim", str(CASES / f"{name}.toml"),
                               "--export-ssp", "--out", str(out), "--stop-time", str(STOP)],
                              capture_output=True, text=True, timeout=300)
     assert written.returncode == 0, written.stdout + written.stderr

@@ -28,7 +28,7 @@ PEOPLE = [(1.80, 80.0, "male"), (1.80, 80.0, "female"), (1.55, 48.0, "female"), 
 
 
 def flier(*args):
-    return subprocess.run([sys.executable, "-m", "flier_model.cli", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "co_sim.cli", *map(str, args)], capture_output=True, text=True,
                           timeout=600, check=False)
 
 
@@ -203,6 +203,7 @@ def test_bad_person_is_refused_with_the_fix(height, mass, sex, words):
     assert any(fix in str(info.value) for fix in ("1.0..2.3", "20..250", "'male', 'female'", "numbers"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args, words", [
     (["--height", "1.8", "--mass", "80", "--sex", "robot"], "sex 'robot'"),
     (["--height", "180", "--mass", "80", "--sex", "male"], "1.0..2.3 m"),
@@ -308,6 +309,7 @@ def test_segment_mass_comparison_writes_plot_and_table(tmp_path):
 
 
 # -- a collapse ends on the spheres ------------------------------------------------------------
+@pytest.mark.slow
 def test_a_person_who_collapses_lies_on_the_spheres_and_compliant_soles_stay_compliant():
     """Knees and hips too weak to stand (k = 20 N m/rad, b = 5 N m s/rad): the person buckles and
     falls, its soles tip onto edges and corners and, where no rigid contact is consistent, go on
@@ -334,7 +336,7 @@ def test_a_person_who_collapses_lies_on_the_spheres_and_compliant_soles_stay_com
         deepest = max(deepest, ev.soft.penetration if getattr(ev, "soft", None) is not None else 0.0)
 
     sim.advance(1.6, sample_times=list(np.arange(1, 161) * 0.01), on_sample=sample)
-    assert sim.t == pytest.approx(1.6) and sim.stop_reason is None
+    assert sim.t == pytest.approx(1.6) and sim.stopped is None
     for sole in model.soles:
         kinds = [e.kind for e in sim.events if e.sole == sole.name]
         if "compliant" in kinds:
@@ -346,6 +348,7 @@ def test_a_person_who_collapses_lies_on_the_spheres_and_compliant_soles_stay_com
     assert 0 < deepest < soft.impact_penetration_bound(com0), deepest
 
 
+@pytest.mark.slow
 def test_case_files_name_the_paper_humanoids_postures_for_human_fmu(human_fmu, tmp_path):
     """The master maps the modelIdentifier Human to the paper humanoid's named postures: "demo"
     (left leg lifted, knee 1.2 rad) reaches the FMU as initial.q."""
