@@ -5,6 +5,7 @@
     flier build --urdf FILE --sole NAME:LINK[:LENGTH:WIDTH[:X,Y,Z]][:rpy=R,P,Y|:normal=AXIS] ...
                 [--srdf FILE [--posture NAME]] [--height M] [--support N]
     flier build --human --height M --mass KG --sex male|female   build/Human.fmu, a person (de Leva 1996)
+    flier build --platform FILE                    a pythonfmu slave script with this project's FMI layer
     flier cosim co_sim/cases/NAME.toml [--out DIR] [--stop-time S] [--initialization ordered|rounds] [--export-osp]
     flier mii CASE.toml [--out DIR] [--minutes M]    MIIs of a person at a deck point, next to Graham's
     flier sweep SWEEP.toml [--out DIR] [--serial]     a grid of MII cases on Dask
@@ -85,9 +86,11 @@ def _parse_sole(text: str) -> dict:
 def _build(args) -> int:
     from pathlib import Path
 
-    from fmu_src.build import BUILD, build_all, build_human, build_urdf
+    from fmu_src.build import BUILD, build_all, build_human, build_platform, build_urdf
     dest = Path(args.dest) if args.dest else BUILD
-    if args.human:
+    if args.platform:
+        paths = [build_platform(Path(args.platform), dest)]
+    elif args.human:
         if args.urdf or args.sole or args.srdf or args.posture:
             raise ValueError("--human builds the person of --height, --mass, --sex: leave out --urdf, --sole, --srdf, --posture")
         missing = [f"--{name}" for name in ("height", "mass", "sex") if getattr(args, name) is None]
@@ -113,6 +116,12 @@ def _build(args) -> int:
 
 
 def _cosim(args) -> int:
+    if args.export_ssp:
+        from co_sim.ssp import export_ssp
+        out = args.out or f"results/ssp/{Path(args.case).stem}"
+        path = export_ssp(args.case, out_dir=out, stop_time=args.stop_time)
+        print(f"{args.case}: wrote {path} and its SystemStructure.ssd (run it in libcosim: co_sim.osp.run_in_libcosim)")
+        return 0
     if args.export_osp:
         from co_sim.osp import export_osp
         path = export_osp(args.case, out_dir=args.out or f"results/osp/{Path(args.case).stem}", stop_time=args.stop_time)
@@ -219,6 +228,8 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--mass", type=float, default=None, help="with --human: body mass, kg")
     b.add_argument("--sex", default=None, help="with --human: male or female (de Leva's two tables)")
     b.add_argument("--support", type=int, default=3, help="default support code (1, 2, 3)")
+    b.add_argument("--platform", help="a pythonfmu slave script (your own platform): built with this project's "
+                   "FMI layer (docs/fmi-masters.md)")
     c = sub.add_parser("cosim", help="run a co-simulation case file with fmpy")
     c.add_argument("case")
     c.add_argument("--out", help="output directory (default results/cosim/NAME; with --export-osp results/osp/NAME)")
@@ -226,6 +237,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="ordered (default: the FMUs exit initialisation in the case's order) or rounds (libcosim's)")
     c.add_argument("--export-osp", action="store_true",
                    help="write the case as an Open Simulation Platform OspSystemStructure.xml instead of running it")
+    c.add_argument("--export-ssp", action="store_true",
+                   help="write the case as an SSP 1.0 package instead of running it")
     c.add_argument("--stop-time", type=float, default=None, help="override the case's stop time, s")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     m = sub.add_parser("mii", help="count MIIs of a person at a ship's deck point, next to Graham's estimator")

@@ -70,15 +70,47 @@ def install_kernel(fmu: Path) -> None:
     import warnings
     import zipfile
 
-    from flier_model.kernel.build import KernelBuildError, compile_kernel
+    from flier_model.kernel.build import KernelBuildError
 
     try:
-        kernel = compile_kernel()
+        kernel = compile_kernel_with_progress()
     except KernelBuildError as exc:
         warnings.warn(f"{fmu.name}: built without the compiled kernel ({exc})", RuntimeWarning)
         return
     with zipfile.ZipFile(fmu, "a", zipfile.ZIP_DEFLATED) as z:
         z.write(kernel, f"resources/flier_model/kernel/prebuilt/{kernel.name}")
+
+
+def compile_kernel_with_progress(compile_kernel=None) -> Path:
+    """The compiled kernel; when it has to be compiled (minutes of a core, once per kernel.cpp and
+    Pinocchio), says so on stderr and shows the time elapsed until it is done."""
+    import sys
+    import threading
+
+    from tqdm import tqdm
+
+    from flier_model.kernel import build as kernel_build
+
+    compile_kernel = compile_kernel or kernel_build.compile_kernel
+    if kernel_build.find_library() is not None:
+        return compile_kernel()
+    print("flier build: compiling the evaluation kernel (flier_model/kernel/kernel.cpp against this Pinocchio), "
+          "once per kernel source and Pinocchio: about 4 minutes of a core; the FMUs get it in their resources",
+          file=sys.stderr, flush=True)
+    done = threading.Event()
+    with tqdm(desc="compiling the kernel", bar_format="{desc}: {elapsed} elapsed", file=sys.stderr,
+              mininterval=0) as bar:
+        def tick():
+            while not done.wait(1.0):
+                bar.refresh()
+
+        ticker = threading.Thread(target=tick, daemon=True)
+        ticker.start()
+        try:
+            return compile_kernel()
+        finally:
+            done.set()
+            ticker.join()
 
 
 def build_all(dest: Path = BUILD) -> list[Path]:
@@ -161,12 +193,60 @@ def build_human(height: float, mass: float, sex: str, dest: Path = BUILD, *, ini
     if support not in (1, 2, 3):
         raise ValueError(f"support {support!r}: 1 (right sole), 2 (left sole) or 3 (both soles)")
     human_model(height, mass, sex)  # fails here, not in the FMU
+    person = f"{sex} of {height:g} m and {mass:g} kg"
+    _say_if_another_person(Path(dest) / "Human.fmu", person)
     with tempfile.TemporaryDirectory(prefix="flier_human_") as tmp:
         tmp = Path(tmp)
         (tmp / "human_model.json").write_text(json.dumps(
             {"height": height, "mass": mass, "sex": sex, "initial_height": initial_height, "support": support}, indent=2))
         script = tmp / "Human.py"
-        script.write_text((FMU_SRC / "human_template.py").read_text())
+        template = (FMU_SRC / "human_template.py").read_text()
+        marker = 'description = "A person from stature'
+        assert marker in template, "human_template.py's description line changed: update build_human"
+        script.write_text(template.replace(marker, f'description = "The {person}: a person from stature'))
         shutil.copy2(FMU_SRC / "cosim_slave.py", tmp)  # the builder imports the script from its folder
         files = [tmp / "cosim_slave.py", ROOT / "flier_model", tmp / "human_model.json"]
         return _build(script, dest, files, FLIER_REQUIREMENTS, POSTURE_MODELS["Human"])
+
+
+def _person_in(fmu: Path) -> str | None:
+    """The person an existing Human.fmu was built for, as build_human names it (None if unreadable)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            spec = json.loads(z.read("resources/human_model.json"))
+        return f"{spec['sex']} of {float(spec['height']):g} m and {float(spec['mass']):g} kg"
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+
+
+def _say_if_another_person(fmu: Path, person: str) -> None:
+    """A rebuild for another person replaces the FMU: said on stderr, never silently."""
+    import sys
+
+    if fmu.is_file():
+        old = _person_in(fmu)
+        if old != person:
+            print(f"flier build --human: replacing {fmu} ({old or 'an unreadable FMU'}) by the {person}; "
+                  "give --dest DIR to keep both", file=sys.stderr)
+
+
+def build_platform(script: Path, dest: Path = BUILD) -> Path:
+    """Build a user's pythonfmu slave script (one `pythonfmu.Fmi2Slave` subclass, e.g. a ship deck
+    with the 18 platform outputs) into an FMU whose binary is this project's FMI layer instead of
+    pythonfmu's (`fmu_src/user_slave.py`). The FMU is named after the class, as pythonfmu names it.
+
+    Raises:
+        ValueError: the script does not exist or is not a .py file.
+    """
+    from pythonfmu import FmuBuilder
+
+    script = Path(script)
+    if not script.is_file() or script.suffix != ".py":
+        raise ValueError(f"--platform {script}: give a Python file defining one pythonfmu Fmi2Slave class")
+    library = compile_export_library(BUILD / ".native")
+    fmu = Path(FmuBuilder.build_FMU(script, dest=dest, project_files=[FMU_SRC / "cosim_slave.py",
+                                                                       FMU_SRC / "user_slave.py"]))
+    install_export_library(fmu, library)
+    return fmu
