@@ -81,10 +81,10 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 # the flier's package first, from this tree (a loaded FMU then uses the same modules)
-import flier_model  # noqa: F401 - first, from this tree
-from flier_model.spatial import GRAVITY
+from tqdm import tqdm  # noqa: E402 - a dependency of the package
 
-from tqdm import tqdm  # a dependency of the package
+import flier_model  # noqa: E402, F401 - first, from this tree (after the sys.path lines above)
+from flier_model.spatial import GRAVITY  # noqa: E402
 
 PAPER_CASE = ROOT / "co_sim" / "cases" / "paper_drop.toml"
 SHIP_CASE = ROOT / "co_sim" / "cases" / "ship_sea_state_5.toml"
@@ -316,11 +316,13 @@ def bench_b1_b4(fmu_dir: Path, seconds: float, repeat: int, parts: set, mujoco_o
          f"torso CoM z at the end {f['z']:.4f} m" + (f"; {f['stopped']}" if f["stopped"] else ""))
     if "lib" in best:
         lib = infos["lib"]
+        first = "none" if lib["first_impact"] is None else format(lib["first_impact"], ".9f")
         note(f"  library run(dt=1e-3)     {best['lib']:10.4f}   {lib['impacts']} impacts, {lib['events']} events, "
-             f"first impact {'none' if lib['first_impact'] is None else format(lib['first_impact'], '.9f')} s, torso CoM z at the end {lib['z']:.4f} m")
+             f"first impact {first} s, torso CoM z at the end {lib['z']:.4f} m")
     if "mj" in best:
         note(f"  MuJoCo implicitfast 1 ms {best['mj']:10.5f}   torso CoM z at the end {infos['mj']['z']:.4f} m")
-        note(f"  MuJoCo Euler 1 ms        {best['mj_euler']:10.5f}   torso CoM z at the end {infos['mj_euler']['z']:.4f} m")
+        note(f"  MuJoCo Euler 1 ms        {best['mj_euler']:10.5f}   "
+             f"torso CoM z at the end {infos['mj_euler']['z']:.4f} m")
     elif "B1" in parts:
         note("  MuJoCo is not installed (pip install 'mujoco>=3.2'): B1 not measured")
     if "B1" in parts:
@@ -465,7 +467,8 @@ def bench_b2(fmu_dir: Path, seconds: float, repeat: int, step: float = 0.01, tol
          f"{min(short):.2f} s for one step (instantiation and initialisation)")
     note(f"  {'completed' if last.completed else 'NOT completed'}: {last.message}; reached t = {reached:g} s; "
          f"{int(final('flier.events'))} events, {int(final('flier.impacts'))} impacts, rows with a slipping sole "
-         f"{slipping}/{len(last.rows)}, fallen {int(final('flier.fallen'))}, soft contacts {int(final('flier.soft.contacts'))}")
+         f"{slipping}/{len(last.rows)}, fallen {int(final('flier.fallen'))}, "
+         f"soft contacts {int(final('flier.soft.contacts'))}")
     note(f"  real-time factor of the stepping {steady:.4f}x (whole run {whole:.4f}x); "
          f"wall per simulated s {1 / steady:.2f} s")
     note("  B2 floor (the evaluations of the last run, counted; per-evaluation costs timed in C++): "
@@ -493,12 +496,12 @@ def b2_library_flier(step: float, ship: bool, tolerance: float | None = None, in
     ground), initialised at t = 0 (at `tolerance`; None: the FMU's default) with `integrator`
     (Settings.integrator) and stepped for 0.5 s; returns (flier, ship or None, a function that
     steps both n times)."""
-    from flier_model.simulator import Settings
     from co_sim.master import load_case
-    from flier_model.platforms import ShipDeck
     from flier_model.cosim import CoSimFlier
     from flier_model.models import paper_humanoid
     from flier_model.models.paper_humanoid import DEMO_POSTURE
+    from flier_model.platforms import ShipDeck
+    from flier_model.simulator import Settings
 
     case = load_case(SHIP_CASE)
     specs = {Path(f["path"]).stem: f for f in case["fmu"]}
@@ -909,13 +912,16 @@ def verdict(kind: str, value: float, target: float) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="short runs, one repetition: a smoke check, not a measurement")
+    parser.add_argument("--quick", action="store_true",
+                        help="short runs, one repetition: a smoke check, not a measurement")
     parser.add_argument("--only", default="B1,B2,B3,B4", help="comma-separated targets (default: all)")
     parser.add_argument("--repeat", type=int, default=None, help="repetitions, best taken (default 3; B2 2; quick 1)")
-    parser.add_argument("--b2-seconds", type=float, default=None, help="simulated seconds of B2 (default 2; quick 0.05)")
+    parser.add_argument("--b2-seconds", type=float, default=None,
+                        help="simulated seconds of B2 (default 2; quick 0.05)")
     parser.add_argument("--b1-seconds", type=float, default=None,
                         help="simulated seconds of B1/B4 (default the case's 1.2; quick 0.2)")
-    parser.add_argument("--fmu-dir", type=Path, default=None, help="use the FMUs in this folder instead of building them")
+    parser.add_argument("--fmu-dir", type=Path, default=None,
+                        help="use the FMUs in this folder instead of building them")
     args = parser.parse_args(argv)
     parts = {p.strip().upper() for p in args.only.split(",") if p.strip()}
     unknown = parts - {"B1", "B2", "B3", "B4"}
@@ -947,7 +953,8 @@ def main(argv=None) -> int:
                 if "mj" in r:
                     ratio = r["fmu"] / r["mj"]
                     rows.append(("B1", "paper drop: Flier.fmu/fmpy 1 ms vs MuJoCo 1 ms", f"{r['fmu']:.4f} s/s",
-                                 f"{r['mj']:.5f} s/s implicitfast", f"{ratio:.1f}", "<= 1.5 (moon 1)", verdict("<=", ratio, 1.5)))
+                                 f"{r['mj']:.5f} s/s implicitfast", f"{ratio:.1f}", "<= 1.5 (moon 1)",
+                                 verdict("<=", ratio, 1.5)))
                 else:
                     rows.append(("B1", "paper drop: Flier.fmu/fmpy 1 ms vs MuJoCo 1 ms", f"{r['fmu']:.4f} s/s",
                                  "no MuJoCo", "-", "<= 1.5 (moon 1)", "not measured"))

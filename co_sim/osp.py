@@ -77,7 +77,8 @@ def system_structure(case: dict, *, folder: str | Path, stop_time: float | None 
     stop = float(stop_time if stop_time is not None else case["stop_time"])
     _check_clock(where, step, stop)
     ET.register_namespace("", OSP_NAMESPACE)
-    q = lambda tag: f"{{{OSP_NAMESPACE}}}{tag}"
+    def q(tag):
+        return f"{{{OSP_NAMESPACE}}}{tag}"
     root = ET.Element(q("OspSystemStructure"), version=OSP_VERSION)
     ET.SubElement(root, q("StartTime")).text = _number(0.0)
     ET.SubElement(root, q("EndTime")).text = _number(stop)
@@ -191,11 +192,11 @@ def run_in_libcosim(structure: str | Path, *, stop_time: float | None = None, pr
 def _run_here(path: Path, stop_time: float | None, progress: bool, log_level: str) -> CosimResult:
     """run_in_libcosim in this process."""
     try:
+        from libcosimpy._internal import get_last_error_message
         from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
         from libcosimpy.CosimExecution import CosimExecution
         from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
         from libcosimpy.CosimObserver import CosimObserver
-        from libcosimpy._internal import get_last_error_message
     except ImportError:
         raise RuntimeError("libcosimpy is not installed: pip install libcosimpy (the project's dev extra)") from None
     root = ET.parse(path).getroot()
@@ -204,13 +205,16 @@ def _run_here(path: Path, stop_time: float | None, progress: bool, log_level: st
         step = float(root.find(f".//{{{OSP_ANNOTATIONS}}}FixedStepAlgorithm").get("baseStepSize"))
         stop = float(stop_time if stop_time is not None else root.find(f"{{{SSD}}}DefaultExperiment").get("stopTime"))
         order = [e.get("name") for e in root.find(f"{{{SSD}}}System/{{{SSD}}}Elements")]
-        create = lambda: CosimExecution.from_ssp_file(str(path.parent.resolve()))
+        def create():
+            return CosimExecution.from_ssp_file(str(path.parent.resolve()))
     else:
-        q = lambda tag: root.find(f"{{{OSP_NAMESPACE}}}{tag}")
+        def q(tag):
+            return root.find(f"{{{OSP_NAMESPACE}}}{tag}")
         step = float(q("BaseStepSize").text)
         stop = float(stop_time if stop_time is not None else q("EndTime").text)
         order = [sim.get("name") for sim in q("Simulators")]
-        create = lambda: CosimExecution.from_osp_config_file(str(path.resolve()))
+        def create():
+            return CosimExecution.from_osp_config_file(str(path.resolve()))
     _check_clock(str(path), step, stop)
     log_output_level(CosimLogLevel[log_level])
     try:
@@ -296,7 +300,8 @@ def _typed(value, kind: str, label: str) -> str:
         return _number(float(value), label)
     if kind == "Integer":
         if not INT_RANGE[0] <= int(value) <= INT_RANGE[1]:
-            raise OspExportError(f"{label} = {value}: outside OSP's Integer range (xs:int, {INT_RANGE[0]}..{INT_RANGE[1]})")
+            raise OspExportError(f"{label} = {value}: outside OSP's Integer range "
+                                 f"(xs:int, {INT_RANGE[0]}..{INT_RANGE[1]})")
         return str(int(value))
     if kind == "Boolean":
         return "true" if value else "false"

@@ -90,7 +90,8 @@ class SoftContactLaw:
         if a == 0:
             return 1.0
         x = a * v_in
-        f = lambda y: x - math.log1p(x) + y + math.log1p(-y)
+        def f(y):
+            return x - math.log1p(x) + y + math.log1p(-y)
         return brentq(f, 0.0, 1.0 - 1e-15) / x
 
 

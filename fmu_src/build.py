@@ -156,7 +156,8 @@ def build_urdf(urdf: Path, soles: list[dict], dest: Path = BUILD, *, name: str |
             raise ValueError(f"sole {s}: needs 'name' and 'link', may have {sorted(keys - {'name', 'link'})}"
                              + (f"; unknown {sorted(extra)}" if extra else ""))
         sole_objs.append(Sole(s["name"], s["link"], tuple(float(x) for x in s["center"]) if "center" in s else None,
-                              float(s["length"]) if "length" in s else None, float(s["width"]) if "width" in s else None,
+                              float(s["length"]) if "length" in s else None,
+                              float(s["width"]) if "width" in s else None,
                               rpy=tuple(float(x) for x in s["rpy"]) if "rpy" in s else None, normal=s.get("normal")))
     model = FlierModel.from_urdf(urdf, soles=sole_objs, srdf=srdf, posture=posture)
     resolved = [{"name": s.name, "link": s.link, "center": list(s.center), "length": s.length, "width": s.width,
@@ -197,8 +198,8 @@ def build_human(height: float, mass: float, sex: str, dest: Path = BUILD, *, ini
     _say_if_another_person(Path(dest) / "Human.fmu", person)
     with tempfile.TemporaryDirectory(prefix="flier_human_") as tmp:
         tmp = Path(tmp)
-        (tmp / "human_model.json").write_text(json.dumps(
-            {"height": height, "mass": mass, "sex": sex, "initial_height": initial_height, "support": support}, indent=2))
+        person = {"height": height, "mass": mass, "sex": sex, "initial_height": initial_height, "support": support}
+        (tmp / "human_model.json").write_text(json.dumps(person, indent=2))
         script = tmp / "Human.py"
         template = (FMU_SRC / "human_template.py").read_text()
         marker = 'description = "A person from stature'

@@ -106,7 +106,8 @@ class CoSimSlave(Fmi2Slave):
         else:
             kw["setter"] = lambda value, name=port.name: self.core.set(name, value)
             kw["variability"] = (Fmi2Variability.fixed if port.causality == "parameter"
-                                 else Fmi2Variability.discrete if port.kind == "integer" else Fmi2Variability.continuous)
+                                 else Fmi2Variability.discrete if port.kind == "integer"
+                                 else Fmi2Variability.continuous)
             if port.causality == "parameter":
                 kw["initial"] = Fmi2Initial.exact
         return kind(port.name, **kw)
@@ -138,7 +139,8 @@ class CoSimSlave(Fmi2Slave):
     # -- the FMI calls -------------------------------------------------------------------------
     def fmi_setup_experiment(self, tolerance_defined: int, tolerance: float, start: float, stop_defined: int,
                              stop: float) -> int:
-        refused = self._wrong_state("fmi2SetupExperiment", (INSTANTIATED,), "call it before fmi2EnterInitializationMode")
+        refused = self._wrong_state("fmi2SetupExperiment", (INSTANTIATED,),
+                                    "call it before fmi2EnterInitializationMode")
         if refused is not None:
             return refused
         if not math.isfinite(start):
@@ -169,7 +171,8 @@ class CoSimSlave(Fmi2Slave):
         self.refused_initialization = "; ".join(problems)
         if problems:
             # Stay in initialisation mode: a valid value set now, then this call again, succeeds.
-            self.report(ERROR, "fmi2ExitInitializationMode refused: " + self.refused_initialization + ". " + self._way_out())
+            self.report(ERROR, "fmi2ExitInitializationMode refused: " + self.refused_initialization + ". "
+                        + self._way_out())
             return ERROR
         self.mode = STEPPING
         settings = getattr(self.core, "settings", None)  # the cores with an integrator
@@ -239,8 +242,8 @@ class CoSimSlave(Fmi2Slave):
         """The port of value reference `vr` if it has the type `call` expects, else None (reported)."""
         var = self.vars.get(vr)
         if var is None:
-            self.report(ERROR, f"{call}: unknown value reference {vr}; this FMU's references are 0..{len(self.vars) - 1} "
-                        "(read them from its modelDescription.xml)")
+            self.report(ERROR, f"{call}: unknown value reference {vr}; "
+                        f"this FMU's references are 0..{len(self.vars) - 1} (read them from its modelDescription.xml)")
             return None
         port = self.core.port[var.name]
         actual = FMI_TYPE[port.kind]
@@ -273,7 +276,8 @@ class CoSimSlave(Fmi2Slave):
         outputs fmi2ExitInitializationMode would give now, found by initialising the core and
         restoring it. Empty (the declared start values) while the values set cannot initialise
         it; fmi2ExitInitializationMode says why. Cached on the values set."""
-        key = (self.start_time, tuple((n, x) for n, x in self.core.values.items() if self.core.port[n].causality != "output"))
+        settable = tuple((n, x) for n, x in self.core.values.items() if self.core.port[n].causality != "output")
+        key = (self.start_time, settable)
         if self._initial_cache[0] != key:
             saved = self.core.get_state()
             try:
@@ -318,7 +322,8 @@ class CoSimSlave(Fmi2Slave):
             self.core.set_state(pickle.loads(pickle.dumps(state["core"])))
         except Exception as exc:  # a state of another FMU: keep ours
             self.core.set_state(saved)
-            return self.report(ERROR, f"fmi2SetFMUstate: the state does not fit this FMU ({exc!r}); nothing was changed")
+            return self.report(ERROR, f"fmi2SetFMUstate: the state does not fit this FMU ({exc!r}); "
+                                      "nothing was changed")
         self.mode, self.start_time = state["mode"], state["start_time"]
         return OK
 
@@ -346,7 +351,8 @@ class CoSimSlave(Fmi2Slave):
         if units:
             defs = Element("UnitDefinitions")
             for u in units:
-                SubElement(SubElement(defs, "Unit", {"name": u}), "BaseUnit", {k: str(e) for k, e in BASE_UNITS[u].items()})
+                base = {k: str(e) for k, e in BASE_UNITS[u].items()}
+                SubElement(SubElement(defs, "Unit", {"name": u}), "BaseUnit", base)
             root.insert(list(root).index(root.find("CoSimulation")) + 1, defs)  # FMI 2.0 element order
         by_name = {p.name: p for p in self.core.ports}
         for sv in root.find("ModelVariables"):

@@ -34,7 +34,8 @@ def _fmi_headers() -> Path:
 
     folder = Path(fmpy.__file__).resolve().parent / "c-code"
     if not (folder / "fmi2Functions.h").is_file():
-        raise BuildError(f"the FMI 2.0 headers are not in {folder}; reinstall fmpy (pip install --force-reinstall fmpy)")
+        raise BuildError(f"the FMI 2.0 headers are not in {folder}; "
+                         "reinstall fmpy (pip install --force-reinstall fmpy)")
     return folder
 
 

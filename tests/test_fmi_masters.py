@@ -18,12 +18,12 @@ from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
+from test_misuse import OK, Recorder
 
 from flier_model.cosim import CoSimFlier
 from flier_model.models import paper_humanoid
 from flier_model.models.paper_humanoid import DEMO_DROP_HEIGHT, DEMO_POSTURE
 from flier_model.simulator import Settings
-from test_misuse import OK, Recorder
 
 FMUS = ("Flier", "Bioloid", "PlatformMotion", "ShipDeck", "Boat", "Posture")
 
@@ -498,9 +498,10 @@ def test_the_ssp_package_runs_in_libcosim_with_the_fmpy_masters_numbers(fmus, tm
     pytest.importorskip("libcosimpy")
     import zipfile
 
+    from test_osp import CASES, SAME_SCHEME, STOP, _deviation
+
     from co_sim.master import load_case, run_case
     from co_sim.osp import run_in_libcosim
-    from test_osp import CASES, SAME_SCHEME, STOP, _deviation
 
     out = tmp_path / name
     written = subprocess.run([sys.executable, "-m", "co_sim.cli", "cosim", str(CASES / f"{name}.toml"),

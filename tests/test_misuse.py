@@ -111,7 +111,8 @@ def test_every_declared_bound_is_the_one_enforced(fmus):
     """At each declared min/max the FMU accepts the bound and refuses a value just beyond it."""
     for fmu_name in ("Flier", "ShipDeck", "Boat", "PlatformMotion", "Posture"):
         md = read_model_description(str(fmus[fmu_name]))
-        bounded = [v for v in md.modelVariables if v.causality == "parameter" and (v.min is not None or v.max is not None)]
+        bounded = [v for v in md.modelVariables
+                   if v.causality == "parameter" and (v.min is not None or v.max is not None)]
         assert bounded, fmu_name
         s = Recorder(fmus[fmu_name])
         s.fmu.setupExperiment(startTime=0.0)
@@ -166,7 +167,8 @@ md = read_model_description(path)
 vr = {v.name: v.valueReference for v in md.modelVariables}
 unzip = extract(path)
 def new(name):
-    f = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    f = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName=name)
     f.instantiate(loggingOn=False)
     return f
 def status(call, *a, **k):
