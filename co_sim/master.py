@@ -535,7 +535,7 @@ INITIALIZATIONS = ("ordered", "rounds")
 
 def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir: str | Path | None = None,
              progress: bool | None = None, initialization: str = "ordered", before_step=None,
-             stop_when=None) -> CosimResult:
+             stop_when=None, start_time: float = 0.0) -> CosimResult:
     """Run a case (a file, or a dict as load_case returns or as a case file reads); write
     results.csv and events.csv into out_dir (if given).
 
@@ -550,6 +550,8 @@ def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir
     its outputs ({"instance.variable": value}, the row just recorded); when it returns true the
     run ends there, that row the last, and the result's `stopped_at` is t (e.g. a body that
     has fallen: `lambda t, out: out["flier.fallen"] == 1`).
+    `start_time` (s) is the experiment's start (fmi2SetupExperiment's startTime): the FMUs
+    initialise there (a person re-stood on a moving deck at its motion then) and step to the stop time.
     """
     if initialization not in INITIALIZATIONS:
         raise ValueError(f"initialization = {initialization!r}: give one of {', '.join(INITIALIZATIONS)}")
@@ -569,7 +571,7 @@ def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir
         try:
             for spec in case["fmu"]:
                 inst = instances[spec["name"]]
-                inst.fmu.setupExperiment(tolerance=case.get("tolerance"), startTime=0.0, stopTime=stop)
+                inst.fmu.setupExperiment(tolerance=case.get("tolerance"), startTime=float(start_time), stopTime=stop)
                 inst.fmu.enterInitializationMode()
                 for name, value in spec["parameters"].items():
                     inst.set(name, value)
@@ -589,11 +591,11 @@ def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir
             bad = [f"{i.name}: {m}" for i in instances.values() for s, m in i.messages if s in ("ERROR", "FATAL")]
             raise CaseError(f"{where}: initialisation failed: " + ("; ".join(bad[-3:]) or str(exc))) from None
         columns = ["t"] + [f"{i.name}.{o}" for i in instances.values() for o in i.outputs]
-        rows = [[0.0] + _all_outputs(instances)]
+        rows = [[float(start_time)] + _all_outputs(instances)]
         events = _event_rows(columns, None, rows[0])
         bar = Progress(stop, label=Path(where).stem, enabled=progress)
         # every step h, the last one shorter if the stop time is not a multiple of h
-        times = np.append(np.arange(0.0, stop - 1e-9 * h, h), stop)
+        times = np.append(np.arange(float(start_time), stop - 1e-9 * h, h), stop)
         completed, message, stopped_at = True, "stop time reached", None
         for t, t_next in zip(times[:-1], times[1:]):
             _transfer(links, instances)

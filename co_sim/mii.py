@@ -207,7 +207,9 @@ CASE_KEYS = {"description": str, "minutes": (int, float), "sea_state": int, "Hs"
 DECK_KEYS = ("x", "y", "z")
 PERSON_KEYS = {"model": str, "height": (int, float), "half_width": (int, float), "half_length": (int, float),
                "mass": (int, float), "fmu": str, "step": (int, float), "stature": (int, float), "sex": str,
-               "tolerance": (int, float)}
+               "tolerance": (int, float), "controller": str, "stance_width": (int, float), "toe_out_deg": (int, float),
+               "posture": dict}
+CONTROL_KEYS = ("controller", "stance_width", "toe_out_deg", "posture")   # the humanoid's and the human's (standing.py)
 BLOCK_KEYS = ("height", "half_width", "half_length", "mass")
 
 
@@ -225,6 +227,9 @@ class MiiCase:
     step: float
     human: HumanPerson | None = None
     tolerance: float | None = None  # the FMU's relative tolerance (fmi2SetupExperiment); None: its default
+    controller: str = "none"        # "posture": Posture.fmu in the loop, re-stood (co_sim/standing.py); "none": the statue
+    stance: object = None           # standing.Stance of the controlled person
+    posture_parameters: dict = field(default_factory=dict)   # [person.posture]: Posture.fmu parameters over the scaled ones
 
     @property
     def person_label(self) -> str:
@@ -246,12 +251,17 @@ def read_toml(path, what: str) -> dict:
 def load_mii_case(path) -> MiiCase:
     """Read and check an MII case file (TOML); ValueError `file: what is wrong; the fix`."""
     path = Path(path)
-    return mii_case(read_toml(path, "case"), name=path.stem, where=str(path), folder=path.parent)
+    from .master import _Text
+    return mii_case(read_toml(path, "case"), name=path.stem, where=str(path), folder=path.parent,
+                    text=_Text(path, path.read_text()))
 
 
-def mii_case(data: dict, *, name: str = "case", where: str = "case", folder: Path = Path(".")) -> MiiCase:
-    """Check an MII case given as a dict (what a case file reads)."""
-    def fail(message):
+def mii_case(data: dict, *, name: str = "case", where: str = "case", folder: Path = Path("."), text=None) -> MiiCase:
+    """Check an MII case given as a dict (what a case file reads); `text` (master._Text of the
+    file) puts the line of a bad key into its message."""
+    def fail(message, key=None, table="person"):
+        if text is not None and key is not None:
+            return ValueError(str(text.error(message, key, ("table " + table, 0))))
         return ValueError(f"{where}: {message}")
 
     def check_types(table: dict, allowed: dict, label: str):
@@ -297,7 +307,7 @@ def mii_case(data: dict, *, name: str = "case", where: str = "case", folder: Pat
         raise fail(f"person.model = {model!r}: choose one of {', '.join(PERSONS)}")
     human = None
     if model == "human":
-        other = [k for k in person if k not in ("model", "step", "tolerance", "stature", "mass", "sex")]
+        other = [k for k in person if k not in ("model", "step", "tolerance", "stature", "mass", "sex", *CONTROL_KEYS)]
         if other:
             raise fail(f"person.{other[0]} is not a key of the human (its keys: stature, mass, sex, step, tolerance; "
                        "height, half_width, half_length are the block's)")
@@ -335,8 +345,69 @@ def mii_case(data: dict, *, name: str = "case", where: str = "case", folder: Pat
             raise fail(f"person.tolerance = {tolerance:g} is outside [{lo:g}, {hi:g}]; e.g. tolerance = 1e-6 "
                        f"(the FMU's default is {Settings.rtol:g})")
         tolerance = float(tolerance)
+    controller, stance, posture_parameters = _control(person, model, fmu, fail)
     return MiiCase(name, data.get("description", ""), 60.0 * float(data["minutes"]), params, model, block, fmu, step,
-                   human, tolerance)
+                   human, tolerance, controller, stance, posture_parameters)
+
+
+def _control(person: dict, model: str, fmu: Path | None, fail):
+    """The [person] keys of the controlled person (co_sim/standing.py): controller, stance,
+    Posture.fmu parameters; ValueError (file:line, the fix) for a controller the model does not fit."""
+    import math as _math
+
+    from .balance import STANCE_RANGES, STANCE_TOE_OUT, STANCE_WIDTH
+    from .posture import PostureController
+    from .standing import CONTROLLERS, Stance
+    given = [k for k in CONTROL_KEYS if k in person]
+    if model not in FMU_PERSONS:
+        if given:
+            raise fail(f"person.{given[0]} is the humanoid's and the human's: the {model} has no joints for "
+                       "Posture.fmu to drive; remove it, or set person.model = \"humanoid\" or \"human\"", given[0])
+        return "none", None, {}
+    controller = person.get("controller", "posture")
+    if controller not in CONTROLLERS:
+        raise fail(f"person.controller = {controller!r}: choose \"posture\" (Posture.fmu in the loop, the default) or "
+                   "\"none\" (the statue: the stiff posture hold alone)", "controller")
+    if controller == "none":
+        extra = [k for k in given if k != "controller"]
+        if extra:
+            raise fail(f"person.{extra[0]} belongs to the controlled person: remove it or set "
+                       "person.controller = \"posture\"", extra[0])
+        return "none", None, {}
+    if fmu is not None:
+        from fmpy import read_model_description
+        names = {v.name for v in read_model_description(str(fmu)).modelVariables}
+        needed = {f"q_ref[{i}]" for i in range(1, 19)} | {"right_foot.contact", "left_foot.contact"}
+        if not needed <= names or "q_ref[19]" in names:
+            raise fail(f"person.fmu {fmu.name}: Posture.fmu drives the paper humanoid's 18 joints and its soles "
+                       "right_foot, left_foot, which this FMU does not have; give the paper humanoid's Flier.fmu, or set "
+                       "person.controller = \"none\"", "fmu")
+    width = float(person.get("stance_width", STANCE_WIDTH))
+    toe_out = _math.radians(float(person.get("toe_out_deg", _math.degrees(STANCE_TOE_OUT))))
+    for key, value, (lo, hi), unit, scale in (("stance_width", width, STANCE_RANGES["width"], "m", 1.0),
+                                              ("toe_out_deg", toe_out, STANCE_RANGES["toe_out"], "deg",
+                                               180.0 / _math.pi)):
+        if not lo <= value <= hi:
+            raise fail(f"person.{key} = {value * scale:g} {unit} is outside [{lo * scale:g}, {hi * scale:g}] {unit} "
+                       f"(default {(STANCE_WIDTH if key == 'stance_width' else STANCE_TOE_OUT) * scale:g})", key)
+    ports = PostureController().port
+    parameters = {}
+    for key, value in person.get("posture", {}).items():
+        port = ports.get(key)
+        if port is None or port.causality != "parameter" or key.startswith(("q_nominal", "body.")):
+            tunable = sorted(n for n, p in ports.items() if p.causality == "parameter"
+                             and not n.startswith(("q_nominal", "body.")))
+            raise fail(f"person.posture.{key} is not a gain of Posture.fmu; its gains are {', '.join(tunable)}",
+                       key, "person.posture")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not _math.isfinite(value):
+            raise fail(f"person.posture.{key} = {value!r} must be a finite number ({port.unit or 'ratio'})", key,
+                       "person.posture")
+        if not port.min <= value <= port.max:
+            raise fail(f"person.posture.{key} = {value!r} is outside {port.bounds_text()}: gains are >= 0 "
+                       f"(default {port.start:g}, scaled to the person where it is a stiffness or damping)", key,
+                       "person.posture")
+        parameters[key] = float(value)
+    return controller, Stance(width, toe_out), parameters
 
 
 def simulate_humanoid(case: MiiCase, *, progress: bool | None = None, stop_at_fall: bool = True) -> MiiRun:
@@ -389,8 +460,13 @@ def run_mii(case: MiiCase, *, progress: bool | None = None) -> MiiReport:
     graham = graham_crossings(ship, case.duration, height=case.block.height, lateral=case.block.thresholds["lateral"],
                               longitudinal=case.block.thresholds["longitudinal"])
     exact = block_crossings(ship, case.duration, case.block)
-    simulated = (simulate_block(ship, case.block, case.duration, progress=progress) if case.person == "block"
-                 else simulate_humanoid(case, progress=progress))
+    if case.person == "block":
+        simulated = simulate_block(ship, case.block, case.duration, progress=progress)
+    elif case.controller == "posture":
+        from .standing import simulate_controlled
+        simulated = simulate_controlled(case, progress=progress)
+    else:
+        simulated = simulate_humanoid(case, progress=progress)
     return MiiReport(case, simulated, graham, exact)
 
 

@@ -43,8 +43,9 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from co_sim import hip_strategy
+from co_sim import balance, hip_strategy
 from flier_model.models import paper_humanoid
+from flier_model.models.human import human_model
 from flier_model.models.paper_humanoid import STAND_POSTURE
 from flier_model.objects import rpy_to_matrix
 from flier_model.ports import PLATFORM_SIGNALS, PLATFORM_UNITS, Port, PortValues
@@ -54,6 +55,7 @@ from flier_model.ports import PLATFORM_SIGNALS, PLATFORM_UNITS, Port, PortValues
 LEGS = ({"hip_roll": 4, "ankle_pitch": 7, "ankle_roll": 8},
         {"hip_roll": 10, "ankle_pitch": 13, "ankle_roll": 14})
 WAIST_PITCH, WAIST_ROLL = 1, 2
+NO_SUPPORT_MARGIN = -1.0   # m: xcom.margin where no sole touches or the body lies (no XcoM then: xcom.* the mass centre)
 MIN_HEIGHT = 0.05   # m: below this the mass centre is not over the soles in any stance (lean undefined)
 
 # Defaults [choice]: the lean PD at about the body's critical stiffness m g h (70.5 kg x 9.81 x
@@ -67,6 +69,23 @@ GAINS = (
     ("ankle.ki", "1/s", "rate of the lean reference per rad of lean (integral action)", 1.0),
     ("trunk.kp", "N.m/rad", "waist torque per rad of trunk attitude error (world)", 300.0),
     ("trunk.kd", "N.m.s/rad", "waist torque per rad/s of trunk angular velocity (world)", 30.0),
+)
+# The paper humanoid's m g h (N m/rad) for which GAINS were tuned: 70.53 kg, 9.81 m/s^2, its mass
+# centre 0.925 m above the soles in the "stand" posture (balance.scaled_gains scales from it)
+REFERENCE_MGH = 640.0
+# The body the controller's kinematics are of: the paper humanoid (body.stature 0) or a person of
+# de Leva's tables (flier_model/models/human.py; the same joints and soles)
+BODY = (
+    ("body.stature", "m", "stature of the person of de Leva's tables (sole to vertex); 0: the paper humanoid", 0.0, 0.0, 2.3),
+    ("body.mass", "kg", "body mass of that person (used when body.stature > 0)", 80.0, 20.0, 250.0),
+)
+# [choice] Leaning into the gravito-inertial vertical (off at giv.gain 0, the default: then the
+# law is the one above to the bit): the lean target moves by h G_xy / -G_z (heading axes), the
+# mass centre over the CoP it stood over, along g - a of the deck point under it; the lean
+# references follow that angle, bounded by giv.max.
+GIV = (
+    ("giv.gain", "", "fraction of the gravito-inertial lean the target and references follow (0: off)", 0.0, 0.0, 1.0),
+    ("giv.max", "rad", "bound of the gravito-inertial lean", 0.35, 0.0, 1.0),
 )
 
 
@@ -92,6 +111,10 @@ class PostureController(PortValues):
                   for name, unit, text, start in hip_strategy.PARAMETERS]
         ports += [Port("lean.max", "real", "parameter", "rad", "bound of the integral's lean reference (anti-windup)",
                        0.2, min=0.0, max=1.0)]
+        ports += [Port(name, "real", "parameter", unit, text, start, min=lo, max=hi)
+                  for name, unit, text, start, lo, hi in BODY + GIV]
+        ports += [Port("body.sex", "integer", "parameter", "", "sex of that person: 0 male, 1 female (de Leva's tables)",
+                       0, min=0, max=1)]
         ports += [Port(name, "real", "input", unit, "platform frame motion, world axes")
                   for name, unit in zip(PLATFORM_SIGNALS, PLATFORM_UNITS)]
         ports += [Port(f"q[{i}]", "real", "input", "rad", f"angle of joint {i} (the flier's output)", float(STAND_POSTURE[i - 1]))
@@ -119,7 +142,12 @@ class PostureController(PortValues):
                   Port("tilt.roll", "real", "output", "rad", "deck roll about the heading's x axis (left side up > 0)"),
                   Port("hip.overshoot", "real", "output", "m", "the worst sole's CoP into the edge margin: > 0 heel, "
                        "< 0 toes, 0 while the mass centre moves away from that edge"),
-                  Port("hip.torque", "real", "output", "N.m", "the hip strategy's torque tau_s, both joints (> 0 extends; without the trunk PD added to it)")]
+                  Port("hip.torque", "real", "output", "N.m", "the hip strategy's torque tau_s, both joints (> 0 extends; without the trunk PD added to it)"),
+                  Port("xcom.x", "real", "output", "m", "extrapolated mass centre along the gravito-inertial vertical, deck "
+                       "axes from the deck frame's origin (co_sim/balance.py)"),
+                  Port("xcom.y", "real", "output", "m", "the same, deck y"),
+                  Port("xcom.margin", "real", "output", "m", "distance of the XcoM inside the touching soles' convex hull "
+                       "(< 0 outside: a step or a handhold is needed)")]
         super().__init__(ports)
         self.t: float | None = None
         self.integral = np.zeros(2)   # lean references (sagittal, frontal), rad
@@ -139,6 +167,7 @@ class PostureController(PortValues):
     def initialize(self, t0: float) -> list[str]:
         if self.problems:
             return list(self.problems.values())
+        self._set_body()
         self._trunk_target = self._nominal_trunk_attitude()
         self._target = np.zeros(2)                  # measure() reads the lean against it
         self._target = self.measure()["offset"]     # the stance to hold: where it stands now
@@ -170,6 +199,18 @@ class PostureController(PortValues):
 
     def _write(self, out: dict) -> None:
         self.values.update(out)
+
+    def _set_body(self) -> None:
+        """The kinematic model of the body the parameters name (the paper humanoid at stature 0)."""
+        stature = self.values["body.stature"]
+        if stature > 0.0:
+            sex = ("male", "female")[int(self.values["body.sex"])]
+            zeros = (0.0,) * self.model.n   # kinematics only: no holding gains to compute
+            self.model = human_model(stature, self.values["body.mass"], sex, k=zeros, b=zeros)
+        else:
+            self.model = paper_humanoid()
+        self._data = self.model.pin_model.createData()
+        self._weight = hip_strategy.GRAVITY * pin.computeTotalMass(self.model.pin_model)
 
     # -- the law ---------------------------------------------------------------------------
     def measure(self) -> dict:
@@ -206,6 +247,17 @@ class PostureController(PortValues):
         w_h = to_heading @ w_P
         w_trunk = to_heading @ np.array([v["base.wx"], v["base.wy"], v["base.wz"]])
         trunk = to_heading @ R_torso
+        platform = {k: v[k] for k in PLATFORM_SIGNALS}
+        xcom = balance.extrapolated_com(com, vcom, platform)
+        if xcom is None or not touching:   # lying, or no sole on the deck: no support to be inside
+            xcom_xy = balance.deck_relative(com, vcom, platform)[0][:2] if xcom is None else xcom[0]
+            margin = NO_SUPPORT_MARGIN
+        else:
+            corners = balance.sole_corners_in_deck(model, data, q, platform, touching)
+            xcom_xy, margin = xcom[0], balance.support_margin(xcom[0], corners)
+        _, _, G = balance.deck_relative(com, vcom, {**platform, "platform.roll": 0.0, "platform.pitch": 0.0,
+                                                    "platform.yaw": 0.0})   # world axes
+        giv_shift = (to_heading @ G)[:2] * height / max(-G[2], 1e-9)   # CoP from the mass centre along G
         return {
             "offset": e[:2], "lean": (e[:2] - self._target) / height, "lean_rate": de[:2] / height, "touching": len(touching),
             "tilt_pitch": math.atan2(n_deck[0], n_deck[2]), "tilt_roll": math.atan2(-n_deck[1], n_deck[2]),
@@ -213,6 +265,7 @@ class PostureController(PortValues):
             # trunk attitude in heading axes: roll about x, pitch about y (small-angle readings of R)
             "trunk": np.array([math.atan2(trunk[2, 1], trunk[2, 2]), math.atan2(-trunk[2, 0], trunk[2, 2])]),
             "trunk_rate": w_trunk[:2], "to_heading": to_heading, "height": height,
+            "xcom": xcom_xy, "xcom_margin": margin, "giv_shift": -giv_shift,
         }
 
     def law(self, h: float) -> dict[str, float]:
@@ -225,14 +278,18 @@ class PostureController(PortValues):
         kp, kd, ki = v["ankle.kp"], v["ankle.kd"], v["ankle.ki"]
         lean_x, lean_y = m["lean"]
         rate_x, rate_y = m["lean_rate"]
+        giv_lean = np.zeros(2)   # rad: the lean into the gravito-inertial vertical (forward, left)
+        if v["giv.gain"] > 0.0:   # off: not one operation added
+            giv_lean = np.clip(v["giv.gain"] * m["giv_shift"] / m["height"], -v["giv.max"], v["giv.max"])
+            lean_x, lean_y = m["lean"] - giv_lean
         # integral: the lean references (sagittal: + ankle pitch leans the body back; frontal:
         # + psi leans the legs to the left), each bounded by lean.max
         bound = v["lean.max"]
         rate_int = np.array([ki * lean_x, -ki * lean_y])
         self.integral = np.clip(self.integral + h * rate_int, -bound, bound)
         rate_int = np.where(np.abs(self.integral) < bound, rate_int, 0.0)
-        pitch_ref = g * m["tilt_pitch"] + self.integral[0]
-        roll_ref = g * m["tilt_roll"] + self.integral[1]
+        pitch_ref = g * m["tilt_pitch"] + self.integral[0] - giv_lean[0]
+        roll_ref = g * m["tilt_roll"] + self.integral[1] + giv_lean[1]
         pitch_rate = g * m["tilt_rate"][1] + rate_int[0]
         roll_rate = g * m["tilt_rate"][0] + rate_int[1]
         # lean PD: sagittal ankle torque (positive ankle pitch torque pushes the body back);
@@ -279,7 +336,8 @@ class PostureController(PortValues):
             out[f"tau_ff[{i + 1}]"] = float(tau[i])
         out.update({"lean.x": float(lean_x), "lean.y": float(lean_y), "offset.x": float(m["offset"][0]),
                     "offset.y": float(m["offset"][1]), "tilt.pitch": m["tilt_pitch"], "tilt.roll": m["tilt_roll"],
-                    "hip.overshoot": float(over), "hip.torque": float(self.hip.torque)})
+                    "hip.overshoot": float(over), "hip.torque": float(self.hip.torque),
+                    "xcom.x": float(m["xcom"][0]), "xcom.y": float(m["xcom"][1]), "xcom.margin": float(m["xcom_margin"])})
         return out
 
     def _nominal_trunk_attitude(self) -> np.ndarray:

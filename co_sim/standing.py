@@ -1,0 +1,151 @@
+"""A person standing at a ship's deck point with Posture.fmu in the loop, re-stood after each
+loss of balance: the MII runs of the humanoid and the human (co_sim/mii.py) by default.
+
+Three FMUs through the master, Jacobi stepping as every case: ShipDeck -> Posture.fmu -> the
+flier (Flier.fmu or the person's Human.fmu), the flier's outputs back into Posture.fmu. The
+person stands in a stance people use at sea (co_sim/balance.py: the feet apart and turned out,
+the mass centre midway over the soles fore and aft), the same posture as the flier's initial
+joints, its PD references and the controller's nominal posture; the controller's gains are its
+tested defaults scaled to the person by m g h, and it leans into the gravito-inertial vertical
+(giv.gain 1).
+
+Counted, each onset at its sample (the flier's exact event time where it gives one):
+- `tip`: every touching sole was FULL and one leaves FULL contact (as for the statue);
+- `slide`: no sole slipped and one does;
+- `xcom`: the extrapolated centre of mass (Posture.fmu's `xcom.margin`, co_sim/balance.py)
+  leaves the touching soles' convex hull: a step or a handhold would be needed;
+- `fall`: the flier's `fallen` goes 1.
+After each `xcom` onset and each fall the person is re-stood [choice: as the block is, and as
+Graham's count assumes every interruption ends with the person standing]: the co-simulation
+stops at that sample and a fresh one starts there (fresh FMU instances, the flier placed in
+full contact on the deck, moving with it, at the deck's motion of that instant), and the count
+goes on to the end of the exposure: the rates are per minute of sea.
+"""
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+
+from flier_model.contact import Character
+
+CONTROLLERS = ("posture", "none")   # [person] controller: Posture.fmu in the loop, or the statue
+POSTURE_FMU_NAME = "Posture.fmu"
+XCOM = "posture.xcom.margin"
+CRITERIA = {   # kind -> what it counts (the CSV's `criterion` column, the plot's legend)
+    "tip": "a sole leaves FULL contact",
+    "slide": "a sole starts to slip",
+    "xcom": "the XcoM leaves the support polygon (Hof 2005)",
+    "fall": "fallen (mass centre past the support)",
+}
+
+
+@dataclass(frozen=True)
+class Stance:
+    """The stance of a person: the gap between the inner sole edges (m) and each foot's toe-out (rad)."""
+
+    width: float
+    toe_out: float
+
+
+def flier_model_of(case):
+    """The kinematic model of the case's person (the paper humanoid or the human), for the stance."""
+    from flier_model.models import paper_humanoid
+    from flier_model.models.human import human_model
+    if case.human is None:
+        return paper_humanoid()
+    zeros = (0.0,) * 18
+    return human_model(case.human.stature, case.human.mass, case.human.sex, k=zeros, b=zeros)
+
+
+def controlled_case(case, template: dict, flier_path: str) -> dict:
+    """The master's case (a dict as a case file reads) of the controlled person: the ship case's
+    template (ShipDeck and the flier) with the stance, and Posture.fmu connected."""
+    from flier_model.models.paper_humanoid import STAND_POSTURE
+
+    from . import balance, posture
+    from .mii import DEFAULT_FMU
+
+    model = flier_model_of(case)
+    stance = list(balance.stance_posture(model, STAND_POSTURE, width=case.stance.width, toe_out=case.stance.toe_out))
+    ship_spec, flier_spec = template["fmu"]
+    flier_spec["path"] = flier_path
+    flier_spec["parameters"].update({"initial.q": stance, "q_ref": stance})
+    defaults = {name: start for name, _, _, start in posture.GAINS}
+    gains = balance.scaled_gains(model, stance, defaults, posture.REFERENCE_MGH)
+    parameters = {"q_nominal": stance, **gains, "giv.gain": 1.0, **case.posture_parameters}
+    if case.human is not None:
+        parameters.update({"body.stature": case.human.stature, "body.mass": case.human.mass,
+                           "body.sex": ("male", "female").index(case.human.sex)})
+    posture_spec = {"name": "posture", "path": str(DEFAULT_FMU.parent / POSTURE_FMU_NAME), "parameters": parameters}
+    template["fmu"] = [ship_spec, flier_spec, posture_spec]   # the controller reads the standing flier at initialisation
+    template["connection"] = [
+        {"from": "ship", "to": "flier", "variables": "platform.*"},
+        {"from": "ship", "to": "posture", "variables": "platform.*"},
+        {"from": "flier", "to": "posture", "variables": "*"},
+        {"from": "posture", "to": "flier", "variables": "*"},
+    ]
+    return template
+
+
+def xcom_onsets(columns: list[str], rows: list[list]) -> list[float]:
+    """Times of the samples where `xcom.margin` goes from >= 0 to < 0."""
+    i = columns.index(XCOM)
+    return [after[0] for before, after in zip(rows[:-1], rows[1:]) if before[i] >= 0.0 > after[i]]
+
+
+class LossOfBalance:
+    """run_case's stop_when: the first sample with `fallen` = 1 or an XcoM onset."""
+
+    def __init__(self):
+        self.margin = None
+
+    def __call__(self, t: float, outputs: dict) -> bool:
+        margin, before = outputs[XCOM], self.margin
+        self.margin = margin
+        return outputs["flier.fallen"] == 1 or (before is not None and before >= 0.0 > margin)
+
+
+def simulate_controlled(case, *, progress: bool | None = None):
+    """The controlled person's MII run over the whole exposure, re-stood after each XcoM onset
+    and each fall (module docstring). Returns mii.MiiRun (its `stands`: the start times)."""
+    from .humans import human_fmu
+    from .master import CosimResult, run_case
+    from .mii import HUMANOID_TEMPLATE, Mii, MiiRun, count_from_outputs
+
+    flier_path = str(case.fmu if case.human is None else human_fmu(case.human))
+    miis, stands, notes, columns, rows, events = [], [], [], None, [], []
+    t, completed = 0.0, True
+    while t < case.duration - 1e-9:
+        template = tomllib.loads(HUMANOID_TEMPLATE.read_text())
+        template["_file"] = str(HUMANOID_TEMPLATE)
+        template["fmu"][0]["parameters"].update(case.ship_parameters)
+        template["stop_time"], template["step"] = case.duration, case.step
+        if case.tolerance is not None:
+            template["tolerance"] = case.tolerance
+        stands.append(t)
+        result = run_case(controlled_case(case, template, flier_path), start_time=t, progress=progress,
+                          stop_when=LossOfBalance())
+        segment = count_from_outputs(result.columns, result.rows, prefix="flier.")
+        miis += segment.miis
+        miis += [Mii(x, "xcom", "support") for x in xcom_onsets(result.columns, result.rows)]
+        columns, events = result.columns, events + result.events
+        rows += result.rows if not rows else result.rows[1:] if result.rows[0][0] == rows[-1][0] else result.rows
+        if not result.completed:
+            notes.append(result.message)
+            completed = False
+            break
+        if result.stopped_at is None:
+            break
+        t = result.stopped_at
+    miis.sort(key=lambda m: m.t)
+    observed = rows[-1][0] if rows else 0.0
+    restands = len(stands) - 1
+    notes.insert(0, f"Posture.fmu in the loop; re-stood {restands} time{'s' if restands != 1 else ''}")
+    run = MiiRun(miis, observed, case.duration, "; ".join(notes), stands)
+    run.cosim = CosimResult(columns or [], rows, sorted(events, key=lambda e: e[0]), completed, "; ".join(notes))
+    return run
+
+
+def full_at_start(columns: list[str], row: list, soles=("right_foot", "left_foot")) -> bool:
+    """Every sole FULL in an output row (a re-stood person's first)."""
+    return all(int(row[columns.index(f"flier.{s}.contact")]) == Character.FULL for s in soles)
