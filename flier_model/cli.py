@@ -8,6 +8,7 @@
     flier cosim co_sim/cases/NAME.toml [--out DIR] [--stop-time S] [--initialization ordered|rounds] [--export-osp]
     flier mii CASE.toml [--out DIR] [--minutes M]    MIIs of a person at a deck point, next to Graham's
     flier sweep SWEEP.toml [--out DIR] [--serial]     a grid of MII cases on Dask
+    flier tipping [--person humanoid] [--directions forward,roll]   tipping coefficients on slow deck ramps
     flier export-urdf MODEL FILE
     flier verify [--out DIR]                       the Sec. 6 semi-inverse ZMP check
     flier plot RESULT [--out DIR]                  every figure of a result directory
@@ -144,6 +145,24 @@ def _mii(args) -> int:
     return 0
 
 
+def _tipping(args) -> int:
+    from co_sim.tipping import DIRECTIONS, RATE, run_tipping, table_lines, write_tipping
+    person = ({"model": "humanoid"} if args.person == "humanoid" else
+              {"model": "human", "stature": args.stature, "mass": args.mass, "sex": args.sex})
+    directions = args.directions.split(",") if args.directions else list(DIRECTIONS)
+    bad = [d for d in directions if d not in DIRECTIONS]
+    if bad:
+        raise ValueError(f"--directions: {', '.join(bad)} unknown; give some of {', '.join(DIRECTIONS)}")
+    rate = RATE if args.rate is None else args.rate
+    if not 0 < rate <= 0.2:
+        raise ValueError(f"--rate {rate} must be in (0, 0.2] per second (quasi-static: the default is {RATE})")
+    results = run_tipping(person, directions, rate=rate, progress=False if args.quiet else None)
+    for line in table_lines(results):
+        print(line)
+    print(f"  table: {write_tipping(results, args.out or 'results/tipping')}")
+    return 0
+
+
 def _sweep(args) -> int:
     from co_sim.sweep import PartialTable, load_sweep, run_sweep, write_sweep
     sweep = load_sweep(args.case)
@@ -238,6 +257,15 @@ def main(argv: list[str] | None = None) -> int:
     w.add_argument("--out", help="output directory (default results/sweep/NAME)")
     w.add_argument("--serial", action="store_true", help="run in this process, without Dask")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
+    tp = sub.add_parser("tipping", help="force ratios where a person tips on slow ramps of the deck's acceleration and tilt")
+    tp.add_argument("--person", choices=("human", "humanoid"), default="human")
+    tp.add_argument("--stature", type=float, default=1.80, help="the human's stature, m (default 1.80)")
+    tp.add_argument("--mass", type=float, default=80.0, help="the human's mass, kg (default 80)")
+    tp.add_argument("--sex", default="male", help="male (default) or female")
+    tp.add_argument("--directions", help="comma-separated: forward, aft, port, starboard, roll, pitch (default all)")
+    tp.add_argument("--rate", type=float, default=None, help="force ratio per second (default co_sim.tipping.RATE)")
+    tp.add_argument("--out", help="output directory (default results/tipping)")
+    tp.add_argument("--quiet", action="store_true", help="no progress bar")
     e = sub.add_parser("export-urdf", help="write a built-in model as URDF")
     e.add_argument("model", help="paper_humanoid, bioloid or talos_reduced")
     e.add_argument("file")
@@ -250,7 +278,7 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("result")
     r.add_argument("--out", help="HTML file (default RESULT/report.html)")
     args = parser.parse_args(argv)
-    commands = {"simulate": _simulate, "build": _build, "cosim": _cosim, "mii": _mii, "sweep": _sweep,
+    commands = {"simulate": _simulate, "build": _build, "cosim": _cosim, "mii": _mii, "sweep": _sweep, "tipping": _tipping,
                 "export-urdf": _export_urdf, "verify": _verify, "plot": _plot, "report": _report}
     try:
         return commands[args.command](args)

@@ -64,7 +64,7 @@ def test_humanoid_mii_run_stops_at_the_fall_with_the_counts_of_the_full_run(fmus
     deck, the slow part the stop saves (measured: 1.00 to 1.02 s take 25 s of wall)."""
     case = tmp_path / "fall.toml"
     case.write_text(f'minutes = {1.01 / 60!r}\nsea_state = 6\nheading_deg = 90.0\nseed = 7\n{DECK}'
-                    f'[person]\nmodel = "humanoid"\nfmu = "{fmus["Flier"]}"\n')
+                    f'[person]\nmodel = "humanoid"\nfmu = "{fmus["Flier"]}"\ncontroller = "none"\n')
     assert main(["mii", str(case), "--out", str(tmp_path / "out"), "--quiet"]) == 0
     printed = capsys.readouterr().out
     assert "fell at t = 1.00 s" in printed and "the simulation stopped there (1.00 of 1.01 s)" in printed
@@ -93,7 +93,7 @@ def test_flier_mii_runs_a_human_built_once_for_its_stature_mass_and_sex(fmus, fr
     body mass is hers (energy.potential / (g com.z): exact to round-off, 1e-9)."""
     case = tmp_path / "her.toml"
     case.write_text(f'minutes = {2 / 60!r}\nsea_state = 5\nheading_deg = 90.0\nseed = 7\n{DECK}'
-                    '[person]\nmodel = "human"\nstature = 1.60\nmass = 55\nsex = "female"\n')
+                    '[person]\nmodel = "human"\nstature = 1.60\nmass = 55\nsex = "female"\ncontroller = "none"\n')
     out = tmp_path / "out"
     assert main(["mii", str(case), "--out", str(out), "--quiet"]) == 0
     assert "person human female 1.6 m 55 kg" in capsys.readouterr().out
@@ -163,7 +163,7 @@ def test_flier_sweep_runs_people_as_a_dimension_built_once_each(fmus, fresh_huma
 
     case = tmp_path / "her.toml"   # the sweep's first point as a case file of its own
     case.write_text(f'minutes = {2 / 60!r}\nsea_state = 5\nheading_deg = 90.0\nseed = 7\n{DECK}'
-                    '[person]\nmodel = "human"\nstature = 1.60\nmass = 55.0\nsex = "female"\n')
+                    '[person]\nmodel = "human"\nstature = 1.60\nmass = 55.0\nsex = "female"\ncontroller = "none"\n')
     assert main(["mii", str(case), "--out", str(tmp_path / "her"), "--quiet"]) == 0
     tips = [m for m in simulated(tmp_path / "her" / "mii.csv") if m[1] == "tip"]
     assert float(rows[0]["simulated_tips_per_min"]) == pytest.approx(len(tips) / 2.0 * 60.0, rel=1e-5) and tips

@@ -90,7 +90,8 @@ def test_an_mii_case_runs_the_humanoid_at_its_tolerance_and_counts_the_same(fmus
     from flier_model.cli import main
 
     runs = {}
-    for name, person in (("default", 'model = "humanoid"\n'), ("loose", 'model = "humanoid"\ntolerance = 1e-6\n')):
+    for name, person in (("default", 'model = "humanoid"\ncontroller = "none"\n'),
+                         ("loose", 'model = "humanoid"\ncontroller = "none"\ntolerance = 1e-6\n')):
         assert main(["mii", str(_mii_case(tmp_path, name, person)), "--out", str(tmp_path / name), "--quiet"]) == 0
         with open(tmp_path / name / "mii.csv", newline="") as fh:
             runs[name] = [(float(r["t"]), r["kind"], r["where"]) for r in csv.DictReader(fh)

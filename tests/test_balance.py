@@ -1,0 +1,136 @@
+"""A person who balances (issue 20): Posture.fmu's extrapolated centre of mass against an
+independent computation, a re-stood person's start, the stance, the tipping ramps against the
+statics, and bad case keys (file:line and the fix)."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import tomllib
+from scipy.spatial.transform import Rotation
+
+from co_sim import balance
+from co_sim.master import run_case
+from co_sim.mii import HUMANOID_TEMPLATE, mii_case
+from co_sim.standing import controlled_case, flier_model_of
+from flier_model.models.paper_humanoid import STAND_POSTURE
+
+G = 9.81
+DECK = "[deck]\nx = 10.0\ny = 3.0\nz = 2.0\n"
+
+
+def _controlled(fmus, person, ship=None, step=0.01):
+    case = mii_case({"minutes": 1.0, "sea_state": 5, "heading_deg": 45.0, "seed": 7,
+                     "deck": {"x": 10.0, "y": 3.0, "z": 2.0}, "person": person})
+    template = tomllib.loads(HUMANOID_TEMPLATE.read_text())
+    template["_file"] = str(HUMANOID_TEMPLATE)
+    template["fmu"][0]["parameters"].update(case.ship_parameters)
+    template["step"] = step
+    return case, controlled_case(case, template, str(fmus["Flier"]))
+
+
+def _independent_xcom(row, col):
+    """Hof's XcoM relative to the deck along its gravito-inertial vertical, written out here from
+    the flier's com and the deck's outputs (scipy's rotations, not co_sim.balance)."""
+    f = lambda n: row[col[n]]
+    R = Rotation.from_euler("ZYX", [f("ship.platform.yaw"), f("ship.platform.pitch"), f("ship.platform.roll")])
+    o = np.array([f(f"ship.platform.{a}") for a in "xyz"])
+    c = np.array([f(f"flier.com.{a}") for a in "xyz"])
+    vc = np.array([f(f"flier.com.v{a}") for a in "xyz"])
+    w = np.array([f(f"ship.platform.w{a}") for a in "xyz"])
+    d = c - o
+    v = R.inv().apply(vc - np.array([f(f"ship.platform.v{a}") for a in "xyz"]) - np.cross(w, d))
+    acc = (np.array([f(f"ship.platform.a{a}") for a in "xyz"])
+           + np.cross(np.array([f(f"ship.platform.alpha{a}") for a in "xyz"]), d) + np.cross(w, np.cross(w, d)))
+    gi = R.inv().apply(np.array([0.0, 0.0, -G]) - acc)
+    r = R.inv().apply(d)
+    omega0 = math.sqrt(-gi[2] / r[2])
+    return r[:2] + v[:2] / omega0 + r[2] * gi[:2] / -gi[2]
+
+
+def test_posture_fmu_xcom_equals_an_independent_computation_from_the_mass_centre(fmus):
+    """0.3 s of the controlled humanoid in sea state 5 (through fmpy): Posture.fmu's xcom.x,
+    xcom.y at each sample are Hof's XcoM of the flier's com and com velocity one sample earlier
+    (Jacobi: the controller read those), to 1e-9 m."""
+    _, case = _controlled(fmus, {"model": "humanoid", "fmu": str(fmus["Flier"])})
+    result = run_case(case, stop_time=0.3)
+    col = {n: i for i, n in enumerate(result.columns)}
+    assert len(result.rows) == 31
+    worst = 0.0
+    for before, after in zip(result.rows[:-1], result.rows[1:]):
+        xcom = np.array([after[col["posture.xcom.x"]], after[col["posture.xcom.y"]]])
+        worst = max(worst, float(np.max(np.abs(xcom - _independent_xcom(before, col)))))
+    assert worst < 1e-9, worst
+    # and it moved: the deck's motion is in it (not a constant)
+    xs = [r[col["posture.xcom.x"]] for r in result.rows]
+    assert max(xs) - min(xs) > 1e-3
+
+
+def test_a_restood_person_starts_with_every_sole_full_and_the_decks_velocity(fmus):
+    """The controlled humanoid stood up at t = 7.3 s on the moving deck (a fresh run from there,
+    as after an MII): every sole FULL, and the mass centre moving with the deck (the velocity
+    field of the deck at the mass centre) to 1e-9 m/s."""
+    _, case = _controlled(fmus, {"model": "humanoid", "fmu": str(fmus["Flier"])})
+    result = run_case(case, start_time=7.3, stop_time=7.32)
+    col = {n: i for i, n in enumerate(result.columns)}
+    first = result.rows[0]
+    assert first[0] == 7.3
+    assert all(int(first[col[f"flier.{s}.contact"]]) == 1 for s in ("right_foot", "left_foot"))
+    f = lambda n: first[col[n]]
+    d = np.array([f(f"flier.com.{a}") - f(f"ship.platform.{a}") for a in "xyz"])
+    deck_v = np.array([f(f"ship.platform.v{a}") for a in "xyz"]) + np.cross(
+        np.array([f(f"ship.platform.w{a}") for a in "xyz"]), d)
+    vcom = np.array([f(f"flier.com.v{a}") for a in "xyz"])
+    assert np.linalg.norm(deck_v) > 0.1            # the deck moves there
+    assert np.max(np.abs(vcom - deck_v)) < 1e-9
+
+
+def test_the_stance_at_sea_puts_the_soles_apart_level_and_the_mass_centre_midway():
+    """The stance (defaults: 0.30 m between the inner edges, 7 deg toe-out): both soles in one
+    plane, the gap as asked, the mass centre midway fore and aft, for the humanoid and a man."""
+    for person in ({"model": "humanoid"}, {"model": "human", "stature": 1.8, "mass": 80.0, "sex": "male"}):
+        case = mii_case({"minutes": 1.0, "sea_state": 3, "heading_deg": 0.0, "person": person})
+        model = flier_model_of(case)
+        q = balance.stance_posture(model, STAND_POSTURE)
+        corners, com = balance._sole_geometry(model, q, balance.STANCE_TOE_OUT)
+        n = len(model.corner_frame_ids[0])
+        assert np.ptp(corners[:, 2]) < 1e-9
+        assert corners[n:, 1].min() - corners[:n, 1].max() == pytest.approx(0.30, abs=1e-9)
+        assert com[0] == pytest.approx(0.5 * (corners[:, 0].max() + corners[:, 0].min()), abs=1e-9)
+        # the toe-out: each sole's long axis 7 deg outward of the heading
+        assert q[2] == pytest.approx(STAND_POSTURE[2] - math.radians(7.0)) and q[8] == pytest.approx(math.radians(7.0))
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "flier_model.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.parametrize("person, line, words", [
+    ('model = "block"\ncontroller = "posture"\n', 10, "the block has no joints for Posture.fmu to drive"),
+    ('model = "humanoid"\ncontroller = "pid"\n', 10, 'choose "posture"'),
+    ('model = "human"\nstature = 1.8\nmass = 80.0\nsex = "male"\nstance_width = 0.9\n', 13,
+     "person.stance_width = 0.9 m is outside [0, 0.6] m"),
+    ('model = "human"\nstature = 1.8\nmass = 80.0\nsex = "male"\n[person.posture]\n"ankle.kp" = -5.0\n', 14,
+     "person.posture.ankle.kp = -5.0 is outside >= 0"),
+    ('model = "humanoid"\n[person.posture]\n"ankle.kpp" = 5.0\n', 11, "is not a gain of Posture.fmu"),
+    ('model = "humanoid"\ncontroller = "none"\nstance_width = 0.2\n', 11, 'set person.controller = "posture"'),
+])
+def test_bad_controller_keys_fail_with_file_line_and_the_fix(fmus, tmp_path, person, line, words):
+    case = tmp_path / "bad.toml"
+    case.write_text(f"minutes = 0.1\nsea_state = 5\nheading_deg = 45.0\n{DECK}[person]\n{person}")
+    done = _cli("mii", str(case), "--quiet")
+    assert done.returncode == 2, done.stderr
+    assert f"{case}:{line}: " in done.stderr and words in done.stderr, done.stderr
+
+
+def test_a_controller_for_a_flier_it_does_not_fit_fails_with_the_fix(fmus, tmp_path):
+    case = tmp_path / "bioloid.toml"
+    case.write_text(f'minutes = 0.1\nsea_state = 5\nheading_deg = 45.0\n{DECK}[person]\nmodel = "humanoid"\n'
+                    f'fmu = "{fmus["Bioloid"]}"\n')
+    done = _cli("mii", str(case), "--quiet")
+    assert done.returncode == 2
+    assert f"{case}:10: " in done.stderr and "Posture.fmu drives the paper humanoid's 18 joints" in done.stderr
+    assert 'controller = "none"' in done.stderr
