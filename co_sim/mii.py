@@ -446,10 +446,13 @@ class MiiReport:
     exact: list[Crossing]
 
     def table(self) -> list[dict]:
-        rows = [{"t": m.t, "source": f"simulated {self.case.person}", "kind": m.kind, "where": m.where}
-                for m in self.simulated.miis]
-        rows += [{"t": c.t, "source": "graham", "kind": "tip", "where": c.side} for c in self.graham]
-        rows += [{"t": c.t, "source": "exact block criterion", "kind": "tip", "where": c.side} for c in self.exact]
+        from .standing import CRITERIA
+        rows = [{"t": m.t, "source": f"simulated {self.case.person}", "kind": m.kind, "where": m.where,
+                 "criterion": CRITERIA.get(m.kind, "")} for m in self.simulated.miis]
+        rows += [{"t": c.t, "source": "graham", "kind": "tip", "where": c.side,
+                  "criterion": "Graham's force ratio reaches l/h"} for c in self.graham]
+        rows += [{"t": c.t, "source": "exact block criterion", "kind": "tip", "where": c.side,
+                  "criterion": "the rigid block's exact CoP reaches its edge"} for c in self.exact]
         return sorted(rows, key=lambda r: r["t"])
 
 
@@ -482,7 +485,7 @@ def write_report(report: MiiReport, out_dir) -> dict[str, Path]:
         from .master import write_result
         paths.update(write_result(report.simulated.cosim, out))
     with open(paths["table"], "w", newline="") as fh:
-        w = csv.DictWriter(fh, ["t", "source", "kind", "where"])
+        w = csv.DictWriter(fh, ["t", "source", "kind", "where", "criterion"])
         w.writeheader()
         for row in report.table():
             w.writerow({**row, "t": f"{row['t']:.9f}"})
@@ -515,12 +518,15 @@ def _plot(report: MiiReport, path: Path) -> None:
         for s in (c, -c):
             ax.axhline(s, color="k", lw=0.6)
         sides = ("port", "starboard") if axis == "lateral" else ("forward", "aft")
-        marks = [mi for mi in report.simulated.miis if mi.kind == "tip" and mi.where in sides]
+        marks = [mi for mi in report.simulated.miis if mi.kind == "tip" and mi.where in sides]  # the block's
         ax.plot([mi.t for mi in marks], [c if mi.where in ("starboard", "aft") else -c for mi in marks], "rv",
                 label=f"simulated tip ({case.person})")
         soles = [mi.t for mi in report.simulated.miis if mi.kind == "tip" and mi.where not in SIDE_NAMES]
         if soles:  # the humanoid's onsets name a sole, not a side: marked on both axes
             ax.plot(soles, [0.0] * len(soles), "rv", mfc="none", label="simulated tip (a sole leaves FULL)")
+        xcoms = [mi.t for mi in report.simulated.miis if mi.kind == "xcom"]
+        if xcoms:
+            ax.plot(xcoms, [0.0] * len(xcoms), "m^", mfc="none", label="XcoM leaves the support (re-stood)")
         falls = [mi.t for mi in report.simulated.miis if mi.kind == "fall"]
         slides = [mi.t for mi in report.simulated.miis if mi.kind == "slide"]
         ax.plot(falls, [0.0] * len(falls), "kx", label="fall")
@@ -544,6 +550,8 @@ def summary_lines(report: MiiReport) -> list[str]:
              f"  {'simulated tipping MIIs':28s} {run.count('tip'):6d} {run.rate('tip'):8.2f}",
              f"  {'simulated sliding MIIs':28s} {run.count('slide'):6d} {run.rate('slide'):8.2f}",
              f"  {'simulated falls':28s} {run.count('fall'):6d} {run.rate('fall'):8.2f}",
+             *([f"  {'simulated XcoM MIIs':28s} {run.count('xcom'):6d} {run.rate('xcom'):8.2f}"]
+               if report.case.controller == "posture" else []),
              f"  {'Graham tipping MIIs':28s} {len(report.graham):6d} {per_minute(len(report.graham), report.case.duration):8.2f}",
              f"  {'exact block criterion':28s} {len(report.exact):6d} {per_minute(len(report.exact), report.case.duration):8.2f}"]
     if run.note:

@@ -42,7 +42,21 @@ SWEEP_KEYS = {"minutes": (int, float), "sea_states": list, "headings_deg": list,
 PERSON_COLUMNS = ("person.stature", "person.mass", "person.sex")   # a human's (co_sim/humans.py), m, kg
 COLUMNS = ["sea_state", "heading_deg", "seed", "person", *PERSON_COLUMNS, "deck.x", "deck.y", "deck.z", "minutes",
            "status", "simulated_tips_per_min", "simulated_slides_per_min", "simulated_falls_per_min", "graham_per_min",
-           "exact_block_per_min", "first_tip_s", "first_fall_s", "observed_s", "stopped_at_s", "wall_s", "note", "error"]
+           "exact_block_per_min", "first_tip_s", "first_fall_s", "observed_s", "stopped_at_s", "wall_s", "note", "error",
+           "controller", "simulated_xcom_per_min", "restands"]
+# what each count column counts (written beside the table as sweep.columns.csv; the plot's legend says the same)
+COLUMN_MEANINGS = {
+    "simulated_tips_per_min": "onsets of a sole leaving FULL contact (every touching sole was FULL), per minute observed",
+    "simulated_slides_per_min": "onsets of a sole slipping (no sole slipped before), per minute observed",
+    "simulated_falls_per_min": "falls (flier fallen = 1; the block: mass centre past its edge), per minute observed",
+    "simulated_xcom_per_min": "onsets of the extrapolated mass centre (Hof 2005) leaving the soles' hull, per minute "
+                              "(the controlled person, re-stood after each)",
+    "graham_per_min": "Graham's force ratio reaching l/h (0.25 sideways, 0.17 fore-aft), per minute of sea",
+    "exact_block_per_min": "the rigid block's exact CoP criterion reaching its edge, per minute of sea",
+    "observed_s": "seconds the simulated counts are over (the statue's: until its fall; the controlled: the exposure)",
+    "restands": "times the controlled person was re-stood (after an XcoM onset or a fall)",
+    "controller": "posture: Posture.fmu in the loop; none: the statue (stiff posture hold) or the block",
+}
 
 
 def load_sweep(path) -> dict:
@@ -134,7 +148,9 @@ def run_point(point: dict, sweep: dict) -> dict:
                    stopped_at_s=math.nan if run.stopped_at is None else run.stopped_at,
                    first_tip_s=min([m.t for m in run.miis if m.kind == "tip"], default=math.nan),
                    first_fall_s=min([m.t for m in run.miis if m.kind == "fall"], default=math.nan),
-                   note=run.note, error="")
+                   note=run.note, error="", controller=report.case.controller,
+                   simulated_xcom_per_min=run.rate("xcom"), restands=max(len(run.stands) - 1, 0)
+                   if report.case.controller == "posture" else "")
     except Exception as exc:  # a failed run is reported with its parameters; the sweep goes on
         row.update(status="failed", error=f"{type(exc).__name__}: {exc}",
                    note=traceback.format_exc(limit=3).splitlines()[-1])
@@ -237,6 +253,11 @@ def write_sweep(rows: list[dict], out_dir) -> dict[str, Path]:
         for row in rows:
             w.writerow(_csv_row(row))
     (out / "sweep.partial.csv").unlink(missing_ok=True)  # the whole table is written
+    paths["columns"] = out / "sweep.columns.csv"
+    with open(paths["columns"], "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["column", "meaning"])
+        w.writerows(COLUMN_MEANINGS.items())
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -264,19 +285,28 @@ def polar_plot(rows: list[dict], path: Path) -> None:
         ax.set_theta_zero_location("N")
         ax.set_theta_direction(-1)
         for k, ss in enumerate(sea_states):
-            for key, style, label in (("simulated_tips_per_min", "-o", "simulated"), ("graham_per_min", "--s", "Graham")):
+            series = (("simulated_tips_per_min", "-", "o", 5, "full", "sole leaves FULL"),
+                      ("simulated_xcom_per_min", ":", "^", 6, "full", "XcoM leaves support"),
+                      ("graham_per_min", "--", "s", 9, "none", "Graham"))
+            for key, line, marker, size, fill, label in series:
                 by_heading = {}
                 for r in ok:
-                    if r["sea_state"] == ss and r["person"] == person:
-                        by_heading.setdefault(r["heading_deg"], []).append(r[key])
+                    value = r.get(key)
+                    if r["sea_state"] == ss and r["person"] == person and isinstance(value, (int, float)):
+                        by_heading.setdefault(r["heading_deg"], []).append(value)
+                if not by_heading:
+                    continue
                 h = sorted(by_heading)
-                ax.plot([math.radians(x) for x in h], [sum(by_heading[x]) / len(by_heading[x]) for x in h], style,
-                        color=f"C{k}", label=f"SS{ss} {label}", ms=4)
+                # hollow large Graham markers around filled small simulated ones: equal counts show as a
+                # marker inside a square; zero counts sit on the zero ring, off the centre (rorigin below)
+                ax.plot([math.radians(x) for x in h], [sum(by_heading[x]) / len(by_heading[x]) for x in h],
+                        ls=line, marker=marker, ms=size, fillstyle=fill, color=f"C{k}", label=f"SS{ss} {label}")
         ax.set_title(f"{person}: MIIs per minute against heading (0: head seas)", fontsize=10)
         ax.legend(loc="lower left", bbox_to_anchor=(-0.1, -0.12), ncol=2, fontsize=8)
     top = max(ax.get_ylim()[1] for ax in axes[0])
     for ax in axes[0]:   # one radial scale: the panels compare the persons
         ax.set_ylim(0.0, top)
+        ax.set_rorigin(-0.15 * top)   # the zero ring a circle, not the centre point: zero counts stay visible
     failed = [r for r in rows if r.get("status") != "ok"]
     if failed:
         fig.text(0.5, 0.01, f"{len(failed)} failed runs (see sweep.csv)", ha="center", color="red")

@@ -142,8 +142,8 @@ def test_flier_sweep_runs_people_as_a_dimension_built_once_each(fmus, fresh_huma
     writes the people's parameters as columns, one polar panel per person, and each row's counts
     are those `flier mii` gives for the same case (the same run). Then on Dask (2 workers) with the
     project's cache: the same rows, and no worker rebuilds an FMU. About 45 s of wall."""
-    people = ('[{ model = "human", stature = 1.60, mass = 55.0, sex = "female" },\n'
-              ' { model = "human", stature = 1.90, mass = 95.0, sex = "male" }]')
+    people = ('[{ model = "human", stature = 1.60, mass = 55.0, sex = "female", controller = "none" },\n'
+              ' { model = "human", stature = 1.90, mass = 95.0, sex = "male", controller = "none" }]')
     sweep_file = tmp_path / "people.toml"
     sweep_file.write_text(f'minutes = {2 / 60!r}\nsea_states = [5]\nheadings_deg = [90.0]\nseeds = [7]\n'
                           f'persons = {people}\ndecks = [{{ x = 10.0, y = 3.0, z = 2.0 }}]\nworkers = 2\n')
