@@ -37,7 +37,7 @@ from flier_model.spatial import GRAVITY
 from . import balance
 
 TAU = 0.5            # s: the ramp's smooth start
-RATE = 0.04          # 1/s: the force ratio's rate (0.3 in about 8 s)
+RATE = 0.05          # 1/s: the force ratio's rate (0.3 in about 6.5 s; the body's sway period is about 2 s)
 MAX_RATIO = 0.4      # the ramp ends here
 GRAHAM = {"forward": 0.17, "aft": 0.17, "port": 0.25, "starboard": 0.25, "roll": 0.25, "pitch": 0.17}
 # direction -> (kind, deck axis index, sign of the push along it)
@@ -84,6 +84,7 @@ class RampResult:
     predicted: float        # the static prediction at the sole's tip (nan without a tip)
     sole_time: float
     stopped: str
+    wall: float = float("nan")   # s of wall time of the run
 
 
 def _corners(model, columns, row, platform) -> np.ndarray:
@@ -129,7 +130,10 @@ def ramp(case_dict: dict, model, direction: str, who: str, *, rate: float = RATE
             state["sole"] = exact if t - case_dict["step"] < exact <= t else t
         if state["xcom"] is None and out["posture.xcom.margin"] < 0.0:
             state["xcom"] = t - case_dict["step"]   # the controller's output lags one step
-        return (state["sole"] is not None and state["xcom"] is not None) or out["flier.fallen"] == 1
+        # the statue's run ends at its first sole off FULL (it then rocks on an edge and falls: the slow
+        # part, and its XcoM is read only if it left before); the controlled one's at its XcoM's exit
+        done = state["sole"] is not None if who == "statue" else state["xcom"] is not None
+        return done or out["flier.fallen"] == 1
 
     stop_time = _time_of(MAX_RATIO, rate)
     result = run_case(case_dict, stop_time=stop_time, before_step=drive, stop_when=stop, progress=progress)
@@ -183,14 +187,20 @@ def cases(person: dict, *, step: float = 0.01) -> dict[str, tuple[dict, object]]
 
 
 def run_tipping(person: dict, directions=tuple(DIRECTIONS), *, rate: float = RATE, step: float = 0.01,
-                progress=False) -> list[RampResult]:
+                progress=False, who=("statue", "controlled")) -> list[RampResult]:
+    import time
     runs = cases(person, step=step)
-    return [ramp(runs[who][0], runs[who][1], d, who, rate=rate, progress=progress)
-            for d in directions for who in ("statue", "controlled")]
+    out = []
+    for d in directions:
+        for w in who:
+            start = time.perf_counter()
+            out.append(ramp(runs[w][0], runs[w][1], d, w, rate=rate, progress=progress))
+            out[-1].wall = time.perf_counter() - start
+    return out
 
 
 COLUMNS = ("direction", "who", "sole_leaves_full_ratio", "xcom_leaves_support_ratio", "static_prediction",
-           "graham_l_over_h", "sole_time_s", "stopped")
+           "graham_l_over_h", "sole_time_s", "stopped", "wall_s")
 
 
 def write_tipping(results: list[RampResult], out_dir) -> Path:
@@ -202,13 +212,14 @@ def write_tipping(results: list[RampResult], out_dir) -> Path:
         w.writerow(COLUMNS)
         for r in results:
             w.writerow([r.direction, r.who, f"{r.sole_ratio:.4f}", f"{r.xcom_ratio:.4f}", f"{r.predicted:.4f}",
-                        GRAHAM[r.direction], f"{r.sole_time:.3f}", r.stopped])
+                        GRAHAM[r.direction], f"{r.sole_time:.3f}", r.stopped, f"{r.wall:.0f}"])
     return path
 
 
 def table_lines(results: list[RampResult]) -> list[str]:
-    lines = [f"{'direction':10s} {'who':10s} {'sole off FULL':>13s} {'XcoM out':>9s} {'static':>7s} {'Graham':>7s}"]
+    lines = [f"{'direction':10s} {'who':10s} {'sole off FULL':>13s} {'XcoM out':>9s} {'static':>7s} {'Graham':>7s} "
+             f"{'wall s':>7s}"]
     for r in results:
         lines.append(f"{r.direction:10s} {r.who:10s} {r.sole_ratio:13.4f} {r.xcom_ratio:9.4f} {r.predicted:7.4f} "
-                     f"{GRAHAM[r.direction]:7.2f}")
+                     f"{GRAHAM[r.direction]:7.2f} {r.wall:7.0f}")
     return lines

@@ -156,7 +156,8 @@ def _tipping(args) -> int:
     rate = RATE if args.rate is None else args.rate
     if not 0 < rate <= 0.2:
         raise ValueError(f"--rate {rate} must be in (0, 0.2] per second (quasi-static: the default is {RATE})")
-    results = run_tipping(person, directions, rate=rate, progress=False if args.quiet else None)
+    who = ("statue", "controlled") if args.who is None else (args.who,)
+    results = run_tipping(person, directions, rate=rate, progress=False if args.quiet else None, who=who)
     for line in table_lines(results):
         print(line)
     print(f"  table: {write_tipping(results, args.out or 'results/tipping')}")
@@ -264,6 +265,7 @@ def main(argv: list[str] | None = None) -> int:
     tp.add_argument("--sex", default="male", help="male (default) or female")
     tp.add_argument("--directions", help="comma-separated: forward, aft, port, starboard, roll, pitch (default all)")
     tp.add_argument("--rate", type=float, default=None, help="force ratio per second (default co_sim.tipping.RATE)")
+    tp.add_argument("--who", choices=("statue", "controlled"), help="one of the two only (default both)")
     tp.add_argument("--out", help="output directory (default results/tipping)")
     tp.add_argument("--quiet", action="store_true", help="no progress bar")
     e = sub.add_parser("export-urdf", help="write a built-in model as URDF")

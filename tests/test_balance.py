@@ -134,3 +134,28 @@ def test_a_controller_for_a_flier_it_does_not_fit_fails_with_the_fix(fmus, tmp_p
     assert done.returncode == 2
     assert f"{case}:10: " in done.stderr and "Posture.fmu drives the paper humanoid's 18 joints" in done.stderr
     assert 'controller = "none"' in done.stderr
+
+
+MAN = {"model": "human", "stature": 1.80, "mass": 80.0, "sex": "male"}
+
+
+@pytest.mark.parametrize("direction", ["forward"])
+def test_the_statue_tips_on_a_slow_ramp_where_its_mass_centre_is_over_the_sole_edge(fmus, direction):
+    """The statue (the 1.80 m man in the ship case's feet-together stand, its stiff PD hold) on a
+    slow ramp of the deck's acceleration: the force ratio at its first sole leaving FULL equals
+    the statics' (the gravito-inertial vertical through the measured mass centre at the sole
+    edge: distance over height, deck axes) to 5 %."""
+    from co_sim.tipping import run_tipping
+    (result,) = run_tipping(MAN, [direction], who=("statue",))
+    assert result.sole_ratio == pytest.approx(result.predicted, rel=0.05), result
+    assert 0.03 < result.sole_ratio < 0.2
+
+
+@pytest.mark.parametrize("direction", ["forward", "port"])
+def test_the_controlled_man_keeps_his_balance_to_within_25_percent_of_grahams_coefficient(fmus, direction):
+    """The controlled 1.80 m, 80 kg man (the stance at sea, Posture.fmu's scaled gains and
+    gravito-inertial lean) on the same slow ramp: the force ratio where his XcoM leaves the
+    support is within 25 % of Graham's l/h (0.17 fore-aft, 0.25 sideways)."""
+    from co_sim.tipping import GRAHAM, run_tipping
+    (result,) = run_tipping(MAN, [direction], who=("controlled",))
+    assert result.xcom_ratio == pytest.approx(GRAHAM[direction], rel=0.25), result
