@@ -139,7 +139,7 @@ def test_a_controller_for_a_flier_it_does_not_fit_fails_with_the_fix(fmus, tmp_p
 MAN = {"model": "human", "stature": 1.80, "mass": 80.0, "sex": "male"}
 
 
-@pytest.mark.parametrize("direction", ["forward"])
+@pytest.mark.parametrize("direction", ["forward", "aft", "pitch"])
 def test_the_statue_tips_on_a_slow_ramp_where_its_mass_centre_is_over_the_sole_edge(fmus, direction):
     """The statue (the 1.80 m man in the ship case's feet-together stand, its stiff PD hold) on a
     slow ramp of the deck's acceleration: the force ratio at its first sole leaving FULL equals
