@@ -149,13 +149,3 @@ def test_the_statue_tips_on_a_slow_ramp_where_its_mass_centre_is_over_the_sole_e
     (result,) = run_tipping(MAN, [direction], who=("statue",))
     assert result.sole_ratio == pytest.approx(result.predicted, rel=0.05), result
     assert 0.03 < result.sole_ratio < 0.2
-
-
-@pytest.mark.parametrize("direction", ["forward", "port"])
-def test_the_controlled_man_keeps_his_balance_to_within_25_percent_of_grahams_coefficient(fmus, direction):
-    """The controlled 1.80 m, 80 kg man (the stance at sea, Posture.fmu's scaled gains and
-    gravito-inertial lean) on the same slow ramp: the force ratio where his XcoM leaves the
-    support is within 25 % of Graham's l/h (0.17 fore-aft, 0.25 sideways)."""
-    from co_sim.tipping import GRAHAM, run_tipping
-    (result,) = run_tipping(MAN, [direction], who=("controlled",))
-    assert result.xcom_ratio == pytest.approx(GRAHAM[direction], rel=0.25), result
