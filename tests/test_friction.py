@@ -16,11 +16,18 @@ import pytest
 from scipy.optimize import brentq
 
 from flier_model.contact import Character
-from flier_model.friction import Friction
 from flier_model.description import Description, Segment
+from flier_model.friction import Friction
 from flier_model.model import FlierModel, Sole
 from flier_model.models import rigid_box
-from flier_model.objects import ContactObject, ObjectKinematics, PrescribedMotion, Wall, polynomial_motion, rpy_to_matrix
+from flier_model.objects import (
+    ContactObject,
+    ObjectKinematics,
+    PrescribedMotion,
+    Wall,
+    polynomial_motion,
+    rpy_to_matrix,
+)
 from flier_model.simulator import Settings, Simulator, place_on_object
 from flier_model.soft_contact import SoftContact
 from flier_model.spatial import GRAVITY as g

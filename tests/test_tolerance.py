@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy import read_model_description
+from test_misuse import ERROR, OK, Recorder
 
 from co_sim.master import CaseError, load_case, run_case
 from flier_model.cosim import TOLERANCE_RANGE
-from test_misuse import ERROR, OK, Recorder
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER_CASE = ROOT / "co_sim" / "cases" / "paper_drop.toml"
@@ -91,7 +91,8 @@ def test_an_mii_case_runs_the_humanoid_at_its_tolerance_and_counts_the_same(fmus
     from co_sim.cli import main
 
     runs = {}
-    for name, person in (("default", 'model = "humanoid"\n'), ("loose", 'model = "humanoid"\ntolerance = 1e-6\n')):
+    for name, person in (("default", 'model = "humanoid"\ncontroller = "none"\n'),
+                         ("loose", 'model = "humanoid"\ncontroller = "none"\ntolerance = 1e-6\n')):
         assert main(["mii", str(_mii_case(tmp_path, name, person)), "--out", str(tmp_path / name), "--quiet"]) == 0
         with open(tmp_path / name / "mii.csv", newline="") as fh:
             runs[name] = [(float(r["t"]), r["kind"], r["where"]) for r in csv.DictReader(fh)
