@@ -34,6 +34,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from . import friction_solve
 from .contact import Character, ConstraintRows, SoleContact, free_axis_of_edge, new_contact
 from .model import Sole
 from .spatial import GRAVITY
@@ -129,16 +130,26 @@ def slip_rows(contact: SoleContact, rows: ConstraintRows, friction: Friction, rh
                    force_rows=E.T @ rows.J, expand=E, full=rows)
 
 
-def slip_direction(contact: SoleContact, rows_full: ConstraintRows, rho: float, speed_floor: float = 1e-9):
-    """(unit slip direction, slip speed |w|): from the relative velocity when it is clearly
-    nonzero, else the direction stored in the contact when it began to slip."""
+BLEND_SPEED = 1e-4  # m/s: below about this slip speed the friction's direction leans on the stored one
+
+
+def slip_direction(contact: SoleContact, rows_full: ConstraintRows, rho: float):
+    """(unit slip direction, slip speed |w|): the direction of w + V exp(-|w| / V) d, V =
+    BLEND_SPEED, d the stored direction (the one the slip began with, solved with the dynamics:
+    friction_solve.py). [choice] Above 30 V (3 mm/s) that is Coulomb's w / |w| to 1e-13; at the
+    onset it is d. With w / |w| alone the friction's direction near w = 0 turns on the scale of
+    |w| itself, a stiffness ~ mu F_n / (m |w|) that makes an explicit integrator crawl; since
+    |w| + V exp(-|w| / V) >= V the blend bounds it by mu F_n / (m V), and it changes nothing while
+    w stays along d."""
     w = tangential(contact, rows_full, rows_full.s_dot, rho)
     speed = float(np.linalg.norm(w))
-    if contact.slip is None or (speed > speed_floor and w @ np.asarray(contact.slip) > 0):
+    if contact.slip is None:
         return (w / speed if speed > 0 else np.zeros_like(w)), speed
-    # nearly stopped, or reversed past the stop (an integrator stage beyond the "stick" event):
-    # the friction keeps opposing the stored slip, so the dynamics stay smooth up to the event
-    return np.asarray(contact.slip, dtype=float), speed
+    d = np.asarray(contact.slip, dtype=float)
+    blended = w + BLEND_SPEED * math.exp(-speed / BLEND_SPEED) * d
+    if blended @ d <= 0:  # reversed past the stop (a stage beyond the "stick" event): keep opposing d
+        return d, speed
+    return blended / np.linalg.norm(blended), speed
 
 
 def contact_radius(contact: SoleContact, sole: Sole) -> float:
@@ -217,13 +228,40 @@ class StickSlip:
             "ratio": norm / normal if normal > 0 else math.inf}
 
     def consistent(self, contact: SoleContact, i: int, ev, tol: float):
-        """(contact in its consistent mode, log detail) if a sticking contact's reaction lies
-        outside the cone, else None."""
+        """(the contact slipping, log detail) if a sticking contact slips in the modes of all
+        contacts solved with the dynamics (friction_solve.py), else None."""
         if contact.slip is not None:
             return None
-        if self.value(("slip", i, None), ev) < -tol:
-            return self.slipping(contact, i, ev, "the tangential reaction lies outside the friction cone")
-        return None
+        j, solution = self.joint_mode(i, ev, tol)
+        if solution is None or solution.modes[j] == "stick":
+            return None
+        d = solution.directions[j]
+        f = self.tangential_reaction(contact, i, ev)
+        normal = float(ev.reactions[i].F[NORMAL_ROW])
+        return replace(contact, slip=tuple(float(x) for x in d)), {
+            "reason": "it slips in the contact modes solved with the dynamics"
+                      + ("" if solution.consistent else " (no split of the modes is consistent; the least "
+                                                        "inconsistent one)"),
+            "direction": d.round(6).tolist(), "ratio": float(np.linalg.norm(f)) / normal if normal > 0 else math.inf}
+
+    def force_tolerance(self) -> float:
+        return 1e-9 * self.model.total_mass * GRAVITY
+
+    def joint_mode(self, i: int, ev, tol: float):
+        """(contact i's index in the solution, the modes of every contact of `ev` solved together),
+        or (None, None) when every sticking contact is clearly inside its cone and none slips from
+        rest (the evaluation's own all-stick solution is then the answer). Solved once per
+        evaluation."""
+        arm = tol * 1e-3
+        at_rest = [k for k, c in enumerate(ev.contacts) if c is not None and ev.reactions[k] is not None
+                   and (c.slip is None or self.slip_speed(c, k, ev)[1] <= friction_solve.REST_SPEED)]
+        if all(ev.contacts[k].slip is None and self.value(("slip", k, None), ev) > arm for k in at_rest):
+            return None, None
+        cached = getattr(self, "_joint", None)
+        if cached is None or cached[0] is not ev:
+            index, blocks, W, y0 = friction_solve.contact_blocks(self, ev)
+            cached = self._joint = (ev, index, friction_solve.solve_modes(W, y0, blocks, force_tolerance=tol, arm=arm))
+        return cached[1].get(i), cached[2]
 
     def slip_speed(self, contact: SoleContact, i: int, ev) -> tuple[np.ndarray, float]:
         rows = ev.rows[i].all_rows
@@ -276,6 +314,13 @@ class StickSlip:
         if contact.slip is None:
             return None
         w, speed = self.slip_speed(contact, i, ev)
+        if speed <= friction_solve.REST_SPEED:  # a slip from rest: its direction solved with the dynamics
+            j, solution = self.joint_mode(i, ev, self.force_tolerance())
+            if solution is None or solution.modes[j] != "slip":
+                return None
+            d = solution.directions[j]
+            return replace(contact, slip=tuple(float(x) for x in d)) if not np.allclose(d, contact.slip, atol=1e-9) \
+                else None
         if speed <= self.TURN_SPEED:
             return None
         d = w / speed

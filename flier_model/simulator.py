@@ -624,23 +624,16 @@ class Simulator:
         return tuple((c.corners, c.slip is None) if c is not None else None for c in self.contacts)
 
     def _settle_modes(self, i: int, c: SoleContact, ev: Evaluation, tol: float) -> bool:
-        """The contact modes' consistency (a sticking reaction outside the friction cone slips;
-        a slip's direction follows its velocity); a contact with no consistent mode at all
-        (Painleve) is handed to compliant contact [choice], which always has a solution."""
+        """The contact modes' consistency (the modes of every contact solved with the dynamics:
+        a contact that cannot stick slips; a slip's direction follows its velocity); a contact
+        with no consistent mode at all (Painleve) is handed to compliant contact [choice], which
+        always has a solution."""
         for mode in self.modes:
             paradox = mode.paradox(c, i, ev)
             if paradox is not None:
                 self._resolve_paradox(i, c, paradox)
                 return True
             proposal = mode.consistent(c, i, ev, tol)
-            if proposal is not None and self._just_stuck(i):
-                # it stuck a moment ago because its slip stopped at once, and sticking is
-                # inconsistent again: no slip direction the dynamics follow (stick/slip chatter)
-                self._resolve_paradox(i, c, f"no consistent friction mode at {self.model.soles[i].name}: it "
-                                      "sticks outside the friction cone, and a slip against the tangential "
-                                      "reaction stops at once (the slip direction the dynamics would follow "
-                                      "is not that one)")
-                return True
             if proposal is not None:
                 self.contacts[i], detail = proposal
                 self._log("slip", i, c.character, **detail)
@@ -650,14 +643,6 @@ class Simulator:
                 self.contacts[i] = turned
                 return True
         return False
-
-    CHATTER_TIME = 1e-6  # s: a slip that stops within this is one the dynamics do not follow
-
-    def _just_stuck(self, i: int) -> bool:
-        """Whether sole i's last two log entries are a slip and a stick within CHATTER_TIME."""
-        mine = [e for e in self.events[-6:] if e.sole == self.model.soles[i].name]
-        return (len(mine) >= 2 and mine[-1].kind == "stick" and mine[-2].kind == "slip"
-                and self.t - mine[-2].t < self.CHATTER_TIME)
 
     def _resolve_paradox(self, i: int, c: SoleContact | None, message: str, kind: str = "painleve") -> None:
         """Sole i has no consistent rigid contact: it goes on in compliant contact when the body

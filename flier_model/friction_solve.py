@@ -1,0 +1,306 @@
+"""The friction modes of every rigid contact solved together with the dynamics (docs/friction-solve.md).
+
+At an instant (t, q, v) the sticking rows of all contacts are stacked, and their accelerations
+are affine in the reactions F on those rows:
+
+    y = W F + y0,      W = J H^-1 J^T (the Delassus operator of the stacked rows)
+
+(y the rows' stabilised accelerations, as dynamics.evaluate solves them). Per contact the
+tangential rows (x, y and, for FULL and EDGE, the rotation about the normal) carry the
+generalised friction f = D^-1 F_t and accelerate as w_dot = D y_t, D = diag(1, 1, rho)
+(friction.py's generalised vectors), with F_n the normal row's reaction. Each contact is in one
+of three modes:
+
+    stick               y = 0 on every row, and |f| <= mu_s F_n
+    sliding (|w| > 0)   y = 0 on the other rows, f = -mu_k F_n d with d its known slip direction
+    slip from rest      y = 0 on the other rows, f = -mu_k F_n d and w_dot = lambda_ d, lambda_ >= 0
+
+The last is the principle of maximal dissipation on the friction ellipsoid: the friction of a
+contact that starts to slip opposes the acceleration it starts to slip with, whatever the other
+contacts do, so its direction is solved together with the normal forces and the other contacts'
+modes, not assumed as -f/|f| of the sticking reaction. For a given split (which contacts at rest
+slip) the modes are a square nonlinear system in (F, lambda_), solved by Newton's method with a
+minimum-norm step (rank-robust: two soles may restrict the same freedom). Every split of the
+contacts at rest is tried (they are few: one per sole); the consistent one is kept that leaves
+no contact sticking on the edge of its cone (where no slip event can be armed) and, of those,
+has the fewest slipping contacts (a contact that can stick sticks).
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+NORMAL = 2  # the normal row's index among a contact's sticking rows
+
+
+@dataclass(frozen=True)
+class ContactBlock:
+    """One contact's place among the stacked sticking rows and what is known of its mode.
+
+    start, size: its rows in the stack; tangential: the local indices of its tangential rows
+    (x, y, and the rotation about the normal if it has one); rho: its torsional radius (m);
+    sliding: the unit generalised slip direction of a contact that clearly slides (its friction
+    is known), None for a contact at rest; must_slip: a contact at rest that may not stick (its
+    sticking reaction has just left the cone: its slip event); static, kinetic: mu_s, mu_k."""
+
+    start: int
+    size: int
+    tangential: tuple[int, ...]
+    rho: float
+    static: float
+    kinetic: float
+    sliding: np.ndarray | None = None
+    must_slip: bool = False
+
+    def rows(self, local) -> np.ndarray:
+        return self.start + np.asarray(local, dtype=int)
+
+    @property
+    def scale(self) -> np.ndarray:
+        """D: row values of the tangential rows -> the generalised vector (x, y, rho * rotation)."""
+        d = np.ones(len(self.tangential))
+        if len(d) == 3:
+            d[2] = self.rho
+        return d
+
+    @property
+    def others(self) -> tuple[int, ...]:
+        return tuple(r for r in range(self.size) if r not in self.tangential)
+
+
+@dataclass
+class ModeSolution:
+    """The contacts' modes: per contact "stick" or "slip", the unit generalised direction d of
+    the slip (the friction is -mu_k F_n d), the reactions F on the stacked sticking rows, the
+    stick margins mu_s F_n - |f| of the sticking ones, the rate lambda_ >= 0 at which a slip from
+    rest accelerates along d (w_dot = lambda_ d, per unit of |f|), and whether the split is
+    consistent (False: none was; the least inconsistent one is returned)."""
+
+    modes: list[str]
+    directions: list[np.ndarray | None]
+    F: np.ndarray
+    margins: list[float]
+    rates: list[float]
+    consistent: bool
+    residual: float
+
+
+def friction_of(block: ContactBlock, F: np.ndarray) -> np.ndarray:
+    """The generalised friction f = D^-1 F_t of one contact's reactions."""
+    Ft = F[block.rows(block.tangential)]
+    return Ft / block.scale
+
+
+def _stick_system(W, y0, blocks, slipping, lam_index):
+    """The residual and Jacobian of the modes for one split (slipping: the contacts at rest that
+    slip). Unknowns x = (F, lambda_ of each slipping contact); y = W F + y0."""
+    m = len(y0)
+    n = m + len(lam_index)
+
+    def residual_and_jacobian(x):
+        F = x[:m]
+        y = W @ F + y0
+        r, rows = [], []
+        for i, b in enumerate(blocks):
+            mode = "slip" if (i in slipping or b.sliding is not None) else "stick"
+            constrained = range(b.size) if mode == "stick" else b.others
+            for loc in constrained:
+                k = b.start + loc
+                r.append(y[k])
+                row = np.zeros(n)
+                row[:m] = W[k]
+                rows.append(row)
+            if mode == "stick":
+                continue
+            t_idx = b.rows(b.tangential)
+            n_idx = b.start + NORMAL
+            D = b.scale
+            mu = b.kinetic
+            if b.sliding is not None:  # f = -mu_k F_n d: F_t + mu_k F_n D d = 0 (linear)
+                d = np.asarray(b.sliding, dtype=float)
+                for j, k in enumerate(t_idx):
+                    r.append(F[k] + mu * F[n_idx] * D[j] * d[j])
+                    row = np.zeros(n)
+                    row[k] = 1.0
+                    row[n_idx] += mu * D[j] * d[j]
+                    rows.append(row)
+                continue
+            # slip from rest: w_dot + lambda_ f = 0 and |f| = mu_k F_n
+            li = m + lam_index[i]
+            lam = x[li]
+            f = F[t_idx] / D
+            for j, k in enumerate(t_idx):
+                r.append(D[j] * y[k] + lam * f[j])
+                row = np.zeros(n)
+                row[:m] = D[j] * W[k]
+                row[k] += lam / D[j]
+                row[li] = f[j]
+                rows.append(row)
+            norm = float(np.linalg.norm(f))
+            r.append(norm - mu * F[n_idx])
+            row = np.zeros(n)
+            if norm > 0:
+                row[t_idx] = f / norm / D
+            row[n_idx] -= mu
+            rows.append(row)
+        return np.array(r), np.array(rows)
+
+    return residual_and_jacobian
+
+
+def _acceleration_scale(y0) -> float:
+    """A typical acceleration of the problem (m/s^2, at least 1), for the convergence test."""
+    return max(float(np.max(np.abs(y0))) if len(y0) else 0.0, 1.0)
+
+
+def solve_split(W, y0, blocks, slipping, F_start, iterations: int = 40):
+    """Newton's method on one split's modes from the reactions F_start. Returns (F, lambdas,
+    scaled residual)."""
+    slipping = frozenset(slipping)
+    order = [i for i in range(len(blocks)) if i in slipping]
+    lam_index = {i: j for j, i in enumerate(order)}
+    m = len(y0)
+    x = np.concatenate([F_start, np.zeros(len(order))])
+    for i in order:  # start on the kinetic cone, in the sticking reaction's direction
+        b = blocks[i]
+        t_idx = b.rows(b.tangential)
+        f = x[t_idx] / b.scale
+        fn = max(x[b.start + NORMAL], 0.0)
+        norm = float(np.linalg.norm(f))
+        f = f / norm * b.kinetic * fn if norm > 0 else -b.kinetic * fn * np.eye(len(f))[0]
+        x[t_idx] = f * b.scale
+    system = _stick_system(W, y0, blocks, slipping, lam_index)
+    acc_scale = _acceleration_scale(y0)
+    r, Jac = system(x)
+    best = np.inf
+    for _ in range(iterations):
+        err = float(np.linalg.norm(r)) / acc_scale
+        if err < 1e-14:
+            break
+        step = np.linalg.lstsq(Jac, -r, rcond=1e-13)[0]
+        t = 1.0
+        for _ in range(20):  # backtracking on the residual's norm
+            x_new = x + t * step
+            r_new, J_new = system(x_new)
+            if np.linalg.norm(r_new) < np.linalg.norm(r) or t < 1e-5:
+                break
+            t /= 2
+        if np.linalg.norm(r_new) >= np.linalg.norm(r) and err < best:
+            break
+        best = min(best, err)
+        x, r, Jac = x_new, r_new, J_new
+    return x[:m], {i: float(x[m + lam_index[i]]) for i in order}, float(np.linalg.norm(r)) / acc_scale
+
+
+def solve_modes(W: np.ndarray, y0: np.ndarray, blocks: list[ContactBlock], *, force_tolerance: float,
+                arm: float, acceleration_tolerance: float = 1e-7) -> ModeSolution:
+    """The modes of all contacts at one instant (see the module docstring).
+
+    Args:
+        W, y0: the stacked sticking rows' Delassus operator and their stabilised accelerations
+            at zero reaction (y = W F + y0).
+        blocks: the contacts.
+        force_tolerance: N; a sticking reaction this far outside its cone still sticks.
+        arm: N; a sticking reaction closer to its cone than this is on its edge (its slip event
+            cannot be armed): such a contact slips if slipping is consistent.
+        acceleration_tolerance: m/s^2; a slip from rest that would accelerate against its
+            friction by less than this is consistent (the onset of slip with mu_s = mu_k starts
+            at zero acceleration).
+    """
+    F_stick = np.linalg.lstsq(W, -y0, rcond=1e-13)[0] if len(y0) else np.zeros(0)
+    at_rest = [i for i, b in enumerate(blocks) if b.sliding is None]
+    forced = frozenset(i for i in at_rest if blocks[i].must_slip)
+    free = [i for i in at_rest if i not in forced]
+    candidates = []
+    for k in range(len(free) + 1):
+        for extra in itertools.combinations(free, k):
+            slipping = forced | frozenset(extra)
+            F, lams, res = solve_split(W, y0, blocks, slipping, F_stick)
+            margins, violation, edge_sticks = [], 0.0, 0
+            for i, b in enumerate(blocks):
+                fn = float(F[b.start + NORMAL])
+                if i in slipping or b.sliding is not None:
+                    margins.append(np.nan)
+                    if i in slipping:
+                        f = friction_of(b, F)
+                        accel_against = -lams[i] * float(np.linalg.norm(f))  # < 0: w_dot along d
+                        violation = max(violation, accel_against / acceleration_tolerance - 1.0 if
+                                        accel_against > acceleration_tolerance else 0.0)
+                    continue
+                margin = b.static * fn - float(np.linalg.norm(friction_of(b, F)))
+                margins.append(margin)
+                if margin < -force_tolerance:
+                    violation = max(violation, -margin / force_tolerance)
+                elif margin < arm and fn > arm:
+                    edge_sticks += 1
+            if res > 1e-6:
+                violation = max(violation, res * 1e6)
+            candidates.append((violation > 0, edge_sticks, len(slipping), violation, slipping, F, lams, margins, res))
+    best = min(candidates, key=lambda c: (c[0], c[3] if c[0] else 0.0, c[1], c[2]))
+    inconsistent, _, _, _, slipping, F, lams, margins, res = best
+    modes, directions, rates = [], [], []
+    for i, b in enumerate(blocks):
+        if b.sliding is not None:
+            modes.append("slip")
+            directions.append(np.asarray(b.sliding, dtype=float))
+            rates.append(np.nan)
+        elif i in slipping:
+            f = friction_of(b, F)
+            norm = float(np.linalg.norm(f))
+            modes.append("slip")
+            directions.append(-f / norm if norm > 0 else np.eye(len(f))[0])
+            rates.append(lams[i])
+        else:
+            modes.append("stick")
+            directions.append(None)
+            rates.append(np.nan)
+    return ModeSolution(modes, directions, F, margins, rates, not inconsistent, res)
+
+
+REST_SPEED = 1e-9  # m/s: a slipping contact slower than this is at rest (its slip has just begun)
+
+
+def contact_blocks(stick_slip, ev) -> tuple[dict[int, int], list[ContactBlock], np.ndarray, np.ndarray]:
+    """The rigid contacts of an evaluation as blocks of the stacked sticking rows, with W and y0.
+
+    y0 comes from the evaluation's own solution: its constrained rows accelerate at zero (their
+    stabilised targets), a slipping contact's freed tangential rows at J a + A, and its reactions
+    F are known, so y0 = y - W F; no second solve of the dynamics is needed."""
+    from scipy.linalg import cho_factor, cho_solve
+
+    from .friction import slip_direction, torsion_row
+
+    index, blocks, Js, ys, Fs = {}, [], [], [], []
+    start = 0
+    for i, c in enumerate(ev.contacts):
+        if c is None or ev.rows[i] is None:
+            continue
+        full = ev.rows[i].all_rows
+        k = torsion_row(c, full)
+        tangential = (0, 1) if k is None else (0, 1, k)
+        rho = stick_slip.radius(c, i)
+        sliding, must_slip = None, False
+        y = np.zeros(len(full.A))
+        if c.slip is not None:
+            y[list(tangential)] = (full.J @ ev.a + full.A)[list(tangential)]
+            direction, speed = slip_direction(c, full, rho)
+            if speed > REST_SPEED:
+                sliding = direction
+            else:
+                must_slip = True
+        fr = stick_slip.friction
+        blocks.append(ContactBlock(start, len(full.A), tangential, rho if k is not None else 0.0, fr.static,
+                                   fr.kinetic, sliding, must_slip))
+        index[i] = len(blocks) - 1
+        Js.append(full.J)
+        ys.append(y)
+        Fs.append(ev.reactions[i].F)
+        start += len(full.A)
+    if not blocks:
+        return index, blocks, np.zeros((0, 0)), np.zeros(0)
+    J = np.vstack(Js)
+    W = J @ cho_solve(cho_factor(ev.H), J.T)
+    y0 = np.concatenate(ys) - W @ np.concatenate(Fs)
+    return index, blocks, W, y0
