@@ -1,0 +1,182 @@
+"""The friction modes solved with the dynamics (flier_model/friction_solve.py, issue 19).
+
+Oracles: a scan of the slip direction with a root finder (no Newton step, no Jacobian) for one
+contact whose tangential and normal rows are coupled; a box sliding across an incline with
+mu = tan(theta), whose speed obeys v (1 + cos phi) = const while its direction turns downhill;
+and the paper humanoid on a deck whose acceleration ramps until both soles slip: the normal load
+continuous through the onset, the soles' reactions mirror images, the onset at mu_s.
+"""
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.optimize import brentq
+
+from flier_model.friction import Friction
+from flier_model.friction_solve import ContactBlock, solve_modes
+from flier_model.models import paper_humanoid, rigid_box
+from flier_model.objects import ContactObject, polynomial_motion
+from flier_model.simulator import Simulator, place_on_object
+from flier_model.soft_contact import SoftContact
+from flier_model.spatial import GRAVITY as g
+
+
+def coupled_corner(push):
+    """A corner contact (rows x, y, n) with a Delassus operator that couples all three rows."""
+    rng = np.random.default_rng(7)
+    A = rng.normal(size=(3, 3)) * 0.3 + np.eye(3)
+    W = A @ A.T  # symmetric positive definite, off-diagonal coupling ~0.3
+    y0 = np.array([push[0], push[1], -g])  # pressed onto the surface by g, pushed sideways
+    return W, y0
+
+
+def scanned_directions(W, y0, mu):
+    """Every slip direction d = (cos a, sin a) whose friction -mu F_n d gives an acceleration
+    along d: for each a the normal force from the normal row alone (a linear equation), then the
+    roots in a of w_dot x d with w_dot . d > 0, bracketed on a fine grid and located by brentq."""
+    def w_dot(a):
+        d = np.array([math.cos(a), math.sin(a)])
+        col = np.array([-mu * d[0], -mu * d[1], 1.0])
+        fn = -y0[2] / (W[2] @ col)
+        return W[:2] @ (fn * col) + y0[:2], d, fn
+
+    def cross(a):
+        w, d, _ = w_dot(a)
+        return w[0] * d[1] - w[1] * d[0]
+
+    grid = np.linspace(0.0, 2 * math.pi, 3601)
+    roots = []
+    for a0, a1 in zip(grid[:-1], grid[1:]):
+        if cross(a0) * cross(a1) < 0:
+            a = brentq(cross, a0, a1, xtol=1e-15)
+            w, d, fn = w_dot(a)
+            if w @ d > 0 and fn > 0:
+                roots.append(d)
+    return roots
+
+
+@pytest.mark.parametrize("push", [(30.0, 10.0), (-4.0, 25.0)])
+def test_slip_from_rest_takes_the_direction_a_scan_finds(push):
+    W, y0 = coupled_corner(push)
+    mu = 0.4
+    roots = scanned_directions(W, y0, mu)
+    assert len(roots) == 1  # this coupling is far from Painleve's: one consistent slip
+    block = ContactBlock(0, 3, (0, 1), 0.0, mu, mu)
+    solution = solve_modes(W, y0, [block], force_tolerance=1e-9, arm=1e-12)
+    assert solution.consistent and solution.modes == ["slip"]
+    assert np.linalg.norm(solution.directions[0] - roots[0]) < 1e-9
+    # the sticking reaction's direction -f/|f| (the former assumption) is not the answer here
+    F_stick = np.linalg.solve(W, -y0)
+    assumed = -F_stick[:2] / np.linalg.norm(F_stick[:2])
+    assert np.linalg.norm(assumed - roots[0]) > 1e-2
+
+
+def test_a_contact_inside_its_cone_sticks_with_the_sticking_reaction():
+    W, y0 = coupled_corner((0.5, -0.3))
+    block = ContactBlock(0, 3, (0, 1), 0.0, 0.4, 0.3)
+    solution = solve_modes(W, y0, [block], force_tolerance=1e-9, arm=1e-12)
+    assert solution.consistent and solution.modes == ["stick"]
+    assert np.allclose(solution.F, np.linalg.solve(W, -y0), rtol=1e-12, atol=1e-12)
+
+
+def test_mu_s_above_mu_k_a_contact_outside_the_static_cone_slips_at_mu_k():
+    """Between the cones (|f_stick| > mu_s F_n): it slips, and its friction is mu_k F_n."""
+    W, y0 = coupled_corner((30.0, 10.0))
+    block = ContactBlock(0, 3, (0, 1), 0.0, 0.4, 0.3)
+    solution = solve_modes(W, y0, [block], force_tolerance=1e-9, arm=1e-12)
+    assert solution.modes == ["slip"]
+    F = solution.F
+    assert np.linalg.norm(F[:2]) == pytest.approx(0.3 * F[2], rel=1e-10)
+    assert np.linalg.norm(solution.directions[0] - scanned_directions(W, y0, 0.3)[0]) < 1e-9
+
+
+# -- a box sliding across an incline ------------------------------------------------------------
+THETA = 0.3   # rad
+
+
+def test_box_sliding_across_an_incline_turns_downhill_with_v_times_1_plus_cos_phi_constant():
+    """mu = tan(theta): along the velocity g sin(theta) (cos phi - 1), across it
+    -g sin(theta) sin(phi) (phi from downhill), so v (1 + cos phi) stays v0 (1 + cos phi0). The
+    box starts sliding horizontally across the slope (phi0 = 90 deg) at 1 m/s; its direction
+    turns continuously (the stored slip direction is re-solved at each turn event) toward
+    downhill, its speed tending to v0 / 2."""
+    box = rigid_box(length=0.3, width=0.3, height=0.1, mass=2.0)
+    obj = ContactObject(polynomial_motion(rpy=(THETA, 0.0, 0.0)))  # slope along -y_O, downhill
+    q, v = place_on_object(box, obj, height=0.0)
+    R = obj.motion.at(0.0).R
+    v0 = 1.0
+    v[:3] = R.T @ (R @ np.array([v0, 0.0, 0.0]))  # body axes = deck axes: across the slope
+    sim = Simulator(box, obj, q, v, friction=Friction(math.tan(THETA), math.tan(THETA)))
+    samples = []
+
+    def record(ev):
+        vel = R.T @ (pin.Quaternion(ev.q[6], *ev.q[3:6]).toRotationMatrix() @ ev.v[:3])
+        samples.append(vel[:2])
+
+    sim.advance(1.5, sample_times=np.linspace(0.1, 1.5, 15), on_sample=record)
+    assert sim.contacts[0].slip is not None
+    downhill = np.array([0.0, -1.0])
+    phis = []
+    for vel in samples:
+        speed = np.linalg.norm(vel)
+        cos_phi = vel @ downhill / speed
+        phis.append(math.acos(cos_phi))
+        assert speed * (1 + cos_phi) == pytest.approx(v0, rel=1e-7)
+    assert phis[-1] < 0.5 * phis[0] < math.pi / 2  # it has turned well toward downhill
+
+
+# -- the paper humanoid on a ramping deck ---------------------------------------------------------
+RAMP_START, JERK, MU = 1.0, 0.1, 0.03
+
+
+def ramp_humanoid(axis: int, sign: float, mu_s: float, mu_k: float):
+    """Issue 19's stance: every joint at zero, both soles flat, k = 3000, b = 60 (arms 20, 5), a
+    deck whose acceleration along `axis` ramps at sign * 0.1 m/s^3 from t = 1 s."""
+    model = paper_humanoid(q_reference=np.zeros(18))
+    k, b = np.full(18, 3000.0), np.full(18, 60.0)
+    k[14:], b[14:] = 20.0, 5.0
+    jerk = np.zeros(3)
+    jerk[axis] = sign * JERK
+    obj = ContactObject(polynomial_motion(jerk=jerk, t0=RAMP_START))
+    q, v = place_on_object(model, obj, t=RAMP_START)
+    return model, Simulator(model, obj, q, v, t=RAMP_START, k=k, b=b, friction=Friction(mu_s, mu_k),
+                            soft=SoftContact.of_model(model))
+
+
+@pytest.mark.parametrize("axis, sign, mu_k", [(0, 1.0, MU), (0, -1.0, 0.025), (1, 1.0, 0.025), (1, -1.0, MU)])
+def test_humanoid_soles_slip_together_without_load_collapse(axis, sign, mu_k):
+    model, sim = ramp_humanoid(axis, sign, MU, mu_k)
+    weight = model.total_mass * g
+    t_slip = RAMP_START + MU * g / JERK  # the body's mass centre follows the deck: m a = mu_s m g
+    rows = []
+    stick_slip = sim.modes[0]
+
+    def record(ev):
+        ratio = max(np.linalg.norm(stick_slip.tangential_reaction(c, i, ev)) / ev.reactions[i].normal
+                    for i, c in enumerate(ev.contacts))
+        rows.append((ev.t, list(ev.reactions), [c.slip is not None for c in ev.contacts], ratio))
+
+    end = t_slip + 0.1
+    sim.advance(end, sample_times=np.arange(t_slip - 0.5, end, 0.005), on_sample=record)
+    slips = [e for e in sim.events if e.kind == "slip"]
+    assert sim.stop_reason is None and not sim.compliant, [e.describe() for e in sim.events]
+    symmetric = axis == 0  # a fore-aft ramp keeps the stance symmetric: both soles slip at once
+    if symmetric:
+        assert [e.kind for e in sim.events] == ["slip", "slip"], [e.describe() for e in sim.events]
+        assert slips[0].t == slips[1].t
+    else:
+        assert slips and {e.kind for e in sim.events} <= {"slip", "stick"}, [e.describe() for e in sim.events]
+    mirror = np.array([1, -1, 1, -1, 1, -1])  # (fx, fy, fz, tx, ty, tz): fx, fz, ty equal; fy, tx, tz opposite
+    for t, reactions, slipping, ratio in rows:
+        assert all(r is not None and r.character.name == "FULL" for r in reactions), t
+        normals = [r.normal for r in reactions]
+        assert abs(sum(normals) - weight) < 0.02 * weight, (t, normals)  # Sigma fz within 2 % of m g
+        if t < slips[0].t:
+            assert not any(slipping) and ratio < MU
+        if symmetric:
+            wrenches = [np.concatenate([r.force, r.torque]) for r in reactions]
+            assert np.max(np.abs(wrenches[0] - mirror * wrenches[1])) < 1e-6 * weight, (t, wrenches)
+            assert all(slipping) == (t > slips[0].t)
+    assert slips[0].detail["ratio"] == pytest.approx(MU, rel=0.01)
+    assert abs(slips[0].t - t_slip) < 0.05  # the legs' compliance delays the soles' share a little
