@@ -28,9 +28,9 @@ from .spatial import GRAVITY
 from .zmp import reaction_at_object
 
 MAX_FRICTION = 5.0  # a coefficient above this is a typing error, not a surface
-# The paper's no-slip contact stays the default while the stick/slip mode still crawls in some
-# runs (a body with swinging joints in full contact: stick/slip chatter); 1 turns friction on.
-DEFAULT_FRICTION_MODEL = 0
+# Coulomb friction at the soles wherever a body stands (docs/friction-solve.md); the paper's
+# demonstration keeps its no-slip contact as a case parameter (co_sim/cases/paper_drop.toml).
+DEFAULT_FRICTION_MODEL = 1
 DEFAULT_SINK = SoftContactLaw().static_penetration(70.53 * GRAVITY)  # m: the paper humanoid's, 3.8 mm
 # The relative tolerances a master may ask for (fmi2SetupExperiment): below 1e-12 DOP853's
 # error estimate is round-off; above 1e-4 the contact logic's force and settling tests, which
@@ -53,11 +53,12 @@ class CoSimFlier(PortValues):
         model: the flier (its q_reference is the default joint reference and posture).
         initial_height: default of `initial.height` (m).
         support: default `support` code.
+        friction_model: default of `friction.model` (1: Coulomb friction at the soles).
         settings: numerical settings of the hybrid simulation.
     """
 
     def __init__(self, model: FlierModel, *, initial_height: float = 0.0, support: int = 3,
-                 settings: Settings = Settings()):
+                 settings: Settings = Settings(), friction_model: int = DEFAULT_FRICTION_MODEL):
         self.model = model
         self.settings = settings
         self._still_signals = None  # the platform signals of the running still hold (see _platform)
@@ -87,7 +88,7 @@ class CoSimFlier(PortValues):
                  "(left) only, 3: every sole", support, min=1, max=3),
             Port("restitution", "real", "parameter", "", "normal restitution of impacts (0 = plastic)", 0.0, min=0.0, max=1.0),
             Port("friction.model", "integer", "parameter", "", "1: Coulomb friction at the rigid soles (stick and "
-                 "slip), 0: no slip (the paper's durable contact)", DEFAULT_FRICTION_MODEL, min=0, max=1),
+                 "slip), 0: no slip (the paper's durable contact)", friction_model, min=0, max=1),
             Port("friction.static", "real", "parameter", "", "static Coulomb coefficient of the soles on the platform "
                  "(>= friction.kinetic)", Friction.static, min=0.0, max=MAX_FRICTION),
             Port("friction.kinetic", "real", "parameter", "", "kinetic Coulomb coefficient of the soles on the platform",
@@ -222,6 +223,11 @@ class CoSimFlier(PortValues):
     def consistency(self) -> list[str]:
         """Problems between parameters that their bounds cannot state (checked at initialisation)."""
         v = self.values
+        if not v["friction.model"]:
+            typed = [name for name in ("friction.static", "friction.kinetic") if v[name] != self.port[name].start]
+            if typed:
+                return [f"{' and '.join(f'{n} = {v[n]:g}' for n in typed)} set while friction.model = 0 (no slip), "
+                        "which ignores it: set friction.model = 1 to use it, or leave it at its default"]
         if v["friction.kinetic"] > v["friction.static"]:
             return [f"friction.kinetic = {v['friction.kinetic']:g} exceeds friction.static = {v['friction.static']:g}; "
                     "the kinetic coefficient must not exceed the static one"]
