@@ -393,8 +393,8 @@ def test_fmu_friction_model_decides_whether_a_box_slides_on_an_accelerating_deck
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     a, mu_s, mu_k, h = 2.0, 0.1, 0.08, 0.01
-    s = Slave(tmp_path / "Box.fmu").setup(**{"friction.model": model, "friction.static": mu_s,
-                                             "friction.kinetic": mu_k, "platform.ax": a}).start()
+    coefficients = {"friction.static": mu_s, "friction.kinetic": mu_k} if model else {}  # refused with model 0
+    s = Slave(tmp_path / "Box.fmu").setup(**{"friction.model": model, **coefficients, "platform.ax": a}).start()
     for k in range(20):  # the deck's motion x = a t^2 / 2, as a platform FMU would give it
         t = k * h
         s.set("platform.x", a * t * t / 2)

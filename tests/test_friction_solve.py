@@ -180,3 +180,19 @@ def test_humanoid_soles_slip_together_without_load_collapse(axis, sign, mu_k):
             assert all(slipping) == (t > slips[0].t)
     assert slips[0].detail["ratio"] == pytest.approx(MU, rel=0.01)
     assert abs(slips[0].t - t_slip) < 0.05  # the legs' compliance delays the soles' share a little
+
+
+# -- the FMU's defaults ---------------------------------------------------------------------------
+def test_friction_is_on_by_default_and_a_coefficient_typed_with_it_off_is_refused_by_name():
+    from flier_model.cosim import CoSimFlier
+
+    core = CoSimFlier(paper_humanoid())
+    assert core.get("friction.model") == 1
+    assert core.initialize(0.0) == [] and core.sim.friction is not None
+    off = CoSimFlier(paper_humanoid())
+    assert off.set("friction.model", 0) and off.set("friction.kinetic", 0.3)
+    problems = off.initialize(0.0)
+    assert len(problems) == 1 and "friction.kinetic = 0.3" in problems[0] and "friction.model = 1" in problems[0]
+    assert off.sim is None
+    paper = CoSimFlier(paper_humanoid())
+    assert paper.set("friction.model", 0) and paper.initialize(0.0) == [] and paper.sim.friction is None
