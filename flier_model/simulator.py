@@ -639,9 +639,8 @@ class Simulator:
                 self._log("slip", i, c.character, **detail)
                 return True
             turned = mode.refresh(c, i, ev)
-            if turned is not None:
-                self.contacts[i] = turned
-                return True
+            if turned is not None:  # the same mode, a new direction (solved with every contact's mode):
+                self.contacts[i] = turned  # not a change of the contact set (no second settle round)
         return False
 
     def _resolve_paradox(self, i: int, c: SoleContact | None, message: str, kind: str = "painleve") -> None:

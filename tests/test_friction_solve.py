@@ -178,8 +178,13 @@ def test_humanoid_soles_slip_together_without_load_collapse(axis, sign, mu_k):
             wrenches = [np.concatenate([r.force, r.torque]) for r in reactions]
             assert np.max(np.abs(wrenches[0] - mirror * wrenches[1])) < 1e-6 * weight, (t, wrenches)
             assert all(slipping) == (t > slips[0].t)
-    assert slips[0].detail["ratio"] == pytest.approx(MU, rel=0.01)
-    assert abs(slips[0].t - t_slip) < 0.05  # the legs' compliance delays the soles' share a little
+    assert slips[0].detail["ratio"] == pytest.approx(MU, rel=1e-9)
+    before = [ratio for t, _, _, ratio in rows if t < slips[0].t]
+    assert before[-1] == pytest.approx(MU, rel=0.01)  # the last 5 ms sample before the onset
+    if symmetric:  # each sole carries half the weight and half the push: its ratio is a / g
+        assert abs(slips[0].t - t_slip) < 0.05
+    else:  # a push across the stance unloads one sole, which slips first (the other one later)
+        assert slips[0].t < t_slip
 
 
 # -- the FMU's defaults ---------------------------------------------------------------------------
@@ -196,3 +201,48 @@ def test_friction_is_on_by_default_and_a_coefficient_typed_with_it_off_is_refuse
     assert off.sim is None
     paper = CoSimFlier(paper_humanoid())
     assert paper.set("friction.model", 0) and paper.initialize(0.0) == [] and paper.sim.friction is None
+
+
+def test_fmu_ramp_both_soles_slip_together_without_load_collapse(fmus):
+    """Issue 19's run through fmpy on the built Flier.fmu at 5 ms steps: the platform's fore-aft
+    acceleration ramps at 0.1 m/s^3 from t = 1 s (position, velocity and acceleration consistent).
+    Every step: Sigma fz within 2 % of m g, the soles' reactions mirror images to 1e-6 of the
+    weight; both soles begin to slip in the same step, the friction ratio just before it within
+    1 % of mu_s and below it before."""
+    from test_fmu import Slave
+
+    from flier_model.friction import mean_distance_in_rectangle
+    from flier_model.models.paper_humanoid import SOLE_LENGTH, SOLE_WIDTH
+
+    model = paper_humanoid()
+    weight = model.total_mass * g
+    rho = mean_distance_in_rectangle(SOLE_LENGTH, SOLE_WIDTH)
+    params = {"initial.height": 0.0, "support": 3, "friction.static": MU, "friction.kinetic": MU}
+    for j in range(1, 19):
+        params |= {f"initial.q[{j}]": 0.0, f"q_ref[{j}]": 0.0, f"k[{j}]": 3000.0 if j <= 14 else 20.0,
+                   f"b[{j}]": 60.0 if j <= 14 else 5.0}
+    s = Slave(fmus["Flier"]).init(**params)
+    h, t_slip = 0.005, RAMP_START + MU * g / JERK
+    ratios, slipping_from = [], None
+    for k in range(int(round((t_slip + 0.1) / h))):
+        tau = max(s.t - RAMP_START, 0.0)
+        s.set("platform.x", JERK * tau ** 3 / 6)
+        s.set("platform.vx", JERK * tau ** 2 / 2)
+        s.set("platform.ax", JERK * tau)
+        s.step(h)
+        out = s.outputs()
+        soles = [{n: out[f"{sole}.{n}"] for n in ("fx", "fy", "fz", "tx", "ty", "tz", "contact", "slip")}
+                 for sole in ("right_foot", "left_foot")]
+        assert [r["contact"] for r in soles] == [1, 1], (s.t, soles)
+        assert abs(soles[0]["fz"] + soles[1]["fz"] - weight) < 0.02 * weight, (s.t, soles)
+        for name, sign in zip(("fx", "fy", "fz", "tx", "ty", "tz"), (1, -1, 1, -1, 1, -1)):
+            assert abs(soles[0][name] - sign * soles[1][name]) < 1e-6 * weight, (s.t, name, soles)
+        slipping = [r["slip"] for r in soles]
+        assert slipping[0] == slipping[1], (s.t, soles)
+        if slipping[0] and slipping_from is None:
+            slipping_from = s.t
+        if slipping_from is None:
+            ratios.append(max(np.linalg.norm([r["fx"], r["fy"], r["tz"] / rho]) / r["fz"] for r in soles))
+    s.close()
+    assert slipping_from is not None and abs(slipping_from - t_slip) < 0.05
+    assert all(r < MU for r in ratios) and ratios[-1] == pytest.approx(MU, rel=0.01)
