@@ -388,7 +388,7 @@ def test_fmu_friction_model_decides_whether_a_box_slides_on_an_accelerating_deck
     from test_restitution import BOX_URDF
     urdf = tmp_path / "box.urdf"
     urdf.write_text(BOX_URDF)
-    proc = subprocess.run([sys.executable, "-m", "flier_model.cli", "build", "--urdf", str(urdf), "--dest",
+    proc = subprocess.run([sys.executable, "-m", "co_sim.cli", "build", "--urdf", str(urdf), "--dest",
                            str(tmp_path), "--sole", "bottom:box:0.3:0.2:0,0,-0.2", "--height", "0"],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
@@ -449,6 +449,7 @@ def leaning_ladder(alpha: float, mu_s: float):
     return sim, mu_c
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("alpha", [1.0, 1.2])
 def test_ladder_against_a_frictionless_wall_slips_when_tan_alpha_is_below_one_over_2_mu(alpha):
     """The classic ladder: with friction mu at the floor only it slips when

@@ -34,7 +34,7 @@ TALOS_SOLES = ["--sole", "right_foot:right_sole_link:0.21:0.138", "--sole", "lef
 
 
 def flier(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "flier_model.cli", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "co_sim.cli", *map(str, args)], capture_output=True, text=True,
                           timeout=timeout)
 
 
@@ -177,6 +177,7 @@ def _plain_model(path):
     return pm, pm.createData()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("soles", [
     [Sole("right_foot", "right_foot"), Sole("left_foot", "left_foot")],  # found from the foot mesh
     [Sole("right_foot", "right_foot", (0.07, -0.075, 0.0), 0.25, 0.1, normal="-y"),
