@@ -36,6 +36,7 @@ import numpy as np
 
 from . import friction_solve
 from .contact import Character, ConstraintRows, SoleContact, free_axis_of_edge, new_contact
+from .contact_modes import ContactMode, ModeEvent
 from .model import Sole
 from .spatial import GRAVITY
 
@@ -170,10 +171,9 @@ def rows_in_mode(contact: SoleContact, rows: ConstraintRows, sole: Sole, frictio
     return slip_rows(contact, rows, friction, rho, direction)
 
 
-class StickSlip:
-    """The friction automaton of the rigid sole contacts: the events it arms, what they do,
-    and which mode is consistent. The simulator asks it generically (its tags are kinds of
-    its own), so this mode adds no branch to the simulator's main loop.
+class StickSlip(ContactMode):
+    """The friction automaton of the rigid sole contacts, a contact mode (contact_modes.py): the
+    rows of a slipping contact, the events it arms, what they do, and which mode is consistent.
 
     Events (each a function falling through zero, located like every other):
         "slip"   a sticking contact's tangential reaction reaches the cone: mu_s F_n - |f|;
@@ -182,13 +182,20 @@ class StickSlip:
                  slip from rest and delays the stop by STOP_OFFSET / deceleration, ~1e-12 s).
     """
 
-    KINDS = ("slip", "stick")
+    kinds = ("slip", "stick")
     STOP_OFFSET = 1e-12      # m/s
     TURN_SPEED = 1e-6        # m/s: at a "stick" event faster than this the slip only turned
 
     def __init__(self, model, friction: Friction):
         self.model = model
         self.friction = friction
+
+    def rows(self, contact: SoleContact, rows: ConstraintRows, i: int) -> ConstraintRows:
+        return rows_in_mode(contact, rows, self.model.soles[i], self.friction)
+
+    def kernel_covers(self, contacts, walls) -> bool:
+        """The kernel evaluates sticking contacts (the no-slip rows), not slipping ones."""
+        return all(c is None or c.slip is None for c in contacts)
 
     def radius(self, contact: SoleContact, i: int) -> float:
         return contact_radius(contact, self.model.soles[i])
@@ -197,19 +204,18 @@ class StickSlip:
         rho = self.radius(contact, i)
         return tangential(contact, ev.rows[i].all_rows, ev.reactions[i].F, 1.0 / rho if rho > 0 else 0.0)
 
-    def tags(self, contacts, ev, arm: float) -> list[tuple]:
-        """The events armed now (only while their function is clearly positive)."""
+    def event_tags(self, contacts, ev, arm: float) -> list[ModeEvent]:
         out = []
         for i, c in enumerate(contacts):
             if c is None:
                 continue
-            kind = "slip" if c.slip is None else "stick"
-            if self.value((kind, i, None), ev) > (arm if kind == "slip" else 0.0):
-                out.append((kind, i, None))
+            tag = ModeEvent("slip" if c.slip is None else "stick", i)
+            if self.value(tag, ev) > (arm if tag.kind == "slip" else 0.0):
+                out.append(tag)
         return out
 
-    def value(self, tag, ev) -> float:
-        kind, i, _ = tag
+    def value(self, tag: ModeEvent, ev) -> float:
+        kind, i = tag.kind, tag.sole
         c = ev.contacts[i]
         if kind == "slip":
             return stick_margin(c, ev.rows[i].all_rows, ev.reactions[i].F, self.friction, self.radius(c, i))
@@ -255,7 +261,7 @@ class StickSlip:
         arm = tol * 1e-3
         at_rest = [k for k, c in enumerate(ev.contacts) if c is not None and ev.reactions[k] is not None
                    and (c.slip is None or self.slip_speed(c, k, ev)[1] <= friction_solve.REST_SPEED)]
-        if all(ev.contacts[k].slip is None and self.value(("slip", k, None), ev) > arm for k in at_rest):
+        if all(ev.contacts[k].slip is None and self.value(ModeEvent("slip", k), ev) > arm for k in at_rest):
             return None, None
         cached = getattr(self, "_joint", None)
         if cached is None or cached[0] is not ev:
@@ -296,11 +302,9 @@ class StickSlip:
         n = normal_row(rows)
         return float(rows.J[n] @ np.linalg.solve(ev.H, rows.G[n]))
 
-    # -- what the simulator asks of a contact mode (see Simulator: modes) --------------------
-    def on_event(self, tag, contact: SoleContact, ev):
-        """(the contact after this mode's event, the event-log kind or None, detail)."""
-        kind, i, _ = tag
-        if kind == "slip":
+    def on_event(self, tag: ModeEvent, contact: SoleContact, ev):
+        i = tag.sole
+        if tag.kind == "slip":
             new, detail = self.slipping(contact, i, ev, "the tangential reaction reached the friction cone")
             return new, "slip", detail
         w, speed = self.slip_speed(contact, i, ev)
@@ -337,8 +341,8 @@ class StickSlip:
                 f"pushing on it accelerates it into the surface (normal compliance {compliance:.3g} <= 0), so no normal "
                 "force is consistent with rigid sliding")
 
-    def impulse_outside_cone(self, contact: SoleContact, i: int, rows_full: ConstraintRows, P: np.ndarray,
-                             tol: float) -> SoleContact | None:
+    def impact_mode(self, contact: SoleContact, i: int, rows_full: ConstraintRows, P: np.ndarray,
+                    tol: float) -> SoleContact | None:
         """A sticking contact whose impact impulse P (its full rows) lies outside the static
         cone slides through the impact instead: the friction impulse mu_k P_n against the
         direction the sticking impulse would have pushed [choice]."""
@@ -350,8 +354,7 @@ class StickSlip:
         p_t = tangential(contact, rows_full, P, 1.0 / rho if rho > 0 else 0.0)
         return replace(contact, slip=tuple(float(x) for x in -p_t / np.linalg.norm(p_t)))
 
-    @staticmethod
-    def carry(old: SoleContact | None, new: SoleContact | None) -> SoleContact | None:
+    def carry(self, old: SoleContact | None, new: SoleContact | None) -> SoleContact | None:
         """A contact that changes character while it slips goes on slipping the same way."""
         if old is None or new is None or old.slip is None:
             return new
