@@ -160,7 +160,7 @@ def test_humanoid_soles_slip_together_without_load_collapse(axis, sign, mu_k):
     end = t_slip + 0.1
     sim.advance(end, sample_times=np.arange(t_slip - 0.5, end, 0.005), on_sample=record)
     slips = [e for e in sim.events if e.kind == "slip"]
-    assert sim.stop_reason is None and not sim.compliant, [e.describe() for e in sim.events]
+    assert sim.stopped is None and not sim.compliant, [e.describe() for e in sim.events]
     symmetric = axis == 0  # a fore-aft ramp keeps the stance symmetric: both soles slip at once
     if symmetric:
         assert [e.kind for e in sim.events] == ["slip", "slip"], [e.describe() for e in sim.events]
