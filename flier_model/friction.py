@@ -171,6 +171,11 @@ def rows_in_mode(contact: SoleContact, rows: ConstraintRows, sole: Sole, frictio
     return slip_rows(contact, rows, friction, rho, direction)
 
 
+def _turned(contact: SoleContact, d: np.ndarray) -> SoleContact | None:
+    """The slipping contact with slip direction d, or None if it has that direction already."""
+    return None if np.allclose(d, contact.slip, atol=1e-9) else replace(contact, slip=tuple(float(x) for x in d))
+
+
 class StickSlip(ContactMode):
     """The friction automaton of the rigid sole contacts, a contact mode (contact_modes.py): the
     rows of a slipping contact, the events it arms, what they do, and which mode is consistent.
@@ -322,13 +327,10 @@ class StickSlip(ContactMode):
             j, solution = self.joint_mode(i, ev, self.force_tolerance())
             if solution is None or solution.modes[j] != "slip":
                 return None
-            d = solution.directions[j]
-            return replace(contact, slip=tuple(float(x) for x in d)) if not np.allclose(d, contact.slip, atol=1e-9) \
-                else None
+            return _turned(contact, solution.directions[j])
         if speed <= self.TURN_SPEED:
             return None
-        d = w / speed
-        return replace(contact, slip=tuple(float(x) for x in d)) if not np.allclose(d, contact.slip, atol=1e-9) else None
+        return _turned(contact, w / speed)
 
     def paradox(self, contact: SoleContact, i: int, ev) -> str | None:
         """Why a slipping contact has no consistent normal force (Painleve), or None."""
