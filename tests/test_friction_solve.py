@@ -158,7 +158,7 @@ def test_humanoid_soles_slip_together_without_load_collapse(axis, sign, mu_k):
         rows.append((ev.t, list(ev.reactions), [c.slip is not None for c in ev.contacts], ratio))
 
     end = t_slip + 0.1
-    sim.advance(end, sample_times=np.arange(t_slip - 0.5, end, 0.005), on_sample=record)
+    sim.advance(end, sample_times=np.arange(RAMP_START + 0.005, end, 0.005), on_sample=record)
     slips = [e for e in sim.events if e.kind == "slip"]
     assert sim.stopped is None and not sim.compliant, [e.describe() for e in sim.events]
     symmetric = axis == 0  # a fore-aft ramp keeps the stance symmetric: both soles slip at once
