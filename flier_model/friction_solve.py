@@ -93,7 +93,7 @@ def friction_of(block: ContactBlock, F: np.ndarray) -> np.ndarray:
     return Ft / block.scale
 
 
-def _stick_system(W, y0, blocks, slipping, lam_index):
+def _mode_system(W, y0, blocks, slipping, lam_index):
     """The residual and Jacobian of the modes for one split (slipping: the contacts at rest that
     slip). Unknowns x = (F, lambda_ of each slipping contact); y = W F + y0."""
     m = len(y0)
@@ -171,10 +171,9 @@ def solve_split(W, y0, blocks, slipping, F_start, iterations: int = 40):
         norm = float(np.linalg.norm(f))
         f = f / norm * b.kinetic * fn if norm > 0 else -b.kinetic * fn * np.eye(len(f))[0]
         x[t_idx] = f * b.scale
-    system = _stick_system(W, y0, blocks, slipping, lam_index)
+    system = _mode_system(W, y0, blocks, slipping, lam_index)
     acc_scale = _acceleration_scale(y0)
     r, Jac = system(x)
-    best = np.inf
     for _ in range(iterations):
         err = float(np.linalg.norm(r)) / acc_scale
         if err < 1e-14:
@@ -187,9 +186,8 @@ def solve_split(W, y0, blocks, slipping, F_start, iterations: int = 40):
             if np.linalg.norm(r_new) < np.linalg.norm(r) or t < 1e-5:
                 break
             t /= 2
-        if np.linalg.norm(r_new) >= np.linalg.norm(r) and err < best:
-            break
-        best = min(best, err)
+        if np.linalg.norm(r_new) >= np.linalg.norm(r):
+            break  # no descent left: round-off reached (or stuck; solve_modes judges the residual)
         x, r, Jac = x_new, r_new, J_new
     return x[:m], {i: float(x[m + lam_index[i]]) for i in order}, float(np.linalg.norm(r)) / acc_scale
 
