@@ -332,15 +332,18 @@ def bench_b1_b4(fmu_dir: Path, seconds: float, repeat: int, parts: set, mujoco_o
 def counted_evaluations():
     """Counts the right-hand-side evaluations of every Simulator in this process (the FMUs
     loaded here use this tree's modules), Python's and the kernel stepper's, while the block
-    runs: yields a one-element list."""
+    runs: yields a one-element list. A ROS34PW2 step's are its nfev (its right-hand side may
+    be an Evaluator's rate bound before the block: counted there, not twice)."""
     from flier_model.evaluator import Evaluator
+    from flier_model.integrators import RosenbrockW
     from flier_model.kernel.stepper import KernelDOP853
 
     count = [0]
-    rhs, native_step = Evaluator.rate, KernelDOP853._step_impl
+    in_rosenbrock = [False]
+    rhs, native_step, rosenbrock_step = Evaluator.rate, KernelDOP853._step_impl, RosenbrockW._step_impl
 
     def counted(self, t, y):
-        count[0] += 1
+        count[0] += not in_rosenbrock[0]
         return rhs(self, t, y)
 
     def counted_step(self):  # the kernel's own steps evaluate in C++, not through Evaluator.rate
@@ -350,11 +353,20 @@ def counted_evaluations():
             count[0] += self.nfev - before
         return result
 
-    Evaluator.rate, KernelDOP853._step_impl = counted, counted_step
+    def counted_rosenbrock_step(self):
+        before = self.nfev
+        in_rosenbrock[0] = True
+        try:
+            return rosenbrock_step(self)
+        finally:
+            in_rosenbrock[0] = False
+            count[0] += self.nfev - before
+
+    Evaluator.rate, KernelDOP853._step_impl, RosenbrockW._step_impl = counted, counted_step, counted_rosenbrock_step
     try:
         yield count
     finally:
-        Evaluator.rate, KernelDOP853._step_impl = rhs, native_step
+        Evaluator.rate, KernelDOP853._step_impl, RosenbrockW._step_impl = rhs, native_step, rosenbrock_step
 
 
 @functools.lru_cache(maxsize=None)  # a 0.3 s run each time otherwise; every floor line asks
@@ -475,11 +487,13 @@ def dop853_real_stability_bound() -> float:
     return float(-z[np.argmax(np.abs(R) > 1.0)])
 
 
-def b2_library_flier(step: float, ship: bool, tolerance: float | None = None):
+def b2_library_flier(step: float, ship: bool, tolerance: float | None = None, integrator: str = "dop853"):
     """B2's flier as the library's CoSimFlier with the ship case's parameters (as
     fmu_src/Flier.py makes it), and ShipDeck's core with the case's sea (ship=True; else still
-    ground), initialised at t = 0 (at `tolerance`; None: the FMU's default) and stepped for
-    0.5 s; returns (flier, ship or None, a function that steps both n times)."""
+    ground), initialised at t = 0 (at `tolerance`; None: the FMU's default) with `integrator`
+    (Settings.integrator) and stepped for 0.5 s; returns (flier, ship or None, a function that
+    steps both n times)."""
+    from flier_model.simulator import Settings
     from co_sim.master import load_case
     from flier_model.platforms import ShipDeck
     from flier_model.cosim import CoSimFlier
@@ -488,7 +502,8 @@ def b2_library_flier(step: float, ship: bool, tolerance: float | None = None):
 
     case = load_case(SHIP_CASE)
     specs = {Path(f["path"]).stem: f for f in case["fmu"]}
-    flier, deck = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE)), ShipDeck() if ship else None
+    flier = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE), settings=Settings(integrator=integrator))
+    deck = ShipDeck() if ship else None
     for core, spec in ((flier, specs["Flier"]), (deck, specs["ShipDeck"])):
         for name, value in (spec["parameters"].items() if core is not None else ()):
             if not core.set(name, value):
@@ -550,6 +565,106 @@ def b2_implicit(step: float, seconds: float = 1.0, tolerance: float = B2_LOOSE_T
         base = pose if base is None else base
         note(f"    {name:16s} {count[0] / seconds:8.0f} evaluations per simulated s, wall {wall / seconds:.2f} s/s, "
              f"final pose {np.max(np.abs(pose - base)):.1e} from DOP853's")
+
+
+def b2_rosenbrock(step: float, seconds: float = 1.0, repeat: int = 1, quick: bool = False) -> None:
+    """B2's body in the library (as b2_implicit) with Settings.integrator dop853, rosenbrock
+    (ROS34PW2, flier_model/integrators) and auto, on the deck and on still ground, at the
+    default tolerance and at B2_LOOSE_TOLERANCE (quick: the deck at the latter only): evaluations
+    and wall per simulated second (best of `repeat`, interleaved), the ratios to DOP853's, and
+    the final pose's difference from DOP853's."""
+    note(f"  B2's body in the library, {seconds:g} s, Settings.integrator (evaluations, wall per simulated s; "
+         f"ratio = DOP853 / this; best of {repeat}):")
+    cases = [(True, B2_LOOSE_TOLERANCE)] if quick else [(ship, tolerance) for ship in (True, False)
+                                                         for tolerance in (None, B2_LOOSE_TOLERANCE)]
+    for ship, tolerance in cases:
+        runs: dict[str, list] = {}
+        # ROS34PW2 alone at the default tolerance: its order-3 steps there cost about 15 times
+        # DOP853's wall, so it runs a tenth of the span (its pose then against DOP853's there)
+        span = {kind: seconds / 10 if kind == "rosenbrock" and tolerance is None else seconds
+                for kind in ("dop853", "rosenbrock", "auto")}
+        for _ in range(repeat):
+            for kind in ("dop853", "rosenbrock", "auto"):
+                flier, _, advance = b2_library_flier(step, ship=ship, tolerance=tolerance, integrator=kind)
+                with counted_evaluations() as count:
+                    start = time.perf_counter()
+                    advance(round(span[kind] / step))
+                    wall = time.perf_counter() - start
+                pose = np.concatenate([flier.sim.q[:3], flier.sim.q[7:]])
+                events = len(flier.sim.events)
+                if kind == "dop853" and span["rosenbrock"] < seconds:
+                    flier, _, advance = b2_library_flier(step, ship=ship, tolerance=tolerance)
+                    advance(round(span["rosenbrock"] / step))
+                    runs["dop853 short"] = np.concatenate([flier.sim.q[:3], flier.sim.q[7:]])
+                best = runs.get(kind)
+                runs[kind] = [min(wall, best[0]) if best else wall, count[0] / span[kind], pose, events]
+        base = runs["dop853"]
+        where = "deck SS5" if ship else "still ground"
+        for kind in ("dop853", "rosenbrock", "auto"):
+            wall, per_s, pose, events = runs[kind]
+            ref = runs["dop853 short"] if span[kind] < seconds else base[2]
+            note(f"    {where:12s} tol {'1e-10' if tolerance is None else format(tolerance, 'g'):5s} {kind:10s} "
+                 f"{per_s:7.0f} ev/s ({base[1] / per_s:5.2f}x)  wall {wall / span[kind]:6.3f} s/s "
+                 f"({base[0] / seconds / (wall / span[kind]):5.2f}x)  pose {np.max(np.abs(pose - ref)):.1e} from "
+                 f"DOP853's, {events} events" + (f" ({span[kind]:g} s)" if span[kind] < seconds else ""))
+
+
+def resting_on_spheres_rosenbrock(seconds: float = 0.1, tolerance: float = B2_LOOSE_TOLERANCE) -> None:
+    """The paper humanoid standing in the ship case's stand posture on compliant soles (their
+    corner spheres carry it: the fastest eigenvalue about -41,000 1/s), settled 0.3 s, then
+    `seconds` with DOP853 and with ROS34PW2 from the same state: evaluations and wall per
+    simulated second, the final pose's difference."""
+    from dataclasses import replace
+
+    from flier_model.models import paper_humanoid
+    from flier_model.models.paper_humanoid import STAND_POSTURE
+    from flier_model.objects import ContactObject
+    from flier_model.simulator import Settings, Simulator, place_on_object
+    from flier_model.soft_contact import SoftContact
+
+    model = paper_humanoid(q_reference=STAND_POSTURE)
+    obj = ContactObject.ground()
+    q, v = place_on_object(model, obj, height=0.0)
+    sim = Simulator(model, obj, q, v, soft=SoftContact.of_model(model), compliant_soles=frozenset({0, 1}),
+                    settings=Settings(rtol=tolerance, atol=tolerance / 10))
+    sim.advance(0.3)
+    state = {**sim.get_state(), "segment": None}
+    base = None
+    note(f"  standing on compliant soles (the spheres carry it), {seconds:g} s at tolerance {tolerance:g}:")
+    for kind in ("dop853", "rosenbrock"):
+        sim.settings = replace(sim.settings, integrator=kind)
+        sim.set_state(state)
+        with counted_evaluations() as count:
+            start = time.perf_counter()
+            sim.advance(sim.t + seconds)
+            wall = time.perf_counter() - start
+        pose = np.concatenate([sim.q[:3], sim.q[7:]])
+        base = pose if base is None else base
+        note(f"    {kind:10s} {count[0] / seconds:8.0f} ev/s  wall {wall / seconds:6.2f} s/s  "
+             f"pose {np.max(np.abs(pose - base)):.1e} from DOP853's")
+
+
+def b2_window_profile(step: float, windows: int = 100, integrator: str = "rosenbrock",
+                      tolerance: float = B2_LOOSE_TOLERANCE) -> None:
+    """Where the microseconds of one 10 ms window of B2's body in the library go: cProfile of
+    `windows` windows on the deck, the functions with the most own time, per window."""
+    import cProfile
+    import pstats
+
+    flier, _, advance = b2_library_flier(step, ship=True, tolerance=tolerance, integrator=integrator)
+    profile = cProfile.Profile()
+    start = time.perf_counter()
+    profile.enable()
+    advance(windows)
+    profile.disable()
+    wall = time.perf_counter() - start
+    stats = pstats.Stats(profile)
+    rows = sorted(((v[2], v[3], v[1], k) for k, v in stats.stats.items()), reverse=True)[:14]
+    note(f"  one window of B2's body ({integrator}, tolerance {tolerance:g}): {wall / windows * 1e6:.0f} us of wall "
+         f"(profiled; own time per window, cumulative, calls per window):")
+    for own, cumulative, calls, (path, line, name) in rows:
+        note(f"    {own / windows * 1e6:8.0f} us own {cumulative / windows * 1e6:8.0f} us cum {calls / windows:7.1f} "
+             f"x  {Path(path).name}:{line} {name}")
 
 
 def b2_stability_floor(step: float) -> None:
@@ -856,6 +971,11 @@ def main(argv=None) -> int:
                      f"{a['reached']:g} s; {b['evaluations']:.0f} against {a['evaluations']:.0f} evaluations per s")
             b2_stability_floor(0.01)
             b2_implicit(0.01, seconds=0.1 if args.quick else 1.0)
+            b2_rosenbrock(0.01, seconds=0.05 if args.quick else 1.0, repeat=1 if args.quick else 2, quick=args.quick)
+            if not args.quick:
+                resting_on_spheres_rosenbrock()
+                for kind in ("dop853", "rosenbrock"):
+                    b2_window_profile(0.01, windows=100, integrator=kind)
 
         if "B3" in parts:
             if not mujoco_ok:
