@@ -20,6 +20,7 @@ import numpy as np
 from .friction import Friction
 from .model import FlierModel
 from .objects import ContactObject, SecondOrderHold, SupportRegion
+from .platform_consistency import PlatformConsistency
 from .ports import PLATFORM_SIGNALS, PLATFORM_UNITS, POSE, Port, PortValues
 from .results import snapshot
 from .simulator import JointReference, Settings, Simulator, place_on_object, support_under_sole
@@ -28,6 +29,7 @@ from .spatial import GRAVITY
 from .zmp import reaction_at_object
 
 MAX_FRICTION = 5.0  # a coefficient above this is a typing error, not a surface
+MAX_INITIAL_HEIGHT = 10.0  # m: a drop from higher is a typing error (1e308 gave com.z = inf), not a fall
 # Coulomb friction at the soles wherever a body stands (docs/friction-solve.md); the paper's
 # demonstration keeps its no-slip contact as a case parameter (co_sim/cases/paper_drop.toml).
 DEFAULT_FRICTION_MODEL = 1
@@ -76,7 +78,7 @@ class CoSimFlier(PortValues):
                   for i in j]
         ports += [
             Port("initial.height", "real", "parameter", "m", "clearance of the lowest sole corner above the support at t0",
-                 initial_height, min=0.0),
+                 initial_height, min=0.0, max=MAX_INITIAL_HEIGHT),
             Port("initial.x", "real", "parameter", "m", "torso position in the platform frame at t0"),
             Port("initial.y", "real", "parameter", "m", "torso position in the platform frame at t0"),
             Port("initial.yaw", "real", "parameter", "rad", "heading of the first sole in the platform frame at t0"),
@@ -103,6 +105,9 @@ class CoSimFlier(PortValues):
                  "0: rigid soles (the paper's contact)", 0, min=0, max=1),
         ]
         self.sim: Simulator | None = None
+        self.start_time = 0.0  # what event.time and impact.time hold before the first event and impact
+        self.platform_check = PlatformConsistency()
+        self.warnings: list[str] = []  # what the last step found suspicious but ran with (drained by the FMU)
         self._family: dict[str, tuple[str, ...]] = {}  # "k" -> ("k[1]", ..., "k[n]"), built once (_vector)
         super().__init__(ports + self._output_ports())
         self._outputs = frozenset(p.name for p in self.ports if p.causality == "output")
@@ -121,7 +126,7 @@ class CoSimFlier(PortValues):
         for name, unit in zip(("x", "y", "z", "vx", "vy", "vz"), ("m",) * 3 + ("m/s",) * 3):
             out.append(Port(f"com.{name}", "real", "output", unit, "whole-body mass centre, world"))
         for name in ("zmp.x", "zmp.y", "cop.x", "cop.y"):
-            out.append(Port(name, "real", "output", "m", "platform frame, on its surface (NaN in flight)"))
+            out.append(Port(name, "real", "output", "m", "platform frame, on its surface (0 in flight: see zmp.valid)"))
         for sole in self.model.soles:
             s = sole.name
             out.append(Port(f"{s}.contact", "integer", "output", "", "0 none, 1 full sole, 2 edge, 3 corner"))
@@ -134,9 +139,11 @@ class CoSimFlier(PortValues):
             out.append(Port(f"{s}.slip_speed", "real", "output", "m/s", "slip speed of the sole's contact point "
                             "relative to the platform"))
         out.append(Port("events", "integer", "output", "", "number of entries in the event log so far"))
-        out.append(Port("event.time", "real", "output", "s", "time of the last event-log entry, located to 1e-9 s (NaN before)"))
+        out.append(Port("event.time", "real", "output", "s", "time of the last event-log entry, located to 1e-9 s "
+                        "(the start time while events = 0)"))
         out.append(Port("impacts", "integer", "output", "", "number of impacts so far"))
-        out.append(Port("impact.time", "real", "output", "s", "time of the last impact (NaN before the first)"))
+        out.append(Port("impact.time", "real", "output", "s", "time of the last impact (the start time while "
+                        "impacts = 0)"))
         for a in "xyz":
             out.append(Port(f"impulse.{a}", "real", "output", "N.s", "total impulse of the last impact, world axes"))
         for name, unit in zip(("fx", "fy", "fz", "tx", "ty", "tz"), ("N",) * 3 + ("N.m",) * 3):
@@ -148,6 +155,8 @@ class CoSimFlier(PortValues):
                         "platform, else 0"))
         out.append(Port("soft.contacts", "integer", "output", "", "number of the body's contact spheres touching"))
         out.append(Port("soft.penetration", "real", "output", "m", "deepest penetration of a contact sphere"))
+        out.append(Port("zmp.valid", "integer", "output", "", "1 while a reaction acts on the body (zmp.* and cop.* "
+                        "are defined), 0 in flight"))
         return out
 
     # -- values ----------------------------------------------------------------------------
@@ -157,13 +166,14 @@ class CoSimFlier(PortValues):
 
     def set_tolerance(self, tolerance: float) -> str | None:
         """The master's relative tolerance (fmi2SetupExperiment) for the integrator, before
-        initialisation: rtol = tolerance, atol = tolerance / 10 (the ratio of the defaults).
-        Returns why it is refused, or None."""
+        initialisation: rtol = tolerance, atol = tolerance / 10 (the ratio of the defaults) to 15
+        significant digits, so the default given explicitly is the default to the bit (1e-10 / 10
+        is 1.0000000000000001e-11). Returns why it is refused, or None."""
         lo, hi = TOLERANCE_RANGE
         if not (isinstance(tolerance, float) and math.isfinite(tolerance) and lo <= tolerance <= hi):
             return (f"tolerance {tolerance!r} is outside [{lo:g}, {hi:g}]: give a relative tolerance in that range, "
                     f"or none for the default {Settings.rtol:g}")
-        self.settings = replace(self.settings, rtol=tolerance, atol=tolerance / 10)
+        self.settings = replace(self.settings, rtol=tolerance, atol=float(f"{tolerance / 10:.15g}"))
         return None
 
     def _vector(self, prefix: str) -> np.ndarray:
@@ -203,6 +213,9 @@ class CoSimFlier(PortValues):
             self.support = (SupportRegion.plane() if code == 3 or len(self.model.soles) < 2 else
                             support_under_sole(self.model, q, ground, self.model.soles[code - 1].name, t=t0))
             self.sim = self._simulator(ContactObject(motion, self.support), q, v, t0)
+            self.start_time = t0
+            self.platform_check = PlatformConsistency()
+            self.platform_check.check(t0, self.values)
             self._still_signals = None
             self._update_outputs()
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
@@ -256,6 +269,7 @@ class CoSimFlier(PortValues):
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
             self.sim.set_state(saved)  # a refused step leaves the state as it was
             return [f"step from t = {t} s failed: {exc}"]
+        self.warnings += self.platform_check.check(t, self.values)
         if status.stopped:
             return [f"the simulation stopped at t = {self.sim.t} s: {status.message}"]
         return []
@@ -270,11 +284,17 @@ class CoSimFlier(PortValues):
             self.values.update(snap)
         else:
             self.values.update((name, value) for name, value in snap.items() if name in outputs)
+        # Every Real output finite (masters such as OMSimulator drop a row holding a NaN): what is
+        # undefined holds a documented value, and an Integer output says when it is defined.
+        points = ("zmp.x", "zmp.y", "cop.x", "cop.y")
+        self.values["zmp.valid"] = int(all(math.isfinite(self.values[name]) for name in points))
+        if not self.values["zmp.valid"]:
+            self.values.update(dict.fromkeys(points, 0.0))
         self.values["events"] = len(sim.events)
-        self.values["event.time"] = sim.events[-1].t if sim.events else math.nan
+        self.values["event.time"] = sim.events[-1].t if sim.events else self.start_time
         self.values["impacts"] = len(sim.impacts)
         last = sim.impacts[-1] if sim.impacts else None
-        self.values["impact.time"] = last.t if last else math.nan
+        self.values["impact.time"] = last.t if last else self.start_time
         for a, x in zip("xyz", last.impulse if last else np.zeros(3)):
             self.values[f"impulse.{a}"] = float(x)
         f, m = reaction_at_object(ev)
@@ -288,14 +308,17 @@ class CoSimFlier(PortValues):
     # -- state -----------------------------------------------------------------------------
     def get_state(self) -> dict:
         return {"values": dict(self.values), "problems": dict(self.problems), "settings": self.settings,
-                "sim": self.sim.get_state() if self.sim is not None else None, "support": self.support}
+                "sim": self.sim.get_state() if self.sim is not None else None, "support": self.support,
+                "start_time": self.start_time}
 
     def set_state(self, state: dict) -> None:
         self._still_signals = None
+        self.platform_check.previous = None  # the held inputs of another time
         self.values = dict(state["values"])
         self.problems = dict(state["problems"])
         self.support = state["support"]
         self.settings = state.get("settings", self.settings)
+        self.start_time = state.get("start_time", self.start_time)
         if state["sim"] is None:
             self.sim = None
         else:

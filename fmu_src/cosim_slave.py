@@ -43,19 +43,35 @@ def fmi_instantiate(resources: str, instance_name: str, guid: str, visible: int,
     resources/slavemodule.txt, instantiated after checking the GUID against the FMU's own
     model description (a mismatch means the master loaded another FMU's description)."""
     folder = Path(resources)
+    prebuilt = folder / "flier_model" / "kernel" / "prebuilt"
+    if prebuilt.is_dir():  # this FMU's compiled kernel, whichever FMU's flier_model Python imported
+        from flier_model.kernel.build import add_prebuilt_folder
+
+        add_prebuilt_folder(prebuilt)
     module = importlib.import_module((folder / "slavemodule.txt").read_text().strip())
     classes = [c for c in vars(module).values()
                if isinstance(c, type) and issubclass(c, CoSimSlave) and c.__module__ == module.__name__]
+    user = [c for c in vars(module).values()  # a user's pythonfmu class (flier build --platform)
+            if isinstance(c, type) and issubclass(c, Fmi2Slave) and c.__module__ == module.__name__]
+    if not classes and len(user) == 1 and (folder / "user_slave.py").is_file():
+        from user_slave import UserSlave
+
+        _check_guid(folder, guid)
+        return UserSlave(user[0](instance_name=instance_name, resources=str(folder), visible=bool(visible)))
     if len(classes) != 1:
         raise RuntimeError(f"{module.__name__}.py must define exactly one CoSimSlave class, found {len(classes)}")
+    _check_guid(folder, guid)
+    return classes[0](instance_name=instance_name, resources=str(folder), visible=bool(visible),
+                      logging_on=bool(logging_on))
+
+
+def _check_guid(folder: Path, guid: str) -> None:
     description = folder.parent / "modelDescription.xml"
     if guid and description.is_file():
         own = ET.parse(description).getroot().get("guid")
         if own and own != guid:
             raise RuntimeError(f"GUID {guid} given to fmi2Instantiate is not this FMU's ({own}): "
                                f"the master read another FMU's modelDescription.xml")
-    return classes[0](instance_name=instance_name, resources=str(folder), visible=bool(visible),
-                      logging_on=bool(logging_on))
 
 
 class CoSimSlave(Fmi2Slave):
@@ -70,6 +86,7 @@ class CoSimSlave(Fmi2Slave):
         self.start_time = 0.0
         self.mode = INSTANTIATED
         self.refused_initialization = ""  # why the last fmi2ExitInitializationMode was refused
+        self.tolerance_given = False  # fmi2SetupExperiment set the integrator's tolerance
         self.messages: list[tuple[int, str, str]] = []
         self._initial_cache: tuple = (None, {})  # (values set, outputs in initialisation mode)
         self.core = self.make_core()
@@ -89,7 +106,8 @@ class CoSimSlave(Fmi2Slave):
         else:
             kw["setter"] = lambda value, name=port.name: self.core.set(name, value)
             kw["variability"] = (Fmi2Variability.fixed if port.causality == "parameter"
-                                 else Fmi2Variability.discrete if port.kind == "integer" else Fmi2Variability.continuous)
+                                 else Fmi2Variability.discrete if port.kind == "integer"
+                                 else Fmi2Variability.continuous)
             if port.causality == "parameter":
                 kw["initial"] = Fmi2Initial.exact
         return kind(port.name, **kw)
@@ -121,7 +139,8 @@ class CoSimSlave(Fmi2Slave):
     # -- the FMI calls -------------------------------------------------------------------------
     def fmi_setup_experiment(self, tolerance_defined: int, tolerance: float, start: float, stop_defined: int,
                              stop: float) -> int:
-        refused = self._wrong_state("fmi2SetupExperiment", (INSTANTIATED,), "call it before fmi2EnterInitializationMode")
+        refused = self._wrong_state("fmi2SetupExperiment", (INSTANTIATED,),
+                                    "call it before fmi2EnterInitializationMode")
         if refused is not None:
             return refused
         if not math.isfinite(start):
@@ -131,6 +150,7 @@ class CoSimSlave(Fmi2Slave):
             refusal = set_tolerance(float(tolerance))
             if refusal:
                 return self.report(ERROR, f"fmi2SetupExperiment: {refusal} (nothing was changed)")
+            self.tolerance_given = True
         self.start_time = float(start)
         return OK
 
@@ -151,9 +171,16 @@ class CoSimSlave(Fmi2Slave):
         self.refused_initialization = "; ".join(problems)
         if problems:
             # Stay in initialisation mode: a valid value set now, then this call again, succeeds.
-            self.report(ERROR, "fmi2ExitInitializationMode refused: " + self.refused_initialization + ". " + self._way_out())
+            self.report(ERROR, "fmi2ExitInitializationMode refused: " + self.refused_initialization + ". "
+                        + self._way_out())
             return ERROR
         self.mode = STEPPING
+        settings = getattr(self.core, "settings", None)  # the cores with an integrator
+        if settings is not None:
+            given = ("fmi2SetupExperiment's" if self.tolerance_given
+                     else "the default; fmi2SetupExperiment's replaces it")
+            self.report(OK, f"integrator tolerance: rtol = {settings.rtol:g}, atol = {settings.atol:g} ({given}; "
+                        "docs/fmi-masters.md says what each tolerance gives)")
         return OK
 
     def _way_out(self) -> str:
@@ -178,7 +205,10 @@ class CoSimSlave(Fmi2Slave):
             for p in problems:
                 self.report(DISCARD, p)
             return DISCARD  # the step did not happen; the state is as it was before it
-        return OK
+        warnings, status = getattr(self.core, "warnings", []), OK
+        while warnings:  # the step ran, with inputs that look wrong: said once, by name
+            status = self.report(WARNING, f"fmi2DoStep from t = {t:g} s: " + warnings.pop(0))
+        return status
 
     def fmi_terminate(self) -> int:
         refused = self._wrong_state("fmi2Terminate", (STEPPING,), "terminate only an initialised FMU")
@@ -192,6 +222,7 @@ class CoSimSlave(Fmi2Slave):
         self.start_time = 0.0
         self.mode = INSTANTIATED
         self.refused_initialization = ""
+        self.tolerance_given = False
         return OK
 
     def fmi_free(self) -> int:
@@ -211,8 +242,8 @@ class CoSimSlave(Fmi2Slave):
         """The port of value reference `vr` if it has the type `call` expects, else None (reported)."""
         var = self.vars.get(vr)
         if var is None:
-            self.report(ERROR, f"{call}: unknown value reference {vr}; this FMU's references are 0..{len(self.vars) - 1} "
-                        "(read them from its modelDescription.xml)")
+            self.report(ERROR, f"{call}: unknown value reference {vr}; "
+                        f"this FMU's references are 0..{len(self.vars) - 1} (read them from its modelDescription.xml)")
             return None
         port = self.core.port[var.name]
         actual = FMI_TYPE[port.kind]
@@ -245,7 +276,8 @@ class CoSimSlave(Fmi2Slave):
         outputs fmi2ExitInitializationMode would give now, found by initialising the core and
         restoring it. Empty (the declared start values) while the values set cannot initialise
         it; fmi2ExitInitializationMode says why. Cached on the values set."""
-        key = (self.start_time, tuple((n, x) for n, x in self.core.values.items() if self.core.port[n].causality != "output"))
+        settable = tuple((n, x) for n, x in self.core.values.items() if self.core.port[n].causality != "output")
+        key = (self.start_time, settable)
         if self._initial_cache[0] != key:
             saved = self.core.get_state()
             try:
@@ -290,7 +322,8 @@ class CoSimSlave(Fmi2Slave):
             self.core.set_state(pickle.loads(pickle.dumps(state["core"])))
         except Exception as exc:  # a state of another FMU: keep ours
             self.core.set_state(saved)
-            return self.report(ERROR, f"fmi2SetFMUstate: the state does not fit this FMU ({exc!r}); nothing was changed")
+            return self.report(ERROR, f"fmi2SetFMUstate: the state does not fit this FMU ({exc!r}); "
+                                      "nothing was changed")
         self.mode, self.start_time = state["mode"], state["start_time"]
         return OK
 
@@ -318,7 +351,8 @@ class CoSimSlave(Fmi2Slave):
         if units:
             defs = Element("UnitDefinitions")
             for u in units:
-                SubElement(SubElement(defs, "Unit", {"name": u}), "BaseUnit", {k: str(e) for k, e in BASE_UNITS[u].items()})
+                base = {k: str(e) for k, e in BASE_UNITS[u].items()}
+                SubElement(SubElement(defs, "Unit", {"name": u}), "BaseUnit", base)
             root.insert(list(root).index(root.find("CoSimulation")) + 1, defs)  # FMI 2.0 element order
         by_name = {p.name: p for p in self.core.ports}
         for sv in root.find("ModelVariables"):
@@ -334,13 +368,25 @@ class CoSimSlave(Fmi2Slave):
         if settings is not None and root.find("DefaultExperiment") is None:  # the tolerance it runs with by default
             at = list(root).index(root.find("ModelVariables"))  # FMI 2.0 element order: before ModelVariables
             root.insert(at, Element("DefaultExperiment", {"tolerance": f"{settings.rtol:g}"}))
+        self._declare_dependencies(root)
+        return root
+
+    def _declare_dependencies(self, root: Element) -> None:
+        """ModelStructure with the true dependencies. After fmi2DoStep no output depends on an
+        input: every core computes its outputs in `initialize` and `step` only, and setting an
+        input changes nothing until the next step (dependencies="": a master sees no algebraic
+        loop). In initialisation mode the outputs are computed from every input and parameter
+        set (`_initial_outputs`), so each initial unknown lists them all."""
         structure = root.find("ModelStructure")
         outputs = structure.find("Outputs")
-        if outputs is not None:
-            initial = SubElement(structure, "InitialUnknowns")
-            for unknown_var in outputs:
-                SubElement(initial, "Unknown", {"index": unknown_var.get("index")})
-        return root
+        if outputs is None:
+            return
+        index = {sv.get("name"): str(k) for k, sv in enumerate(root.find("ModelVariables"), start=1)}
+        known = " ".join(index[p.name] for p in self.core.ports if p.causality in ("input", "parameter"))
+        initial = SubElement(structure, "InitialUnknowns")
+        for unknown_var in outputs:
+            unknown_var.set("dependencies", "")
+            SubElement(initial, "Unknown", {"index": unknown_var.get("index"), "dependencies": known})
 
 
 def _shown(x) -> str:

@@ -34,7 +34,8 @@ def _fmi_headers() -> Path:
 
     folder = Path(fmpy.__file__).resolve().parent / "c-code"
     if not (folder / "fmi2Functions.h").is_file():
-        raise BuildError(f"the FMI 2.0 headers are not in {folder}; reinstall fmpy (pip install --force-reinstall fmpy)")
+        raise BuildError(f"the FMI 2.0 headers are not in {folder}; "
+                         "reinstall fmpy (pip install --force-reinstall fmpy)")
     return folder
 
 
@@ -75,4 +76,7 @@ def install_export_library(fmu: Path, library: Path) -> None:
         for info, data in entries:
             z.writestr(info, data)
         z.write(library, f"binaries/{PLATFORM}/{identifier}.so")
+    umask = os.umask(0)
+    os.umask(umask)
+    rebuilt.chmod(0o666 & ~umask)  # an ordinary file (0644 under the usual umask), not the temporary file's 0600
     rebuilt.replace(fmu)

@@ -68,7 +68,7 @@ class Recorder:
     ("k[1]", -5.0, ">= 0 N.m/rad"),
     ("support", 7, "[1, 3]"),
     ("restitution", 2.0, "[0, 1]"),
-    ("initial.height", -0.2, ">= 0 m"),
+    ("initial.height", -0.2, "[0, 10] m"),
     ("initial.q[3]", math.nan, "any finite value rad"),
 ])
 def test_a_refused_parameter_is_named_at_exit_and_at_every_step_and_a_valid_value_recovers(fmus, name, value, allowed):
@@ -111,7 +111,8 @@ def test_every_declared_bound_is_the_one_enforced(fmus):
     """At each declared min/max the FMU accepts the bound and refuses a value just beyond it."""
     for fmu_name in ("Flier", "ShipDeck", "Boat", "PlatformMotion", "Posture"):
         md = read_model_description(str(fmus[fmu_name]))
-        bounded = [v for v in md.modelVariables if v.causality == "parameter" and (v.min is not None or v.max is not None)]
+        bounded = [v for v in md.modelVariables
+                   if v.causality == "parameter" and (v.min is not None or v.max is not None)]
         assert bounded, fmu_name
         s = Recorder(fmus[fmu_name])
         s.fmu.setupExperiment(startTime=0.0)
@@ -166,7 +167,8 @@ md = read_model_description(path)
 vr = {v.name: v.valueReference for v in md.modelVariables}
 unzip = extract(path)
 def new(name):
-    f = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    f = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName=name)
     f.instantiate(loggingOn=False)
     return f
 def status(call, *a, **k):
