@@ -360,8 +360,8 @@ def _control(person: dict, model: str, fmu: Path | None, fail):
     Posture.fmu parameters; ValueError (file:line, the fix) for a controller the model does not fit."""
     import math as _math
 
-    from .balance import STANCE_RANGES, STANCE_TOE_OUT, STANCE_WIDTH
-    from .posture import PostureController
+    from flier_model.balance import STANCE_RANGES, STANCE_TOE_OUT, STANCE_WIDTH
+    from flier_model.posture import PostureController
     from .standing import CONTROLLERS, Stance
     given = [k for k in CONTROL_KEYS if k in person]
     if model not in FMU_PERSONS:

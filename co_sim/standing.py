@@ -63,7 +63,7 @@ def controlled_case(case, template: dict, flier_path: str) -> dict:
     template (ShipDeck and the flier) with the stance, and Posture.fmu connected."""
     from flier_model.models.paper_humanoid import STAND_POSTURE
 
-    from . import balance, posture
+    from flier_model import balance, posture
     from .mii import DEFAULT_FMU
 
     model = flier_model_of(case)

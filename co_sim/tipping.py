@@ -34,7 +34,7 @@ from flier_model.objects import rpy_to_matrix
 from flier_model.ports import PLATFORM_SIGNALS
 from flier_model.spatial import GRAVITY
 
-from . import balance
+from flier_model import balance
 
 TAU = 0.5            # s: the ramp's smooth start
 RATE = 0.05          # 1/s: the force ratio's rate (0.3 in about 6.5 s; the body's sway period is about 2 s)
@@ -175,7 +175,7 @@ def cases(person: dict, *, step: float = 0.01) -> dict[str, tuple[dict, object]]
         if who == "statue":   # the feet-together stand, Posture.fmu an observer: every gain 0, the flier's own PD hold
             from flier_model.models.paper_humanoid import STAND_POSTURE
 
-            from .posture import GAINS
+            from flier_model.posture import GAINS
             stand = list(STAND_POSTURE)
             master_case["fmu"][1]["parameters"].update({"initial.q": stand, "q_ref": stand})
             body = {k: v for k, v in master_case["fmu"][2]["parameters"].items() if k.startswith("body.")}
