@@ -93,7 +93,8 @@ def _build(args) -> int:
         paths = [build_platform(Path(args.platform), dest)]
     elif args.human:
         if args.urdf or args.sole or args.srdf or args.posture:
-            raise ValueError("--human builds the person of --height, --mass, --sex: leave out --urdf, --sole, --srdf, --posture")
+            raise ValueError("--human builds the person of --height, --mass, --sex: "
+                             "leave out --urdf, --sole, --srdf, --posture")
         missing = [f"--{name}" for name in ("height", "mass", "sex") if getattr(args, name) is None]
         if missing:
             raise ValueError(f"--human needs {', '.join(missing)} (stature m, body mass kg, male or female), "
@@ -125,7 +126,8 @@ def _cosim(args) -> int:
         return 0
     if args.export_osp:
         from co_sim.osp import export_osp
-        path = export_osp(args.case, out_dir=args.out or f"results/osp/{Path(args.case).stem}", stop_time=args.stop_time)
+        path = export_osp(args.case, out_dir=args.out or f"results/osp/{Path(args.case).stem}",
+                          stop_time=args.stop_time)
         print(f"{args.case}: wrote {path} (run it in libcosim: co_sim.osp.run_in_libcosim)")
         return 0
     from co_sim.master import run_case
@@ -266,12 +268,14 @@ def main(argv: list[str] | None = None) -> int:
     m.add_argument("--out", help="output directory (default results/mii/NAME)")
     m.add_argument("--minutes", type=float, default=None, help="override the case's minutes of sea")
     m.add_argument("--quiet", action="store_true", help="no progress bar")
-    w = sub.add_parser("sweep", help="run a grid of MII cases (sea states, headings, deck points, seeds, persons) on Dask")
+    w = sub.add_parser("sweep",
+                       help="run a grid of MII cases (sea states, headings, deck points, seeds, persons) on Dask")
     w.add_argument("case", help="a sweep file (TOML; co_sim/sweeps/*.toml)")
     w.add_argument("--out", help="output directory (default results/sweep/NAME)")
     w.add_argument("--serial", action="store_true", help="run in this process, without Dask")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
-    tp = sub.add_parser("tipping", help="force ratios where a person tips on slow ramps of the deck's acceleration and tilt")
+    tp = sub.add_parser("tipping",
+                        help="force ratios where a person tips on slow ramps of the deck's acceleration and tilt")
     tp.add_argument("--person", choices=("human", "humanoid"), default="human")
     tp.add_argument("--stature", type=float, default=1.80, help="the human's stature, m (default 1.80)")
     tp.add_argument("--mass", type=float, default=80.0, help="the human's mass, kg (default 80)")
@@ -293,8 +297,8 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("result")
     r.add_argument("--out", help="HTML file (default RESULT/report.html)")
     args = parser.parse_args(argv)
-    commands = {"simulate": _simulate, "build": _build, "cosim": _cosim, "mii": _mii, "sweep": _sweep, "tipping": _tipping,
-                "export-urdf": _export_urdf, "verify": _verify, "plot": _plot, "report": _report}
+    commands = {"simulate": _simulate, "build": _build, "cosim": _cosim, "mii": _mii, "sweep": _sweep,
+                "tipping": _tipping, "export-urdf": _export_urdf, "verify": _verify, "plot": _plot, "report": _report}
     try:
         return commands[args.command](args)
     except (ValueError, RuntimeError, OSError) as exc:

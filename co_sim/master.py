@@ -190,8 +190,9 @@ class _Text:
         if self.json:
             return re.compile(r"%s\s*:" % re.escape(json.dumps(key)))
         quoted = r"""(?:"%s"|'%s')""" % (re.escape(key), re.escape(key))
-        part = lambda p: r"""(?:"%s"|'%s'|%s)""" % (re.escape(p), re.escape(p), re.escape(p))
-        dotted = r"[ \t]*\.[ \t]*".join(part(p) for p in key.split("."))
+        def key_part(p):
+            return r"""(?:"%s"|'%s'|%s)""" % (re.escape(p), re.escape(p), re.escape(p))
+        dotted = r"[ \t]*\.[ \t]*".join(key_part(p) for p in key.split("."))
         return re.compile(r"(?:^|[{,])[ \t]*(?:%s|%s)[ \t]*=" % (quoted, dotted))
 
     def line(self, key: str | None, block=("top", 0), prefixes=("",)) -> int | None:
@@ -235,8 +236,8 @@ def load_case(path: str | Path) -> dict:
         case = tomllib.loads(text) if path.suffix == ".toml" else json.loads(text)
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
         line = re.search(r"line (\d+)", str(exc))
-        raise CaseError(f"{path}:{line[1] + ':' if line else ''} not valid {'TOML' if path.suffix == '.toml' else 'JSON'}: "
-                        f"{exc}") from None
+        raise CaseError(f"{path}:{line[1] + ':' if line else ''} "
+                        f"not valid {'TOML' if path.suffix == '.toml' else 'JSON'}: {exc}") from None
     if not isinstance(case, dict):
         raise CaseError(f"case file {path}: the case must be a table of keys ({', '.join(CASE_KEYS)})")
     case["_file"] = str(path)
@@ -271,7 +272,8 @@ def _check(case: dict, src: _Text) -> dict:
         block = ("fmu", i)
         for key in spec:
             if not key.startswith("_") and key not in FMU_KEYS:
-                raise src.error(f"[[fmu]] {spec.get('name', i + 1)!r}: unknown key {key!r}{_did_you_mean(key, FMU_KEYS)}; "
+                raise src.error(f"[[fmu]] {spec.get('name', i + 1)!r}: "
+                                f"unknown key {key!r}{_did_you_mean(key, FMU_KEYS)}; "
                                 f"the keys of an [[fmu]] are {', '.join(FMU_KEYS)}", key, block)
         name = spec.get("name")
         if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_\-]*", name):
@@ -365,7 +367,8 @@ def _families(variables: dict) -> dict[str, list[str]]:
         m = re.fullmatch(r"(.+)\[(\d+)\]", n)
         if m:
             found.setdefault(m[1], {})[int(m[2])] = n
-    return {base: [idx[i] for i in sorted(idx)] for base, idx in found.items() if sorted(idx) == list(range(1, len(idx) + 1))}
+    return {base: [idx[i] for i in sorted(idx)] for base, idx in found.items()
+            if sorted(idx) == list(range(1, len(idx) + 1))}
 
 
 def _expand(params: dict, md, variables: dict, postures: dict | None, inst: str, src: _Text, block) -> dict:
@@ -375,7 +378,8 @@ def _expand(params: dict, md, variables: dict, postures: dict | None, inst: str,
     settable = {n for n, v in variables.items() if v.causality in ("parameter", "input")}
     families = {b: m for b, m in _families(variables).items() if set(m) <= settable}
     pre = ("", "parameters.")
-    err = lambda msg, key: src.error(f"[[fmu]] {inst!r} ({fmu}): {msg}", key, block, pre)
+    def err(msg, key):
+        return src.error(f"[[fmu]] {inst!r} ({fmu}): {msg}", key, block, pre)
     whole, single = {}, {}
     for key, value in params.items():
         if key in variables:
@@ -392,7 +396,8 @@ def _expand(params: dict, md, variables: dict, postures: dict | None, inst: str,
                 if len(value) != n:
                     raise err(f"{key!r} has {len(value)} value{'s' * (len(value) != 1)}, but {fmu} has {key}[1..{n}]; "
                               f"give {forms}", key)
-                values = [_scalar(x, variables[m], f"{key}[{j + 1}]", err, key) for j, (x, m) in enumerate(zip(value, members))]
+                values = [_scalar(x, variables[m], f"{key}[{j + 1}]", err, key)
+                          for j, (x, m) in enumerate(zip(value, members))]
             elif isinstance(value, str):
                 values = _posture(value, key, members, variables, md, postures, err, forms)
             else:
@@ -425,7 +430,8 @@ def _scalar(value, v, label: str, err, line_key: str | None = None):
         ok = isinstance(value, (int, float)) and not isinstance(value, bool)
         value = float(value) if ok else value
     elif v.type in ("Integer", "Enumeration"):
-        ok = not isinstance(value, bool) and (isinstance(value, int) or (isinstance(value, float) and value.is_integer()))
+        ok = not isinstance(value, bool) and (isinstance(value, int)
+                                              or (isinstance(value, float) and value.is_integer()))
         value = int(value) if ok else value
     elif v.type == "Boolean":
         ok = isinstance(value, bool)
@@ -468,7 +474,8 @@ def _links(connections: list, variables: dict[str, dict], src: _Text) -> list[tu
     instances = sorted(variables)
     for j, c in enumerate(connections):
         block = ("connection", j)
-        err = lambda msg, key=None: src.error(f"[[connection]] number {j + 1}: {msg}", key, block)
+        def err(msg, key=None):
+            return src.error(f"[[connection]] number {j + 1}: {msg}", key, block)
         for key in c:
             if key not in CONNECTION_KEYS:
                 raise err(f"unknown key {key!r}{_did_you_mean(key, CONNECTION_KEYS)}; the keys of a [[connection]] are "
@@ -484,9 +491,12 @@ def _links(connections: list, variables: dict[str, dict], src: _Text) -> list[tu
             for key, inst in (("from", src_name), ("to", dst_name)):
                 if inst not in variables:
                     hint = _did_you_mean(inst, instances) or (
-                        "; with 'variables', 'from' and 'to' name instances (without it, instance.variable)" if "." in inst else "")
-                    raise err(f"'{key}' = {inst!r} is not an instance; the instances are {', '.join(instances)}{hint}", key)
-            names = [n for n, v in variables[src_name].items() if v.causality == "output" and fnmatch.fnmatchcase(n, pattern)
+                        "; with 'variables', 'from' and 'to' name instances (without it, instance.variable)"
+                        if "." in inst else "")
+                    raise err(f"'{key}' = {inst!r} is not an instance; "
+                              f"the instances are {', '.join(instances)}{hint}", key)
+            names = [n for n, v in variables[src_name].items()
+                     if v.causality == "output" and fnmatch.fnmatchcase(n, pattern)
                      and n in variables[dst_name] and variables[dst_name][n].causality == "input"]
             if not names:
                 raise err(f"no output of {src_name!r} matching {pattern!r} is an input of {dst_name!r}", "variables")
@@ -619,7 +629,8 @@ def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir
             except FMICallException:
                 bad = [f"{i.name}: {m}" for i in instances.values() for s, m in i.messages
                        if s in ("DISCARD", "ERROR", "FATAL")]  # a refused step says why with Discard
-                completed, message = False, f"stopped at t = {t:.6f} s: " + ("; ".join(bad[-3:]) or "an FMU refused the step")
+                completed = False
+                message = f"stopped at t = {t:.6f} s: " + ("; ".join(bad[-3:]) or "an FMU refused the step")
                 break
             rows.append([float(t_next)] + _all_outputs(instances))
             events += _event_rows(columns, rows[-2], rows[-1])

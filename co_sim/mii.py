@@ -99,8 +99,8 @@ def count_from_outputs(columns: list[str], rows: list[list], *, prefix: str = ""
                        ) -> MiiRun:
     """MIIs from a flier's sampled outputs (Flier.fmu's, through the master: `columns` names
     them as `prefix + variable`): tipping onsets where every sole was FULL and one leaves it
-    (onto an edge, a corner or off the deck), sliding onsets where no sole slipped and one does, at the flier's exact event
-    time when it reports one inside the step (`event.time`), else at the sample. The count
+    (onto an edge, a corner or off the deck), sliding onsets where no sole slipped and one does, at the flier's exact
+    event time when it reports one inside the step (`event.time`), else at the sample. The count
     stops at the first sample with `fallen` = 1."""
     index = {name: i for i, name in enumerate(columns)}
     need = [f"{prefix}{s}.{k}" for s in soles for k in ("contact", "slip")]
@@ -227,9 +227,11 @@ class MiiCase:
     step: float
     human: HumanPerson | None = None
     tolerance: float | None = None  # the FMU's relative tolerance (fmi2SetupExperiment); None: its default
-    controller: str = "none"        # "posture": Posture.fmu in the loop, re-stood (co_sim/standing.py); "none": the statue
+    # "posture": Posture.fmu in the loop, re-stood (co_sim/standing.py); "none": the statue
+    controller: str = "none"
     stance: object = None           # standing.Stance of the controlled person
-    posture_parameters: dict = field(default_factory=dict)   # [person.posture]: Posture.fmu parameters over the scaled ones
+    # [person.posture]: Posture.fmu parameters over the scaled ones
+    posture_parameters: dict = field(default_factory=dict)
 
     @property
     def person_label(self) -> str:
@@ -362,6 +364,7 @@ def _control(person: dict, model: str, fmu: Path | None, fail):
 
     from flier_model.balance import STANCE_RANGES, STANCE_TOE_OUT, STANCE_WIDTH
     from flier_model.posture import PostureController
+
     from .standing import CONTROLLERS, Stance
     given = [k for k in CONTROL_KEYS if k in person]
     if model not in FMU_PERSONS:
@@ -385,8 +388,8 @@ def _control(person: dict, model: str, fmu: Path | None, fail):
         needed = {f"q_ref[{i}]" for i in range(1, 19)} | {"right_foot.contact", "left_foot.contact"}
         if not needed <= names or "q_ref[19]" in names:
             raise fail(f"person.fmu {fmu.name}: Posture.fmu drives the paper humanoid's 18 joints and its soles "
-                       "right_foot, left_foot, which this FMU does not have; give the paper humanoid's Flier.fmu, or set "
-                       "person.controller = \"none\"", "fmu")
+                       "right_foot, left_foot, which this FMU does not have; give the paper humanoid's Flier.fmu, "
+                       "or set person.controller = \"none\"", "fmu")
     width = float(person.get("stance_width", STANCE_WIDTH))
     toe_out = _math.radians(float(person.get("toe_out_deg", _math.degrees(STANCE_TOE_OUT))))
     for key, value, (lo, hi), unit, scale in (("stance_width", width, STANCE_RANGES["width"], "m", 1.0),
@@ -557,8 +560,10 @@ def summary_lines(report: MiiReport) -> list[str]:
              f"  {'simulated falls':28s} {run.count('fall'):6d} {run.rate('fall'):8.2f}",
              *([f"  {'simulated XcoM MIIs':28s} {run.count('xcom'):6d} {run.rate('xcom'):8.2f}"]
                if report.case.controller == "posture" else []),
-             f"  {'Graham tipping MIIs':28s} {len(report.graham):6d} {per_minute(len(report.graham), report.case.duration):8.2f}",
-             f"  {'exact block criterion':28s} {len(report.exact):6d} {per_minute(len(report.exact), report.case.duration):8.2f}"]
+             f"  {'Graham tipping MIIs':28s} {len(report.graham):6d} "
+             f"{per_minute(len(report.graham), report.case.duration):8.2f}",
+             f"  {'exact block criterion':28s} {len(report.exact):6d} "
+             f"{per_minute(len(report.exact), report.case.duration):8.2f}"]
     if run.note:
         lines.append(f"  note: {run.note}")
     lines.append("  simulated: " + ", ".join(f"{m.kind} {m.where} {m.t:.3f} s" for m in run.miis))

@@ -61,9 +61,9 @@ def flier_model_of(case):
 def controlled_case(case, template: dict, flier_path: str) -> dict:
     """The master's case (a dict as a case file reads) of the controlled person: the ship case's
     template (ShipDeck and the flier) with the stance, and Posture.fmu connected."""
+    from flier_model import balance, posture
     from flier_model.models.paper_humanoid import STAND_POSTURE
 
-    from flier_model import balance, posture
     from .mii import DEFAULT_FMU
 
     model = flier_model_of(case)
@@ -78,7 +78,8 @@ def controlled_case(case, template: dict, flier_path: str) -> dict:
         parameters.update({"body.stature": case.human.stature, "body.mass": case.human.mass,
                            "body.sex": ("male", "female").index(case.human.sex)})
     posture_spec = {"name": "posture", "path": str(DEFAULT_FMU.parent / POSTURE_FMU_NAME), "parameters": parameters}
-    template["fmu"] = [ship_spec, flier_spec, posture_spec]   # the controller reads the standing flier at initialisation
+    # the controller reads the standing flier at initialisation
+    template["fmu"] = [ship_spec, flier_spec, posture_spec]
     template["connection"] = [
         {"from": "ship", "to": "flier", "variables": "platform.*"},
         {"from": "ship", "to": "posture", "variables": "platform.*"},

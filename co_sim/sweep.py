@@ -42,11 +42,12 @@ SWEEP_KEYS = {"minutes": (int, float), "sea_states": list, "headings_deg": list,
 PERSON_COLUMNS = ("person.stature", "person.mass", "person.sex")   # a human's (co_sim/humans.py), m, kg
 COLUMNS = ["sea_state", "heading_deg", "seed", "person", *PERSON_COLUMNS, "deck.x", "deck.y", "deck.z", "minutes",
            "status", "simulated_tips_per_min", "simulated_slides_per_min", "simulated_falls_per_min", "graham_per_min",
-           "exact_block_per_min", "first_tip_s", "first_fall_s", "observed_s", "stopped_at_s", "wall_s", "note", "error",
-           "controller", "simulated_xcom_per_min", "restands"]
+           "exact_block_per_min", "first_tip_s", "first_fall_s", "observed_s", "stopped_at_s", "wall_s", "note",
+           "error", "controller", "simulated_xcom_per_min", "restands"]
 # what each count column counts (written beside the table as sweep.columns.csv; the plot's legend says the same)
 COLUMN_MEANINGS = {
-    "simulated_tips_per_min": "onsets of a sole leaving FULL contact (every touching sole was FULL), per minute observed",
+    "simulated_tips_per_min": "onsets of a sole leaving FULL contact (every touching sole was FULL), "
+                              "per minute observed",
     "simulated_slides_per_min": "onsets of a sole slipping (no sole slipped before), per minute observed",
     "simulated_falls_per_min": "falls (flier fallen = 1; the block: mass centre past its edge), per minute observed",
     "simulated_xcom_per_min": "onsets of the extrapolated mass centre (Hof 2005) leaving the soles' hull, per minute "

@@ -30,11 +30,10 @@ import numpy as np
 import pinocchio as pin
 import tomllib
 
+from flier_model import balance
 from flier_model.objects import rpy_to_matrix
 from flier_model.ports import PLATFORM_SIGNALS
 from flier_model.spatial import GRAVITY
-
-from flier_model import balance
 
 TAU = 0.5            # s: the ramp's smooth start
 RATE = 0.05          # 1/s: the force ratio's rate (0.3 in about 6.5 s; the body's sway period is about 2 s)
@@ -89,7 +88,8 @@ class RampResult:
 
 def _corners(model, columns, row, platform) -> np.ndarray:
     """The soles' corners in deck axes from the flier's outputs in `row`."""
-    get = lambda name: row[columns.index(f"flier.{name}")]
+    def get(name):
+        return row[columns.index(f"flier.{name}")]
     pm = model.pin_model
     R = rpy_to_matrix(get("base.roll"), get("base.pitch"), get("base.yaw"))
     p = np.array([get("base.x"), get("base.y"), get("base.z")])
@@ -174,7 +174,6 @@ def cases(person: dict, *, step: float = 0.01) -> dict[str, tuple[dict, object]]
         master_case = controlled_case(case, template, flier)
         if who == "statue":   # the feet-together stand, Posture.fmu an observer: every gain 0, the flier's own PD hold
             from flier_model.models.paper_humanoid import STAND_POSTURE
-
             from flier_model.posture import GAINS
             stand = list(STAND_POSTURE)
             master_case["fmu"][1]["parameters"].update({"initial.q": stand, "q_ref": stand})

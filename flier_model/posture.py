@@ -55,7 +55,8 @@ from flier_model.ports import PLATFORM_SIGNALS, PLATFORM_UNITS, Port, PortValues
 LEGS = ({"hip_roll": 4, "ankle_pitch": 7, "ankle_roll": 8},
         {"hip_roll": 10, "ankle_pitch": 13, "ankle_roll": 14})
 WAIST_PITCH, WAIST_ROLL = 1, 2
-NO_SUPPORT_MARGIN = -1.0   # m: xcom.margin where no sole touches or the body lies (no XcoM then: xcom.* the mass centre)
+# m: xcom.margin where no sole touches or the body lies (no XcoM then: xcom.* the mass centre)
+NO_SUPPORT_MARGIN = -1.0
 MIN_HEIGHT = 0.05   # m: below this the mass centre is not over the soles in any stance (lean undefined)
 
 # Defaults [choice]: the lean PD at about the body's critical stiffness m g h (70.5 kg x 9.81 x
@@ -76,7 +77,8 @@ REFERENCE_MGH = 640.0
 # The body the controller's kinematics are of: the paper humanoid (body.stature 0) or a person of
 # de Leva's tables (flier_model/models/human.py; the same joints and soles)
 BODY = (
-    ("body.stature", "m", "stature of the person of de Leva's tables (sole to vertex); 0: the paper humanoid", 0.0, 0.0, 2.3),
+    ("body.stature", "m", "stature of the person of de Leva's tables (sole to vertex); 0: the paper humanoid",
+     0.0, 0.0, 2.3),
     ("body.mass", "kg", "body mass of that person (used when body.stature > 0)", 80.0, 20.0, 250.0),
 )
 # [choice] Leaning into the gravito-inertial vertical (off at giv.gain 0, the default: then the
@@ -113,18 +115,20 @@ class PostureController(PortValues):
                        0.2, min=0.0, max=1.0)]
         ports += [Port(name, "real", "parameter", unit, text, start, min=lo, max=hi)
                   for name, unit, text, start, lo, hi in BODY + GIV]
-        ports += [Port("body.sex", "integer", "parameter", "", "sex of that person: 0 male, 1 female (de Leva's tables)",
-                       0, min=0, max=1)]
+        ports += [Port("body.sex", "integer", "parameter", "",
+                       "sex of that person: 0 male, 1 female (de Leva's tables)", 0, min=0, max=1)]
         ports += [Port(name, "real", "input", unit, "platform frame motion, world axes")
                   for name, unit in zip(PLATFORM_SIGNALS, PLATFORM_UNITS)]
-        ports += [Port(f"q[{i}]", "real", "input", "rad", f"angle of joint {i} (the flier's output)", float(STAND_POSTURE[i - 1]))
+        ports += [Port(f"q[{i}]", "real", "input", "rad", f"angle of joint {i} (the flier's output)",
+                       float(STAND_POSTURE[i - 1]))
                   for i in j]
         for name, unit in (("x", "m"), ("y", "m"), ("z", "m"), ("roll", "rad"), ("pitch", "rad"), ("yaw", "rad"),
                            ("wx", "rad/s"), ("wy", "rad/s"), ("wz", "rad/s")):
             ports.append(Port(f"base.{name}", "real", "input", unit, "torso mass centre, orientation (Z-Y-X) and "
                               "angular velocity, world (the flier's output)"))
         for name, unit in (("x", "m"), ("y", "m"), ("z", "m"), ("vx", "m/s"), ("vy", "m/s"), ("vz", "m/s")):
-            ports.append(Port(f"com.{name}", "real", "input", unit, "whole-body mass centre, world (the flier's output)"))
+            ports.append(Port(f"com.{name}", "real", "input", unit,
+                              "whole-body mass centre, world (the flier's output)"))
         ports += [Port(f"{s}.contact", "integer", "input", "", "0 none, 1 full, 2 edge, 3 corner (the flier's output)",
                        1, min=0, max=3) for s in soles]
         ports += [Port(f"dq[{i}]", "real", "input", "rad/s", f"rate of joint {i} (the flier's output)") for i in j]
@@ -135,18 +139,22 @@ class PostureController(PortValues):
         ports += [Port(f"dq_ref[{i}]", "real", "output", "rad/s", f"PD reference rate of joint {i}") for i in j]
         ports += [Port(f"tau_ff[{i}]", "real", "output", "N.m", f"feed-forward torque of joint {i}") for i in j]
         ports += [Port("lean.x", "real", "output", "rad", "lean of the mass centre over the support centre, forward"),
-                  Port("lean.y", "real", "output", "rad", "lean of the mass centre over the support centre, to the left"),
+                  Port("lean.y", "real", "output", "rad",
+                       "lean of the mass centre over the support centre, to the left"),
                   Port("offset.x", "real", "output", "m", "mass centre ahead of the support centre (heading axes)"),
                   Port("offset.y", "real", "output", "m", "mass centre left of the support centre (heading axes)"),
                   Port("tilt.pitch", "real", "output", "rad", "deck pitch about the heading's y axis (toes down > 0)"),
                   Port("tilt.roll", "real", "output", "rad", "deck roll about the heading's x axis (left side up > 0)"),
                   Port("hip.overshoot", "real", "output", "m", "the worst sole's CoP into the edge margin: > 0 heel, "
                        "< 0 toes, 0 while the mass centre moves away from that edge"),
-                  Port("hip.torque", "real", "output", "N.m", "the hip strategy's torque tau_s, both joints (> 0 extends; without the trunk PD added to it)"),
-                  Port("xcom.x", "real", "output", "m", "extrapolated mass centre along the gravito-inertial vertical, deck "
+                  Port("hip.torque", "real", "output", "N.m",
+                       "the hip strategy's torque tau_s, both joints (> 0 extends; without the trunk PD added to it)"),
+                  Port("xcom.x", "real", "output", "m",
+                       "extrapolated mass centre along the gravito-inertial vertical, deck "
                        "axes from the deck frame's origin (flier_model/balance.py)"),
                   Port("xcom.y", "real", "output", "m", "the same, deck y"),
-                  Port("xcom.margin", "real", "output", "m", "distance of the XcoM inside the touching soles' convex hull "
+                  Port("xcom.margin", "real", "output", "m",
+                       "distance of the XcoM inside the touching soles' convex hull "
                        "(< 0 outside: a step or a handhold is needed)")]
         super().__init__(ports)
         self.t: float | None = None
@@ -259,7 +267,8 @@ class PostureController(PortValues):
                                                     "platform.yaw": 0.0})   # world axes
         giv_shift = (to_heading @ G)[:2] * height / max(-G[2], 1e-9)   # CoP from the mass centre along G
         return {
-            "offset": e[:2], "lean": (e[:2] - self._target) / height, "lean_rate": de[:2] / height, "touching": len(touching),
+            "offset": e[:2], "lean": (e[:2] - self._target) / height, "lean_rate": de[:2] / height,
+            "touching": len(touching),
             "tilt_pitch": math.atan2(n_deck[0], n_deck[2]), "tilt_roll": math.atan2(-n_deck[1], n_deck[2]),
             "tilt_rate": w_h[:2],   # about the heading's x (roll) and y (pitch)
             # trunk attitude in heading axes: roll about x, pitch about y (small-angle readings of R)
@@ -337,7 +346,8 @@ class PostureController(PortValues):
         out.update({"lean.x": float(lean_x), "lean.y": float(lean_y), "offset.x": float(m["offset"][0]),
                     "offset.y": float(m["offset"][1]), "tilt.pitch": m["tilt_pitch"], "tilt.roll": m["tilt_roll"],
                     "hip.overshoot": float(over), "hip.torque": float(self.hip.torque),
-                    "xcom.x": float(m["xcom"][0]), "xcom.y": float(m["xcom"][1]), "xcom.margin": float(m["xcom_margin"])})
+                    "xcom.x": float(m["xcom"][0]), "xcom.y": float(m["xcom"][1]),
+                    "xcom.margin": float(m["xcom_margin"])})
         return out
 
     def _nominal_trunk_attitude(self) -> np.ndarray:

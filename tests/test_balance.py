@@ -35,16 +35,18 @@ def _controlled(fmus, person, ship=None, step=0.01):
 def _independent_xcom(row, col):
     """Hof's XcoM relative to the deck along its gravito-inertial vertical, written out here from
     the flier's com and the deck's outputs (scipy's rotations, not flier_model.balance)."""
-    f = lambda n: row[col[n]]
-    R = Rotation.from_euler("ZYX", [f("ship.platform.yaw"), f("ship.platform.pitch"), f("ship.platform.roll")])
-    o = np.array([f(f"ship.platform.{a}") for a in "xyz"])
-    c = np.array([f(f"flier.com.{a}") for a in "xyz"])
-    vc = np.array([f(f"flier.com.v{a}") for a in "xyz"])
-    w = np.array([f(f"ship.platform.w{a}") for a in "xyz"])
+    def value(n):
+        return row[col[n]]
+    R = Rotation.from_euler("ZYX", [value("ship.platform.yaw"), value("ship.platform.pitch"),
+                                    value("ship.platform.roll")])
+    o = np.array([value(f"ship.platform.{a}") for a in "xyz"])
+    c = np.array([value(f"flier.com.{a}") for a in "xyz"])
+    vc = np.array([value(f"flier.com.v{a}") for a in "xyz"])
+    w = np.array([value(f"ship.platform.w{a}") for a in "xyz"])
     d = c - o
-    v = R.inv().apply(vc - np.array([f(f"ship.platform.v{a}") for a in "xyz"]) - np.cross(w, d))
-    acc = (np.array([f(f"ship.platform.a{a}") for a in "xyz"])
-           + np.cross(np.array([f(f"ship.platform.alpha{a}") for a in "xyz"]), d) + np.cross(w, np.cross(w, d)))
+    v = R.inv().apply(vc - np.array([value(f"ship.platform.v{a}") for a in "xyz"]) - np.cross(w, d))
+    acc = (np.array([value(f"ship.platform.a{a}") for a in "xyz"])
+           + np.cross(np.array([value(f"ship.platform.alpha{a}") for a in "xyz"]), d) + np.cross(w, np.cross(w, d)))
     gi = R.inv().apply(np.array([0.0, 0.0, -G]) - acc)
     r = R.inv().apply(d)
     omega0 = math.sqrt(-gi[2] / r[2])
@@ -79,11 +81,12 @@ def test_a_restood_person_starts_with_every_sole_full_and_the_decks_velocity(fmu
     first = result.rows[0]
     assert first[0] == 7.3
     assert all(int(first[col[f"flier.{s}.contact"]]) == 1 for s in ("right_foot", "left_foot"))
-    f = lambda n: first[col[n]]
-    d = np.array([f(f"flier.com.{a}") - f(f"ship.platform.{a}") for a in "xyz"])
-    deck_v = np.array([f(f"ship.platform.v{a}") for a in "xyz"]) + np.cross(
-        np.array([f(f"ship.platform.w{a}") for a in "xyz"]), d)
-    vcom = np.array([f(f"flier.com.v{a}") for a in "xyz"])
+    def value(n):
+        return first[col[n]]
+    d = np.array([value(f"flier.com.{a}") - value(f"ship.platform.{a}") for a in "xyz"])
+    deck_v = np.array([value(f"ship.platform.v{a}") for a in "xyz"]) + np.cross(
+        np.array([value(f"ship.platform.w{a}") for a in "xyz"]), d)
+    vcom = np.array([value(f"flier.com.v{a}") for a in "xyz"])
     assert np.linalg.norm(deck_v) > 0.1            # the deck moves there
     assert np.max(np.abs(vcom - deck_v)) < 1e-9
 

@@ -246,7 +246,8 @@ def test_humanoid_case_runs_the_fmus_on_the_case_sea_and_counts_their_contact_ev
     # against ShipDeckMotion of those parameters: 1e-12 rad, the same sums), and the counted
     # tipping onsets are the master's own contact-change events where full support was lost
     case = mii_case({"minutes": 0.05, "sea_state": 5, "heading_deg": 45.0, "seed": 7,
-                     "deck": {"x": 10.0, "y": 3.0, "z": 2.0}, "person": {"model": "humanoid", "fmu": str(fmus["Flier"]), "controller": "none"}})
+                     "deck": {"x": 10.0, "y": 3.0, "z": 2.0},
+                     "person": {"model": "humanoid", "fmu": str(fmus["Flier"]), "controller": "none"}})
     run = run_mii(case, progress=False).simulated
     result = run.cosim
     col = {name: i for i, name in enumerate(result.columns)}

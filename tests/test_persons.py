@@ -120,11 +120,14 @@ def test_flier_mii_runs_a_human_built_once_for_its_stature_mass_and_sex(fmus, fr
 
 
 @pytest.mark.parametrize("person, words", [
-    ('model = "human"\nstature = 2.5\nmass = 80\nsex = "male"', "person.stature = 2.5 m is outside the model's 1 to 2.3 m"),
-    ('model = "human"\nstature = 1.8\nmass = -3\nsex = "male"', "person.mass = -3 kg is outside the model's 20 to 250 kg"),
+    ('model = "human"\nstature = 2.5\nmass = 80\nsex = "male"',
+     "person.stature = 2.5 m is outside the model's 1 to 2.3 m"),
+    ('model = "human"\nstature = 1.8\nmass = -3\nsex = "male"',
+     "person.mass = -3 kg is outside the model's 20 to 250 kg"),
     ('model = "human"\nstature = 1.8\nmass = 80\nsex = "other"', "person.sex = 'other' is not one of male, female"),
     ('model = "human"\nstature = 1.8\nmass = 80', "needs person.sex"),
-    ('model = "human"\nstature = 1.8\nmass = 80\nsex = "male"\nhalf_width = 0.2', "person.half_width is not a key of the human"),
+    ('model = "human"\nstature = 1.8\nmass = 80\nsex = "male"\nhalf_width = 0.2',
+     "person.half_width is not a key of the human"),
     ('model = "human"\nstature = 1.8\nmass = 80\nsex = "male"\nfmu = "x.fmu"', "person.fmu is not a key of the human"),
     ('model = "block"\nstature = 1.8', "are the human's: set person.model = \"human\""),
     ('model = "human"\nstature = nan\nmass = 80\nsex = "male"', "person.stature = nan must be finite"),
