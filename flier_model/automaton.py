@@ -13,6 +13,7 @@ contact, else the simulation stops: the state's `stopped` status says why.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,6 +24,9 @@ from .dynamics import Evaluation
 from .model import CORNER_NAMES, EDGE_NAMES
 from .objects import ContactObject
 from .spatial import GRAVITY
+
+if TYPE_CHECKING:  # the simulator imports this module
+    from .simulator import JointReference
 
 
 @dataclass

@@ -69,32 +69,37 @@ class CoSimFlier(PortValues):
         q0 = model.q_reference
         ports = [Port(name, "real", "input", unit, "platform frame motion, world axes")
                  for name, unit in zip(PLATFORM_SIGNALS, PLATFORM_UNITS)]
-        ports += [Port(f"q_ref[{i}]", "real", "input", "rad", f"reference angle of joint {i}", float(q0[i - 1])) for i in j]
+        ports += [Port(f"q_ref[{i}]", "real", "input", "rad", f"reference angle of joint {i}", float(q0[i - 1]))
+                  for i in j]
         ports += [Port(f"dq_ref[{i}]", "real", "input", "rad/s", f"reference rate of joint {i}") for i in j]
         ports += [Port(f"tau_ff[{i}]", "real", "input", "N.m", f"feed-forward torque of joint {i}") for i in j]
-        ports += [Port(f"k[{i}]", "real", "parameter", "N.m/rad", f"PD stiffness of joint {i}", float(model.k[i - 1]), min=0.0)
-                  for i in j]
-        ports += [Port(f"b[{i}]", "real", "parameter", "N.m.s/rad", f"PD damping of joint {i}", float(model.b[i - 1]), min=0.0)
-                  for i in j]
+        ports += [Port(f"k[{i}]", "real", "parameter", "N.m/rad", f"PD stiffness of joint {i}", float(model.k[i - 1]),
+                       min=0.0) for i in j]
+        ports += [Port(f"b[{i}]", "real", "parameter", "N.m.s/rad", f"PD damping of joint {i}", float(model.b[i - 1]),
+                       min=0.0) for i in j]
         ports += [
-            Port("initial.height", "real", "parameter", "m", "clearance of the lowest sole corner above the support at t0",
-                 initial_height, min=0.0, max=MAX_INITIAL_HEIGHT),
+            Port("initial.height", "real", "parameter", "m",
+                 "clearance of the lowest sole corner above the support at t0", initial_height,
+                 min=0.0, max=MAX_INITIAL_HEIGHT),
             Port("initial.x", "real", "parameter", "m", "torso position in the platform frame at t0"),
             Port("initial.y", "real", "parameter", "m", "torso position in the platform frame at t0"),
             Port("initial.yaw", "real", "parameter", "rad", "heading of the first sole in the platform frame at t0"),
         ]
-        ports += [Port(f"initial.q[{i}]", "real", "parameter", "rad", f"angle of joint {i} at t0", float(q0[i - 1])) for i in j]
+        ports += [Port(f"initial.q[{i}]", "real", "parameter", "rad", f"angle of joint {i} at t0", float(q0[i - 1]))
+                  for i in j]
         ports += [Port(f"initial.dq[{i}]", "real", "parameter", "rad/s", f"rate of joint {i} at t0") for i in j]
         ports += [
             Port("support", "integer", "parameter", "", "1: support under the first (right) sole only, 2: the second "
                  "(left) only, 3: every sole", support, min=1, max=3),
-            Port("restitution", "real", "parameter", "", "normal restitution of impacts (0 = plastic)", 0.0, min=0.0, max=1.0),
+            Port("restitution", "real", "parameter", "", "normal restitution of impacts (0 = plastic)", 0.0,
+                 min=0.0, max=1.0),
             Port("friction.model", "integer", "parameter", "", "1: Coulomb friction at the rigid soles (stick and "
                  "slip), 0: no slip (the paper's durable contact)", friction_model, min=0, max=1),
             Port("friction.static", "real", "parameter", "", "static Coulomb coefficient of the soles on the platform "
                  "(>= friction.kinetic)", Friction.static, min=0.0, max=MAX_FRICTION),
-            Port("friction.kinetic", "real", "parameter", "", "kinetic Coulomb coefficient of the soles on the platform",
-                 Friction.kinetic, min=0.0, max=MAX_FRICTION),
+            Port("friction.kinetic", "real", "parameter", "",
+                 "kinetic Coulomb coefficient of the soles on the platform", Friction.kinetic,
+                 min=0.0, max=MAX_FRICTION),
             Port("soft.sink", "real", "parameter", "m", "penetration at which one contact sphere carries the whole "
                  "body's weight: sets the Hunt-Crossley stiffness k = m g / sink^1.5", DEFAULT_SINK, min=1e-6, max=0.1),
             Port("soft.dissipation", "real", "parameter", "s/m", "Hunt-Crossley dissipation alpha (restitution "
@@ -122,7 +127,8 @@ class CoSimFlier(PortValues):
         for name, unit in zip(POSE, ("m",) * 3 + ("rad",) * 3):
             out.append(Port(f"base.{name}", "real", "output", unit, "torso mass centre, world (angles Z-Y-X)"))
         for name, unit in zip(("vx", "vy", "vz", "wx", "wy", "wz"), ("m/s",) * 3 + ("rad/s",) * 3):
-            out.append(Port(f"base.{name}", "real", "output", unit, "torso mass-centre velocity and angular velocity, world"))
+            out.append(Port(f"base.{name}", "real", "output", unit,
+                            "torso mass-centre velocity and angular velocity, world"))
         for name, unit in zip(("x", "y", "z", "vx", "vy", "vz"), ("m",) * 3 + ("m/s",) * 3):
             out.append(Port(f"com.{name}", "real", "output", unit, "whole-body mass centre, world"))
         for name in ("zmp.x", "zmp.y", "cop.x", "cop.y"):
@@ -132,8 +138,10 @@ class CoSimFlier(PortValues):
             out.append(Port(f"{s}.contact", "integer", "output", "", "0 none, 1 full sole, 2 edge, 3 corner"))
             out.append(Port(f"{s}.m", "integer", "output", "", "number of restricted coordinates"))
             for name, unit in zip(("fx", "fy", "fz", "tx", "ty", "tz"), ("N",) * 3 + ("N.m",) * 3):
-                out.append(Port(f"{s}.{name}", "real", "output", unit, "reaction on the foot at the sole centre, platform axes"))
-            out.append(Port(f"{s}.rotation", "real", "output", "rad", "free rotation about the edge (EDGE) or tilt (CORNER)"))
+                out.append(Port(f"{s}.{name}", "real", "output", unit,
+                                "reaction on the foot at the sole centre, platform axes"))
+            out.append(Port(f"{s}.rotation", "real", "output", "rad",
+                            "free rotation about the edge (EDGE) or tilt (CORNER)"))
             out.append(Port(f"{s}.slip", "integer", "output", "", "1 while the sole's contact slips, 0 while it sticks "
                             "or is free"))
             out.append(Port(f"{s}.slip_speed", "real", "output", "m/s", "slip speed of the sole's contact point "
@@ -206,9 +214,10 @@ class CoSimFlier(PortValues):
         try:
             motion = self._platform_hold(t0)
             ground = ContactObject(motion)
+            values = self.values
             q, v = place_on_object(self.model, ground, joints=self._vector("initial.q"), dq=self._vector("initial.dq"),
-                                   x=self.values["initial.x"], y=self.values["initial.y"], yaw=self.values["initial.yaw"],
-                                   height=self.values["initial.height"], t=t0)
+                                   x=values["initial.x"], y=values["initial.y"], yaw=values["initial.yaw"],
+                                   height=values["initial.height"], t=t0)
             code = int(self.values["support"])
             self.support = (SupportRegion.plane() if code == 3 or len(self.model.soles) < 2 else
                             support_under_sole(self.model, q, ground, self.model.soles[code - 1].name, t=t0))
@@ -229,9 +238,9 @@ class CoSimFlier(PortValues):
         settings = Settings(**{**self.settings.__dict__, "restitution": values["restitution"]})
         friction = Friction(values["friction.static"], values["friction.kinetic"]) if values["friction.model"] else None
         compliant = frozenset(range(len(self.model.soles))) if values["soft.soles"] else frozenset()
-        return Simulator(self.model, obj, q, v, t=t, contacts=contacts, reference=self._reference(), k=self._vector("k"),
-                         b=self._vector("b"), settings=settings, soft=soft_contact_of(self.model, values),
-                         friction=friction, compliant_soles=compliant)
+        return Simulator(self.model, obj, q, v, t=t, contacts=contacts, reference=self._reference(),
+                         k=self._vector("k"), b=self._vector("b"), settings=settings,
+                         soft=soft_contact_of(self.model, values), friction=friction, compliant_soles=compliant)
 
     def consistency(self) -> list[str]:
         """Problems between parameters that their bounds cannot state (checked at initialisation)."""

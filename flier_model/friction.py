@@ -339,9 +339,9 @@ class StickSlip(ContactMode):
         compliance = self.normal_compliance(i, ev)
         if compliance > 0:
             return None
-        return (f"Painleve's paradox at {self.model.soles[i].name}: while it slips with mu_k = {self.friction.kinetic}, "
-                f"pushing on it accelerates it into the surface (normal compliance {compliance:.3g} <= 0), so no normal "
-                "force is consistent with rigid sliding")
+        return (f"Painleve's paradox at {self.model.soles[i].name}: while it slips with "
+                f"mu_k = {self.friction.kinetic}, pushing on it accelerates it into the surface "
+                f"(normal compliance {compliance:.3g} <= 0), so no normal force is consistent with rigid sliding")
 
     def impact_mode(self, contact: SoleContact, i: int, rows_full: ConstraintRows, P: np.ndarray,
                     tol: float) -> SoleContact | None:
