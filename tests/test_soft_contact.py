@@ -188,8 +188,8 @@ def test_humanoid_fall_ends_lying_at_rest_on_its_spheres():
     obj = ContactObject.ground()
     q, v = place_on_object(model, obj, height=0.1034)
     soft = SoftContact.of_model(model)
-    # the default integrator accuracy (rtol 1e-10): at rtol 1e-8 the run stops at a stick/slip
-    # chatter; a 3.5 s fall in about three minutes
+    # the default integrator accuracy (rtol 1e-10); a 3.5 s fall in about nine minutes, its sliding
+    # soles on the Python reference (the kernel covers sticking contacts only)
     sim = Simulator(model, obj, q, v, soft=soft, friction=Friction())
     ev0_ground = obj.motion.at(0.0).p[2]
     data = model.pin_model.createData()
@@ -203,7 +203,8 @@ def test_humanoid_fall_ends_lying_at_rest_on_its_spheres():
         worst.append((float(np.max(below - soft.radius)), ev.t, soft.links[int(np.argmax(below - soft.radius))]))
 
     t_end = 3.5  # the creep of regularised friction has settled (at 3 s the reactions are 1.4e-3 off the weight)
-    sim.advance(t_end, sample_times=np.arange(0.01, t_end + 1e-9, 0.01), on_sample=check, stop=Crawl(600.0))
+    # the budget only stops a hang (3x this run's wall on an idle machine); the crawl test is the check
+    sim.advance(t_end, sample_times=np.arange(0.01, t_end + 1e-9, 0.01), on_sample=check, stop=Crawl(1800.0))
     assert sim.stopped is None and sim.t == t_end, sim.stopped
     # depths of every sphere, the soles' own corner spheres included (a rigid sole sinking
     # without touching down would show too); while it falls: no deeper than one sphere storing
