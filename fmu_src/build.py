@@ -198,8 +198,8 @@ def build_human(height: float, mass: float, sex: str, dest: Path = BUILD, *, ini
     _say_if_another_person(Path(dest) / "Human.fmu", person)
     with tempfile.TemporaryDirectory(prefix="flier_human_") as tmp:
         tmp = Path(tmp)
-        person = {"height": height, "mass": mass, "sex": sex, "initial_height": initial_height, "support": support}
-        (tmp / "human_model.json").write_text(json.dumps(person, indent=2))
+        spec = {"height": height, "mass": mass, "sex": sex, "initial_height": initial_height, "support": support}
+        (tmp / "human_model.json").write_text(json.dumps(spec, indent=2))
         script = tmp / "Human.py"
         template = (FMU_SRC / "human_template.py").read_text()
         marker = 'description = "A person from stature'

@@ -225,5 +225,9 @@ for k in range({steps}):
     assert result["rows"][-1]["events"] == 1 and result["rows"][-1]["event.time"] == library.events[0].t
     names = set(result["rows"][0]) & set(library.rows[0])
     assert len(names) > 90  # every output but the FMU-only ones (events, impacts, platform_wrench.*)
-    rows = [{n: r[n] for n in names} for r in library.rows[1:]]
+    # in flight the library's ZMP and CoP are NaN; the FMU's outputs stay finite (0) and say so by zmp.valid = 0
+    in_flight = [math.isnan(r["zmp.x"]) for r in library.rows[1:]]
+    assert any(in_flight) and [r["zmp.valid"] == 0 for r in result["rows"]] == in_flight
+    rows = [{n: 0.0 if flight and n.startswith(("zmp.", "cop.")) else r[n] for n in names}
+            for r, flight in zip(library.rows[1:], in_flight)]
     assert first_difference([{n: r[n] for n in names} for r in result["rows"]], rows) is None
