@@ -17,6 +17,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from child_host import project_hidden
 from fmpy import read_model_description
 from test_misuse import OK, Recorder
 
@@ -29,13 +30,6 @@ FMUS = ("Flier", "Bioloid", "PlatformMotion", "ShipDeck", "Boat", "Posture")
 
 # A child host that cannot import the project from the checkout: the FMUs bring their own copy.
 ISOLATED = """
-import sys
-sys.meta_path = [f for f in sys.meta_path if "editable" not in repr(f).lower()]
-sys.path = [p for p in sys.path if p not in ("", {root!r}) and "__editable__" not in p]
-sys.path_importer_cache.clear()
-import importlib.util
-if importlib.util.find_spec("flier_model") is not None:
-    raise SystemExit("the project is still importable: the test would prove nothing")
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
@@ -54,7 +48,7 @@ def start(fmu):
 
 
 def run_child(script: str, fmus, tmp_path, env=None, timeout=600) -> subprocess.CompletedProcess:
-    code = ISOLATED.format(root=str(Path(fmus["Flier"]).parent.parent)) + textwrap.dedent(script)
+    code = project_hidden(str(Path(fmus["Flier"]).parent.parent)) + ISOLATED + textwrap.dedent(script)
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout,
                           cwd=tmp_path, env=env)
 

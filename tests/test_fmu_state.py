@@ -16,6 +16,7 @@ import sys
 from dataclasses import replace
 
 import pytest
+from child_host import project_hidden
 from test_fmu import PAPER_CONTACT, Slave, same  # the paper demonstration with its no-slip soles
 
 from flier_model.cosim import CoSimFlier, soft_contact_of
@@ -134,13 +135,7 @@ def test_serialised_state_restored_into_a_fresh_instance_continues_bit_identical
 # A child interpreter in which the project is not importable (no working tree on the path, the
 # editable install's finder removed): Flier.fmu must run from the sources packed in it.
 HIDDEN = """
-import json, math, sys
-sys.meta_path = [f for f in sys.meta_path if "editable" not in repr(f).lower()]
-sys.path = [p for p in sys.path if p not in ("", {root!r}) and "__editable__" not in p]
-sys.path_importer_cache.clear()
-import importlib.util
-if importlib.util.find_spec("flier_model") is not None:
-    raise SystemExit("the project is still importable: the test would prove nothing")
+import json, math
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 path = {path!r}
@@ -159,7 +154,7 @@ def read(variables):
 
 def run_child(fmus, tmp_path, body: str) -> dict:
     """Run HIDDEN + body in a fresh interpreter; the body writes `result` (JSON) to result.json."""
-    script = HIDDEN.format(root=str(fmus["Flier"].parent.parent), path=str(fmus["Flier"])) + body + """
+    script = project_hidden(str(fmus["Flier"].parent.parent)) + HIDDEN.format(path=str(fmus["Flier"])) + body + """
 result["from_packed_sources"] = sys.modules["flier_model"].__file__.startswith(str(d))
 json.dump(result, open("result.json", "w"))
 """
