@@ -33,7 +33,8 @@ demo: $(STAMP)
 test: chromium lint
 	$(PY) -m pytest -q
 
-# About two minutes: the tests not marked `slow` (pyproject.toml's markers).
+# The tests not marked `slow` (pyproject.toml's markers): 9 min 15 s measured on this 2-core machine beside
+# another run, against 29 min 26 s for the whole suite on a fresh clone.
 test-fast: chromium lint
 	$(PY) -m pytest -q -m "not slow"
 
