@@ -33,8 +33,8 @@ demo: $(STAMP)
 test: chromium lint
 	$(PY) -m pytest -q
 
-# The tests not marked `slow` (pyproject.toml's markers): 9 min 15 s measured on this 2-core machine beside
-# another run, against 29 min 26 s for the whole suite on a fresh clone.
+# The tests not marked `slow` (pyproject.toml's markers): about 3.5 min on this 2-core machine (205 s,
+# the measured durations of the fast run less the tests since marked slow), against 29.5 min for all.
 test-fast: chromium lint
 	$(PY) -m pytest -q -m "not slow"
 

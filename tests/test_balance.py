@@ -53,6 +53,7 @@ def _independent_xcom(row, col):
     return r[:2] + v[:2] / omega0 + r[2] * gi[:2] / -gi[2]
 
 
+@pytest.mark.slow
 def test_posture_fmu_xcom_equals_an_independent_computation_from_the_mass_centre(fmus):
     """0.3 s of the controlled humanoid in sea state 5 (through fmpy): Posture.fmu's xcom.x,
     xcom.y at each sample are Hof's XcoM of the flier's com and com velocity one sample earlier
@@ -142,6 +143,7 @@ def test_a_controller_for_a_flier_it_does_not_fit_fails_with_the_fix(fmus, tmp_p
 MAN = {"model": "human", "stature": 1.80, "mass": 80.0, "sex": "male"}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("direction", ["forward", "aft", "pitch"])
 def test_the_statue_tips_on_a_slow_ramp_where_its_mass_centre_is_over_the_sole_edge(fmus, direction):
     """The statue (the 1.80 m man in the ship case's feet-together stand, its stiff PD hold) on a

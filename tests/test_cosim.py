@@ -140,6 +140,7 @@ def test_bad_case_files_are_refused_with_a_reason(tmp_path):
     assert proc.returncode == 2 and "does not exist" in proc.stderr
 
 
+@pytest.mark.slow
 def test_urdf_fmu_builds_validates_and_stands(tmp_path):
     urdf = example_robot_data_file("talos_data/robots/talos_reduced.urdf")
     proc = subprocess.run([sys.executable, "-m", "co_sim.cli", "build", "--urdf", str(urdf), "--dest", str(tmp_path),

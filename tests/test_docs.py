@@ -28,6 +28,7 @@ def test_readme_is_short_and_its_examples_are_five_lines_at_most():
         assert f"\n{command} " in text
 
 
+@pytest.mark.slow
 def test_readme_code_blocks_run_and_print_what_they_say(fmus, tmp_path, monkeypatch, capsys):
     """Each ```python block of README.md, run as written from a fresh folder that has the built
     FMUs at build/: the library's first event and Flier.fmu's `impact.time` are the touch-down

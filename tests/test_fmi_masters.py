@@ -82,6 +82,7 @@ print("REPORT" + json.dumps(report))
 """
 
 
+@pytest.mark.slow
 def test_every_real_output_of_every_fmu_is_finite_from_initialisation_on(fmus, tmp_path):
     """The paper drop through its flight (to 0.145 s), impacts and contact (0.3 s), and every
     other FMU for 0.1 s: no Real output is ever NaN or infinite; in flight `zmp.valid` = 0 and
@@ -218,6 +219,7 @@ def test_flier_after_another_fmu_runs_with_its_prebuilt_kernel_without_compiling
 
 
 # -- 4. outputs declared independent of the inputs, and they are ----------------------------------
+@pytest.mark.slow
 def test_outputs_declare_no_input_dependency_and_setting_inputs_after_a_step_changes_no_output(fmus):
     for name in FMUS:
         md = read_model_description(str(fmus[name]))
@@ -454,6 +456,7 @@ print("Z", z)
 """
 
 
+@pytest.mark.slow
 def test_a_user_platform_built_with_platform_survives_100_host_exits(fmus, tmp_path):
     """`flier build --platform deck.py` packs a pythonfmu-style class with this project's layer:
     its binary is ours, it runs (z = A sin(2 pi t / T) to round-off), and 100 hosts (child
@@ -483,6 +486,7 @@ def test_a_user_platform_built_with_platform_survives_100_host_exits(fmus, tmp_p
 
 
 # -- 10. the system description as an SSP 1.0 package ----------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("name, initialization", [("heave", "ordered"), ("boat_two_way", "rounds")])
 def test_the_ssp_package_runs_in_libcosim_with_the_fmpy_masters_numbers(fmus, tmp_path, name, initialization):
     """`flier cosim --export-ssp CASE` writes SystemStructure.ssd, the FMUs and the .ssp archive;

@@ -144,6 +144,7 @@ def ramp_humanoid(axis: int, sign: float, mu_s: float, mu_k: float):
                             soft=SoftContact.of_model(model))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("axis, sign, mu_k", [(0, 1.0, MU), (0, -1.0, 0.025), (1, 1.0, 0.025), (1, -1.0, MU)])
 def test_humanoid_soles_slip_together_without_load_collapse(axis, sign, mu_k):
     model, sim = ramp_humanoid(axis, sign, MU, mu_k)
@@ -203,6 +204,7 @@ def test_friction_is_on_by_default_and_a_coefficient_typed_with_it_off_is_refuse
     assert paper.set("friction.model", 0) and paper.initialize(0.0) == [] and paper.sim.friction is None
 
 
+@pytest.mark.slow
 def test_fmu_ramp_both_soles_slip_together_without_load_collapse(fmus):
     """Issue 19's run through fmpy on the built Flier.fmu at 5 ms steps: the platform's fore-aft
     acceleration ramps at 0.1 m/s^3 from t = 1 s (position, velocity and acceleration consistent).

@@ -97,6 +97,7 @@ def platform_fmu(fmus):
     return fmus["PlatformMotion"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("height, mass, sex", PEOPLE)
 def test_human_fmu_stands_at_its_defaults_on_a_heaving_rolling_deck(height, mass, sex, tmp_path, platform_fmu):
     """Both soles FULL for 2 s, the CoP and the XcoM inside the soles, nothing but the soles touching."""

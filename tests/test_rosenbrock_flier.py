@@ -112,6 +112,7 @@ def test_auto_takes_rosenbrock_standing_at_1e6_and_dop853_at_the_default_toleran
         assert flier.sim.stiffness.memory["rosenbrock_step"] > 0
 
 
+@pytest.mark.slow
 def test_auto_in_the_paper_drop_at_the_default_tolerance():
     """Table 3's soft gains: in free flight (the joints at rest) ROS34PW2's steps are long and
     "auto" takes it; in contact at tolerance 1e-10 its order-3 steps are short and "auto" goes

@@ -92,6 +92,7 @@ def test_the_state_is_taken_in_the_contact_mode_it_is_meant_to_carry(run):
         assert at_save["fallen"] == 0
 
 
+@pytest.mark.slow
 def test_restore_after_a_detour_continues_bit_identically(run):
     """Step on with other joint references, restore, continue: the uninterrupted run, bit for bit."""
     _, deck, k_save, at_save, after, s, state, _ = run

@@ -271,6 +271,7 @@ def test_fixed_base_ur5_is_refused(tmp_path):
         FlierModel.from_urdf(UR5, soles=[Sole("tool", "wrist_3_link", (0, 0, 0), 0.1, 0.1)])
 
 
+@pytest.mark.slow
 def test_bad_sole_specs_are_refused_with_the_syntax(tmp_path):
     for spec, words in (("right_foot", "NAME:LINK"), ("r:right_sole_link:0.2:wide", "width needs 1 number"),
                         ("r:right_sole_link:0.2:0.1:rpy=1,2", "rpy needs 3 numbers"),
