@@ -169,8 +169,8 @@ def test_a_host_that_exits_with_live_instances_exits_0(fmus, tmp_path, late_hand
     handler = ""
     if late_handler:
         compiler = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
-        if not compiler:
-            pytest.skip("no C compiler for the exit-handler shim")
+        # the project needs a C compiler anyway (`flier build` compiles the FMI layer), so none is a failure here
+        assert compiler, "no C compiler for the exit-handler shim: install gcc or set CC"
         handler = str(tmp_path / "late_exit.so")
         (tmp_path / "late_exit.c").write_text(LATE_EXIT_HANDLER)
         subprocess.run([compiler, "-shared", "-fPIC", str(tmp_path / "late_exit.c"), "-o", handler], check=True)
