@@ -80,6 +80,7 @@ class RampResult:
     who: str
     sole_ratio: float       # at the first sole leaving FULL (nan: none within the ramp)
     xcom_ratio: float       # at the XcoM leaving the support (nan: none)
+    slip_ratio: float       # at the first sole starting to slip (nan: none)
     predicted: float        # the static prediction at the sole's tip (nan without a tip)
     sole_time: float
     stopped: str
@@ -114,7 +115,7 @@ def static_prediction(direction: str, corners: np.ndarray, com_deck: np.ndarray)
 def ramp(case_dict: dict, model, direction: str, who: str, *, rate: float = RATE, progress=False) -> RampResult:
     """One ramp of the case (a master case dict with instances "flier" and "posture")."""
     from .master import run_case
-    state = {"sole": None, "xcom": None, "corners": None}
+    state = {"sole": None, "xcom": None, "slip": None}
 
     def drive(t, instances):
         signals = deck_signals(direction, t, rate)
@@ -130,9 +131,13 @@ def ramp(case_dict: dict, model, direction: str, who: str, *, rate: float = RATE
             state["sole"] = exact if t - case_dict["step"] < exact <= t else t
         if state["xcom"] is None and out["posture.xcom.margin"] < 0.0:
             state["xcom"] = t - case_dict["step"]   # the controller's output lags one step
+        if state["slip"] is None and any(out[f"flier.{s.name}.slip"] == 1 for s in model.soles):
+            state["slip"] = t
         # the statue's run ends at its first sole off FULL (it then rocks on an edge and falls: the slow
-        # part, and its XcoM is read only if it left before); the controlled one's at its XcoM's exit
-        done = state["sole"] is not None if who == "statue" else state["xcom"] is not None
+        # part, and its XcoM is read only if it left before); the controlled one's at its XcoM's exit or
+        # its first slip (a `slide` MII; what follows, a sole sliding on its edge, is slow to simulate
+        # and says nothing of the two ratios before it)
+        done = state["sole"] is not None if who == "statue" else state["xcom"] is not None or state["slip"] is not None
         return done or out["flier.fallen"] == 1
 
     stop_time = _time_of(MAX_RATIO, rate)
@@ -146,8 +151,9 @@ def ramp(case_dict: dict, model, direction: str, who: str, *, rate: float = RATE
         vcom = np.array([rows[k][cols.index(f"flier.com.v{a}")] for a in "xyz"])
         r, _, _ = balance.deck_relative(com, vcom, deck_signals(direction, rows[k][0], rate))
         predicted = static_prediction(direction, corners, r)
-    return RampResult(direction, who, ratio_of(state["sole"]) if state["sole"] is not None else math.nan,
-                      ratio_of(state["xcom"]) if state["xcom"] is not None else math.nan, predicted,
+    def at(key):
+        return ratio_of(state[key]) if state[key] is not None else math.nan
+    return RampResult(direction, who, at("sole"), at("xcom"), at("slip"), predicted,
                       state["sole"] if state["sole"] is not None else math.nan, result.message)
 
 
@@ -198,7 +204,7 @@ def run_tipping(person: dict, directions=tuple(DIRECTIONS), *, rate: float = RAT
     return out
 
 
-COLUMNS = ("direction", "who", "sole_leaves_full_ratio", "xcom_leaves_support_ratio", "static_prediction",
+COLUMNS = ("direction", "who", "sole_leaves_full_ratio", "xcom_leaves_support_ratio", "slip_ratio", "static_prediction",
            "graham_l_over_h", "sole_time_s", "stopped", "wall_s")
 
 
@@ -210,15 +216,16 @@ def write_tipping(results: list[RampResult], out_dir) -> Path:
         w = csv.writer(fh)
         w.writerow(COLUMNS)
         for r in results:
-            w.writerow([r.direction, r.who, f"{r.sole_ratio:.4f}", f"{r.xcom_ratio:.4f}", f"{r.predicted:.4f}",
+            w.writerow([r.direction, r.who, f"{r.sole_ratio:.4f}", f"{r.xcom_ratio:.4f}", f"{r.slip_ratio:.4f}",
+                        f"{r.predicted:.4f}",
                         GRAHAM[r.direction], f"{r.sole_time:.3f}", r.stopped, f"{r.wall:.0f}"])
     return path
 
 
 def table_lines(results: list[RampResult]) -> list[str]:
-    lines = [f"{'direction':10s} {'who':10s} {'sole off FULL':>13s} {'XcoM out':>9s} {'static':>7s} {'Graham':>7s} "
-             f"{'wall s':>7s}"]
+    lines = [f"{'direction':10s} {'who':10s} {'sole off FULL':>13s} {'XcoM out':>9s} {'slip':>7s} {'static':>7s} "
+             f"{'Graham':>7s} {'wall s':>7s}"]
     for r in results:
-        lines.append(f"{r.direction:10s} {r.who:10s} {r.sole_ratio:13.4f} {r.xcom_ratio:9.4f} {r.predicted:7.4f} "
-                     f"{GRAHAM[r.direction]:7.2f} {r.wall:7.0f}")
+        lines.append(f"{r.direction:10s} {r.who:10s} {r.sole_ratio:13.4f} {r.xcom_ratio:9.4f} {r.slip_ratio:7.4f} "
+                     f"{r.predicted:7.4f} {GRAHAM[r.direction]:7.2f} {r.wall:7.0f}")
     return lines

@@ -32,6 +32,10 @@ README "Posture.fmu: a posture controller"]:
   and the mass centre moves towards it; the ankles give up part of their lean-PD torque to it,
   as far as the CoP stays beyond the capture point.
 
+In a stance with the feet turned out (flier_model/balance.py), each leg's hip and ankle roll and
+pitch joints are turned with its sole (hip yaw): the law's rotations and torques about the
+heading's axes are resolved on them, so that a sagittal lean does not roll the soles.
+
 With every gain 0 the outputs are the nominal references (`q_nominal`, 0, 0) exactly, so the
 coupled run is the flier's own PD posture hold. Frames: world z up; the heading is the mean
 direction of the soles' x axes projected on the horizontal.
@@ -52,8 +56,10 @@ from flier_model.ports import PLATFORM_SIGNALS, PLATFORM_UNITS, Port, PortValues
 
 # The paper humanoid's joints the law uses (1-based, README "Assumptions"): per leg
 # (right, left) hip roll, ankle pitch, ankle roll; the waist pitch and roll.
-LEGS = ({"hip_roll": 4, "ankle_pitch": 7, "ankle_roll": 8},
-        {"hip_roll": 10, "ankle_pitch": 13, "ankle_roll": 14})
+LEGS = ({"hip_roll": 4, "hip_pitch": 5, "ankle_pitch": 7, "ankle_roll": 8},
+        {"hip_roll": 10, "hip_pitch": 11, "ankle_pitch": 13, "ankle_roll": 14})
+LEG_JOINTS = (range(3, 9), range(9, 15))   # each leg's six joints, hip yaw to ankle roll (1-based)
+TURN_TOLERANCE = 1e-12   # rad: a sole turned less than this from the heading is parallel to it
 WAIST_PITCH, WAIST_ROLL = 1, 2
 # m: xcom.margin where no sole touches or the body lies (no XcoM then: xcom.* the mass centre)
 NO_SUPPORT_MARGIN = -1.0
@@ -89,6 +95,15 @@ GIV = (
     ("giv.gain", "", "fraction of the gravito-inertial lean the target and references follow (0: off)", 0.0, 0.0, 1.0),
     ("giv.max", "rad", "bound of the gravito-inertial lean", 0.35, 0.0, 1.0),
 )
+
+
+def _turned(c: float, s: float):
+    """add(target, roll_joint, pitch_joint, about_x, about_y): adds a rotation (or torque) about the
+    heading's x and y to a leg's roll and pitch joints turned by the angle of cosine c, sine s."""
+    def add(target, roll_joint, pitch_joint, about_x, about_y):
+        target[roll_joint] += about_x * c + about_y * s
+        target[pitch_joint] += -about_x * s + about_y * c
+    return add
 
 
 class PostureController(PortValues):
@@ -163,6 +178,8 @@ class PostureController(PortValues):
         self._weight = hip_strategy.GRAVITY * pin.computeTotalMass(self.model.pin_model)   # N, m g
         self._trunk_target = np.zeros(2)
         self._target = np.zeros(2)    # m: the mass centre's offset over the support to hold (heading axes)
+        self._turn = np.zeros(len(LEGS))   # rad: each sole's x axis from the heading (toe-out), nominal posture
+        self._lean_joints = [None] * len(LEGS)   # per leg: joint increments per rad of sagittal lean, or None
 
     @property
     def initialized(self) -> bool:
@@ -177,6 +194,8 @@ class PostureController(PortValues):
             return list(self.problems.values())
         self._set_body()
         self._trunk_target = self._nominal_trunk_attitude()
+        self._turn = self._nominal_sole_turns()
+        self._lean_joints = self._nominal_lean_joints()
         self._target = np.zeros(2)                  # measure() reads the lean against it
         self._target = self.measure()["offset"]     # the stance to hold: where it stands now
         self.t = t0
@@ -197,12 +216,15 @@ class PostureController(PortValues):
     def get_state(self):
         return {"values": dict(self.values), "problems": dict(self.problems), "t": self.t,
                 "integral": self.integral.copy(), "trunk": self._trunk_target.copy(), "target": self._target.copy(),
+                "turn": self._turn.copy(), "lean_joints": [None if c is None else c.copy() for c in self._lean_joints],
                 "hip": self.hip.get_state()}
 
     def set_state(self, state):
         self.values, self.problems, self.t = dict(state["values"]), dict(state["problems"]), state["t"]
         self.integral, self._trunk_target = np.array(state["integral"]), np.array(state["trunk"])
         self._target = np.array(state["target"])
+        self._turn = np.array(state["turn"])
+        self._lean_joints = [None if c is None else np.array(c) for c in state["lean_joints"]]
         self.hip.set_state(state["hip"])
 
     def _write(self, out: dict) -> None:
@@ -317,17 +339,23 @@ class PostureController(PortValues):
             ankle_x += hip_strategy.capped_relief(v["hip.ankle"] * self.hip.torque, self._weight, xi, cop)
         mode_y = -(kp * lean_y + kd * rate_y)
         share = 1.0 / m["touching"] if m["touching"] else 0.0
-        for leg in LEGS:
-            a_p, a_r, h_r = (leg[k] - 1 for k in ("ankle_pitch", "ankle_roll", "hip_roll"))
-            q_ref[a_p] += pitch_ref
-            dq_ref[a_p] += pitch_rate
-            q_ref[a_r] += roll_ref
-            dq_ref[a_r] += roll_rate
-            q_ref[h_r] -= roll_ref
-            dq_ref[h_r] -= roll_rate
-            tau[a_p] += share * ankle_x
-            tau[a_r] += 0.5 * share * mode_y
-            tau[h_r] -= 0.5 * share * mode_y
+        for leg, turn, lean_joints in zip(LEGS, self._turn, self._lean_joints):
+            # the law's rotations and torques are about the heading's x (roll) and y (pitch); a leg
+            # turned out by `turn` (hip yaw) has its roll and pitch joints turned with it
+            put = _turned(math.cos(turn), math.sin(turn))
+            a_p, a_r, h_r, h_p = (leg[k] - 1 for k in ("ankle_pitch", "ankle_roll", "hip_roll", "hip_pitch"))
+            if lean_joints is None:   # feet together: the ankle pitch joints are the heading's y
+                put(q_ref, a_r, a_p, roll_ref, pitch_ref)
+                put(dq_ref, a_r, a_p, roll_rate, pitch_rate)
+            else:   # splayed legs: the sagittal lean is resolved on the whole leg
+                put(q_ref, a_r, a_p, roll_ref, 0.0)
+                put(dq_ref, a_r, a_p, roll_rate, 0.0)
+                q_ref += pitch_ref * lean_joints
+                dq_ref += pitch_rate * lean_joints
+            put(tau, a_r, a_p, 0.5 * share * mode_y, share * ankle_x)
+            put(q_ref, h_r, h_p, -roll_ref, 0.0)
+            put(dq_ref, h_r, h_p, -roll_rate, 0.0)
+            put(tau, h_r, h_p, -0.5 * share * mode_y, 0.0)
         # the trunk (the base; the pelvis is the waist joints' child: trunk = pelvis - q_waist):
         # waist roll follows the pelvis's parallelogram tilt; a PD on the trunk's world attitude
         # (a positive waist torque turns the trunk the negative way)
@@ -349,6 +377,50 @@ class PostureController(PortValues):
                     "xcom.x": float(m["xcom"][0]), "xcom.y": float(m["xcom"][1]),
                     "xcom.margin": float(m["xcom_margin"])})
         return out
+
+    def _nominal_lean_joints(self) -> list:
+        """Per leg, the joint increments (n) that turn the leg rigidly about the heading's y axis
+        through its ankle by 1 rad, relative to its sole (the sense of a positive ankle pitch),
+        in the nominal posture; None where the leg's ankle pitch axis is that axis already
+        (feet together: the law's ankle pitch is the lean).
+
+        In a stance with the legs splayed (hip roll) the ankle pitch axis tilts out of the
+        horizontal, so a lean at the ankle pitch joints alone would twist each leg about the
+        vertical, the two the opposite ways, and the soles would take the twist as torsion."""
+        pm, data = self.model.pin_model, self._data
+        q = self.model.neutral_q(self._vector("q_nominal"))
+        pin.framesForwardKinematics(pm, data, q)
+        first = data.oMf[self.model.sole_frame_ids[0]].rotation
+        fwd = first.T @ np.sum([data.oMf[f].rotation[:, 0] for f in self.model.sole_frame_ids], axis=0)
+        y_heading = (first @ rpy_to_matrix(0.0, 0.0, math.atan2(fwd[1], fwd[0])))[:, 1]
+        out = []
+        for leg, joints, sole in zip(LEGS, LEG_JOINTS, self.model.sole_frame_ids):
+            ankle = leg["ankle_pitch"] + 1   # Pinocchio's joint index (1 is the free base)
+            axis = data.oMi[ankle].rotation[:, 1]
+            if np.linalg.norm(np.cross(axis, y_heading)) < TURN_TOLERANCE:
+                out.append(None)
+                continue
+            omega = math.copysign(1.0, axis @ y_heading) * y_heading
+            lever = data.oMf[sole].translation - data.oMi[ankle].translation
+            J = pin.computeFrameJacobian(pm, data, q, sole, pin.LOCAL_WORLD_ALIGNED)
+            cols = [pm.joints[j + 1].idx_v for j in joints]
+            increments = np.zeros(self.model.n)
+            increments[[j - 1 for j in joints]] = np.linalg.solve(J[:, cols], np.concatenate([np.cross(omega, lever),
+                                                                                                omega]))
+            out.append(increments)
+        return out
+
+    def _nominal_sole_turns(self) -> np.ndarray:
+        """Each leg's sole x axis from the soles' heading (their mean x axis), about the first
+        sole's normal, in the nominal posture (rad; 0 for parallel soles)."""
+        pm, data = self.model.pin_model, self._data
+        pin.framesForwardKinematics(pm, data, self.model.neutral_q(self._vector("q_nominal")))
+        first = data.oMf[self.model.sole_frame_ids[0]].rotation
+        axes = [first.T @ data.oMf[f].rotation[:, 0] for f in self.model.sole_frame_ids]
+        mean = np.sum(axes, axis=0)
+        heading = math.atan2(mean[1], mean[0])
+        turns = [math.atan2(a[1], a[0]) - heading for a in axes]
+        return np.array([t if abs(t) > TURN_TOLERANCE else 0.0 for t in turns])
 
     def _nominal_trunk_attitude(self) -> np.ndarray:
         """Roll and pitch of the torso relative to the first sole in the nominal posture (the

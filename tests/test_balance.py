@@ -154,3 +154,70 @@ def test_the_statue_tips_on_a_slow_ramp_where_its_mass_centre_is_over_the_sole_e
     (result,) = run_tipping(MAN, [direction], who=("statue",))
     assert result.sole_ratio == pytest.approx(result.predicted, rel=0.05), result
     assert 0.03 < result.sole_ratio < 0.2
+
+
+def test_a_person_in_the_stance_at_sea_faces_along_the_heading_it_is_placed_at():
+    """place_on_object's yaw is the heading of the soles (the mean of their x axes), so a person
+    whose feet are turned out faces along it, not 7 deg off (the first sole's own heading), and
+    a parallel-soled posture keeps the first sole's frame. Oracle: the soles' frames and the
+    torso's x axis read from Pinocchio's forward kinematics, the heading by atan2 here."""
+    import pinocchio as pin
+
+    from flier_model.objects import ContactObject
+    from flier_model.simulator import place_on_object
+    case = mii_case({"minutes": 1.0, "sea_state": 3, "heading_deg": 0.0, "person": MAN})
+    model = flier_model_of(case)
+    ground = ContactObject.ground()
+    for joints in (balance.stance_posture(model, STAND_POSTURE), STAND_POSTURE):
+        for yaw in (0.0, 0.4):
+            q, _ = place_on_object(model, ground, joints=joints, yaw=yaw)
+            data = model.pin_model.createData()
+            pin.framesForwardKinematics(model.pin_model, data, q)
+            axes = [data.oMf[f].rotation[:, 0] for f in model.sole_frame_ids]
+            mean = np.sum(axes, axis=0)
+            assert math.atan2(mean[1], mean[0]) == pytest.approx(yaw, abs=1e-12)
+            torso_x = data.oMi[1].rotation[:, 0]
+            assert math.atan2(torso_x[1], torso_x[0]) == pytest.approx(yaw, abs=1e-12)   # mirror-symmetric body
+            for sole in model.sole_frame_ids:   # level soles
+                assert data.oMf[sole].rotation[2, 2] == pytest.approx(1.0, abs=1e-12)
+
+
+@pytest.mark.slow
+def test_the_controlled_man_leans_into_a_slow_forward_push_on_full_mirror_image_soles(fmus):
+    """The controlled 1.80 m man (the stance at sea, Posture.fmu leaning into the gravito-inertial
+    vertical) on the forward ramp of `flier tipping` to a force ratio of 0.12, through the
+    master and fmpy. Oracles: a mirror-symmetric body pushed along its plane of symmetry answers
+    symmetrically, so the two soles' reactions are mirror images (fx, fz, ty equal; fy, tx, tz
+    opposite) to 1e-6 of the weight; its soles stay FULL and stuck well past the statue's
+    feet-together tip (0.157), each sole's friction ratio |(fx, fy, tz / rho)| / fz (rho its
+    torsional radius, flier_model/friction.py) below the static coefficient."""
+    from co_sim import tipping
+    case, model = tipping.cases(MAN)["controlled"]
+
+    def drive(t, instances):
+        for inst in instances.values():
+            for name, value in tipping.deck_signals("forward", t).items():
+                if name in inst.variables and inst.variables[name].causality == "input":
+                    inst.set(name, value)
+
+    stop = tipping._time_of(0.12, tipping.RATE)
+    result = run_case(case, stop_time=stop, before_step=drive)
+    col = {n: i for i, n in enumerate(result.columns)}
+    weight = 80.0 * G
+    for row in result.rows:
+        def side(s, c):
+            return row[col[f"flier.{s}_foot.{c}"]]
+        for c in ("fx", "fz", "ty"):
+            assert side("right", c) == pytest.approx(side("left", c), abs=1e-6 * weight), (row[0], c)
+        for c in ("fy", "tx", "tz"):
+            assert side("right", c) == pytest.approx(-side("left", c), abs=1e-6 * weight), (row[0], c)
+        assert side("right", "contact") == 1 and side("left", "contact") == 1, row[0]
+        assert side("right", "slip") == 0 and side("left", "slip") == 0, row[0]
+    from flier_model.contact import Character
+    from flier_model.friction import Friction, torsional_radius
+    sole = model.soles[0]
+    rho = torsional_radius(Character.FULL, sole.length, sole.width)
+    last = result.rows[-1]
+    assert tipping.ratio(last[0])[0] == pytest.approx(0.12, abs=1e-3)
+    fx, fy, fz, tz = (last[col[f"flier.right_foot.{c}"]] for c in ("fx", "fy", "fz", "tz"))
+    assert math.hypot(fx, fy, tz / rho) / fz < Friction.static
