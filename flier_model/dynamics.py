@@ -217,13 +217,37 @@ def solve_impact(H: np.ndarray, J: np.ndarray, target_jump: np.ndarray, G: np.nd
     return MinvGT @ P, P
 
 
+# [choice] The reaction system's rank, relative to its largest singular value: a direction whose
+# singular value is below RANK_CUT of the largest carries no reaction, one above RANK_KEEP carries
+# all of it, and between the two its share rises smoothly (in log of the ratio), so that the
+# reaction stays continuous when a singular value drifts through the band. A full-rank system
+# (every ratio above RANK_KEEP) is solved exactly as without the rule. docs/friction-solve.md.
+RANK_CUT, RANK_KEEP = 1e-10, 1e-8
+
+
+def rank_weight(ratio: np.ndarray) -> np.ndarray:
+    """The share of a direction in the reaction, by its singular value over the largest: 0 at or
+    below RANK_CUT, 1 at or above RANK_KEEP, a smoothstep in log10 between (kernel.cpp: rank_weight)."""
+    lo, hi = np.log10(RANK_CUT), np.log10(RANK_KEEP)
+    with np.errstate(divide="ignore"):
+        x = np.clip((np.log10(ratio) - lo) / (hi - lo), 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
 def solve_reactions(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The multipliers of A F = b, A = J H^-1 G^T. Two soles can restrict the same freedom (the
-    Bioloid's legs have no hip yaw, so both soles' yaw rows fix the torso's yaw): A is then
-    nearly singular and the least-squares solution cuts its smallest singular values."""
+    Bioloid's legs have no hip yaw, so in double support on flat soles both soles' yaw rows fix
+    the torso's yaw): A is then singular, its smallest singular value round-off that drifts, and
+    the reaction is the minimum-norm solution with that direction cut (rank_weight)."""
     if len(b) <= 6:
         return np.linalg.solve(A, b)
-    return np.linalg.lstsq(A, b, rcond=1e-12)[0]
+    F, _, _, s = np.linalg.lstsq(A, b, rcond=1e-12)
+    if s[-1] >= RANK_KEEP * s[0]:
+        return F  # full rank: the solution
+    U, s, Vt = np.linalg.svd(A)
+    w = rank_weight(s / s[0])
+    y = np.divide(w * (U.T @ b), s, out=np.zeros_like(s), where=w > 0)
+    return Vt.T @ y
 
 
 def pd_torque(model: FlierModel, q: np.ndarray, v: np.ndarray, q_ref, dq_ref, tau_ff,

@@ -166,12 +166,22 @@ def _lu_solves():
 
     saved = dyn.cho_factor, dyn.cho_solve, dyn.solve_reactions
     dyn.cho_factor, dyn.cho_solve = (lambda H: H), (lambda H, b: np.linalg.solve(H, b))
-    # the reactions' least squares (more than 6 rows) by the pseudo-inverse, the same cut
-    dyn.solve_reactions = lambda A, b: saved[2](A, b) if len(b) <= 6 else np.linalg.pinv(A, rcond=1e-12) @ b
+    # the reactions' least squares (more than 6 rows) by the symmetric eigensolver, the same rank rule
+    dyn.solve_reactions = lambda A, b: saved[2](A, b) if len(b) <= 6 else _weighted_eigen_solve(A, b)
     try:
         yield
     finally:
         dyn.cho_factor, dyn.cho_solve, dyn.solve_reactions = saved
+
+
+def _weighted_eigen_solve(A, b):
+    """dynamics.solve_reactions's minimum-norm solution (rank_weight on each singular direction)
+    from numpy's symmetric eigensolver instead of lstsq and the SVD (A = J H^-1 J^T here)."""
+    from flier_model.dynamics import rank_weight
+
+    lam, V = np.linalg.eigh((A + A.T) / 2)
+    w = rank_weight(np.abs(lam) / np.max(np.abs(lam)))
+    return V @ np.divide(w * (V.T @ b), lam, out=np.zeros_like(lam), where=w > 0)
 
 
 def _errors(got, ref, obj):
@@ -238,6 +248,37 @@ def test_double_support(models, kernels, name, mode):
         if name == "bioloid":  # singular reaction system: see the module's docstring
             tol = {k: max(x, 1e-11) for k, x in tol.items()}
         _check(errs, tol, f"{name} {mode}")
+
+
+@pytest.mark.parametrize("twist", [0.0, 3e-4, 1e-3], ids=["singular", "band-low", "band-high"])
+def test_bioloid_redundant_double_support(models, kernels, twist):
+    """The Bioloid on both flat soles of a tilted, moving deck (place_on_object): the reaction
+    system is singular (legs without hip yaw), its smallest singular value round-off, or with the
+    right hip roll turned by `twist` (rad) 3.4e-10 or 3.8e-9 of the largest (it grows as twist^2),
+    inside the band where dynamics.rank_weight gives that direction part of its share. The kernel
+    against the reference, as every state above."""
+    from flier_model.dynamics import RANK_CUT, RANK_KEEP, mass_matrix_and_bias
+    from flier_model.objects import ContactObject, PrescribedMotion
+    from flier_model.simulator import place_on_object
+
+    model, soft = models["bioloid"]
+    rng = np.random.default_rng(5)
+    obj = ObjectKinematics(np.array([0.1, 0.2, 0.05]), rpy_to_matrix(0.1, -0.05, 0.3), rng.normal(size=3),
+                           rng.normal(size=3), rng.normal(size=3) * 3, rng.normal(size=3) * 3)
+    q, _ = place_on_object(model, ContactObject(PrescribedMotion(lambda t: obj)), x=0.1, y=-0.05, height=0.0)
+    q[7] += twist
+    v = rng.normal(size=model.nv) * 0.1
+    tau = rng.normal(size=model.n) * 0.5
+    contacts = make_contacts(model, q, v, obj, DOUBLE["full+full"], rng)
+    errs, tol, ref, _ = compare(model, soft, kernels["bioloid"], q, v, tau, obj, contacts)
+    data = model.pin_model.createData()
+    H, _ = mass_matrix_and_bias(model, data, q, v)
+    J = np.vstack([r.J for r in ref.rows])
+    sv = np.linalg.svd(J @ np.linalg.solve(H, J.T), compute_uv=False)
+    ratio = sv[-1] / sv[0]
+    assert (ratio < RANK_CUT) if twist == 0.0 else (RANK_CUT < ratio < RANK_KEEP), ratio
+    tol = {k: max(x, 1e-11) for k, x in tol.items()}  # as test_double_support's Bioloid
+    _check(errs, tol, f"bioloid twist {twist}")
 
 
 @pytest.mark.parametrize("name", ["paper_humanoid", "bioloid", "talos_reduced"])

@@ -26,9 +26,10 @@ Checked against a deliberate fault: with the platform's angular acceleration dro
 rotational contact rows (contact.constraint_rows, A^c), the anchoring tests fail (library drift
 4.5e-5 m, FMU 1.0e-8 m) and so does the FMU-against-library test (2.5e-4 rad).
 
-Also here, marked xfail: a bug found on the way (double support of the Bioloid, whose legs have
-no hip yaw, makes the 12 sole rows nearly redundant; the reactions jump where lstsq's rcond
-cuts the smallest singular value, and a spurious to-edge event fires).
+Also here: the Bioloid in double support on the rolling platform. Its legs have no hip yaw, so
+with both soles flat the 12 sole rows are redundant (the reaction system's smallest singular value
+is round-off, 1e-21 to 1e-12 of the largest, and drifts); its reactions are the minimum-norm
+solution (dynamics.solve_reactions), checked against one built here from Pinocchio's quantities.
 """
 import math
 import shutil
@@ -494,33 +495,124 @@ def test_fmu_follows_the_library(cosim, library, humanoid):
     assert worst < 1e-7
 
 
-# -- a bug ---------------------------------------------------------------------------------------
+# -- the Bioloid's redundant double support -----------------------------------------------------
 BIOLOID_LAW = {"x": (0.0, 0.01, 1.1, 0.2, 0.0), "z": (0.0, 0.015, 0.6, 0.0, 0.0),
                "roll": (0.0, 0.02, 0.8, 0.3, 0.0), "pitch": (0.0, 0.02, 0.9, 1.0, 0.3)}
+BIOLOID_T = 0.6
+BIOLOID_CHECKS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.526, 0.527, 0.6)  # s: the reactions checked independently
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "BUG flier_model/dynamics.py evaluate(): with more than 6 rows F = lstsq(J H^-1 J^T, ..., "
-    "rcond=1e-12). The Bioloid's legs have no hip yaw, so in double support the two soles' yaw rows "
-    "are nearly redundant (sigma_min/sigma_max of J H^-1 J^T ~ 1e-12 and drifting); where the ratio "
-    "crosses rcond the reactions jump and a CoP margin with it: a to-edge event at 0.526446 s while "
-    "the CoP was 27 mm inside every edge 0.45 ms before (half width 33 mm)"))
-def test_bioloid_double_support_cop_moves_continuously_on_a_rolling_platform():
+@pytest.fixture(scope="module")
+def bioloid_run():
+    """The Bioloid on both flat soles on the rolling platform for 0.6 s: the CoP margins every
+    1 ms, the sole corners in the platform frame and the evaluation at BIOLOID_CHECKS."""
     from flier_model.models import bioloid
     model = bioloid()
-    obj = platform(law(axes=BIOLOID_LAW))
+    params = law(axes=BIOLOID_LAW)
+    obj = platform(params)
     q, v = place_on_object(model, obj, x=0.1, y=-0.05, height=0.0)
     sim = Simulator(model, obj, q, v)
-    inside = {}
+    data = model.pin_model.createData()
+    corners0 = corners_in_platform(model, data, q, law_kinematics(params, 0.0))
+    inside, drift, checked = {}, [], {}
 
-    def sample(ev):  # the least distance of a CoP to its sole's edges (m)
-        inside[ev.t] = min(float(np.min(r.margins) / r.normal) for r in ev.reactions
-                           if r is not None and len(r.margins))
+    def sample(ev):  # the distances of each CoP to its sole's edges (m)
+        full = all(r is not None and r.character == Character.FULL for r in ev.reactions)
+        inside[ev.t] = np.array([r.margins / r.normal for r in ev.reactions]) if full else np.full((2, 4), np.nan)
+        corners = corners_in_platform(model, data, ev.q, law_kinematics(params, ev.t))
+        drift.append(float(np.max(np.abs(corners - corners0))))
+        if any(abs(ev.t - t) < 1e-9 for t in BIOLOID_CHECKS):
+            checked[round(ev.t, 6)] = ev
 
-    sim.advance(0.6, sample_times=np.arange(1, 601) * 1e-3, on_sample=sample)
-    for e in sim.events:
-        if e.kind == "to-edge":
-            before = max(t for t in inside if t < e.t)
-            # a CoP moves continuously (no impact here): 1 ms before reaching an edge it is
-            # within a few mm of it (CoP speeds here ~0.1 m/s)
-            assert inside[before] < 0.005, (e.describe(), before, inside[before])
+    times = np.union1d(np.arange(1, round(BIOLOID_T * 1000) + 1) * 1e-3, BIOLOID_CHECKS)
+    sim.advance(BIOLOID_T, sample_times=times, on_sample=sample)
+    return model, params, sim, inside, drift, checked
+
+
+def test_bioloid_double_support_cop_moves_continuously_on_a_rolling_platform(bioloid_run):
+    """No spurious edge event: the CoP moves continuously, and both soles stay flat."""
+    _, _, sim, inside, drift, _ = bioloid_run
+    assert sim.t == pytest.approx(BIOLOID_T)
+    assert not sim.events, [e.describe() for e in sim.events]  # the amplitudes keep both soles flat
+    margins = np.array([inside[t] for t in sorted(inside)])  # samples x soles x edges
+    assert np.min(margins) > 0.02  # m of the 33 mm half width
+    # each CoP moves continuously (the former solve took one from 27 mm inside to an edge within
+    # 0.45 ms): at most 2.4 mm per 1 ms in the first settling from rest (t = 2 ms), and after 20 ms
+    # its speed (measured up to 0.21 m/s) changes smoothly from 1 ms to the next
+    speed = np.diff(margins, axis=0)
+    settled = speed[20:]
+    assert np.max(np.abs(speed)) < 3e-3, np.max(np.abs(speed))
+    assert np.max(np.abs(settled)) < 5e-4 and np.max(np.abs(np.diff(settled, axis=0))) < 1e-4, (
+        np.max(np.abs(settled)), np.max(np.abs(np.diff(settled, axis=0))))
+    # every sole corner keeps its place on the platform: measured 1.4e-8 m (the redundant rows'
+    # direction is the soles' relative yaw, which no reaction corrects), against 1e-12 m for the paper humanoid
+    assert max(drift) < 1e-7
+
+
+def _independent_minimum_norm(model, params, ev, omega=20.0, zeta=1.0):
+    """The two soles' reactions (world force, world torque about the sole centre) and the
+    acceleration, solved here from Pinocchio's quantities: H and h (crba, nle), the sole frames'
+    Jacobians and drifts, the platform's kinematics of this file's law, and a minimum-norm
+    pseudo-inverse (numpy.linalg.pinv) of the Schur complement of the contact problem.
+    Returns (F per sole, a, the soles' constraint residual)."""
+    pm, data = model.pin_model, model.pin_model.createData()
+    q, v = ev.q, ev.v
+    kin = law_kinematics(params, ev.t)
+    H = pin.crba(pm, data, q)
+    H = np.triu(H) + np.triu(H, 1).T
+    h = pin.nle(pm, data, q, v)
+    pin.forwardKinematics(pm, data, q, v, np.zeros(model.nv))
+    pin.updateFramePlacements(pm, data)
+    pin.computeJointJacobians(pm, data, q)
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    rows, drifts, targets = [], [], []
+    for i, fid in enumerate(model.sole_frame_ids):
+        J = pin.getFrameJacobian(pm, data, fid, lwa)
+        gamma = pin.getFrameClassicalAcceleration(pm, data, fid, lwa).vector
+        p, R_S = data.oMf[fid].translation, data.oMf[fid].rotation
+        w_L = J[3:] @ v
+        d = p - kin.p
+        u = J[:3] @ v - kin.v - np.cross(kin.w, d)  # the sole centre's velocity relative to the deck
+        c = ev.contacts[i]
+        # held in the deck frame: d^2/dt^2 (R^T d) = -(2 zeta omega s_dot + omega^2 s), and the
+        # sole's orientation relative to the deck likewise
+        s_t, sdot_t = kin.R.T @ d - c.anchor_p, kin.R.T @ u
+        s_r, sdot_r = pin.log3(c.anchor_R.T @ kin.R.T @ R_S), R_S.T @ (w_L - kin.w)
+        lin = (kin.a + np.cross(kin.alpha, d) + 2 * np.cross(kin.w, u) + np.cross(kin.w, np.cross(kin.w, d))
+               - kin.R @ (2 * zeta * omega * sdot_t + omega ** 2 * s_t))
+        ang = kin.alpha - np.cross(w_L, kin.w) - R_S @ (2 * zeta * omega * sdot_r + omega ** 2 * s_r)
+        rows.append(J)
+        drifts.append(gamma)
+        targets.append(np.concatenate([lin, ang]))
+    Jc, gamma, target = np.vstack(rows), np.concatenate(drifts), np.concatenate(targets)
+    tau = np.concatenate([np.zeros(6), ev.tau])
+    HinvJT = np.linalg.solve(H, Jc.T)
+    a_free = np.linalg.solve(H, tau - h)
+    S = Jc @ HinvJT
+    F = np.linalg.pinv(S, rcond=1e-8, hermitian=True) @ (target - gamma - Jc @ a_free)
+    a = a_free + HinvJT @ F
+    return F.reshape(2, 6), a, Jc @ a + gamma - target, S
+
+
+def test_bioloid_double_support_reactions_are_the_minimum_norm_solution(bioloid_run):
+    """At instants of the run (before, at and after 0.5264 s, where the former solve jumped):
+    the simulator's reactions and accelerations against the independent minimum-norm solution;
+    the rows are redundant there (one singular value of the reaction system is round-off, the next
+    above 1e-4 of the largest), and the accelerations keep both soles on the moving deck."""
+    model, params, _, _, _, checked = bioloid_run
+    assert sorted(checked) == sorted(BIOLOID_CHECKS)
+    weight = model.total_mass * 9.81
+    for t, ev in sorted(checked.items()):
+        F, a, residual, S = _independent_minimum_norm(model, params, ev)
+        sv = np.linalg.svd(S, compute_uv=False)
+        assert sv[-1] < 1e-11 * sv[0] and sv[-2] > 1e-5 * sv[0], (t, sv[-2:] / sv[0])  # redundant
+        got = np.array([np.concatenate([r.force, r.torque]) for r in ev.reactions])
+        assert np.max(np.abs(got - F)) < 1e-8 * weight, (t, got - F)
+        assert np.max(np.abs(ev.a - a)) < 1e-8 * np.max(np.abs(a)), t
+        # the accelerations meet the rows' targets except along the redundant direction u, where
+        # no reaction reaches (u^T J = 0): there the residual is the target's own, the least
+        # squares' (measured up to 3.7e-5 rad/s^2 of the soles' relative yaw; 4e-11 elsewhere)
+        U = np.linalg.svd(S)[0]
+        u = U[:, -1]
+        assert np.max(np.abs(residual - u * (u @ residual))) < 1e-9, (t, residual)  # m/s^2, rad/s^2
+        assert abs(u @ residual) < 1e-4, (t, u @ residual)

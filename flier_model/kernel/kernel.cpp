@@ -107,6 +107,22 @@ struct Rows
   Eigen::Matrix<double, Eigen::Dynamic, 3> axes;  // k x 3
 };
 
+// dynamics.RANK_CUT, RANK_KEEP and rank_weight: the share of a singular direction of the reaction
+// system in the reaction, by its singular value over the largest (0 below RANK_CUT, 1 above
+// RANK_KEEP, a smoothstep in log10 between).
+const double RANK_CUT = 1e-10, RANK_KEEP = 1e-8;
+
+double rank_weight(double ratio)
+{
+  if (!(ratio > RANK_CUT))
+    return 0.0;
+  if (ratio >= RANK_KEEP)
+    return 1.0;
+  const double lo = std::log10(RANK_CUT), hi = std::log10(RANK_KEEP);
+  const double x = (std::log10(ratio) - lo) / (hi - lo);
+  return x * x * (3.0 - 2.0 * x);
+}
+
 struct Kernel
 {
   pinocchio::Model model;
@@ -418,22 +434,27 @@ int evaluate(Kernel & K, const double * in, double * out)
     if (mtot <= 6)
       F = S.partialPivLu().solve(b);
     else if (K.ldlt.compute(S).info() == Eigen::Success && K.ldlt.isPositive()
-             && K.ldlt.vectorD().minCoeff() > 1e-8 * K.ldlt.vectorD().maxCoeff())
-      F = K.ldlt.solve(b);  // well conditioned: lstsq's solution to round-off, without the eigensolver's cost
+             && K.ldlt.vectorD().minCoeff() > 1e-6 * K.ldlt.vectorD().maxCoeff())
+      // well conditioned (the pivots' spread bounds the eigenvalues' far above RANK_KEEP): the
+      // solution to round-off, without the eigensolver's cost
+      F = K.ldlt.solve(b);
     else
-    {  // np.linalg.lstsq(S, b, rcond=1e-12): the minimum-norm least squares with the singular
-      // values s <= 1e-12 s_max cut. S = J H^-1 J^T is symmetric positive semi-definite, so its
-      // singular values are its eigenvalues' magnitudes and its eigenvectors its singular
-      // vectors: the same solution from the symmetric eigensolver, several times cheaper than an SVD.
+    {  // dynamics.solve_reactions: the minimum-norm solution with each singular direction weighted
+      // by rank_weight. S = J H^-1 J^T is symmetric positive semi-definite, so its singular values
+      // are its eigenvalues' magnitudes and its eigenvectors its singular vectors: the same solution
+      // from the symmetric eigensolver, several times cheaper than an SVD.
       K.eig.compute(S);
       const VectorXd & lam = K.eig.eigenvalues();
       const MatrixXd & V = K.eig.eigenvectors();
-      const double cut = 1e-12 * lam.cwiseAbs().maxCoeff();
+      const double lam_max = lam.cwiseAbs().maxCoeff();
       const VectorXd Vb = V.transpose() * b;
       VectorXd y = VectorXd::Zero(mtot);
       for (int j = 0; j < mtot; ++j)
-        if (std::abs(lam[j]) > cut)
-          y[j] = Vb[j] / lam[j];
+      {
+        const double w = rank_weight(std::abs(lam[j]) / lam_max);
+        if (w > 0)
+          y[j] = w * Vb[j] / lam[j];
+      }
       F = V * y;
     }
     a += MinvGT * F;
