@@ -16,10 +16,11 @@ the tolerance is 64 times the round-off floor of that state, never below 1e-12: 
 difference between the reference and itself (a) with its Cholesky solves replaced by LU solves
 and its least squares by a pseudo-inverse (the same mathematics in another order) and (b) at
 q, v, tau changed in their last bit (the problem's own sensitivity to round-off). The Bioloid in
-double support is held to 1e-11 at least: its legs have no hip yaw, so both soles' yaw rows fix
-the torso's yaw (dynamics.solve_reactions), the reaction system is singular and its reactions
-are the least-squares solution with the singular directions cut, whose round-off the two SVDs
-(Jacobi, divide and conquer) leave at up to 1.5e-12 of the reaction scale in these states.
+double support is held to 1e-11 at least: its reaction system is ill-conditioned (4e-5 in these
+states), and where both soles are flat nearly singular (its legs have no hip yaw, so both soles'
+yaw rows fix the torso's yaw; dynamics.solve_reactions gives the minimum-norm solution there,
+test_bioloid_redundant_double_support), and the two solves (lstsq, Eigen's LDLT or symmetric
+eigensolver) leave round-off of up to 1.5e-12 of the reaction scale in these states.
 Every state of the humanoid, Talos and the box is held to 1e-12 itself.
 """
 from __future__ import annotations
