@@ -213,7 +213,7 @@ def solve_impact(H: np.ndarray, J: np.ndarray, target_jump: np.ndarray, G: np.nd
     """
     chol = cho_factor(H)
     MinvGT = cho_solve(chol, (J if G is None else G).T)
-    P = np.linalg.lstsq(J @ MinvGT, target_jump, rcond=None)[0]
+    P = minimum_norm_solve(J @ MinvGT, target_jump)
     return MinvGT @ P, P
 
 
@@ -234,20 +234,27 @@ def rank_weight(ratio: np.ndarray) -> np.ndarray:
     return x * x * (3.0 - 2.0 * x)
 
 
-def solve_reactions(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The multipliers of A F = b, A = J H^-1 G^T. Two soles can restrict the same freedom (the
-    Bioloid's legs have no hip yaw, so in double support on flat soles both soles' yaw rows fix
-    the torso's yaw): A is then singular, its smallest singular value round-off that drifts, and
-    the reaction is the minimum-norm solution with that direction cut (rank_weight)."""
-    if len(b) <= 6:
-        return np.linalg.solve(A, b)
-    F, _, _, s = np.linalg.lstsq(A, b, rcond=1e-12)
+def minimum_norm_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The solution of A x = b (A = J H^-1 G^T, the contact rows' Schur complement), rank-robust:
+    the least squares when every singular value is above RANK_KEEP of the largest, else the
+    minimum-norm solution with each singular direction weighted by rank_weight. Two soles can
+    restrict the same freedom (the Bioloid's legs have no hip yaw, so in double support on flat
+    soles both soles' yaw rows fix the torso's yaw): A is then singular, its smallest singular
+    value round-off that drifts."""
+    x, _, _, s = np.linalg.lstsq(A, b, rcond=1e-12)
     if s[-1] >= RANK_KEEP * s[0]:
-        return F  # full rank: the solution
+        return x  # full rank: the solution
     U, s, Vt = np.linalg.svd(A)
     w = rank_weight(s / s[0])
-    y = np.divide(w * (U.T @ b), s, out=np.zeros_like(s), where=w > 0)
-    return Vt.T @ y
+    return Vt.T @ np.divide(w * (U.T @ b), s, out=np.zeros_like(s), where=w > 0)
+
+
+def solve_reactions(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The multipliers of A F = b, A = J H^-1 G^T: one sole's rows (6 or fewer) by LU, more by
+    minimum_norm_solve (kernel.cpp does the same)."""
+    if len(b) <= 6:
+        return np.linalg.solve(A, b)
+    return minimum_norm_solve(A, b)
 
 
 def pd_torque(model: FlierModel, q: np.ndarray, v: np.ndarray, q_ref, dq_ref, tau_ff,

@@ -32,6 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .dynamics import minimum_norm_solve
+
 NORMAL = 2  # the normal row's index among a contact's sticking rows
 
 
@@ -207,7 +209,7 @@ def solve_modes(W: np.ndarray, y0: np.ndarray, blocks: list[ContactBlock], *, fo
             friction by less than this is consistent (the onset of slip with mu_s = mu_k starts
             at zero acceleration).
     """
-    F_stick = np.linalg.lstsq(W, -y0, rcond=1e-13)[0] if len(y0) else np.zeros(0)
+    F_stick = minimum_norm_solve(W, -y0) if len(y0) else np.zeros(0)  # the evaluation's reactions
     at_rest = [i for i, b in enumerate(blocks) if b.sliding is None]
     forced = frozenset(i for i in at_rest if blocks[i].must_slip)
     free = [i for i in at_rest if i not in forced]

@@ -14,11 +14,11 @@ Where the problem itself is ill-conditioned (the Bioloid's light servo links mak
 and its double support nearly singular), no two correct implementations agree to 1e-12: there
 the tolerance is 64 times the round-off floor of that state, never below 1e-12: the larger
 difference between the reference and itself (a) with its Cholesky solves replaced by LU solves
-and its least squares by a pseudo-inverse (the same mathematics in another order) and (b) at
+and its least squares by numpy's symmetric eigensolver (the same mathematics in another order) and (b) at
 q, v, tau changed in their last bit (the problem's own sensitivity to round-off). The Bioloid in
-double support is held to 1e-11 at least: its reaction system is ill-conditioned (4e-5 in these
-states), and where both soles are flat nearly singular (its legs have no hip yaw, so both soles'
-yaw rows fix the torso's yaw; dynamics.solve_reactions gives the minimum-norm solution there,
+double support is held to 1e-11 at least: its reaction system is ill-conditioned (sigma_min /
+sigma_max down to 3.6e-5 in these states; where both soles are flat it is singular, its legs having
+no hip yaw, and dynamics.solve_reactions gives the minimum-norm solution:
 test_bioloid_redundant_double_support), and the two solves (lstsq, Eigen's LDLT or symmetric
 eigensolver) leave round-off of up to 1.5e-12 of the reaction scale in these states.
 Every state of the humanoid, Talos and the box is held to 1e-12 itself.

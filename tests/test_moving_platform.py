@@ -616,3 +616,44 @@ def test_bioloid_double_support_reactions_are_the_minimum_norm_solution(bioloid_
         u = U[:, -1]
         assert np.max(np.abs(residual - u * (u @ residual))) < 1e-9, (t, residual)  # m/s^2, rad/s^2
         assert abs(u @ residual) < 1e-4, (t, u @ residual)
+
+
+def test_bioloid_redundant_impact_is_the_minimum_norm_impulse():
+    """A plastic impact of both flat soles (dynamics.solve_impact), with the right hip roll turned
+    by 2e-5 rad from the flat stance: the impact system's smallest singular value is then 1.5e-12
+    of the largest, above the cut of lstsq's default rcond (the former solve's: it gave the soles
+    opposite yaw impulses of 182 N m s, against 0.05 for the largest minimum-norm impulse) and
+    below dynamics.RANK_CUT. The impulse against the minimum-norm one built
+    from Pinocchio's frame Jacobians (world axes, about the sole centres) with numpy.linalg.pinv."""
+    from flier_model.contact import constraint_rows, new_contact
+    from flier_model.dynamics import kinematics, mass_matrix_and_bias, solve_impact
+    from flier_model.models import bioloid
+
+    model = bioloid()
+    ground = ContactObject.ground()
+    q, _ = place_on_object(model, ground, x=0.1, y=-0.05, height=0.0)
+    q[7] += 2e-5
+    v = np.random.default_rng(2).normal(size=model.nv) * 0.2
+    data = model.pin_model.createData()
+    kin = ground.motion.at(0.0)
+    feet = kinematics(model, data, q, v)
+    rows = [constraint_rows(fk, new_contact(fk, frozenset(range(4)), kin), kin, v) for fk in feet]
+    H, _ = mass_matrix_and_bias(model, data, q, v)
+    dv, P = solve_impact(H, np.vstack([r.J for r in rows]), -np.concatenate([r.s_dot for r in rows]))
+    got = np.array([np.concatenate([kin.R @ Pi[:3], r.rot_axes.T @ Pi[3:]])
+                    for r, Pi in zip(rows, P.reshape(2, 6))])
+    # independent: the sole frames' Jacobians at their centres, world axes
+    pm = model.pin_model
+    pin.computeJointJacobians(pm, data, q)
+    pin.updateFramePlacements(pm, data)
+    Jw = np.vstack([pin.getFrameJacobian(pm, data, f, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+                    for f in model.sole_frame_ids])
+    Hp = pin.crba(pm, data, q)
+    Hp = np.triu(Hp) + np.triu(Hp, 1).T
+    S = Jw @ np.linalg.solve(Hp, Jw.T)
+    sv = np.linalg.svd(S, compute_uv=False)
+    assert 1e-14 < sv[-1] / sv[0] < 1e-10 and sv[-2] / sv[0] > 1e-5, sv[-2:] / sv[0]
+    want = np.linalg.pinv(S, rcond=1e-8, hermitian=True) @ -(Jw @ v)
+    scale = np.max(np.abs(want))
+    assert np.max(np.abs(got.reshape(-1) - want)) < 1e-9 * scale, (got.reshape(-1) - want) / scale
+    assert np.max(np.abs(dv - np.linalg.solve(Hp, Jw.T @ want))) < 1e-9 * np.max(np.abs(dv))
