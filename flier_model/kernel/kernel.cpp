@@ -435,8 +435,9 @@ int evaluate(Kernel & K, const double * in, double * out)
       F = S.partialPivLu().solve(b);
     else if (K.ldlt.compute(S).info() == Eigen::Success && K.ldlt.isPositive()
              && K.ldlt.vectorD().minCoeff() > 1e-6 * K.ldlt.vectorD().maxCoeff())
-      // well conditioned (the pivots' spread bounds the eigenvalues' far above RANK_KEEP): the
-      // solution to round-off, without the eigensolver's cost
+      // well conditioned: the solution to round-off, without the eigensolver's cost. The pivots'
+      // spread gate sits far above RANK_KEEP, so that a system reaching into the rank band takes the
+      // weighted path (at the Bioloid's redundant stance the pivot ratio is 4.9e-13)
       F = K.ldlt.solve(b);
     else
     {  // dynamics.solve_reactions: the minimum-norm solution with each singular direction weighted
