@@ -14,12 +14,13 @@ Where the problem itself is ill-conditioned (the Bioloid's light servo links mak
 and its double support nearly singular), no two correct implementations agree to 1e-12: there
 the tolerance is 64 times the round-off floor of that state, never below 1e-12: the larger
 difference between the reference and itself (a) with its Cholesky solves replaced by LU solves
-and its least squares by a pseudo-inverse (the same mathematics in another order) and (b) at
+and its least squares by numpy's symmetric eigensolver (the same mathematics in another order) and (b) at
 q, v, tau changed in their last bit (the problem's own sensitivity to round-off). The Bioloid in
-double support is held to 1e-11 at least: its legs have no hip yaw, so both soles' yaw rows fix
-the torso's yaw (dynamics.solve_reactions), the reaction system is singular and its reactions
-are the least-squares solution with the singular directions cut, whose round-off the two SVDs
-(Jacobi, divide and conquer) leave at up to 1.5e-12 of the reaction scale in these states.
+double support is held to 1e-11 at least: its reaction system is ill-conditioned (sigma_min /
+sigma_max down to 3.6e-5 in these states; where both soles are flat it is singular, its legs having
+no hip yaw, and dynamics.solve_reactions gives the minimum-norm solution:
+test_bioloid_redundant_double_support), and the two solves (lstsq, Eigen's LDLT or symmetric
+eigensolver) leave round-off of up to 1.5e-12 of the reaction scale in these states.
 Every state of the humanoid, Talos and the box is held to 1e-12 itself.
 """
 from __future__ import annotations
@@ -166,12 +167,22 @@ def _lu_solves():
 
     saved = dyn.cho_factor, dyn.cho_solve, dyn.solve_reactions
     dyn.cho_factor, dyn.cho_solve = (lambda H: H), (lambda H, b: np.linalg.solve(H, b))
-    # the reactions' least squares (more than 6 rows) by the pseudo-inverse, the same cut
-    dyn.solve_reactions = lambda A, b: saved[2](A, b) if len(b) <= 6 else np.linalg.pinv(A, rcond=1e-12) @ b
+    # the reactions' least squares (more than 6 rows) by the symmetric eigensolver, the same rank rule
+    dyn.solve_reactions = lambda A, b: saved[2](A, b) if len(b) <= 6 else _weighted_eigen_solve(A, b)
     try:
         yield
     finally:
         dyn.cho_factor, dyn.cho_solve, dyn.solve_reactions = saved
+
+
+def _weighted_eigen_solve(A, b):
+    """dynamics.solve_reactions's minimum-norm solution (rank_weight on each singular direction)
+    from numpy's symmetric eigensolver instead of lstsq and the SVD (A = J H^-1 J^T here)."""
+    from flier_model.dynamics import rank_weight
+
+    lam, V = np.linalg.eigh((A + A.T) / 2)
+    w = rank_weight(np.abs(lam) / np.max(np.abs(lam)))
+    return V @ np.divide(w * (V.T @ b), lam, out=np.zeros_like(lam), where=w > 0)
 
 
 def _errors(got, ref, obj):
@@ -238,6 +249,37 @@ def test_double_support(models, kernels, name, mode):
         if name == "bioloid":  # singular reaction system: see the module's docstring
             tol = {k: max(x, 1e-11) for k, x in tol.items()}
         _check(errs, tol, f"{name} {mode}")
+
+
+@pytest.mark.parametrize("twist", [0.0, 3e-4, 1e-3], ids=["singular", "band-low", "band-high"])
+def test_bioloid_redundant_double_support(models, kernels, twist):
+    """The Bioloid on both flat soles of a tilted, moving deck (place_on_object): the reaction
+    system is singular (legs without hip yaw), its smallest singular value round-off, or with the
+    right hip roll turned by `twist` (rad) 3.4e-10 or 3.8e-9 of the largest (it grows as twist^2),
+    inside the band where dynamics.rank_weight gives that direction part of its share. The kernel
+    against the reference, as every state above."""
+    from flier_model.dynamics import RANK_CUT, RANK_KEEP, mass_matrix_and_bias
+    from flier_model.objects import ContactObject, PrescribedMotion
+    from flier_model.simulator import place_on_object
+
+    model, soft = models["bioloid"]
+    rng = np.random.default_rng(5)
+    obj = ObjectKinematics(np.array([0.1, 0.2, 0.05]), rpy_to_matrix(0.1, -0.05, 0.3), rng.normal(size=3),
+                           rng.normal(size=3), rng.normal(size=3) * 3, rng.normal(size=3) * 3)
+    q, _ = place_on_object(model, ContactObject(PrescribedMotion(lambda t: obj)), x=0.1, y=-0.05, height=0.0)
+    q[7] += twist
+    v = rng.normal(size=model.nv) * 0.1
+    tau = rng.normal(size=model.n) * 0.5
+    contacts = make_contacts(model, q, v, obj, DOUBLE["full+full"], rng)
+    errs, tol, ref, _ = compare(model, soft, kernels["bioloid"], q, v, tau, obj, contacts)
+    data = model.pin_model.createData()
+    H, _ = mass_matrix_and_bias(model, data, q, v)
+    J = np.vstack([r.J for r in ref.rows])
+    sv = np.linalg.svd(J @ np.linalg.solve(H, J.T), compute_uv=False)
+    ratio = sv[-1] / sv[0]
+    assert (ratio < RANK_CUT) if twist == 0.0 else (RANK_CUT < ratio < RANK_KEEP), ratio
+    tol = {k: max(x, 1e-11) for k, x in tol.items()}  # as test_double_support's Bioloid
+    _check(errs, tol, f"bioloid twist {twist}")
 
 
 @pytest.mark.parametrize("name", ["paper_humanoid", "bioloid", "talos_reduced"])
