@@ -8,7 +8,7 @@ the gravito-inertial lean), side by side with Graham's l/h (0.25 sideways, 0.17 
 
 The deck is driven from the master (run_case's before_step sets every platform input of the
 flier and the controller at each communication point; no platform FMU): a force ratio
-r(t) = rate (t - tau (1 - exp(-t / tau))), smooth from rest, as
+r(t) = rate (t - 2 tau + (t + 2 tau) exp(-t / tau)), smooth from rest (r, r', r'' 0 at t = 0), as
 - a horizontal acceleration a = -r g along the direction (the person is pushed that way:
   `forward` is the deck accelerating aft), x(t) its integral;
 - or a tilt theta(t) = atan(r(t)) about the deck's x (`roll`, port side up: pushed to
@@ -45,9 +45,12 @@ DIRECTIONS = {"forward": ("shift", 0, 1.0), "aft": ("shift", 0, -1.0), "port": (
 
 
 def ratio(t: float, rate: float = RATE, tau: float = TAU) -> tuple[float, float, float]:
-    """The force ratio r(t) and its first two derivatives."""
+    """The force ratio r(t) = rate (t - 2 tau + (t + 2 tau) e^(-t/tau)) and its first two
+    derivatives: r, r' and r'' are 0 at t = 0 (a tilt's angular acceleration starts from 0, as
+    the acceleration of a shift does), r' tends to `rate`."""
     e = math.exp(-t / tau)
-    return rate * (t - tau * (1.0 - e)), rate * (1.0 - e), rate * e / tau
+    return (rate * (t - 2.0 * tau + (t + 2.0 * tau) * e), rate * (1.0 - e * (1.0 + t / tau)),
+            rate * t * e / (tau * tau))
 
 
 def deck_signals(direction: str, t: float, rate: float = RATE) -> dict[str, float]:
@@ -57,11 +60,12 @@ def deck_signals(direction: str, t: float, rate: float = RATE) -> dict[str, floa
     r, dr, ddr = ratio(t, rate)
     if kind == "shift":
         tau, e = TAU, math.exp(-t / TAU)
-        g = -sign * GRAVITY * rate
+        g = -sign * GRAVITY * rate   # a = g r / rate; v and x its integrals from rest
         name = "xy"[axis]
-        out[f"platform.a{name}"] = g * (t - tau * (1.0 - e))
-        out[f"platform.v{name}"] = g * (t * t / 2 - tau * t + tau * tau * (1.0 - e))
-        out[f"platform.{name}"] = g * (t ** 3 / 6 - tau * t * t / 2 + tau * tau * t - tau ** 3 * (1.0 - e))
+        out[f"platform.a{name}"] = g * (t - 2.0 * tau + (t + 2.0 * tau) * e)
+        out[f"platform.v{name}"] = g * (t * t / 2 - 2.0 * tau * t + 3.0 * tau ** 2 - tau * (t + 3.0 * tau) * e)
+        out[f"platform.{name}"] = g * (t ** 3 / 6 - tau * t * t + 3.0 * tau ** 2 * t + tau ** 2 * (t + 4.0 * tau) * e
+                                       - 4.0 * tau ** 3)
         return out
     theta = math.atan(r)
     dtheta = dr / (1.0 + r * r)

@@ -90,10 +90,14 @@ BODY = (
 # [choice] Leaning into the gravito-inertial vertical (off at giv.gain 0, the default: then the
 # law is the one above to the bit): the lean target moves by h G_xy / -G_z (heading axes), the
 # mass centre over the CoP it stood over, along g - a of the deck point under it; the lean
-# references follow that angle, bounded by giv.max.
+# references follow that angle, bounded by giv.max, through a first-order low-pass of time
+# constant giv.tau [choice, 0.5 s]: the body leans into the sustained gravito-inertial vertical,
+# not into each jolt (a step of the deck's angular acceleration moves G at the mass centre at
+# once, and a lean reference that steps with it kicks the soles off their edges).
 GIV = (
     ("giv.gain", "", "fraction of the gravito-inertial lean the target and references follow (0: off)", 0.0, 0.0, 1.0),
     ("giv.max", "rad", "bound of the gravito-inertial lean", 0.35, 0.0, 1.0),
+    ("giv.tau", "s", "time constant of the low-pass the gravito-inertial lean follows (0: at once)", 0.5, 0.0, 10.0),
 )
 
 
@@ -178,6 +182,7 @@ class PostureController(PortValues):
         self._weight = hip_strategy.GRAVITY * pin.computeTotalMass(self.model.pin_model)   # N, m g
         self._trunk_target = np.zeros(2)
         self._target = np.zeros(2)    # m: the mass centre's offset over the support to hold (heading axes)
+        self._giv = None   # rad: the filtered gravito-inertial lean (forward, left); None until the first law
         self._turn = np.zeros(len(LEGS))   # rad: each sole's x axis from the heading (toe-out), nominal posture
         self._lean_joints = [None] * len(LEGS)   # per leg: joint increments per rad of sagittal lean, or None
 
@@ -198,6 +203,7 @@ class PostureController(PortValues):
         self._lean_joints = self._nominal_lean_joints()
         self._target = np.zeros(2)                  # measure() reads the lean against it
         self._target = self.measure()["offset"]     # the stance to hold: where it stands now
+        self._giv = None                            # the filtered lean starts where the first reading is
         self.t = t0
         self.integral = np.zeros(2)
         self.hip.reset()
@@ -216,7 +222,8 @@ class PostureController(PortValues):
     def get_state(self):
         return {"values": dict(self.values), "problems": dict(self.problems), "t": self.t,
                 "integral": self.integral.copy(), "trunk": self._trunk_target.copy(), "target": self._target.copy(),
-                "turn": self._turn.copy(), "lean_joints": [None if c is None else c.copy() for c in self._lean_joints],
+                "turn": self._turn.copy(), "giv": None if self._giv is None else self._giv.copy(),
+                "lean_joints": [None if c is None else tuple(x.copy() for x in c) for c in self._lean_joints],
                 "hip": self.hip.get_state()}
 
     def set_state(self, state):
@@ -224,7 +231,8 @@ class PostureController(PortValues):
         self.integral, self._trunk_target = np.array(state["integral"]), np.array(state["trunk"])
         self._target = np.array(state["target"])
         self._turn = np.array(state["turn"])
-        self._lean_joints = [None if c is None else np.array(c) for c in state["lean_joints"]]
+        self._giv = None if state["giv"] is None else np.array(state["giv"])
+        self._lean_joints = [None if c is None else tuple(np.array(x) for x in c) for c in state["lean_joints"]]
         self.hip.set_state(state["hip"])
 
     def _write(self, out: dict) -> None:
@@ -311,7 +319,12 @@ class PostureController(PortValues):
         rate_x, rate_y = m["lean_rate"]
         giv_lean = np.zeros(2)   # rad: the lean into the gravito-inertial vertical (forward, left)
         if v["giv.gain"] > 0.0:   # off: not one operation added
-            giv_lean = np.clip(v["giv.gain"] * m["giv_shift"] / m["height"], -v["giv.max"], v["giv.max"])
+            target = np.clip(v["giv.gain"] * m["giv_shift"] / m["height"], -v["giv.max"], v["giv.max"])
+            if self._giv is None or v["giv.tau"] == 0.0:
+                self._giv = target
+            else:   # implicit Euler of tau dx/dt = target - x: stable for any step
+                self._giv = self._giv + (h / (v["giv.tau"] + h)) * (target - self._giv)
+            giv_lean = self._giv
             lean_x, lean_y = m["lean"] - giv_lean
         # integral: the lean references (sagittal: + ankle pitch leans the body back; frontal:
         # + psi leans the legs to the left), each bounded by lean.max
@@ -347,15 +360,16 @@ class PostureController(PortValues):
             if lean_joints is None:   # feet together: the ankle pitch joints are the heading's y
                 put(q_ref, a_r, a_p, roll_ref, pitch_ref)
                 put(dq_ref, a_r, a_p, roll_rate, pitch_rate)
-            else:   # splayed legs: the sagittal lean is resolved on the whole leg
-                put(q_ref, a_r, a_p, roll_ref, 0.0)
-                put(dq_ref, a_r, a_p, roll_rate, 0.0)
-                q_ref += pitch_ref * lean_joints
-                dq_ref += pitch_rate * lean_joints
-            put(tau, a_r, a_p, 0.5 * share * mode_y, share * ankle_x)
-            put(q_ref, h_r, h_p, -roll_ref, 0.0)
-            put(dq_ref, h_r, h_p, -roll_rate, 0.0)
-            put(tau, h_r, h_p, -0.5 * share * mode_y, 0.0)
+                put(tau, a_r, a_p, 0.5 * share * mode_y, share * ankle_x)
+                put(q_ref, h_r, h_p, -roll_ref, 0.0)
+                put(dq_ref, h_r, h_p, -roll_rate, 0.0)
+                put(tau, h_r, h_p, -0.5 * share * mode_y, 0.0)
+            else:   # splayed legs: both leans resolved on the whole leg (_nominal_lean_joints)
+                sagittal, frontal = lean_joints
+                q_ref += pitch_ref * sagittal + roll_ref * frontal
+                dq_ref += pitch_rate * sagittal + roll_rate * frontal
+                put(tau, a_r, a_p, 0.0, share * ankle_x)
+                tau += share * mode_y * frontal / (frontal @ frontal)
         # the trunk (the base; the pelvis is the waist joints' child: trunk = pelvis - q_waist):
         # waist roll follows the pelvis's parallelogram tilt; a PD on the trunk's world attitude
         # (a positive waist torque turns the trunk the negative way)
@@ -379,35 +393,52 @@ class PostureController(PortValues):
         return out
 
     def _nominal_lean_joints(self) -> list:
-        """Per leg, the joint increments (n) that turn the leg rigidly about the heading's y axis
-        through its ankle by 1 rad, relative to its sole (the sense of a positive ankle pitch),
-        in the nominal posture; None where the leg's ankle pitch axis is that axis already
-        (feet together: the law's ankle pitch is the lean).
+        """Per leg, (sagittal, frontal): the joint increments (n) of 1 rad of the law's two leans in
+        the nominal posture, or None where the legs are parallel and upright (feet together: the
+        ankle pitch and the parallelogram of ankle and hip roll are the leans).
 
-        In a stance with the legs splayed (hip roll) the ankle pitch axis tilts out of the
-        horizontal, so a lean at the ankle pitch joints alone would twist each leg about the
-        vertical, the two the opposite ways, and the soles would take the twist as torsion."""
+        Sagittal: the leg turns rigidly about the heading's y axis through its ankle, relative to
+        its sole (the sense of a positive ankle pitch). In a stance with the legs splayed (hip
+        roll) the ankle pitch axis tilts out of the horizontal, so a lean at the ankle pitch joints
+        alone would twist each leg about the vertical, the two the opposite ways, and the soles
+        would take the twist as torsion.
+        Frontal: the four-bar of the splayed legs, the pelvis and the deck: each leg turns rigidly
+        about the heading's x axis through its ankle (the sense of a positive ankle roll), and the
+        pelvis rolls as the two hips it joins move (the parallelogram of parallel legs generalised)."""
         pm, data = self.model.pin_model, self._data
         q = self.model.neutral_q(self._vector("q_nominal"))
         pin.framesForwardKinematics(pm, data, q)
         first = data.oMf[self.model.sole_frame_ids[0]].rotation
         fwd = first.T @ np.sum([data.oMf[f].rotation[:, 0] for f in self.model.sole_frame_ids], axis=0)
-        y_heading = (first @ rpy_to_matrix(0.0, 0.0, math.atan2(fwd[1], fwd[0])))[:, 1]
+        heading = first @ rpy_to_matrix(0.0, 0.0, math.atan2(fwd[1], fwd[0]))
+        x_heading, y_heading = heading[:, 0], heading[:, 1]
+        ankles = [data.oMi[leg["ankle_pitch"] + 1].translation for leg in LEGS]   # Pinocchio's index: 1 is the base
+        hips = [data.oMi[leg["hip_roll"] + 1].translation for leg in LEGS]
+        axes = [data.oMi[leg["ankle_pitch"] + 1].rotation[:, 1] for leg in LEGS]
+        if all(np.linalg.norm(np.cross(axis, y_heading)) < TURN_TOLERANCE for axis in axes):
+            return [None] * len(LEGS)
+        # the hips' vertical speeds per rad of the legs' turn about x, and the pelvis's roll they give it
+        x_leg = -x_heading   # a positive ankle roll turns the sole about +x relative to the leg: the leg about -x
+        rise = [np.cross(x_leg, hip - ankle) for hip, ankle in zip(hips, ankles)]
+        pelvis_roll = (rise[1][2] - rise[0][2]) / ((hips[1] - hips[0]) @ y_heading)   # about +x, per rad
         out = []
-        for leg, joints, sole in zip(LEGS, LEG_JOINTS, self.model.sole_frame_ids):
-            ankle = leg["ankle_pitch"] + 1   # Pinocchio's joint index (1 is the free base)
-            axis = data.oMi[ankle].rotation[:, 1]
-            if np.linalg.norm(np.cross(axis, y_heading)) < TURN_TOLERANCE:
-                out.append(None)
-                continue
-            omega = math.copysign(1.0, axis @ y_heading) * y_heading
-            lever = data.oMf[sole].translation - data.oMi[ankle].translation
+        for leg, joints, sole, ankle, hip, axis in zip(LEGS, LEG_JOINTS, self.model.sole_frame_ids, ankles, hips, axes):
             J = pin.computeFrameJacobian(pm, data, q, sole, pin.LOCAL_WORLD_ALIGNED)
-            cols = [pm.joints[j + 1].idx_v for j in joints]
-            increments = np.zeros(self.model.n)
-            increments[[j - 1 for j in joints]] = np.linalg.solve(J[:, cols], np.concatenate([np.cross(omega, lever),
-                                                                                                omega]))
-            out.append(increments)
+            J = J[:, [pm.joints[j + 1].idx_v for j in joints]]
+            sole_point = data.oMf[sole].translation
+            sagittal = math.copysign(1.0, axis @ y_heading) * y_heading   # the sole's turn relative to the pelvis
+            # frontal: the pelvis relative to the sole turns by pelvis_roll about x with its hip point moving
+            # as the leg's turn carries it; the sole relative to the pelvis is the opposite motion
+            w_pelvis = pelvis_roll * x_heading
+            v_pelvis_at_sole = np.cross(x_leg, hip - ankle) + np.cross(w_pelvis, sole_point - hip)
+            columns = []
+            for twist in (np.concatenate([np.cross(sagittal, sole_point - ankle), sagittal]),
+                          np.concatenate([-v_pelvis_at_sole, -w_pelvis])):
+                increments = np.zeros(self.model.n)
+                increments[[j - 1 for j in joints]] = np.linalg.solve(J, twist)
+                columns.append(increments)
+            columns[1][WAIST_ROLL - 1] = pelvis_roll / len(LEGS)   # the trunk stays upright over the rolling pelvis
+            out.append(tuple(columns))
         return out
 
     def _nominal_sole_turns(self) -> np.ndarray:
