@@ -73,7 +73,7 @@ def controlled_case(case, template: dict, flier_path: str) -> dict:
     flier_spec["parameters"].update({"initial.q": stance, "q_ref": stance})
     defaults = {name: start for name, _, _, start in posture.GAINS}
     gains = balance.scaled_gains(model, stance, defaults, posture.REFERENCE_MGH)
-    parameters = {"q_nominal": stance, **gains, "giv.gain": 1.0, **case.posture_parameters}
+    parameters = {"q_nominal": stance, **gains, "giv.gain": 1.0, "tilt.tau": 0.5, **case.posture_parameters}
     if case.human is not None:
         parameters.update({"body.stature": case.human.stature, "body.mass": case.human.mass,
                            "body.sex": ("male", "female").index(case.human.sex)})

@@ -98,7 +98,12 @@ GIV = (
     ("giv.gain", "", "fraction of the gravito-inertial lean the target and references follow (0: off)", 0.0, 0.0, 1.0),
     ("giv.max", "rad", "bound of the gravito-inertial lean", 0.35, 0.0, 1.0),
     ("giv.tau", "s", "time constant of the low-pass the gravito-inertial lean follows (0: at once)", 0.5, 0.0, 10.0),
+    ("tilt.tau", "s", "time constant of the low-pass the references' tilt alignment follows, from the placed "
+     "posture (0: at once)", 0.0, 0.0, 10.0),
 )
+# [choice] tilt.tau > 0 (the study's 0.5 s): a person placed square to a tilted deck (a fresh
+# start on a moving ship) is not kicked towards the gravity-aligned posture by a step of every
+# reference; the alignment follows the deck's tilt through a first-order low-pass from zero.
 
 
 def _turned(c: float, s: float):
@@ -182,7 +187,8 @@ class PostureController(PortValues):
         self._weight = hip_strategy.GRAVITY * pin.computeTotalMass(self.model.pin_model)   # N, m g
         self._trunk_target = np.zeros(2)
         self._target = np.zeros(2)    # m: the mass centre's offset over the support to hold (heading axes)
-        self._giv = None   # rad: the filtered gravito-inertial lean (forward, left); None until the first law
+        self._giv = np.zeros(2)   # rad: the filtered gravito-inertial lean (forward, left)
+        self._tilt = np.zeros((2, 2))  # rad: the two stages of the filtered deck tilt (roll, pitch; tilt.tau > 0)
         self._turn = np.zeros(len(LEGS))   # rad: each sole's x axis from the heading (toe-out), nominal posture
         self._lean_joints = [None] * len(LEGS)   # per leg: joint increments per rad of sagittal lean, or None
 
@@ -203,7 +209,8 @@ class PostureController(PortValues):
         self._lean_joints = self._nominal_lean_joints()
         self._target = np.zeros(2)                  # measure() reads the lean against it
         self._target = self.measure()["offset"]     # the stance to hold: where it stands now
-        self._giv = None                            # the filtered lean starts where the first reading is
+        self._giv = np.zeros(2)   # the lean starts upright, as the person is placed, and leans in over giv.tau
+        self._tilt = np.zeros((2, 2))  # the alignment to a tilted deck likewise, over tilt.tau
         self.t = t0
         self.integral = np.zeros(2)
         self.hip.reset()
@@ -222,7 +229,7 @@ class PostureController(PortValues):
     def get_state(self):
         return {"values": dict(self.values), "problems": dict(self.problems), "t": self.t,
                 "integral": self.integral.copy(), "trunk": self._trunk_target.copy(), "target": self._target.copy(),
-                "turn": self._turn.copy(), "giv": None if self._giv is None else self._giv.copy(),
+                "turn": self._turn.copy(), "giv": self._giv.copy(), "tilt": self._tilt.copy(),
                 "lean_joints": [None if c is None else tuple(x.copy() for x in c) for c in self._lean_joints],
                 "hip": self.hip.get_state()}
 
@@ -231,7 +238,8 @@ class PostureController(PortValues):
         self.integral, self._trunk_target = np.array(state["integral"]), np.array(state["trunk"])
         self._target = np.array(state["target"])
         self._turn = np.array(state["turn"])
-        self._giv = None if state["giv"] is None else np.array(state["giv"])
+        self._giv = np.array(state["giv"])
+        self._tilt = np.array(state["tilt"])
         self._lean_joints = [None if c is None else tuple(np.array(x) for x in c) for c in state["lean_joints"]]
         self.hip.set_state(state["hip"])
 
@@ -320,7 +328,7 @@ class PostureController(PortValues):
         giv_lean = np.zeros(2)   # rad: the lean into the gravito-inertial vertical (forward, left)
         if v["giv.gain"] > 0.0:   # off: not one operation added
             target = np.clip(v["giv.gain"] * m["giv_shift"] / m["height"], -v["giv.max"], v["giv.max"])
-            if self._giv is None or v["giv.tau"] == 0.0:
+            if v["giv.tau"] == 0.0:
                 self._giv = target
             else:   # implicit Euler of tau dx/dt = target - x: stable for any step
                 self._giv = self._giv + (h / (v["giv.tau"] + h)) * (target - self._giv)
@@ -332,10 +340,19 @@ class PostureController(PortValues):
         rate_int = np.array([ki * lean_x, -ki * lean_y])
         self.integral = np.clip(self.integral + h * rate_int, -bound, bound)
         rate_int = np.where(np.abs(self.integral) < bound, rate_int, 0.0)
-        pitch_ref = g * m["tilt_pitch"] + self.integral[0] - giv_lean[0]
-        roll_ref = g * m["tilt_roll"] + self.integral[1] + giv_lean[1]
-        pitch_rate = g * m["tilt_rate"][1] + rate_int[0]
-        roll_rate = g * m["tilt_rate"][0] + rate_int[1]
+        tilt = np.array([m["tilt_roll"], m["tilt_pitch"]])
+        tilt_rate = m["tilt_rate"]   # about the heading's x (roll) and y (pitch)
+        if v["tilt.tau"] > 0.0:   # off: the measured tilt, not one operation added
+            # two first-order stages of tilt.tau / 2 (implicit Euler): the filtered tilt and its rate
+            # both start from 0, so the references' rates do not step at a fresh start either
+            half = 0.5 * v["tilt.tau"]
+            self._tilt[0] += (h / (half + h)) * (tilt - self._tilt[0])
+            self._tilt[1] += (h / (half + h)) * (self._tilt[0] - self._tilt[1])
+            tilt, tilt_rate = self._tilt[1], (self._tilt[0] - self._tilt[1]) / half
+        pitch_ref = g * tilt[1] + self.integral[0] - giv_lean[0]
+        roll_ref = g * tilt[0] + self.integral[1] + giv_lean[1]
+        pitch_rate = g * tilt_rate[1] + rate_int[0]
+        roll_rate = g * tilt_rate[0] + rate_int[1]
         # lean PD: sagittal ankle torque (positive ankle pitch torque pushes the body back);
         # frontal parallelogram-mode torque
         ankle_x = kp * lean_x + kd * rate_x
@@ -373,8 +390,8 @@ class PostureController(PortValues):
         # the trunk (the base; the pelvis is the waist joints' child: trunk = pelvis - q_waist):
         # waist roll follows the pelvis's parallelogram tilt; a PD on the trunk's world attitude
         # (a positive waist torque turns the trunk the negative way)
-        q_ref[WAIST_ROLL - 1] += g * m["tilt_roll"]
-        dq_ref[WAIST_ROLL - 1] += g * m["tilt_rate"][0]
+        q_ref[WAIST_ROLL - 1] += g * tilt[0]
+        dq_ref[WAIST_ROLL - 1] += g * tilt_rate[0]
         err = m["trunk"] - self._trunk_target
         tau[WAIST_ROLL - 1] += v["trunk.kp"] * err[0] + v["trunk.kd"] * m["trunk_rate"][0]
         tau[WAIST_PITCH - 1] += v["trunk.kp"] * err[1] + v["trunk.kd"] * m["trunk_rate"][1]

@@ -200,8 +200,11 @@ def test_the_controlled_man_leans_into_a_slow_forward_push_on_full_mirror_image_
                 if name in inst.variables and inst.variables[name].causality == "input":
                     inst.set(name, value)
 
+    def lost(t, out):   # a sole off FULL or slipping ends the run (what follows is slow and says nothing)
+        return any(out[f"flier.{s}_foot.contact"] != 1 or out[f"flier.{s}_foot.slip"] != 0 for s in ("right", "left"))
+
     stop = tipping._time_of(0.12, tipping.RATE)
-    result = run_case(case, stop_time=stop, before_step=drive)
+    result = run_case(case, stop_time=stop, before_step=drive, stop_when=lost)
     col = {n: i for i, n in enumerate(result.columns)}
     weight = 80.0 * G
     for row in result.rows:
@@ -221,3 +224,32 @@ def test_the_controlled_man_leans_into_a_slow_forward_push_on_full_mirror_image_
     assert tipping.ratio(last[0])[0] == pytest.approx(0.12, abs=1e-3)
     fx, fy, fz, tz = (last[col[f"flier.right_foot.{c}"]] for c in ("fx", "fy", "fz", "tz"))
     assert math.hypot(fx, fy, tz / rho) / fz < Friction.static
+
+
+@pytest.mark.slow
+def test_a_fresh_start_on_a_tilted_moving_deck_is_not_kicked_by_the_controller(fmus):
+    """The controlled man started at t = 0 of mii_human_sea_state_5.toml's sea (the deck there
+    rolled 0.05 rad, rolling at 0.04 rad/s), through the master and fmpy: Posture.fmu's first
+    references are the posture he was placed in (q_ref = q, to 1e-12 rad) and its first
+    reference rates 0 (to 1e-12 rad/s), so his soles stay FULL with no impact over the first two
+    steps (before tilt.tau, 6 impacts at the first instant lifted the left sole within 9 ms).
+    Later the placed body's sag into its PD joints tips a sole at 0.060 s (docs/operability-people.md,
+    "a start transient"), which this test does not cover."""
+    from co_sim.humans import human_fmu
+    from co_sim.mii import load_mii_case
+    from co_sim.standing import controlled_case
+    case = load_mii_case(HUMANOID_TEMPLATE.parent / "mii_human_sea_state_5.toml")
+    template = tomllib.loads(HUMANOID_TEMPLATE.read_text())
+    template["_file"] = str(HUMANOID_TEMPLATE)
+    template["fmu"][0]["parameters"].update(case.ship_parameters)
+    template["step"] = case.step
+    result = run_case(controlled_case(case, template, str(human_fmu(case.human))), stop_time=0.02)
+    col = {n: i for i, n in enumerate(result.columns)}
+    first = result.rows[0]
+    assert abs(first[col["ship.platform.roll"]]) > 0.03   # the deck is tilted: the case tests something
+    for i in range(1, 19):
+        assert first[col[f"posture.q_ref[{i}]"]] == pytest.approx(first[col[f"flier.q[{i}]"]], abs=1e-12), i
+        assert first[col[f"posture.dq_ref[{i}]"]] == pytest.approx(0.0, abs=1e-12), i
+    for row in result.rows:
+        assert row[col["flier.impacts"]] == 0, row[0]
+        assert row[col["flier.right_foot.contact"]] == 1 and row[col["flier.left_foot.contact"]] == 1, row[0]
