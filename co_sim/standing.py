@@ -70,7 +70,9 @@ def controlled_case(case, template: dict, flier_path: str) -> dict:
     stance = list(balance.stance_posture(model, STAND_POSTURE, width=case.stance.width, toe_out=case.stance.toe_out))
     ship_spec, flier_spec = template["fmu"]
     flier_spec["path"] = flier_path
-    flier_spec["parameters"].update({"initial.q": stance, "q_ref": stance})
+    # facing the deck's x axis: initial.yaw is the first sole's heading, turned out by the stance
+    flier_spec["parameters"].update({"initial.q": stance, "q_ref": stance,
+                                     "initial.yaw": -balance.soles_heading(model, stance)})
     defaults = {name: start for name, _, _, start in posture.GAINS}
     gains = balance.scaled_gains(model, stance, defaults, posture.REFERENCE_MGH)
     parameters = {"q_nominal": stance, **gains, "giv.gain": 1.0, "tilt.tau": 0.5, **case.posture_parameters}

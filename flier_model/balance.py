@@ -176,6 +176,18 @@ def stance_posture(model, base, *, width: float = STANCE_WIDTH, toe_out: float =
     return tuple(float(v) for v in posture(*x))
 
 
+def soles_heading(model, joints) -> float:
+    """rad: the soles' heading (the mean of their x axes) from the first sole's x axis, about its
+    normal, in the posture `joints` (0 for parallel soles). A flier placed with its first sole at
+    heading yaw - soles_heading faces yaw: the stance's turned-out feet are symmetric about it."""
+    pm = model.pin_model
+    data = pm.createData()
+    pin.framesForwardKinematics(pm, data, model.neutral_q(joints))
+    first = data.oMf[model.sole_frame_ids[0]].rotation
+    mean = first.T @ np.sum([data.oMf[f].rotation[:, 0] for f in model.sole_frame_ids], axis=0)
+    return math.atan2(mean[1], mean[0])
+
+
 def mass_centre_height(model, joints) -> float:
     """m: the mass centre's height above the first sole's plane in the posture `joints`."""
     corners, com = _sole_geometry(model, joints)

@@ -83,8 +83,7 @@ class CoSimFlier(PortValues):
                  min=0.0, max=MAX_INITIAL_HEIGHT),
             Port("initial.x", "real", "parameter", "m", "torso position in the platform frame at t0"),
             Port("initial.y", "real", "parameter", "m", "torso position in the platform frame at t0"),
-            Port("initial.yaw", "real", "parameter", "rad",
-                 "heading of the soles (the mean of their x axes) in the platform frame at t0"),
+            Port("initial.yaw", "real", "parameter", "rad", "heading of the first sole in the platform frame at t0"),
         ]
         ports += [Port(f"initial.q[{i}]", "real", "parameter", "rad", f"angle of joint {i} at t0", float(q0[i - 1]))
                   for i in j]

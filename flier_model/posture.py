@@ -32,9 +32,10 @@ README "Posture.fmu: a posture controller"]:
   and the mass centre moves towards it; the ankles give up part of their lean-PD torque to it,
   as far as the CoP stays beyond the capture point.
 
-In a stance with the feet turned out (flier_model/balance.py), each leg's hip and ankle roll and
-pitch joints are turned with its sole (hip yaw): the law's rotations and torques about the
-heading's axes are resolved on them, so that a sagittal lean does not roll the soles.
+In the stance at sea (flier_model/balance.py: the legs splayed, the feet turned out) both leans
+are resolved on each leg's six joints (`_nominal_lean_joints`: a rigid turn about the ankle
+sagittally, the four-bar of legs and pelvis frontally) and the sagittal ankle torque on the
+turned ankle's pitch and roll joints, so that a lean neither twists nor rolls the soles.
 
 With every gain 0 the outputs are the nominal references (`q_nominal`, 0, 0) exactly, so the
 coupled run is the flier's own PD posture hold. Frames: world z up; the heading is the mean
@@ -103,7 +104,8 @@ GIV = (
 )
 # [choice] tilt.tau > 0 (the study's 0.5 s): a person placed square to a tilted deck (a fresh
 # start on a moving ship) is not kicked towards the gravity-aligned posture by a step of every
-# reference; the alignment follows the deck's tilt through a first-order low-pass from zero.
+# reference or reference rate; the alignment follows the deck's tilt through two first-order
+# stages of tilt.tau / 2 from zero.
 
 
 def _turned(c: float, s: float):
@@ -190,7 +192,7 @@ class PostureController(PortValues):
         self._giv = np.zeros(2)   # rad: the filtered gravito-inertial lean (forward, left)
         self._tilt = np.zeros((2, 2))  # rad: the two stages of the filtered deck tilt (roll, pitch; tilt.tau > 0)
         self._turn = np.zeros(len(LEGS))   # rad: each sole's x axis from the heading (toe-out), nominal posture
-        self._lean_joints = [None] * len(LEGS)   # per leg: joint increments per rad of sagittal lean, or None
+        self._lean_joints = [None] * len(LEGS)   # per leg: (sagittal, frontal) joint increments per rad, or None
 
     @property
     def initialized(self) -> bool:
@@ -423,11 +425,8 @@ class PostureController(PortValues):
         about the heading's x axis through its ankle (the sense of a positive ankle roll), and the
         pelvis rolls as the two hips it joins move (the parallelogram of parallel legs generalised)."""
         pm, data = self.model.pin_model, self._data
-        q = self.model.neutral_q(self._vector("q_nominal"))
-        pin.framesForwardKinematics(pm, data, q)
-        first = data.oMf[self.model.sole_frame_ids[0]].rotation
-        fwd = first.T @ np.sum([data.oMf[f].rotation[:, 0] for f in self.model.sole_frame_ids], axis=0)
-        heading = first @ rpy_to_matrix(0.0, 0.0, math.atan2(fwd[1], fwd[0]))
+        q, first, turn = self._nominal_heading()
+        heading = first @ rpy_to_matrix(0.0, 0.0, turn)
         x_heading, y_heading = heading[:, 0], heading[:, 1]
         ankles = [data.oMi[leg["ankle_pitch"] + 1].translation for leg in LEGS]   # Pinocchio's index: 1 is the base
         hips = [data.oMi[leg["hip_roll"] + 1].translation for leg in LEGS]
@@ -461,14 +460,20 @@ class PostureController(PortValues):
     def _nominal_sole_turns(self) -> np.ndarray:
         """Each leg's sole x axis from the soles' heading (their mean x axis), about the first
         sole's normal, in the nominal posture (rad; 0 for parallel soles)."""
-        pm, data = self.model.pin_model, self._data
-        pin.framesForwardKinematics(pm, data, self.model.neutral_q(self._vector("q_nominal")))
-        first = data.oMf[self.model.sole_frame_ids[0]].rotation
-        axes = [first.T @ data.oMf[f].rotation[:, 0] for f in self.model.sole_frame_ids]
-        mean = np.sum(axes, axis=0)
-        heading = math.atan2(mean[1], mean[0])
+        _, first, heading = self._nominal_heading()
+        axes = [first.T @ self._data.oMf[f].rotation[:, 0] for f in self.model.sole_frame_ids]
         turns = [math.atan2(a[1], a[0]) - heading for a in axes]
         return np.array([t if abs(t) > TURN_TOLERANCE else 0.0 for t in turns])
+
+    def _nominal_heading(self):
+        """(q, R, turn) of the nominal posture after its forward kinematics in self._data: R the
+        first sole's rotation, turn the soles' heading (their mean x axis) from its x axis, about
+        its normal (place_on_object's heading of a person: measure()'s in the nominal posture)."""
+        q = self.model.neutral_q(self._vector("q_nominal"))
+        pin.framesForwardKinematics(self.model.pin_model, self._data, q)
+        first = self._data.oMf[self.model.sole_frame_ids[0]].rotation
+        mean = first.T @ np.sum([self._data.oMf[f].rotation[:, 0] for f in self.model.sole_frame_ids], axis=0)
+        return q, first, math.atan2(mean[1], mean[0])
 
     def _nominal_trunk_attitude(self) -> np.ndarray:
         """Roll and pitch of the torso relative to the first sole in the nominal posture (the

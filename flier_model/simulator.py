@@ -30,7 +30,6 @@ contact_modes.py's interface.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -458,11 +457,9 @@ def place_on_object(model: FlierModel, obj: ContactObject, *, joints=None, dq=No
                     orientation: Sequence[float] | None = None, t: float = 0.0):
     """Initial (q, v) of a flier placed relative to the object frame at time t.
 
-    The sole `level_sole` is parallel to the object's surface with its own heading `yaw` (rad,
-    about z_O); by default the first sole is levelled and the soles' heading (the mean of their
-    x axes in its plane: the first sole's own where the soles are parallel; the body's forward
-    direction in a stance with the feet turned out) is `yaw`; unless `orientation` gives the basic
-    body's roll, pitch, yaw in O (rad, Z-Y-X). The basic body's origin is at (x, y) in O; the lowest sole corner is
+    The sole `level_sole` (default: the first) is parallel to the object's surface with heading
+    `yaw` (rad, about z_O), unless `orientation` gives the basic body's roll, pitch, yaw in O
+    (rad, Z-Y-X); the basic body's origin is at (x, y) in O; the lowest sole corner is
     `height` (m) above the surface. The flier moves with the object (its velocity is the
     object's velocity field) plus the joint rates `dq`.
     """
@@ -479,10 +476,6 @@ def place_on_object(model: FlierModel, obj: ContactObject, *, joints=None, dq=No
     pin.framesForwardKinematics(pm, data, q)
     i_level = model.sole_index[level_sole] if level_sole else 0
     R_BS = data.oMf[model.sole_frame_ids[i_level]].rotation
-    forward = R_BS.T @ np.sum([data.oMf[f].rotation[:, 0] for f in model.sole_frame_ids], axis=0)
-    turn = math.atan2(forward[1], forward[0])
-    if level_sole is None and abs(turn) > 1e-12:   # turned-out feet; parallel soles keep the first sole's frame
-        R_BS = R_BS @ rpy_to_matrix(0.0, 0.0, turn)
     R_OB = rpy_to_matrix(0.0, 0.0, yaw) @ R_BS.T if orientation is None else rpy_to_matrix(*orientation)
     corners_B = np.array([data.oMf[f].translation for ids in model.corner_frame_ids for f in ids])
     z_lowest = (corners_B @ R_OB.T)[:, 2].min()

@@ -156,30 +156,34 @@ def test_the_statue_tips_on_a_slow_ramp_where_its_mass_centre_is_over_the_sole_e
     assert 0.03 < result.sole_ratio < 0.2
 
 
-def test_a_person_in_the_stance_at_sea_faces_along_the_heading_it_is_placed_at():
-    """place_on_object's yaw is the heading of the soles (the mean of their x axes), so a person
-    whose feet are turned out faces along it, not 7 deg off (the first sole's own heading), and
-    a parallel-soled posture keeps the first sole's frame. Oracle: the soles' frames and the
-    torso's x axis read from Pinocchio's forward kinematics, the heading by atan2 here."""
+def test_a_person_in_the_stance_at_sea_faces_along_the_decks_x_axis():
+    """The controlled person's Human.fmu is placed with initial.yaw = -soles_heading (the first
+    sole's heading turned out by the stance), so the soles' mean heading and the torso face the
+    deck's x axis, not 7 deg off; placed there on a deck turned by 0.4 rad they face 0.4 rad.
+    Oracle: the soles' frames and the torso's x axis from Pinocchio's forward kinematics, the
+    headings by atan2 here."""
     import pinocchio as pin
 
-    from flier_model.objects import ContactObject
+    from flier_model.objects import ContactObject, StillObject
     from flier_model.simulator import place_on_object
     case = mii_case({"minutes": 1.0, "sea_state": 3, "heading_deg": 0.0, "person": MAN})
     model = flier_model_of(case)
-    ground = ContactObject.ground()
-    for joints in (balance.stance_posture(model, STAND_POSTURE), STAND_POSTURE):
-        for yaw in (0.0, 0.4):
-            q, _ = place_on_object(model, ground, joints=joints, yaw=yaw)
-            data = model.pin_model.createData()
-            pin.framesForwardKinematics(model.pin_model, data, q)
-            axes = [data.oMf[f].rotation[:, 0] for f in model.sole_frame_ids]
-            mean = np.sum(axes, axis=0)
-            assert math.atan2(mean[1], mean[0]) == pytest.approx(yaw, abs=1e-12)
-            torso_x = data.oMi[1].rotation[:, 0]
-            assert math.atan2(torso_x[1], torso_x[0]) == pytest.approx(yaw, abs=1e-12)   # mirror-symmetric body
-            for sole in model.sole_frame_ids:   # level soles
-                assert data.oMf[sole].rotation[2, 2] == pytest.approx(1.0, abs=1e-12)
+    template = tomllib.loads(HUMANOID_TEMPLATE.read_text())
+    template["_file"] = str(HUMANOID_TEMPLATE)
+    flier = controlled_case(case, template, "Human.fmu")["fmu"][1]["parameters"]
+    joints, first_yaw = np.array(flier["initial.q"]), flier["initial.yaw"]
+    assert first_yaw == pytest.approx(-math.radians(7.0), abs=0.02)   # the right sole turned out
+    for deck_yaw in (0.0, 0.4):
+        ground = ContactObject(StillObject(rpy=(0.0, 0.0, deck_yaw)))
+        q, _ = place_on_object(model, ground, joints=joints, yaw=first_yaw)
+        data = model.pin_model.createData()
+        pin.framesForwardKinematics(model.pin_model, data, q)
+        mean = np.sum([data.oMf[f].rotation[:, 0] for f in model.sole_frame_ids], axis=0)
+        assert math.atan2(mean[1], mean[0]) == pytest.approx(deck_yaw, abs=1e-12)
+        torso_x = data.oMi[1].rotation[:, 0]
+        assert math.atan2(torso_x[1], torso_x[0]) == pytest.approx(deck_yaw, abs=1e-12)   # a mirror-symmetric body
+        for sole in model.sole_frame_ids:   # level soles
+            assert data.oMf[sole].rotation[2, 2] == pytest.approx(1.0, abs=1e-12)
 
 
 @pytest.mark.slow
