@@ -467,13 +467,12 @@ class PostureController(PortValues):
 
     def _nominal_heading(self):
         """(q, R, turn) of the nominal posture after its forward kinematics in self._data: R the
-        first sole's rotation, turn the soles' heading (their mean x axis) from its x axis, about
-        its normal (place_on_object's heading of a person: measure()'s in the nominal posture)."""
-        q = self.model.neutral_q(self._vector("q_nominal"))
+        first sole's rotation, turn balance.soles_heading (measure()'s heading in that posture)."""
+        joints = self._vector("q_nominal")
+        q = self.model.neutral_q(joints)
         pin.framesForwardKinematics(self.model.pin_model, self._data, q)
         first = self._data.oMf[self.model.sole_frame_ids[0]].rotation
-        mean = first.T @ np.sum([self._data.oMf[f].rotation[:, 0] for f in self.model.sole_frame_ids], axis=0)
-        return q, first, math.atan2(mean[1], mean[0])
+        return q, first, balance.soles_heading(self.model, joints)
 
     def _nominal_trunk_attitude(self) -> np.ndarray:
         """Roll and pitch of the torso relative to the first sole in the nominal posture (the
