@@ -186,7 +186,7 @@ def cases(person: dict, *, step: float = 0.01) -> dict[str, tuple[dict, object]]
             from flier_model.models.paper_humanoid import STAND_POSTURE
             from flier_model.posture import GAINS
             stand = list(STAND_POSTURE)
-            master_case["fmu"][1]["parameters"].update({"initial.q": stand, "q_ref": stand})
+            master_case["fmu"][1]["parameters"].update({"initial.q": stand, "q_ref": stand, "initial.yaw": 0.0})
             body = {k: v for k, v in master_case["fmu"][2]["parameters"].items() if k.startswith("body.")}
             master_case["fmu"][2]["parameters"] = {"q_nominal": stand, **{name: 0.0 for name, *_ in GAINS}, **body}
         master_case["fmu"] = master_case["fmu"][1:]   # no ShipDeck: the deck is driven by before_step
