@@ -390,20 +390,13 @@ def test_fmu_friction_model_decides_whether_a_box_slides_on_an_accelerating_deck
     """A box URDF FMU resting on a deck accelerating at 2 m/s^2 with mu_s = 0.1 (the cone holds
     only up to 0.98 m/s^2): with friction.model = 1 its sole slips, relative to the deck at
     (a - mu_k g) t; with 0 (no slip) it is carried along and never slips."""
-    import subprocess
-    import sys
 
     from test_fmu import Slave
-    from test_restitution import BOX_URDF
-    urdf = tmp_path / "box.urdf"
-    urdf.write_text(BOX_URDF)
-    proc = subprocess.run([sys.executable, "-m", "co_sim.cli", "build", "--urdf", str(urdf), "--dest",
-                           str(tmp_path), "--sole", "bottom:box:0.3:0.2:0,0,-0.2", "--height", "0"],
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
+    from test_restitution import build_box_fmu
+    box = build_box_fmu(tmp_path, 0.0)
     a, mu_s, mu_k, h = 2.0, 0.1, 0.08, 0.01
     coefficients = {"friction.static": mu_s, "friction.kinetic": mu_k} if model else {}  # refused with model 0
-    s = Slave(tmp_path / "Box.fmu").setup(**{"friction.model": model, **coefficients, "platform.ax": a}).start()
+    s = Slave(box).setup(**{"friction.model": model, **coefficients, "platform.ax": a}).start()
     for k in range(20):  # the deck's motion x = a t^2 / 2, as a platform FMU would give it
         t = k * h
         s.set("platform.x", a * t * t / 2)

@@ -316,17 +316,23 @@ BOX_URDF = """<?xml version="1.0"?>
 """
 
 
+
+def build_box_fmu(folder, height: float):
+    """Box.fmu of BOX_URDF built by `flier build --urdf` into `folder`, its bottom face the sole,
+    its default initial.height `height` m; the path."""
+    urdf = folder / "box.urdf"
+    urdf.write_text(BOX_URDF)
+    proc = subprocess.run([sys.executable, "-m", "co_sim.cli", "build", "--urdf", str(urdf), "--dest",
+                           str(folder), "--sole", "bottom:box:0.3:0.2:0,0,-0.2", "--height", str(height)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    return folder / "Box.fmu"
+
 def test_box_fmu_bounces_to_e2_times_the_drop_height(tmp_path):
     """A rigid block through an FMU: `flier build --urdf` of a single 0.3 x 0.2 x 0.4 m, 5 kg box
     with its bottom face as the sole, dropped from 0.1 m with restitution 0.5."""
-    urdf = tmp_path / "box.urdf"
-    urdf.write_text(BOX_URDF)
-    proc = subprocess.run([sys.executable, "-m", "co_sim.cli", "build", "--urdf", str(urdf), "--dest",
-                           str(tmp_path), "--sole", "bottom:box:0.3:0.2:0,0,-0.2", "--height", str(DROP)],
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
     e = 0.5
-    s = Slave(tmp_path / "Box.fmu").init(restitution=e)
+    s = Slave(build_box_fmu(tmp_path, DROP)).init(restitution=e)
     v0, t1 = math.sqrt(2 * G * DROP), math.sqrt(2 * DROP / G)
     s.step(t1 + 0.01)
     assert s.get("impacts") == 1 and s.get("bottom.contact") == 0

@@ -24,8 +24,6 @@ contact.constraint_rows both tests fail, the box 3.7e-5 m off the oracle (librar
 Baumgarte term makes up most of the missing normal force while the sole sinks 0.6 mm into the deck).
 """
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pinocchio as pin
@@ -136,18 +134,11 @@ def test_fmu_box_sliding_on_a_turning_tilted_deck_follows_the_deck_frame_oracle(
     5 kg block of test_restitution, its mass centre 0.2 m above the sole) coupled step by step
     (10 ms) to the deck's motion; its mass centre output against the oracle's."""
     from test_fmu import Slave
-    from test_restitution import BOX_URDF
-
-    urdf = tmp_path / "box.urdf"
-    urdf.write_text(BOX_URDF)
-    proc = subprocess.run([sys.executable, "-m", "co_sim.cli", "build", "--urdf", str(urdf), "--dest",
-                           str(tmp_path), "--sole", "bottom:box:0.3:0.2:0,0,-0.2", "--height", "0"],
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
+    from test_restitution import build_box_fmu
+    box = build_box_fmu(tmp_path, 0.0)
     h, h_g = 0.01, 0.2
-    s = Slave(tmp_path / "Box.fmu").setup(**{"friction.model": 1, "friction.static": MU_S,
-                                             "friction.kinetic": MU_K, "initial.x": PLACE["x"],
-                                             "initial.y": PLACE["y"], **platform_inputs(0.0)}).start()
+    s = Slave(box).setup(**{"friction.model": 1, "friction.static": MU_S, "friction.kinetic": MU_K,
+                            "initial.x": PLACE["x"], "initial.y": PLACE["y"], **platform_inputs(0.0)}).start()
     e_z = np.array([0.0, 0.0, 1.0])
 
     def com_in_deck(t):
