@@ -231,6 +231,58 @@ def test_the_controlled_man_leans_into_a_slow_forward_push_on_full_mirror_image_
 
 
 @pytest.mark.slow
+def test_the_controlled_man_leans_into_a_slow_sideways_push_on_full_stuck_soles_without_torsion(fmus):
+    """The controlled 1.80 m man (the stance at sea: legs splayed, feet turned out) on the port ramp
+    of `flier tipping` to a force ratio of 0.15, through the master and fmpy. Oracles: Posture.fmu's
+    leg references close the chain through the deck at every sample (the two soles' relative pose
+    by Pinocchio's forward kinematics of q_ref here equals the nominal posture's to 1e-9 m and rad:
+    references linear in the lean miss it at second order, 5 mm and mrad at 0.1, and the hip yaw PD
+    joints fight the miss as opposite torsions on the soles); both soles stay FULL and stuck, each
+    sole's torsion |tz| / rho (rho its torsional radius, flier_model/friction.py) below 0.4 of its
+    normal load and its friction ratio |(fx, fy, tz / rho)| / fz below the static coefficient."""
+    import pinocchio as pin
+
+    from co_sim import tipping
+    from flier_model.contact import Character
+    from flier_model.friction import Friction, torsional_radius
+    case, model = tipping.cases(MAN)["controlled"]
+
+    def drive(t, instances):
+        for inst in instances.values():
+            for name, value in tipping.deck_signals("port", t).items():
+                if name in inst.variables and inst.variables[name].causality == "input":
+                    inst.set(name, value)
+
+    def lost(t, out):   # a sole off FULL or slipping ends the run (what follows is slow and says nothing)
+        return any(out[f"flier.{s}_foot.contact"] != 1 or out[f"flier.{s}_foot.slip"] != 0 for s in ("right", "left"))
+
+    stop = tipping._time_of(0.15, tipping.RATE)
+    result = run_case(case, stop_time=stop, before_step=drive, stop_when=lost)
+    col = {n: i for i, n in enumerate(result.columns)}
+    pm, data = model.pin_model, model.pin_model.createData()
+
+    def soles_apart(joints):   # the left sole in the right sole's frame
+        pin.framesForwardKinematics(pm, data, model.neutral_q(joints))
+        right, left = (data.oMf[f] for f in model.sole_frame_ids)
+        return right.inverse() * left
+
+    (stance,) = [f["parameters"]["q_nominal"] for f in case["fmu"] if f["name"] == "posture"]
+    nominal = soles_apart(stance)
+    sole = model.soles[0]
+    rho = torsional_radius(Character.FULL, sole.length, sole.width)
+    for row in result.rows:
+        refs = [row[col[f"posture.q_ref[{i}]"]] for i in range(1, model.n + 1)]
+        miss = pin.log6(nominal.inverse() * soles_apart(refs)).vector
+        assert np.max(np.abs(miss)) < 1e-9, (row[0], miss)
+        for s in ("right", "left"):
+            assert row[col[f"flier.{s}_foot.contact"]] == 1 and row[col[f"flier.{s}_foot.slip"]] == 0, (row[0], s)
+            fx, fy, fz, tz = (row[col[f"flier.{s}_foot.{c}"]] for c in ("fx", "fy", "fz", "tz"))
+            assert abs(tz) / rho < 0.4 * fz, (row[0], s, tz, fz)
+            assert math.hypot(fx, fy, tz / rho) < Friction.static * fz, (row[0], s)
+    assert tipping.ratio(result.rows[-1][0])[0] == pytest.approx(0.15, abs=1e-3)
+
+
+@pytest.mark.slow
 def test_a_fresh_start_on_a_tilted_moving_deck_is_not_kicked_by_the_controller(fmus):
     """The controlled man started at t = 0 of mii_human_sea_state_5.toml's sea (the deck there
     rolled 0.05 rad, rolling at 0.04 rad/s), through the master and fmpy: Posture.fmu's first
