@@ -33,9 +33,12 @@ README "Posture.fmu: a posture controller"]:
   as far as the CoP stays beyond the capture point.
 
 In the stance at sea (flier_model/balance.py: the legs splayed, the feet turned out) both leans
-are resolved on each leg's six joints (`_nominal_lean_joints`: a rigid turn about the ankle
-sagittally, the four-bar of legs and pelvis frontally) and the sagittal ankle torque on the
-turned ankle's pitch and roll joints, so that a lean neither twists nor rolls the soles.
+are resolved on each leg's six joints: the references are the exact inverse kinematics of the
+pelvis leaned over the soles (`_pelvis_pose`: a rigid turn about the ankles sagittally, the
+four-bar of legs and pelvis frontally), so the two legs' references close the chain through the
+deck at any lean; the frontal torque is the minimum-norm joint torques of the four-bar's first
+order (`_nominal_lean_joints`) and the sagittal ankle torque goes on the turned ankle's pitch and
+roll joints, so that a lean neither twists nor rolls the soles.
 
 With every gain 0 the outputs are the nominal references (`q_nominal`, 0, 0) exactly, so the
 coupled run is the flier's own PD posture hold. Frames: world z up; the heading is the mean
