@@ -52,8 +52,6 @@ import numpy as np
 import pinocchio as pin
 
 from flier_model import balance, hip_strategy
-from flier_model.contact import Character
-from flier_model.friction import torsional_radius
 from flier_model.models import paper_humanoid
 from flier_model.models.human import human_model
 from flier_model.models.paper_humanoid import STAND_POSTURE
@@ -327,7 +325,6 @@ class PostureController(PortValues):
             "trunk": np.array([math.atan2(trunk[2, 1], trunk[2, 2]), math.atan2(-trunk[2, 0], trunk[2, 2])]),
             "trunk_rate": w_trunk[:2], "to_heading": to_heading, "height": height,
             "xcom": xcom_xy, "xcom_margin": margin, "giv_shift": -giv_shift,
-            "touching_soles": touching, "sole_rotation": (used[0], frames[0].rotation.copy()),
         }
 
     def law(self, h: float) -> dict[str, float]:
@@ -400,16 +397,13 @@ class PostureController(PortValues):
                 sagittal, frontal = lean_joints
                 put(tau, a_r, a_p, 0.0, share * ankle_x)
                 tau += share * mode_y * frontal / (frontal @ frontal)
-        pelvis = None
         if self._pelvis_motion is not None:   # the legs' references: the pelvis leaned, each leg's exact inverse
-            pelvis = self._leaned_legs(pitch_ref, roll_ref, pitch_rate, roll_rate, q_ref, dq_ref)
+            self._leaned_legs(pitch_ref, roll_ref, pitch_rate, roll_rate, q_ref, dq_ref)
         # the trunk (the base; the pelvis is the waist joints' child: trunk = pelvis - q_waist):
         # waist roll follows the pelvis's parallelogram tilt; a PD on the trunk's world attitude
         # (a positive waist torque turns the trunk the negative way)
         q_ref[WAIST_ROLL - 1] += g * tilt[0]
         dq_ref[WAIST_ROLL - 1] += g * tilt_rate[0]
-        if pelvis is not None and m["touching_soles"]:   # splayed legs: the reference posture's statics fed forward
-            tau += self._static_torques(q_ref, pelvis, m, giv_lean)
         err = m["trunk"] - self._trunk_target
         tau[WAIST_ROLL - 1] += v["trunk.kp"] * err[0] + v["trunk.kd"] * m["trunk_rate"][0]
         tau[WAIST_PITCH - 1] += v["trunk.kp"] * err[1] + v["trunk.kd"] * m["trunk_rate"][1]
@@ -553,40 +547,6 @@ class PostureController(PortValues):
         legs[:] = q[7:]
         q_ref[WAIST_ROLL - 1] += roll * motion["pelvis_roll"]
         dq_ref[WAIST_ROLL - 1] += roll_rate * motion["pelvis_roll"]
-        return pelvis
-
-    def _static_torques(self, q_ref, pelvis: pin.SE3, m: dict, giv_lean) -> np.ndarray:
-        """The joint torques (n) that hold the reference posture q_ref, its pelvis at `pelvis` over
-        the soles (_pelvis_pose), in static equilibrium on the touching soles under the
-        gravito-inertial field the lean follows (gravity tilted by the filtered lean `giv_lean`):
-        the soles' wrenches the least-squares split of the load (forces in N, moments in N m over
-        the sole's torsional radius rho), which carries no internal load (no thrust of the splayed
-        legs, no opposite torsions); the joints' torques then follow from the legs' statics. Fed
-        forward, the PD joints hold the posture without the deflection of a sag, whose
-        joint-space stiffness would load the soles with internal thrust and torsion."""
-        pm, data = self.model.pin_model, self._data
-        pelvis_id = pm.parents[LEG_JOINTS[0][0] + 1]
-        q = self.model.neutral_q(q_ref)
-        pin.forwardKinematics(pm, data, q)
-        q[:7] = pin.SE3ToXYZQUAT(pelvis * data.oMi[pelvis_id].inverse())   # the torso where that pelvis puts it
-        # the field in heading axes (the lean's: -G_xy / |G_z| = giv_lean), to the nominal kinematics' axes
-        # through a touching sole's rotation in the world and in the nominal posture
-        field = m["to_heading"].T @ (hip_strategy.GRAVITY * np.array([-giv_lean[0], -giv_lean[1], -1.0]))
-        i, world = m["sole_rotation"]
-        field = pin.SE3(self._pelvis_motion["soles"][i]).rotation @ world.T @ field
-        gravity = pm.gravity.linear.copy()
-        pm.gravity.linear = field
-        load = pin.computeGeneralizedGravity(pm, data, q)
-        pm.gravity.linear = gravity
-        pin.framesForwardKinematics(pm, data, q)
-        soles = m["touching_soles"]
-        scale = [np.diag([1.0, 1.0, 1.0] + [torsional_radius(Character.FULL, s.length, s.width)] * 3)
-                 for s in (self.model.soles[k] for k in soles)]
-        jacobians = [pin.computeFrameJacobian(pm, data, q, self.model.sole_frame_ids[k], pin.LOCAL_WORLD_ALIGNED)
-                     for k in soles]
-        split = np.linalg.lstsq(np.hstack([J[:, :6].T @ d for J, d in zip(jacobians, scale)]), load[:6], rcond=None)[0]
-        wrenches = [d @ w for d, w in zip(scale, np.split(split, len(soles)))]
-        return load[6:] - sum(J[:, 6:].T @ w for J, w in zip(jacobians, wrenches))
 
     def _nominal_sole_turns(self) -> np.ndarray:
         """Each leg's sole x axis from the soles' heading (their mean x axis), about the first
