@@ -58,9 +58,30 @@ def flier_model_of(case):
     return human_model(case.human.stature, case.human.mass, case.human.sex, k=zeros, b=zeros)
 
 
-def controlled_case(case, template: dict, flier_path: str) -> dict:
+def deck_tilt_at(ship_parameters: dict, t: float) -> tuple[float, float]:
+    """(roll, pitch) of ShipDeck's deck with these parameters at time t (s), in the axes of a
+    person facing the deck's x (Posture.fmu's heading axes; ShipDeck does not yaw)."""
+    from flier_model.objects import rpy_to_matrix
+    from flier_model.platforms import ShipDeck
+    from flier_model.posture import deck_tilt
+
+    ship = ShipDeck()
+    for name, value in ship_parameters.items():
+        if not ship.set(name, value):
+            raise ValueError(ship.refusal)
+    problems = ship.initialize(t)
+    if problems:
+        raise ValueError("; ".join(problems))
+    s = ship.signals(t)
+    return deck_tilt(rpy_to_matrix(s["platform.roll"], s["platform.pitch"], s["platform.yaw"])[:, 2])
+
+
+def controlled_case(case, template: dict, flier_path: str, tilt: tuple[float, float] = (0.0, 0.0)) -> dict:
     """The master's case (a dict as a case file reads) of the controlled person: the ship case's
-    template (ShipDeck and the flier) with the stance, and Posture.fmu connected."""
+    template (ShipDeck and the flier) with the stance, and Posture.fmu connected. The person is
+    placed in the stance aligned with gravity on a deck tilted by `tilt` (roll, pitch, rad: the
+    deck's at the start; `posture.aligned_posture`), as the controller holds a standing person,
+    so that a fresh start on a tilted deck is not the alignment's sudden motion."""
     from flier_model import balance, posture
     from flier_model.models.paper_humanoid import STAND_POSTURE
 
@@ -70,15 +91,16 @@ def controlled_case(case, template: dict, flier_path: str) -> dict:
     stance = list(balance.stance_posture(model, STAND_POSTURE, width=case.stance.width, toe_out=case.stance.toe_out))
     ship_spec, flier_spec = template["fmu"]
     flier_spec["path"] = flier_path
-    # facing the deck's x axis: initial.yaw is the first sole's heading, turned out by the stance
-    flier_spec["parameters"].update({"initial.q": stance, "q_ref": stance,
-                                     "initial.yaw": -balance.soles_heading(model, stance)})
     defaults = {name: start for name, _, _, start in posture.GAINS}
     gains = balance.scaled_gains(model, stance, defaults, posture.REFERENCE_MGH)
     parameters = {"q_nominal": stance, **gains, "giv.gain": 1.0, "tilt.tau": 0.5, **case.posture_parameters}
     if case.human is not None:
         parameters.update({"body.stature": case.human.stature, "body.mass": case.human.mass,
                            "body.sex": ("male", "female").index(case.human.sex)})
+    placed = posture.aligned_posture(parameters, *tilt)
+    # facing the deck's x axis: initial.yaw is the first sole's heading, turned out by the stance
+    flier_spec["parameters"].update({"initial.q": placed, "q_ref": placed,
+                                     "initial.yaw": -balance.soles_heading(model, placed)})
     posture_spec = {"name": "posture", "path": str(DEFAULT_FMU.parent / POSTURE_FMU_NAME), "parameters": parameters}
     # the controller reads the standing flier at initialisation
     template["fmu"] = [ship_spec, flier_spec, posture_spec]
@@ -127,7 +149,8 @@ def simulate_controlled(case, *, progress: bool | None = None):
         if case.tolerance is not None:
             template["tolerance"] = case.tolerance
         stands.append(t)
-        result = run_case(controlled_case(case, template, flier_path), start_time=t, progress=progress,
+        tilt = deck_tilt_at(template["fmu"][0]["parameters"], t)
+        result = run_case(controlled_case(case, template, flier_path, tilt), start_time=t, progress=progress,
                           stop_when=LossOfBalance())
         segment = count_from_outputs(result.columns, result.rows, prefix="flier.")
         miis += segment.miis

@@ -69,6 +69,7 @@ WAIST_PITCH, WAIST_ROLL = 1, 2
 NO_SUPPORT_MARGIN = -1.0
 IK_ITERATIONS, IK_TOLERANCE = 20, 1e-12   # the legs' Newton solutions (rad, m of the pose or distance error)
 RATE_STEP = 1e-4   # s: the central difference of the pelvis's pose that gives its twist at the leans' rates
+ALIGN_STEP = 1e-6   # rad: the difference that gives the alignment's Jacobian (_placed_alignment's Gauss-Newton)
 MIN_HEIGHT = 0.05   # m: below this the mass centre is not over the soles in any stance (lean undefined)
 
 # Defaults [choice]: the lean PD at about the body's critical stiffness m g h (70.5 kg x 9.81 x
@@ -110,7 +111,33 @@ GIV = (
 # [choice] tilt.tau > 0 (the study's 0.5 s): a person placed square to a tilted deck (a fresh
 # start on a moving ship) is not kicked towards the gravity-aligned posture by a step of every
 # reference or reference rate; the alignment follows the deck's tilt through two first-order
-# stages of tilt.tau / 2 from zero.
+# stages of tilt.tau / 2 from the alignment the person was placed in (zero for the nominal
+# posture; the study places people aligned: aligned_posture).
+
+
+def deck_tilt(normal) -> tuple[float, float]:
+    """(roll, pitch) of a deck whose unit normal is `normal` in heading axes: roll about the
+    heading's x (left side up > 0), pitch about its y (toes down > 0)."""
+    return math.atan2(-normal[1], normal[2]), math.atan2(normal[0], normal[2])
+
+
+def aligned_posture(parameters: dict, roll: float, pitch: float) -> list[float]:
+    """The joints (n, rad) the controller with these parameter values (q_nominal, body.*,
+    tilt.gain, ...) holds on a deck tilted by roll and pitch (rad, about the heading's x and y)
+    with every lean zero. A person placed in them on such a deck starts aligned with gravity,
+    and the controller, reading the alignment back at initialisation, holds it: a fresh start on
+    a tilted deck without the alignment's motion at its start."""
+    controller = PostureController()
+    for name, value in parameters.items():
+        array = isinstance(value, (list, tuple))   # q_nominal as a case gives it
+        values = {f"{name}[{i}]": x for i, x in enumerate(value, 1)} if array else {name: value}
+        for key, x in values.items():
+            if not controller.set(key, x):
+                raise ValueError(f"Posture.fmu parameter: {controller.refusal}")
+    controller._set_body()
+    controller._turn = controller._nominal_sole_turns()
+    controller._lean_joints, controller._pelvis_motion = controller._nominal_lean_joints()
+    return [float(x) for x in controller._aligned(np.array([roll, pitch]))]
 
 
 def _turned(c: float, s: float):
@@ -218,7 +245,9 @@ class PostureController(PortValues):
         self._target = np.zeros(2)                  # measure() reads the lean against it
         self._target = self.measure()["offset"]     # the stance to hold: where it stands now
         self._giv = np.zeros(2)   # the lean starts upright, as the person is placed, and leans in over giv.tau
-        self._tilt = np.zeros((2, 2))  # the alignment to a tilted deck likewise, over tilt.tau
+        # the alignment to a tilted deck starts from the one the person was placed in (none for the
+        # nominal posture) and follows the deck's tilt over tilt.tau
+        self._tilt = np.tile(self._placed_alignment(), (2, 1))
         self.t = t0
         self.integral = np.zeros(2)
         self.hip.reset()
@@ -319,7 +348,7 @@ class PostureController(PortValues):
         return {
             "offset": e[:2], "lean": (e[:2] - self._target) / height, "lean_rate": de[:2] / height,
             "touching": len(touching),
-            "tilt_pitch": math.atan2(n_deck[0], n_deck[2]), "tilt_roll": math.atan2(-n_deck[1], n_deck[2]),
+            **dict(zip(("tilt_roll", "tilt_pitch"), deck_tilt(n_deck))),
             "tilt_rate": w_h[:2],   # about the heading's x (roll) and y (pitch)
             # trunk attitude in heading axes: roll about x, pitch about y (small-angle readings of R)
             "trunk": np.array([math.atan2(trunk[2, 1], trunk[2, 2]), math.atan2(-trunk[2, 0], trunk[2, 2])]),
@@ -354,12 +383,16 @@ class PostureController(PortValues):
         rate_int = np.where(np.abs(self.integral) < bound, rate_int, 0.0)
         tilt = np.array([m["tilt_roll"], m["tilt_pitch"]])
         tilt_rate = m["tilt_rate"]   # about the heading's x (roll) and y (pitch)
+        trunk_target = self._trunk_target
         if v["tilt.tau"] > 0.0:   # off: the measured tilt, not one operation added
             # two first-order stages of tilt.tau / 2 (implicit Euler): the filtered tilt and its rate
             # both start from 0, so the references' rates do not step at a fresh start either
             half = 0.5 * v["tilt.tau"]
             self._tilt[0] += (h / (half + h)) * (tilt - self._tilt[0])
             self._tilt[1] += (h / (half + h)) * (self._tilt[0] - self._tilt[1])
+            # the trunk is held square to the deck by the part of its tilt not yet followed, as the
+            # references hold the legs, so that a fresh start on a tilted deck does not kick the trunk
+            trunk_target = trunk_target + (tilt - self._tilt[1])
             tilt, tilt_rate = self._tilt[1], (self._tilt[0] - self._tilt[1]) / half
         pitch_ref = g * tilt[1] + self.integral[0] - giv_lean[0]
         roll_ref = g * tilt[0] + self.integral[1] + giv_lean[1]
@@ -404,7 +437,7 @@ class PostureController(PortValues):
         # (a positive waist torque turns the trunk the negative way)
         q_ref[WAIST_ROLL - 1] += g * tilt[0]
         dq_ref[WAIST_ROLL - 1] += g * tilt_rate[0]
-        err = m["trunk"] - self._trunk_target
+        err = m["trunk"] - trunk_target
         tau[WAIST_ROLL - 1] += v["trunk.kp"] * err[0] + v["trunk.kd"] * m["trunk_rate"][0]
         tau[WAIST_PITCH - 1] += v["trunk.kp"] * err[1] + v["trunk.kd"] * m["trunk_rate"][1]
         if v["hip.gain"] > 0.0:
@@ -547,6 +580,40 @@ class PostureController(PortValues):
         legs[:] = q[7:]
         q_ref[WAIST_ROLL - 1] += roll * motion["pelvis_roll"]
         dq_ref[WAIST_ROLL - 1] += roll_rate * motion["pelvis_roll"]
+
+    def _aligned(self, tilt: np.ndarray) -> np.ndarray:
+        """The references (n) the law gives at a deck tilt (roll, pitch: about the heading's x and
+        y) with every lean, rate and filter at rest: the terms `law` scales by tilt.gain."""
+        g = self.values["tilt.gain"]
+        q, dq = self._vector("q_nominal"), np.zeros(self.model.n)
+        roll, pitch = g * tilt[0], g * tilt[1]
+        if self._pelvis_motion is not None:
+            self._leaned_legs(pitch, roll, 0.0, 0.0, q, dq)
+        else:
+            for leg, turn in zip(LEGS, self._turn):
+                put = _turned(math.cos(turn), math.sin(turn))
+                put(q, leg["ankle_roll"] - 1, leg["ankle_pitch"] - 1, roll, pitch)
+                put(q, leg["hip_roll"] - 1, leg["hip_pitch"] - 1, -roll, 0.0)
+        q[WAIST_ROLL - 1] += roll
+        return q
+
+    def _placed_alignment(self) -> np.ndarray:
+        """The deck tilt (roll, pitch) whose alignment (`_aligned`) the measured joints hold:
+        Gauss-Newton from zero, so zero exactly for a person placed in the nominal posture; only
+        with tilt.tau > 0 (the filter it starts)."""
+        measured = self._vector("q")
+        if self.values["tilt.tau"] == 0.0 or self.values["tilt.gain"] == 0.0 \
+                or np.array_equal(measured, self._vector("q_nominal")):
+            return np.zeros(2)
+        x = np.zeros(2)
+        base = self._aligned(x)
+        J = np.column_stack([(self._aligned(step) - base) / ALIGN_STEP for step in ALIGN_STEP * np.eye(2)])
+        for _ in range(IK_ITERATIONS):
+            residual = self._aligned(x) - measured
+            if np.max(np.abs(residual)) < IK_TOLERANCE:
+                break
+            x -= np.linalg.lstsq(J, residual, rcond=None)[0]
+        return x
 
     def _nominal_sole_turns(self) -> np.ndarray:
         """Each leg's sole x axis from the soles' heading (their mean x axis), about the first

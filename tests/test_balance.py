@@ -230,6 +230,27 @@ def test_the_controlled_man_leans_into_a_slow_forward_push_on_full_mirror_image_
     assert math.hypot(fx, fy, tz / rho) / fz < Friction.static
 
 
+def _assert_both_soles_flat(master_case, tilt):
+    """The flier of a controlled master case, placed as Flier.fmu places it on a still deck of
+    that tilt: every corner of both soles on the deck (gap 0 to 1e-9 m)."""
+    import pinocchio as pin
+
+    from co_sim.mii import load_mii_case
+    from co_sim.standing import flier_model_of
+    from flier_model.contact import corner_gaps
+    from flier_model.dynamics import kinematics
+    from flier_model.objects import ContactObject, StillObject
+    from flier_model.simulator import place_on_object
+    model = flier_model_of(load_mii_case(HUMANOID_TEMPLATE.parent / "mii_human_sea_state_5.toml"))
+    p = master_case["fmu"][1]["parameters"]
+    deck = ContactObject(StillObject(rpy=(*tilt, 0.0)))
+    q, v = place_on_object(model, deck, joints=p["initial.q"], yaw=p["initial.yaw"])
+    data = model.pin_model.createData()
+    pin.framesForwardKinematics(model.pin_model, data, q)
+    for fk in kinematics(model, data, q, v):
+        assert np.max(np.abs(corner_gaps(fk, deck.motion.at(0.0)))) < 1e-9
+
+
 @pytest.mark.slow
 def test_the_controlled_man_leans_into_a_slow_sideways_push_on_full_stuck_soles_without_torsion(fmus):
     """The controlled 1.80 m man (the stance at sea: legs splayed, feet turned out) on the port ramp
@@ -283,29 +304,40 @@ def test_the_controlled_man_leans_into_a_slow_sideways_push_on_full_stuck_soles_
 
 
 @pytest.mark.slow
-def test_a_fresh_start_on_a_tilted_moving_deck_is_not_kicked_by_the_controller(fmus):
+def test_a_fresh_start_on_a_tilted_moving_deck_stands_without_a_start_transient(fmus):
     """The controlled man started at t = 0 of mii_human_sea_state_5.toml's sea (the deck there
-    rolled 0.05 rad, rolling at 0.04 rad/s), through the master and fmpy: Posture.fmu's first
-    references are the posture he was placed in (q_ref = q, to 1e-12 rad) and its first
-    reference rates 0 (to 1e-12 rad/s), so his soles stay FULL with no impact over the first two
-    steps (before tilt.tau, 6 impacts at the first instant lifted the left sole within 9 ms).
-    Later the placed body's sag into its PD joints tips a sole at 0.060 s (docs/operability-people.md,
-    "a start transient"), which this test does not cover."""
+    rolled 0.05 rad and pitched 0.04 rad, rolling at 0.04 rad/s), placed as the study places him
+    (co_sim/standing.py: aligned with gravity on the tilted deck, posture.aligned_posture), through
+    the master and fmpy. Oracles: the placed soles are both flat on the deck (every corner's gap 0
+    to 1e-9 m: the alignment is closed exactly); Posture.fmu reads the alignment back, so its first
+    references are the placed posture (to 1e-6 rad) and its first reference rates 0 (to 1e-9 rad/s); and the first
+    half second has no impact, no slip and both soles FULL. Placed square to the deck instead, the
+    alignment's motion at the start rolled the load onto the right sole (358 N to 574 N in 60 ms on
+    a still deck) and tipped the left sole at 0.050 s."""
     from co_sim.humans import human_fmu
     from co_sim.mii import load_mii_case
-    from co_sim.standing import controlled_case
+    from co_sim.standing import controlled_case, deck_tilt_at
     case = load_mii_case(HUMANOID_TEMPLATE.parent / "mii_human_sea_state_5.toml")
     template = tomllib.loads(HUMANOID_TEMPLATE.read_text())
     template["_file"] = str(HUMANOID_TEMPLATE)
     template["fmu"][0]["parameters"].update(case.ship_parameters)
     template["step"] = case.step
-    result = run_case(controlled_case(case, template, str(human_fmu(case.human))), stop_time=0.02)
+    tilt = deck_tilt_at(template["fmu"][0]["parameters"], 0.0)
+    assert abs(tilt[0]) > 0.03 and abs(tilt[1]) > 0.03   # the deck is tilted: the case tests something
+    placed_case = controlled_case(case, template, str(human_fmu(case.human)), tilt)
+    _assert_both_soles_flat(placed_case, tilt)
+    result = run_case(placed_case, stop_time=0.5)
     col = {n: i for i, n in enumerate(result.columns)}
     first = result.rows[0]
-    assert abs(first[col["ship.platform.roll"]]) > 0.03   # the deck is tilted: the case tests something
+    assert first[col["ship.platform.roll"]] == pytest.approx(tilt[0], abs=1e-3)
     for i in range(1, 19):
-        assert first[col[f"posture.q_ref[{i}]"]] == pytest.approx(first[col[f"flier.q[{i}]"]], abs=1e-12), i
-        assert first[col[f"posture.dq_ref[{i}]"]] == pytest.approx(0.0, abs=1e-12), i
+        assert first[col[f"posture.q_ref[{i}]"]] == pytest.approx(first[col[f"flier.q[{i}]"]], abs=1e-6), i
+        # 1e-11 rad/s measured: the pelvis twist's central difference over converged four-bar solves
+        assert first[col[f"posture.dq_ref[{i}]"]] == pytest.approx(0.0, abs=1e-9), i
+    for s in ("right", "left"):
+        assert first[col[f"flier.{s}_foot.contact"]] == 1
     for row in result.rows:
         assert row[col["flier.impacts"]] == 0, row[0]
-        assert row[col["flier.right_foot.contact"]] == 1 and row[col["flier.left_foot.contact"]] == 1, row[0]
+        for s in ("right", "left"):
+            assert row[col[f"flier.{s}_foot.contact"]] == 1 and row[col[f"flier.{s}_foot.slip"]] == 0, (row[0], s)
+    assert result.rows[-1][0] == pytest.approx(0.5)
