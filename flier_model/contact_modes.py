@@ -7,6 +7,7 @@ paper (contact.py), after Drake's DiscreteUpdateManager and Simbody's contact el
     rows            the constraint rows of a sole contact in this mode (freed, transformed)
     applied_force   a generalised force known before the solve (like the joint torques)
     kernel_covers   whether the compiled kernel evaluates this mode (else the Python reference)
+    kernel_slip     what the kernel needs of a contact this mode has slip (its radius, mu_k)
     event_tags      the witness functions it arms now, each a `ModeEvent` of one of its `kinds`,
     value           with their values, and what happens at one (`on_event`)
     consistent, refresh, paradox, moving, absorbable_speed   its consistency when the
@@ -105,6 +106,11 @@ class ContactMode:
         """Whether the compiled kernel evaluates this mode for this contact set (default: only a
         mode that changes nothing the kernel computes may keep the default True)."""
         return True
+
+    def kernel_slip(self, contact: SoleContact, i: int) -> tuple[float, float] | None:
+        """(rho, mu_k) if this mode has sole i's contact slip with friction.slip_rows' rows (the
+        kernel evaluates those; default None: the contact keeps its no-slip rows in this mode)."""
+        return None
 
     def event_tags(self, contacts, ev, arm: float) -> list[ModeEvent]:
         """The events armed now (only while their function is clearly above `arm`)."""

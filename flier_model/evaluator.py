@@ -105,7 +105,7 @@ class Evaluator:
                 self._kernel = False
             else:
                 try:
-                    self._kernel = NativeKernel(self.model, self.soft)
+                    self._kernel = NativeKernel(self.model, self.soft, self.modes)
                 except KernelUnavailable as exc:
                     if mode == "native":
                         raise

@@ -198,9 +198,10 @@ class StickSlip(ContactMode):
     def rows(self, contact: SoleContact, rows: ConstraintRows, i: int) -> ConstraintRows:
         return rows_in_mode(contact, rows, self.model.soles[i], self.friction)
 
-    def kernel_covers(self, contacts, walls) -> bool:
-        """The kernel evaluates sticking contacts (the no-slip rows), not slipping ones."""
-        return all(c is None or c.slip is None for c in contacts)
+    def kernel_slip(self, contact: SoleContact, i: int) -> tuple[float, float] | None:
+        """The kernel evaluates sticking contacts (the no-slip rows) and slipping ones (rows_in_mode,
+        transcribed in kernel.cpp), given a slipping contact's rho and mu_k."""
+        return None if contact.slip is None else (self.radius(contact, i), self.friction.kinetic)
 
     def radius(self, contact: SoleContact, i: int) -> float:
         return contact_radius(contact, self.model.soles[i])

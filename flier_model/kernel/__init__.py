@@ -3,9 +3,12 @@
 The pure-Python `dynamics.evaluate` is the reference implementation; this package computes the
 same `Evaluation` in C++ against Pinocchio's C++ API (kernel.cpp, a line-by-line transcription)
 for the contact sets it covers: every sole NONE, FULL, EDGE or CORNER with its no-slip rows
-(the paper's contact, and a sticking contact under friction), several soles, the soft-contact
-spheres (`SoftContact`) including the corner spheres of compliant soles, Baumgarte terms. A
-contact that slips (`SoleContact.slip` set) is evaluated by the Python reference entirely.
+(the paper's contact, and a sticking contact under friction) or slipping under Coulomb friction
+(`SoleContact.slip` set: the slip rows of friction.py, the reaction system then not symmetric),
+several soles, the soft-contact spheres (`SoftContact`) including the corner spheres of
+compliant soles, Baumgarte terms. Which contact slips, and with what radius and coefficient, the
+kernel asks its contact modes (`ContactMode.kernel_slip`); without a mode that answers, a contact
+is evaluated with its no-slip rows, as the reference does.
 
 Everything an `Evaluation` holds is computed by the kernel (a, H, feet, rows, reactions, gaps,
 soft); the numpy views on its output buffer are made on first access; its `source` is "kernel".
@@ -34,9 +37,17 @@ import warnings
 import numpy as np
 
 from ..contact import Character, ConstraintRows, FootKinematics, free_axis_of_edge
+from ..contact_modes import rows_in_modes
 from ..dynamics import Evaluation, SoleReaction
 from ..objects import SupportRegion
 from ..soft_contact import SoftContactResult
+
+# One sole's contact in the input buffer, as kernel.cpp's CONTACT_BLOCK (checked at load):
+# character, corner count, corner indices (2), free axis, compliant, anchor_p (3), anchor_R (9);
+# the slip: flag (contact.slip set), stored direction (3, zero padded), its length (0: no mode of the
+# kernel has the contact slip, so its rows stay the no-slip ones), rho, mu_k.
+CONTACT_BLOCK = 25
+SLIP_FLAG, SLIP_DIRECTION, SLIP_LENGTH, SLIP_RHO, SLIP_MU = 18, 19, 22, 23, 24
 
 __all__ = ["KernelEvaluation", "KernelUnavailable", "NativeKernel", "load_library", "warn_once"]
 
@@ -132,18 +143,21 @@ def check_same_model(name: str, got: tuple, pm) -> None:
 
 
 class NativeKernel:
-    """The kernel for one model and soft contact (one Pinocchio Data: not for several threads).
+    """The kernel for one model, soft contact and contact modes (one Pinocchio Data: not for
+    several threads). `modes` (contact_modes.py) say which contacts slip (`kernel_slip`) and give
+    a slipping contact's rows in the evaluation's `rows` (`rows_in_modes`).
 
     Raises:
         KernelUnavailable: the library cannot be built or loaded, or the C++ model differs from
             the Python one (nq, nv, joint order, frames).
     """
 
-    def __init__(self, model, soft=None):
+    def __init__(self, model, soft=None, modes=()):
         lib = load_library()
         self.lib = lib
         self.model = model
         self.soft = soft
+        self.modes = tuple(modes)
         pm = model.pin_model_no_gravity
         ns = len(model.soles)
         sole_ints = []
@@ -174,7 +188,7 @@ class NativeKernel:
         if not handle:
             raise KernelUnavailable(f"model {model.name!r}: the kernel cannot load it: {err.value.decode()}")
         self.handle = handle
-        info = (ctypes.c_int * 5)()
+        info = (ctypes.c_int * 6)()
         lib.flier_kernel_info(handle, info)
         names = []
         buf = ctypes.create_string_buffer(256)
@@ -188,13 +202,13 @@ class NativeKernel:
             raise
         self.nq, self.nv, self.nsoles, self.nspheres = pm.nq, pm.nv, ns, nspheres
         self.L = _layout(pm.nq, pm.nv, ns, nspheres)
-        if self.L["size"] != info[4]:
+        if self.L["size"] != info[4] or info[5] != CONTACT_BLOCK:
             self.close()
             raise KernelUnavailable("the kernel's output layout differs from the adapter's (stale library?)")
         n = pm.nv - 6
         self._o_obj = pm.nq + pm.nv + n
         self._o_contacts = self._o_obj + 24
-        self._o_tail = self._o_contacts + 18 * ns
+        self._o_tail = self._o_contacts + CONTACT_BLOCK * ns
         self._in = np.zeros(self._o_tail + 12 + 4 * ns)  # see kernel.cpp: evaluate's tail
         self._in_ptr = self._in.ctypes.data
         self._contact_key = None
@@ -214,14 +228,24 @@ class NativeKernel:
 
     @staticmethod
     def supports(contacts) -> bool:
-        """Whether the kernel covers this contact set (no slipping contact)."""
-        return all(c is None or c.slip is None for c in contacts)
+        """Whether the kernel covers this contact set: every contact sticking or slipping with a
+        slip direction of its tangential size (3 for FULL and EDGE, 2 for a corner)."""
+        return all(c is None or c.slip is None or len(c.slip) == (2 if c.character == Character.CORNER else 3)
+                   for c in contacts)
+
+    def slip_of(self, contact, i: int):
+        """(rho, mu_k) of sole i's contact if a mode of the kernel has it slip, else None."""
+        for mode in self.modes:
+            slip = mode.kernel_slip(contact, i)
+            if slip is not None:
+                return slip
+        return None
 
     def _pack_contacts(self, contacts, compliant) -> None:
         key = (tuple(id(c) for c in contacts), compliant)
         if key == self._contact_key:
             return
-        block = np.zeros((self.nsoles, 18))
+        block = np.zeros((self.nsoles, CONTACT_BLOCK))
         for i, c in enumerate(contacts):
             block[i, 5] = 1.0 if i in compliant else 0.0
             if c is None:
@@ -239,6 +263,15 @@ class NativeKernel:
             block[i, 2:2 + len(idx)] = idx
             block[i, 6:9] = c.anchor_p
             block[i, 9:18] = np.asarray(c.anchor_R, dtype=float).reshape(9)
+            if c.slip is None:
+                continue
+            block[i, SLIP_FLAG] = 1.0
+            slip = self.slip_of(c, i)
+            if slip is not None:
+                d = np.asarray(c.slip, dtype=float)
+                block[i, SLIP_DIRECTION:SLIP_DIRECTION + len(d)] = d
+                block[i, SLIP_LENGTH] = len(d)
+                block[i, SLIP_RHO], block[i, SLIP_MU] = slip
         self._in[self._o_contacts:self._o_tail] = block.reshape(-1)
         held = np.zeros((self.nsoles, 4))  # the corners each rigid contact holds (its spheres stand aside)
         for i, c in enumerate(contacts):
@@ -250,9 +283,9 @@ class NativeKernel:
 
     def evaluate(self, t, q, v, obj, tau, contacts, *, omega, zeta, compliant=frozenset(), python=None,
                  support: SupportRegion = SupportRegion.plane()):
-        """The Evaluation (a KernelEvaluation), or None where the kernel does not apply (a
-        slipping contact) or fails (non-finite input, H not positive definite): the caller then
-        takes the Python reference, which raises what it raises."""
+        """The Evaluation (a KernelEvaluation), or None where the kernel does not apply (see
+        `supports`) or fails (non-finite input, H not positive definite): the caller then takes
+        the Python reference, which raises what it raises."""
         if not self.supports(contacts):
             return None
         self._pack(q, v, obj, tau, contacts, omega, zeta, compliant, support)
@@ -357,9 +390,12 @@ class KernelEvaluation(Evaluation):
 
     @property
     def rows(self) -> list[ConstraintRows | None]:
+        """Each contact's rows in its mode: the kernel's full rows, and for a slipping contact
+        the slip rows the reference makes of them (friction.slip_rows, via the kernel's modes)."""
         d = self.__dict__
         if "rows" not in d:
-            nv = self._kernel.nv
+            K = self._kernel
+            nv = K.nv
             out = []
             for i, c in enumerate(self.contacts):
                 if c is None:
@@ -368,8 +404,9 @@ class KernelEvaluation(Evaluation):
                 m = c.character.m
                 k = m - 3
                 s = self._sole
-                out.append(ConstraintRows(s(i, "J", m * nv).reshape(m, nv), s(i, "A", m), s(i, "s", m),
-                                          s(i, "s_dot", m), s(i, "p_point", 3), s(i, "rot_axes", 3 * k).reshape(k, 3)))
+                full = ConstraintRows(s(i, "J", m * nv).reshape(m, nv), s(i, "A", m), s(i, "s", m),
+                                      s(i, "s_dot", m), s(i, "p_point", 3), s(i, "rot_axes", 3 * k).reshape(k, 3))
+                out.append(rows_in_modes(K.modes, c, full, i) if c.slip is not None else full)
             d["rows"] = out
         return d["rows"]
 

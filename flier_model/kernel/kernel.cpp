@@ -1,5 +1,5 @@
-// The compiled evaluation kernel: dynamics.evaluate of a contact set without slipping contacts,
-// in one call (see flier_model/kernel/__init__.py for the buffer layouts and the fallbacks).
+// The compiled evaluation kernel: dynamics.evaluate of a contact set, sticking and slipping
+// contacts (friction.py's slip rows), in one call (see flier_model/kernel/__init__.py for the buffer layouts and the fallbacks).
 //
 // Every formula mirrors the Python reference line by line (dynamics.py, contact.py,
 // soft_contact.py): same frames, same sign conventions, the same order of operations where it
@@ -8,9 +8,10 @@
 //
 // C interface (ctypes, raw double pointers; no Python headers needed):
 //   flier_kernel_create(model_file, sizes, sole_ints, sole_dims, sphere_ints, sphere_dbls, law, err)
-//   flier_kernel_info(k, out_ints)   nq, nv, njoints, nframes of the loaded model
+//   flier_kernel_info(k, out_ints)   nq, nv, njoints, nframes of the loaded model, output size, CONTACT_BLOCK
 //   flier_kernel_joint_name(k, i, buf, len)
-//   flier_kernel_evaluate(k, in, out) -> 0 ok, 1 non-finite input, 2 H not positive definite
+//   flier_kernel_evaluate(k, in, out) -> 0 ok, 1 non-finite input, 2 H not positive definite,
+//                                        5 a slip direction of the wrong length for its contact
 //   flier_kernel_destroy(k)
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/spatial.hpp>
@@ -24,6 +25,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 #include <Eigen/Eigenvalues>
+#include <Eigen/SVD>
 
 #include <algorithm>
 #include <chrono>
@@ -48,6 +50,15 @@ const auto LWA = pinocchio::LOCAL_WORLD_ALIGNED;
 const double GRAVITY = 9.81;  // spatial.GRAVITY
 
 enum { NONE = 0, FULL = 1, EDGE = 2, CORNER = 3 };
+
+// One sole's contact in the input (__init__.py's NativeKernel._pack_contacts writes it): character,
+// number of corner indices, the indices (2), the edge's free axis, compliant flag, anchor_p (3),
+// anchor_R (9, row major); then the slip: flag (contact.slip set: constraint_rows' slipping tilt
+// rows), stored direction d (3, zero padded), its length (0: no mode has the contact slip, its rows
+// stay the no-slip ones), the torsional radius rho, the kinetic coefficient mu_k.
+const int CONTACT_BLOCK = 25;
+enum { C_SLIP = 18, C_DIR = 19, C_NDIR = 22, C_RHO = 23, C_MU = 24 };
+const double BLEND_SPEED = 1e-4;  // friction.BLEND_SPEED
 
 inline Vector3d cross(const Vector3d & a, const Vector3d & b)
 {  // spatial.cross, term by term
@@ -105,6 +116,12 @@ struct Rows
   VectorXd A, s, s_dot;
   Vector3d p_point;
   Eigen::Matrix<double, Eigen::Dynamic, 3> axes;  // k x 3
+  // a slipping contact (friction.slip_rows): its mk kept rows, G = E^T J, E (m x mk); m rows above
+  // stay the full (sticking) rows, the ones the output and the reaction's wrench use
+  bool slip = false;
+  int mk = 0;
+  MatrixXd E, G, J_kept;
+  VectorXd rhs_kept;
 };
 
 // dynamics.RANK_CUT, RANK_KEEP and rank_weight: the share of a singular direction of the reaction
@@ -140,6 +157,7 @@ struct Kernel
   Matrix6x Jtmp;
   Eigen::SelfAdjointEigenSolver<MatrixXd> eig;
   Eigen::LDLT<MatrixXd> ldlt;
+  Eigen::JacobiSVD<MatrixXd> svd;
 };
 
 void foot_kinematics(Kernel & K, int i, Foot & fk)
@@ -169,9 +187,9 @@ struct Obj
   Matrix3d R;
 };
 
-// contact.constraint_rows for a sticking contact (contact.slip None).
+// contact.constraint_rows (`slipping`: contact.slip set, the modes having it slip).
 void constraint_rows(const Foot & fk, int ch, const int * idx, int free_axis, const Vector3d & anchor_p,
-                     const Matrix3d & anchor_R, const Obj & obj, const VectorXd & v, int nv, Rows & r)
+                     const Matrix3d & anchor_R, bool slipping, const Obj & obj, const VectorXd & v, int nv, Rows & r)
 {
   Vector3d p, ap;
   Eigen::Matrix<double, 3, Eigen::Dynamic> Jv(3, nv);
@@ -224,8 +242,13 @@ void constraint_rows(const Foot & fk, int ch, const int * idx, int free_axis, co
     r.A.tail<3>() = RS.transpose() * (drift_w - obj.alpha + cross(wL, obj.w));
     r.s_dot.tail<3>() = RS.transpose() * (wL - obj.w);
     const Matrix3d R_rel = RO.transpose() * RS;
-    const Matrix3d E = anchor_R.transpose() * R_rel;
-    r.s.tail<3>() = pinocchio::log3(E);
+    if (slipping)  // the sole may turn about its normal; only its tilt from the anchor counts
+      r.s.tail<3>() = R_rel.transpose() * cross(anchor_R.col(2), R_rel.col(2));
+    else
+    {
+      const Matrix3d E = anchor_R.transpose() * R_rel;
+      r.s.tail<3>() = pinocchio::log3(E);
+    }
     r.axes = RS.transpose();  // rows: the sole's axes in world
     return;
   }
@@ -252,6 +275,44 @@ void constraint_rows(const Foot & fk, int ch, const int * idx, int free_axis, co
   r.s[4] = n.dot(err);
 }
 
+// friction.slip_direction and slip_rows of a slipping contact whose full rows r are made: the blended
+// slip direction from w = (s_dot_x, s_dot_y, rho s_dot_torsion) and the stored direction d, then E,
+// G = E^T J and the kept rows' right-hand side. False: d's length is not w's.
+bool slip_rows(const double * c, int ch, double omega, double zeta, Rows & r)
+{
+  const double rho = c[C_RHO], mu = c[C_MU];
+  const int kt = (ch == FULL || ch == EDGE) ? r.m - 1 : -1;  // torsion_row
+  const int nw = (kt < 0 || rho == 0) ? 2 : 3;  // tangential
+  if ((int)c[C_NDIR] != nw)
+    return false;
+  VectorXd w(nw), d(nw);
+  w[0] = r.s_dot[0];
+  w[1] = r.s_dot[1];
+  if (nw == 3)
+    w[2] = rho * r.s_dot[kt];
+  for (int j = 0; j < nw; ++j)
+    d[j] = c[C_DIR + j];
+  const double speed = w.norm();
+  const VectorXd blended = w + BLEND_SPEED * std::exp(-speed / BLEND_SPEED) * d;
+  // reversed past the stop (a stage beyond the "stick" event): keep opposing d
+  const VectorXd dir = blended.dot(d) <= 0 ? d : VectorXd(blended / blended.norm());
+  // kept rows: all but x, y and the torsion row, i.e. 2 .. m - 2 (FULL, EDGE) or 2 (CORNER)
+  const int mk = kt < 0 ? r.m - 2 : r.m - 3;
+  r.slip = true;
+  r.mk = mk;
+  r.E.setZero(r.m, mk);
+  for (int col = 0; col < mk; ++col)
+    r.E(2 + col, col) = 1.0;
+  r.E(0, 0) = -mu * dir[0];  // the normal row's column is the first kept one
+  r.E(1, 0) = -mu * dir[1];
+  if (kt >= 0 && nw == 3)
+    r.E(kt, 0) = -mu * rho * dir[2];
+  r.G = r.E.transpose() * r.J;
+  r.J_kept = r.J.middleRows(2, mk);
+  r.rhs_kept = -(r.A.segment(2, mk) + 2 * zeta * omega * r.s_dot.segment(2, mk) + omega * omega * r.s.segment(2, mk));
+  return true;
+}
+
 template<typename M>
 void put_row_major(double * out, const Eigen::MatrixBase<M> & X)
 {
@@ -274,8 +335,8 @@ int evaluate(Kernel & K, const double * in, double * out)
   obj.w = Map<const Vector3d>(o + 15);
   obj.a = Map<const Vector3d>(o + 18);
   obj.alpha = Map<const Vector3d>(o + 21);
-  const double * cin = o + 24;  // 18 per sole
-  const double * tail = cin + 18 * ns;
+  const double * cin = o + 24;  // CONTACT_BLOCK per sole
+  const double * tail = cin + CONTACT_BLOCK * ns;
   const double omega = tail[0], zeta = tail[1];
   const bool soft_on = tail[2] != 0.0;
   // the support region (SupportRegion: a rectangle cut by a half plane) and, per sole, the
@@ -328,7 +389,7 @@ int evaluate(Kernel & K, const double * in, double * out)
     double deepest = 0.0;
     for (const Group & g : K.groups)
     {
-      const bool rigid_sole = g.sole >= 0 && cin[18 * g.sole + 5] == 0.0;
+      const bool rigid_sole = g.sole >= 0 && cin[CONTACT_BLOCK * g.sole + 5] == 0.0;
       if (rigid_sole && !region_on)
         continue;
       const pinocchio::SE3 & M = data.oMi[g.joint];
@@ -389,19 +450,27 @@ int evaluate(Kernel & K, const double * in, double * out)
 
   // rows of the contacts
   int mtot = 0;
+  bool any_slip = false;
   for (int i = 0; i < ns; ++i)
   {
-    const double * c = cin + 18 * i;
+    const double * c = cin + CONTACT_BLOCK * i;
     const int ch = (int)c[0];
     Rows & r = K.rows[i];
     r.m = 0;
+    r.slip = false;
     if (ch == NONE)
       continue;
     const int idx[2] = {(int)c[2], (int)c[3]};
     const Vector3d anchor_p = Map<const Vector3d>(c + 6);
     const Matrix3d anchor_R = Map<const RowMat3>(c + 9);
-    constraint_rows(K.feet[i], ch, idx, (int)c[4], anchor_p, anchor_R, obj, v, nv, r);
-    mtot += r.m;
+    constraint_rows(K.feet[i], ch, idx, (int)c[4], anchor_p, anchor_R, c[C_SLIP] != 0.0, obj, v, nv, r);
+    if (c[C_SLIP] != 0.0 && c[C_NDIR] != 0.0)
+    {
+      if (!slip_rows(c, ch, omega, zeta, r))
+        return 5;
+      any_slip = true;
+    }
+    mtot += r.slip ? r.mk : r.m;
   }
 
   Eigen::LLT<MatrixXd> chol(H);
@@ -416,6 +485,9 @@ int evaluate(Kernel & K, const double * in, double * out)
   if (mtot > 0)
   {
     MatrixXd J(mtot, nv);
+    MatrixXd G;  // = J unless a contact slips
+    if (any_slip)
+      G.resize(mtot, nv);
     VectorXd rhs(mtot);
     int k = 0;
     for (int i = 0; i < ns; ++i)
@@ -423,16 +495,41 @@ int evaluate(Kernel & K, const double * in, double * out)
       const Rows & r = K.rows[i];
       if (r.m == 0)
         continue;
+      if (r.slip)
+      {
+        J.middleRows(k, r.mk) = r.J_kept;
+        G.middleRows(k, r.mk) = r.G;
+        rhs.segment(k, r.mk) = r.rhs_kept;
+        k += r.mk;
+        continue;
+      }
       J.middleRows(k, r.m) = r.J;
+      if (any_slip)
+        G.middleRows(k, r.m) = r.J;
       rhs.segment(k, r.m) = -(r.A + 2 * zeta * omega * r.s_dot + omega * omega * r.s);
       k += r.m;
     }
-    const MatrixXd MinvGT = chol.solve(J.transpose());
+    const MatrixXd MinvGT = chol.solve(any_slip ? G.transpose() : J.transpose());
     const MatrixXd S = J * MinvGT;
     const VectorXd b = rhs - J * a;
     VectorXd F;
     if (mtot <= 6)
       F = S.partialPivLu().solve(b);
+    else if (any_slip)
+    {  // dynamics.minimum_norm_solve of the non-symmetric J H^-1 G^T: by its SVD, each singular
+      // direction weighted by rank_weight (all weights 1 at full rank: the least squares, lstsq's)
+      K.svd.compute(S, Eigen::ComputeFullU | Eigen::ComputeFullV);
+      const VectorXd & sv = K.svd.singularValues();
+      const VectorXd Ub = K.svd.matrixU().transpose() * b;
+      VectorXd y = VectorXd::Zero(mtot);
+      for (int j = 0; j < mtot; ++j)
+      {
+        const double w = rank_weight(sv[j] / sv[0]);
+        if (w > 0)
+          y[j] = w * Ub[j] / sv[j];
+      }
+      F = K.svd.matrixV() * y;
+    }
     else if (K.ldlt.compute(S).info() == Eigen::Success && K.ldlt.isPositive()
              && K.ldlt.vectorD().minCoeff() > 1e-6 * K.ldlt.vectorD().maxCoeff())
       // well conditioned: the solution to round-off, without the eigensolver's cost. The pivots'
@@ -466,8 +563,9 @@ int evaluate(Kernel & K, const double * in, double * out)
       if (r.m == 0)
         continue;
       double * so = out + L.soles + i * L.sole_size;
-      const VectorXd Fi = F.segment(k, r.m);
-      k += r.m;
+      // the reaction on the full rows: r.full_reaction (E F for a slipping contact)
+      const VectorXd Fi = r.slip ? VectorXd(r.E * F.segment(k, r.mk)) : VectorXd(F.segment(k, r.m));
+      k += r.slip ? r.mk : r.m;
       const Foot & fk = K.feet[i];
       // sole_reaction / wrench_from_rows
       const Vector3d force = obj.R * Fi.head<3>();
@@ -475,7 +573,7 @@ int evaluate(Kernel & K, const double * in, double * out)
       if (r.k > 0)
         torque = r.axes.transpose() * Fi.tail(r.k) + torque;
       const double normal = Fi[2];
-      const int ch = (int)cin[18 * i];
+      const int ch = (int)cin[CONTACT_BLOCK * i];
       if (ch == FULL)
       {
         const Vector3d xS = fk.R_S.col(0), yS = fk.R_S.col(1), zS = fk.R_S.col(2);
@@ -491,7 +589,7 @@ int evaluate(Kernel & K, const double * in, double * out)
       }
       else if (ch == EDGE)
       {
-        const int ia = (int)cin[18 * i + 2], ib = (int)cin[18 * i + 3];
+        const int ia = (int)cin[CONTACT_BLOCK * i + 2], ib = (int)cin[CONTACT_BLOCK * i + 3];
         Vector3d e = fk.p_corners[ib] - fk.p_corners[ia];
         const double half = e.norm() / 2;
         e /= 2 * half;
@@ -845,6 +943,7 @@ __attribute__((visibility("default"))) void flier_kernel_info(void * k, int * ou
   out[2] = (int)K->model.njoints;
   out[3] = (int)K->model.nframes;
   out[4] = (int)K->L.size;
+  out[5] = CONTACT_BLOCK;
 }
 
 __attribute__((visibility("default"))) int flier_kernel_joint_name(void * k, int i, char * buf, int len)
