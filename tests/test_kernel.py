@@ -128,17 +128,19 @@ def _err(x, y, scale):
     return float(np.max(np.abs(x - y))) / scale if x.size else 0.0
 
 
-def compare(model, soft, kernel, q, v, tau, obj, contacts, compliant=frozenset(), support=SupportRegion.plane()):
-    """The largest scaled difference of each quantity, and the tolerance of each."""
+def compare(model, soft, kernel, q, v, tau, obj, contacts, compliant=frozenset(), support=SupportRegion.plane(),
+            modes=()):
+    """The largest scaled difference of each quantity, and the tolerance of each (`modes`: the
+    reference's contact modes, the kernel's own)."""
     data = model.pin_model.createData()
     ref = evaluate(model, data, 0.0, q, v, obj, tau, contacts, omega=OMEGA, zeta=ZETA, soft=soft,
-                   compliant_soles=compliant, support=support)
+                   compliant_soles=compliant, support=support, modes=modes)
     got = kernel.evaluate(0.0, q, v, obj, tau, contacts, omega=OMEGA, zeta=ZETA, compliant=compliant,
                           support=support)
     assert got is not None
     with _lu_solves():
         alt = evaluate(model, data, 0.0, q, v, obj, tau, contacts, omega=OMEGA, zeta=ZETA, soft=soft,
-                       compliant_soles=compliant, support=support)
+                       compliant_soles=compliant, support=support, modes=modes)
     rng = np.random.default_rng(0)
 
     def nudged_by_eps(x):
@@ -152,7 +154,7 @@ def compare(model, soft, kernel, q, v, tau, obj, contacts, compliant=frozenset()
     floor = _errors(alt, ref, obj)
     for _ in range(4):
         nudged = evaluate(model, data, 0.0, nudged_by_eps(q), nudged_by_eps(v), obj, nudged_by_eps(tau), contacts,
-                          omega=OMEGA, zeta=ZETA, soft=soft, compliant_soles=compliant, support=support)
+                          omega=OMEGA, zeta=ZETA, soft=soft, compliant_soles=compliant, support=support, modes=modes)
         floor = {k: max(x, y) for (k, x), y in zip(floor.items(), _errors(nudged, ref, obj).values())}
     errs = _errors(got, ref, obj)
     tol = {k: max(TOL, 64 * floor[k]) for k in errs}
@@ -167,19 +169,27 @@ def _lu_solves():
 
     saved = dyn.cho_factor, dyn.cho_solve, dyn.solve_reactions
     dyn.cho_factor, dyn.cho_solve = (lambda H: H), (lambda H, b: np.linalg.solve(H, b))
-    # the reactions' least squares (more than 6 rows) by the symmetric eigensolver, the same rank rule
-    dyn.solve_reactions = lambda A, b: saved[2](A, b) if len(b) <= 6 else _weighted_eigen_solve(A, b)
+    # the reactions' least squares (more than 6 rows) by the symmetric eigensolver (or, where a contact
+    # slips and A is not symmetric, LAPACK's other SVD), the same rank rule
+    dyn.solve_reactions = lambda A, b: saved[2](A, b) if len(b) <= 6 else _weighted_other_solve(A, b)
     try:
         yield
     finally:
         dyn.cho_factor, dyn.cho_solve, dyn.solve_reactions = saved
 
 
-def _weighted_eigen_solve(A, b):
+def _weighted_other_solve(A, b):
     """dynamics.solve_reactions's minimum-norm solution (rank_weight on each singular direction)
-    from numpy's symmetric eigensolver instead of lstsq and the SVD (A = J H^-1 J^T here)."""
+    from numpy's symmetric eigensolver instead of lstsq and the SVD (A = J H^-1 J^T), or, for the
+    non-symmetric A = J H^-1 G^T of a slipping contact, from scipy's gesvd (numpy's is gesdd)."""
+    import scipy.linalg
+
     from flier_model.dynamics import rank_weight
 
+    if np.max(np.abs(A - A.T)) > 1e-9 * np.max(np.abs(A)):
+        U, sv, Vt = scipy.linalg.svd(A, lapack_driver="gesvd")
+        w = rank_weight(sv / sv[0])
+        return Vt.T @ np.divide(w * (U.T @ b), sv, out=np.zeros_like(sv), where=w > 0)
     lam, V = np.linalg.eigh((A + A.T) / 2)
     w = rank_weight(np.abs(lam) / np.max(np.abs(lam)))
     return V @ np.divide(w * (V.T @ b), lam, out=np.zeros_like(lam), where=w > 0)
@@ -206,6 +216,11 @@ def _errors(got, ref, obj):
         for name in ("J", "A", "s", "s_dot", "p_point", "rot_axes"):
             x, y = getattr(ref.rows[i], name), getattr(got.rows[i], name)
             errs[f"rows{i}.{name}"] = _err(y, x, max(1.0, float(np.max(np.abs(x))) if x.size else 1.0))
+        if ref.rows[i].expand is not None:  # slipping (test_kernel_slip.py): E, G = E^T J, the full rows
+            for name, x, y in (("expand", ref.rows[i].expand, got.rows[i].expand), ("G", ref.rows[i].G, got.rows[i].G),
+                               ("full.J", ref.rows[i].full.J, got.rows[i].full.J),
+                               ("full.s_dot", ref.rows[i].full.s_dot, got.rows[i].full.s_dot)):
+                errs[f"rows{i}.{name}"] = _err(y, x, max(1.0, float(np.max(np.abs(x)))))
     sr, sk = ref.soft, got.soft
     gen_scale = max(1.0, float(np.max(np.abs(sr.generalized_force))))
     errs["soft.gen"] = _err(sk.generalized_force, sr.generalized_force, gen_scale)
@@ -345,17 +360,21 @@ def test_no_soft_contact_and_free_flight(models):
         assert _err(got.a, ref.a, np.max(np.abs(ref.a))) <= TOL
 
 
-def test_slipping_contacts_fall_back_and_unknown_fields_are_refused(models, kernels):
-    """A slipping contact is left to the Python reference (None); the kernel's evaluation says
-    it is the kernel's, gives the reference's of the same instant on request (once), and refuses
-    a field it does not have, by name, instead of guessing it from the reference."""
+def test_evaluation_is_the_kernels_and_unknown_fields_are_refused(models, kernels):
+    """A contact marked slipping, with no friction mode to have it slip (a kernel without modes,
+    the reference without them), keeps its no-slip rows in both; the kernel's evaluation says it
+    is the kernel's, gives the reference's of the same instant on request (once), and refuses a
+    field it does not have, by name, instead of guessing it from the reference. (Slipping under
+    friction: tests/test_kernel_slip.py.)"""
     model, soft = models["paper_humanoid"]
     rng = np.random.default_rng(5)
     q, v, tau, obj = random_state(model, soft, rng, moving=False)
     contacts = make_contacts(model, q, v, obj, [frozenset(range(4)), None], rng)
     slipping = [SoleContact(contacts[0].corners, contacts[0].anchor_p, contacts[0].anchor_R, slip=(1.0, 0.0, 0.0)),
                 None]
-    assert kernels["paper_humanoid"].evaluate(0.0, q, v, obj, tau, slipping, omega=OMEGA, zeta=ZETA) is None
+    errs, tol, ref, got = compare(model, soft, kernels["paper_humanoid"], q, v, tau, obj, slipping)
+    assert got.rows[0].expand is None and ref.rows[0].expand is None and len(got.rows[0].A) == 6
+    _check(errs, tol, "slip marked, no friction mode")
     calls = []
 
     def python():
