@@ -158,9 +158,9 @@ def _box_across_the_incline(**settings):
                      settings=Settings(**settings))
 
 
-def _same_run(a, b, tol):
+def _same_run(a, b, tol, t_tol=1e-9):
     assert [(e.kind, e.sole) for e in a.events] == [(e.kind, e.sole) for e in b.events]
-    assert all(abs(x.t - y.t) < 1e-9 for x, y in zip(a.events, b.events))
+    assert all(abs(x.t - y.t) < t_tol for x, y in zip(a.events, b.events)), (a.events, b.events)
     scale = np.max(np.abs(np.concatenate([a.q, a.v]))) + 1.0
     assert np.max(np.abs(np.concatenate([a.q - b.q, a.v - b.v]))) < tol * scale
 
@@ -230,11 +230,14 @@ def test_box_sliding_on_the_turning_tilted_deck_by_kernel_steps_follows_the_orac
     _same_run(runs["scipy"], runs["auto"], 1e-9)
 
 
-def ramp_humanoid(stepper: str):
+RAMP_MU = 0.01  # test_friction_solve's ramp with a slipperier deck: the soles slip at 1.98 s, not 3.94 s
+
+
+def ramp_humanoid(**settings):
     """test_friction_solve's ramp: the paper humanoid, every joint at zero, both soles flat, k = 3000,
-    b = 60 (arms 20, 5), soft contact of the body, mu_s = mu_k = 0.03, a deck whose fore-aft
+    b = 60 (arms 20, 5), soft contact of the body, mu_s = mu_k = RAMP_MU, a deck whose fore-aft
     acceleration ramps at 0.1 m/s^3 from t = 1 s."""
-    from test_friction_solve import JERK, MU, RAMP_START
+    from test_friction_solve import JERK, RAMP_START
 
     from flier_model.objects import ContactObject, polynomial_motion
     from flier_model.simulator import Settings, Simulator, place_on_object
@@ -244,24 +247,25 @@ def ramp_humanoid(stepper: str):
     k[14:], b[14:] = 20.0, 5.0
     obj = ContactObject(polynomial_motion(jerk=np.array([JERK, 0.0, 0.0]), t0=RAMP_START))
     q, v = place_on_object(model, obj, t=RAMP_START)
-    return Simulator(model, obj, q, v, t=RAMP_START, k=k, b=b, friction=Friction(MU, MU),
-                     soft=SoftContact.of_model(model), settings=Settings(stepper=stepper))
+    return Simulator(model, obj, q, v, t=RAMP_START, k=k, b=b, friction=Friction(RAMP_MU, RAMP_MU),
+                     soft=SoftContact.of_model(model), settings=Settings(**settings))
 
 
 @pytest.mark.slow
-def test_humanoid_ramp_past_both_soles_slipping_kernel_steps_against_scipys():
-    """The ramp until 0.15 s after both soles slip (at 3.94 s): the kernel's steps against scipy's
-    of the same evaluations, the same events (two slips) and final state to 1e-8 of its scale."""
-    from test_friction_solve import JERK, MU, RAMP_START
+def test_humanoid_ramp_past_both_soles_slipping_kernel_against_reference():
+    """The ramp until 0.2 s after both soles slip, evaluated by the kernel and by the reference
+    (the deck's cubic motion is not a hold, so scipy steps both): the same events (both soles slip
+    at one instant, at a = mu_s g) and final state to 1e-8 of its scale. The slip's time to 1e-7 s:
+    its function mu_s F_n - |f| falls at only F_n jerk / g ~ 1.5 N/s, so the runs' difference at
+    the integrator's rtol (1e-10) of the 150 N reactions moves it by ~1e-8 s (measured 1.1e-8 s)."""
+    from test_friction_solve import JERK, RAMP_START
 
     from flier_model.spatial import GRAVITY
 
-    end = RAMP_START + MU * GRAVITY / JERK + 0.15
-    runs = {}
-    for stepper in ("python", "auto"):
-        sim = ramp_humanoid(stepper)
-        sim.advance(end)
+    t_slip = RAMP_START + RAMP_MU * GRAVITY / JERK
+    runs = _runs(ramp_humanoid, t_slip + 0.2, {"auto": {}, "reference": {"kernel": "python"}})
+    for sim in runs.values():
         assert [e.kind for e in sim.events] == ["slip", "slip"] and all(c.slip is not None for c in sim.contacts)
-        runs[stepper] = sim
-    assert runs["auto"]._run.integrator.solver._stepper is not None
-    _same_run(runs["python"], runs["auto"], 1e-8)
+        assert sim.events[0].t == sim.events[1].t and abs(sim.events[0].t - t_slip) < 0.05
+    assert runs["auto"].current().source == "kernel"
+    _same_run(runs["reference"], runs["auto"], 1e-8, t_tol=1e-7)
