@@ -71,8 +71,9 @@ def time_library(seconds: float, before: bool) -> tuple[float, str]:
         start = time.perf_counter()
         sim.advance(t0 + seconds)
         wall = time.perf_counter() - start
+        source = sim.current().source
     assert all(c is not None and c.slip is not None for c in sim.contacts), "the soles do not slip"
-    return wall / seconds, sim.current().source
+    return wall / seconds, source
 
 
 def ramp_cosim():
@@ -111,9 +112,10 @@ def time_cosim(seconds: float, before: bool) -> tuple[float, str]:
             cosim_step(flier, k * H)
             k += 1
         wall = time.perf_counter() - start
+        source = flier.sim.current().source
     contacts = flier.sim.contacts
     assert all(c is not None and c.character == Character.FULL and c.slip is not None for c in contacts)
-    return wall / (n * H), flier.sim.current().source
+    return wall / (n * H), source
 
 
 @contextmanager

@@ -37,7 +37,6 @@ import warnings
 import numpy as np
 
 from ..contact import Character, ConstraintRows, FootKinematics, free_axis_of_edge
-from ..contact_modes import rows_in_modes
 from ..dynamics import Evaluation, SoleReaction
 from ..objects import SupportRegion
 from ..soft_contact import SoftContactResult
@@ -120,7 +119,8 @@ def _layout(nq: int, nv: int, nsoles: int, nspheres: int) -> dict:
     for name, size in (("R_S", 9), ("p_center", 3), ("J_center", 6 * nv), ("drift_center", 6), ("p_corners", 12),
                        ("J_corners", 12 * nv), ("drift_corners", 12), ("gaps", 4), ("m", 1), ("J", 6 * nv),
                        ("A", 6), ("s", 6), ("s_dot", 6), ("p_point", 3), ("rot_axes", 9), ("F", 6), ("force", 3),
-                       ("torque", 3), ("normal", 1), ("cop", 2), ("margins", 4)):
+                       ("torque", 3), ("normal", 1), ("cop", 2), ("margins", 4),
+                       ("mk", 1), ("E", 18), ("G", 3 * nv)):  # a slipping contact's kept rows (0: sticking), E, G
         sole[name] = k
         k += size
     out = {"qdot": 0, "a": nq, "H": nq + nv, "soles": nq + nv + nv * nv, "sole_size": k, "sole": sole}
@@ -144,8 +144,8 @@ def check_same_model(name: str, got: tuple, pm) -> None:
 
 class NativeKernel:
     """The kernel for one model, soft contact and contact modes (one Pinocchio Data: not for
-    several threads). `modes` (contact_modes.py) say which contacts slip (`kernel_slip`) and give
-    a slipping contact's rows in the evaluation's `rows` (`rows_in_modes`).
+    several threads). `modes` (contact_modes.py) say which contacts slip, with what radius and
+    coefficient (`ContactMode.kernel_slip`).
 
     Raises:
         KernelUnavailable: the library cannot be built or loaded, or the C++ model differs from
@@ -390,8 +390,8 @@ class KernelEvaluation(Evaluation):
 
     @property
     def rows(self) -> list[ConstraintRows | None]:
-        """Each contact's rows in its mode: the kernel's full rows, and for a slipping contact
-        the slip rows the reference makes of them (friction.slip_rows, via the kernel's modes)."""
+        """Each contact's rows in its mode: the kernel's rows, and for a slipping contact its slip
+        rows as friction.slip_rows makes them (the kept rows 2 .. 2 + mk of the full ones, G, E)."""
         d = self.__dict__
         if "rows" not in d:
             K = self._kernel
@@ -406,7 +406,14 @@ class KernelEvaluation(Evaluation):
                 s = self._sole
                 full = ConstraintRows(s(i, "J", m * nv).reshape(m, nv), s(i, "A", m), s(i, "s", m),
                                       s(i, "s_dot", m), s(i, "p_point", 3), s(i, "rot_axes", 3 * k).reshape(k, 3))
-                out.append(rows_in_modes(K.modes, c, full, i) if c.slip is not None else full)
+                mk = int(s(i, "mk", 1)[0])
+                if mk == 0:
+                    out.append(full)
+                    continue
+                kept = slice(2, 2 + mk)
+                out.append(ConstraintRows(full.J[kept], full.A[kept], full.s[kept], full.s_dot[kept], full.p_point,
+                                          full.rot_axes, force_rows=s(i, "G", mk * nv).reshape(mk, nv),
+                                          expand=s(i, "E", m * mk).reshape(m, mk), full=full))
             d["rows"] = out
         return d["rows"]
 

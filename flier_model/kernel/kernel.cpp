@@ -80,7 +80,7 @@ struct Layout
   Index qdot, a, H, soles, sole_size, soft, size;
   // offsets inside one sole's block
   Index R_S, p_center, J_center, drift_center, p_corners, J_corners, drift_corners, gaps, m, J, A, s, s_dot,
-    p_point, rot_axes, F, force, torque, normal, cop, margins;
+    p_point, rot_axes, F, force, torque, normal, cop, margins, mk, E, G;
   Index gen, sforce, storque, depth, hit, C, f;
   void make(Index nq, Index nv, Index nsoles, Index nspheres)
   {
@@ -90,6 +90,7 @@ struct Layout
     m = k; k += 1; J = k; k += 6 * nv; A = k; k += 6; s = k; k += 6; s_dot = k; k += 6; p_point = k; k += 3;
     rot_axes = k; k += 9; F = k; k += 6; force = k; k += 3; torque = k; k += 3; normal = k; k += 1;
     cop = k; k += 2; margins = k; k += 4;
+    mk = k; k += 1; E = k; k += 18; G = k; k += 3 * nv;  // a slipping contact's kept rows, E, G
     sole_size = k;
     qdot = 0; a = nq; H = nq + nv; soles = H + nv * nv; soft = soles + nsoles * sole_size;
     k = soft; gen = k; k += nv; sforce = k; k += 3; storque = k; k += 3; depth = k; k += 1;
@@ -608,6 +609,12 @@ int evaluate(Kernel & K, const double * in, double * out)
       Map<Vector3d>(so + L.p_point) = r.p_point;
       if (r.k > 0)
         put_row_major(so + L.rot_axes, r.axes);
+      if (r.slip)
+      {
+        so[L.mk] = r.mk;
+        put_row_major(so + L.E, r.E);
+        put_row_major(so + L.G, r.G);
+      }
       Map<VectorXd>(so + L.F, r.m) = Fi;
       Map<Vector3d>(so + L.force) = force;
       Map<Vector3d>(so + L.torque) = torque;
