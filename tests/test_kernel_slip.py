@@ -141,9 +141,10 @@ def test_two_soles_one_or_both_slipping_kernel_against_reference(setups, name, c
 
 
 # -- whole sliding runs --------------------------------------------------------------------------
-def _box_across_the_incline(**settings):
-    """test_friction_solve's box sliding across an incline (mu = tan(theta)), turning downhill; the
-    incline a still object (the kernel's stepper follows a still object or a second-order hold)."""
+def _box_across_the_incline(spin: float = 0.0, **settings):
+    """test_friction_solve's box sliding across an incline (mu = tan(theta)), turning downhill,
+    spinning at `spin` rad/s about the incline's normal at the start; the incline a still object
+    (the kernel's stepper follows a still object or a second-order hold)."""
     import math
 
     from flier_model.objects import ContactObject, StillObject
@@ -154,6 +155,7 @@ def _box_across_the_incline(**settings):
     obj = ContactObject(StillObject(rpy=(theta, 0.0, 0.0)))
     q, v = place_on_object(box, obj, height=0.0)
     v[:3] = [1.0, 0.0, 0.0]  # body axes = deck axes: across the slope
+    v[5] = spin
     return Simulator(box, obj, q, v, friction=Friction(math.tan(theta), math.tan(theta)),
                      settings=Settings(**settings))
 
@@ -174,13 +176,17 @@ def _runs(make, t_end, variants):
     return out
 
 
-def test_box_sliding_run_kernel_steps_against_scipys_and_the_reference():
-    """1 s of the box sliding and turning downhill (turn events re-solve its stored direction): the
-    kernel's C++ steps (stepper "auto"), scipy's steps of the kernel's evaluations (stepper
-    "python") and the reference's evaluations (kernel "python"): the same events and final state
-    to 1e-9 of its scale (rtol 1e-10; the runs differ by round-off)."""
-    runs = _runs(_box_across_the_incline, 1.0, {"auto": {}, "scipy": {"stepper": "python"},
-                                                 "reference": {"kernel": "python"}})
+@pytest.mark.parametrize("spin", [0.0, 3.0], ids=["sliding", "sliding-and-spinning"])
+def test_box_sliding_run_kernel_steps_against_scipys_and_the_reference(spin):
+    """1 s of the box sliding and turning downhill (turn events re-solve its stored direction), and
+    spinning (the friction's torsion column acts): the kernel's C++ steps (stepper "auto"), scipy's
+    steps of the kernel's evaluations (stepper "python") and the reference's evaluations (kernel
+    "python"): the same events and final state to 1e-9 of its scale (rtol 1e-10; the runs differ
+    by round-off)."""
+    from functools import partial
+
+    runs = _runs(partial(_box_across_the_incline, spin), 1.0, {"auto": {}, "scipy": {"stepper": "python"},
+                                                               "reference": {"kernel": "python"}})
     auto = runs["auto"]
     assert auto.contacts[0].slip is not None and auto.events and {e.kind for e in auto.events} == {"slip"}
     assert auto._run.integrator.solver._stepper is not None  # the kernel steps the sliding segment
