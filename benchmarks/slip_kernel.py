@@ -4,7 +4,7 @@ slipping contacts, against the rule before it (a slipping contact left to the Py
 and scipy's steps: `NativeKernel.supports` refusing it), measured one after the other in one run
 from the same state. A script, never a timed test; one run each (the machine is shared).
 
-    python benchmarks/slip_kernel.py [--seconds S]
+    python benchmarks/slip_kernel.py [--seconds S] [--fall]
 
 ramp-library  test_friction_solve's ramp (the paper humanoid, every joint at zero, soft contact of
               the body, mu_s = mu_k = 0.03, the deck's fore-aft acceleration ramping at 0.1 m/s^3
@@ -15,6 +15,10 @@ ramp-cosim    the same stance through CoSimFlier (Flier.fmu's core, its defaults
               of every link) at 5 ms communication steps, the platform's position, velocity and
               acceleration set at each step (its second-order hold): from the first step after
               the onset, S seconds timed; here the kernel's C++ steps apply to the slide too.
+fall          (--fall; about 10 minutes) tests/test_soft_contact.py's humanoid fall: the paper
+              humanoid dropped 0.1034 m in its demonstration posture, friction at the soles and
+              soft contact of every body part, 3.5 s until it lies at rest (its soles slide
+              through much of it); wall time of the whole run, each way.
 """
 from __future__ import annotations
 
@@ -118,6 +122,27 @@ def time_cosim(seconds: float, before: bool) -> tuple[float, str]:
     return wall / (n * H), source
 
 
+def time_fall(seconds: float, before: bool) -> tuple[float, str]:
+    """Wall per simulated second of the whole 3.5 s fall (`seconds` unused)."""
+    from flier_model.friction import Friction
+    from flier_model.models import paper_humanoid
+    from flier_model.models.paper_humanoid import DEMO_POSTURE
+    from flier_model.objects import ContactObject
+    from flier_model.simulator import Simulator, place_on_object
+    from flier_model.soft_contact import SoftContact
+
+    model = paper_humanoid(q_reference=np.array(DEMO_POSTURE))
+    obj = ContactObject.ground()
+    q, v = place_on_object(model, obj, height=0.1034)
+    sim = Simulator(model, obj, q, v, soft=SoftContact.of_model(model), friction=Friction())
+    with slipping_left_to_python() if before else _nothing():
+        start = time.perf_counter()
+        sim.advance(3.5)
+        wall = time.perf_counter() - start
+        slips = sum(e.kind == "slip" for e in sim.events)
+    return wall / 3.5, f"{slips} slip events"
+
+
 @contextmanager
 def _nothing():
     yield
@@ -126,11 +151,14 @@ def _nothing():
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=0.2, help="simulated seconds timed after the onset")
+    parser.add_argument("--fall", action="store_true", help="also the humanoid fall (about 10 minutes)")
     args = parser.parse_args(argv)
-    for name, timer in (("ramp-library", time_library), ("ramp-cosim", time_cosim)):
+    cases = [("ramp-library", time_library), ("ramp-cosim", time_cosim)] + ([("fall", time_fall)] if args.fall else [])
+    for name, timer in cases:
         after, source_after = timer(args.seconds, before=False)
         before, source_before = timer(args.seconds, before=True)
-        print(f"{name}: wall per simulated second while both soles slip: before {before:.2f} s ({source_before}), "
+        what = "the whole run" if name == "fall" else "while both soles slip"
+        print(f"{name}: wall per simulated second, {what}: before {before:.2f} s ({source_before}), "
               f"after {after:.2f} s ({source_after}); gain {before / after:.1f}x", flush=True)
     return 0
 
