@@ -188,8 +188,8 @@ def test_humanoid_fall_ends_lying_at_rest_on_its_spheres():
     obj = ContactObject.ground()
     q, v = place_on_object(model, obj, height=0.1034)
     soft = SoftContact.of_model(model)
-    # the default integrator accuracy (rtol 1e-10); a 3.5 s fall in about nine minutes, its sliding
-    # soles on the Python reference (the kernel covers sticking contacts only)
+    # the default integrator accuracy (rtol 1e-10); a 3.5 s fall in about a minute (its sliding soles
+    # on the compiled kernel: docs/kernel-slip.md)
     sim = Simulator(model, obj, q, v, soft=soft, friction=Friction())
     ev0_ground = obj.motion.at(0.0).p[2]
     data = model.pin_model.createData()

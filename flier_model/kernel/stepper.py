@@ -7,7 +7,7 @@ transcribed) instead of twelve Python right-hand sides, and whose dense output t
 extra stages that call computed. The right-hand side there is the kernel's evaluation with what
 one integration segment holds fixed: the contact set, the joint references (constant arrays), the
 gains, the object's motion (a second-order hold, or a still object). Where any of that does not
-hold (a slipping contact, walls, time-varying references, another kind of motion, the kernel not
+hold (walls under soft contact, time-varying references, another kind of motion, the kernel not
 built) the step is scipy's own, with the Python right-hand side; so is any step whose C++
 evaluation fails (the Python one then says why). The last stage of every step is its end state's
 evaluation (DOP853 is FSAL): it goes into the evaluator's cache (`NativeStep.on_end`), so the
