@@ -12,6 +12,7 @@ paper (contact.py), after Drake's DiscreteUpdateManager and Simbody's contact el
     consistent, refresh, paradox, moving, absorbable_speed   its consistency when the
                     simulator settles the contact set
     impact_mode     its contact through an impact
+    impact_modes    the modes of every contact through an impact solved with its impulses
     carry           what a contact keeps when it changes character
 
 Every method has a default that leaves the paper's contact as it is, so a mode overrides only
@@ -142,6 +143,14 @@ class ContactMode:
     def impact_mode(self, contact: SoleContact, i: int, rows_full: ConstraintRows, P: np.ndarray,
                     tol: float) -> SoleContact | None:
         """The contact's mode through an impact with impulse P on its full rows, if it changes."""
+        return None
+
+    def impact_modes(self, contacts, rows: dict, H: np.ndarray, target: np.ndarray, tol: float):
+        """The impulse and modes of an impact solved together (contact_solve.consistent_impact): for
+        the contacts `contacts` (sole -> contact, their sticking `rows`, stacked in sole order),
+        whose rows' velocities must jump by `target`, (P on the stacked rows, sole -> the contact in
+        its mode after the impact, whether the modes are consistent), or None when this mode
+        does not change the sticking impulse (default)."""
         return None
 
     def carry(self, old: SoleContact | None, new: SoleContact | None) -> SoleContact | None:

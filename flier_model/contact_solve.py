@@ -4,12 +4,13 @@ consistent. Functions of explicit arguments; the automaton (simulator.py) applie
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
-from .contact import Character, SoleContact, constraint_rows, corner_normal_velocities, new_contact
+from .contact import Character, SoleContact, character_of, constraint_rows, corner_normal_velocities, new_contact
 from .contact_modes import rows_in_modes
 from .dynamics import Evaluation, kinematics, mass_matrix_and_bias, sole_reaction, solve_impact, wrench_from_rows
 
@@ -184,18 +185,129 @@ def plastic_impact(model, settings, modes, ev: Evaluation, contacts, compliant, 
     else:
         raise RuntimeError(f"impact at t = {ev.t} s: no consistent contact set after 12 re-solves")
     v_after = ev.v + dv
+    impulses, k = {}, 0
+    for i in order:
+        m = len(rows[i].A)
+        impulses[i] = (rows[i].all_rows, rows[i].full_reaction(P[k:k + m]))  # a sliding contact's friction included
+        k += m
+    if approach >= s.settle_speed:
+        approaching = corners_approaching(s, support, ev, proposed, compliant, v_after)
+        if approaching:
+            solved = consistent_impact(model, s, modes, ev, contacts, compliant, support, impacting, e, tol)
+            note = ", ".join(f"{model.soles[i].name} corner {c} at {-vn:.3g} m/s" for i, (c, vn) in approaching.items())
+            if solved is None:
+                warnings.append(f"the re-solved contact set leaves {note} approaching the surface, and no contact "
+                                "set with its friction modes is consistent; kept")
+            else:
+                proposed, v_after, impulses = solved
+                warnings.append(f"the re-solved contact set left {note} approaching the surface: the contact set "
+                                "and its friction modes solved together instead")
+    return _outcome(model, ev, proposed, v_after, impulses, impacting, e, before, warnings)
+
+
+def _outcome(model, ev: Evaluation, contacts, v_after, impulses: dict, impacting, e, before, warnings) -> ImpactOutcome:
+    """The ImpactOutcome of a solved impact (impulses: sole -> (its sticking rows, impulse on them))."""
+    obj = ev.obj
+    dv = v_after - ev.v
     energy_lost = 0.5 * ev.v @ ev.H @ ev.v - 0.5 * v_after @ ev.H @ v_after
     impulse_world = np.zeros(3)
     sole_impulses = {}
-    k = 0
-    full = []
-    for i in order:
-        m = len(rows[i].A)
-        full.append(rows[i].full_reaction(P[k:k + m]))
-        f, tq = wrench_from_rows(rows[i].all_rows, obj, full[-1], ev.feet[i].p_center)
-        k += m
+    for i in sorted(impulses):
+        rows, Pi = impulses[i]
+        f, tq = wrench_from_rows(rows, obj, Pi, ev.feet[i].p_center)
         impulse_world += f
         sole_impulses[model.soles[i].name] = (obj.R.T @ f, obj.R.T @ tq)
-    P = np.concatenate(full)  # on every row of the sticking rows (a sliding contact's friction included)
+    P = np.concatenate([impulses[i][1] for i in sorted(impulses)]) if impulses else np.zeros(0)
     record = ImpactRecord(ev.t, dv, impulse_world, sole_impulses, P, energy_lost, ev.v, v_after)
-    return ImpactOutcome(proposed, v_after, impacting, e, before, record, list(warnings))
+    return ImpactOutcome(contacts, v_after, impacting, e, before, record, list(warnings))
+
+
+APPROACH_TOLERANCE = 1e-9  # m/s: a corner an impact releases that still approaches faster than this re-touches at once
+
+
+def corners_approaching(settings, support, ev: Evaluation, contacts, compliant, v_after) -> dict:
+    """Sole -> (corner, its normal velocity) of the fastest-approaching corner at the surface that
+    the contact set releases, after an impact that leaves the velocity v_after; soles without one
+    left out."""
+    out = {}
+    for i, fk in enumerate(ev.feet):
+        if i in compliant:
+            continue
+        held = contacts[i].corners if contacts[i] is not None else frozenset()
+        free = sorted(corners_at_surface(settings, support, ev, i) - held)
+        if not free:
+            continue
+        vn = corner_normal_velocities(fk, ev.obj, v_after)
+        k = min(free, key=lambda c: vn[c])
+        if vn[k] < -APPROACH_TOLERANCE:
+            out[i] = (k, float(vn[k]))
+    return out
+
+
+def corner_set_options(pool: frozenset[int]) -> list[frozenset[int]]:
+    """The contact sets a sole whose corners `pool` are at the surface may have: the whole sole
+    (three or four corners), each edge, each corner, none."""
+    options = [pool] if len(pool) >= 3 else []
+    options += [frozenset(p) for p in ((0, 1), (1, 2), (2, 3), (3, 0)) if set(p) <= pool]
+    options += [frozenset([c]) for c in sorted(pool)]
+    return options + [frozenset()]
+
+
+def consistent_impact(model, settings, modes, ev: Evaluation, contacts, compliant, support, impacting, e: float,
+                      tol: float):
+    """The contact set and the contact modes of an impact chosen together with its impulse, or None
+    if no choice is consistent: every choice of corners at the surface per sole (the whole sole, an
+    edge, a corner, none) with the impulse and friction modes the modes solve for it (Moreau's
+    law, friction.StickSlip.impact_modes; without friction the sticking impulse) is consistent when
+    each contact's normal impulse pushes, its CoP lies on it and no corner it releases approaches
+    the surface after the impact: the complementarity of the corners' normal impulses and
+    velocities. Of the consistent choices the one restricting the most rows is kept (then the
+    fewest slipping contacts). Returns (contacts, velocity after, sole -> (rows, impulse))."""
+    obj = ev.obj
+    involved = [i for i in range(len(ev.feet)) if i not in compliant and (contacts[i] is not None or i in impacting)]
+    pools = {i: corners_at_surface(settings, support, ev, i) | (contacts[i].corners if contacts[i] else frozenset())
+             for i in involved}
+    choices = sorted(itertools.product(*(corner_set_options(pools[i]) for i in involved)),
+                     key=lambda sets: -sum(character_of(c).m for c in sets))
+    best, best_key = None, None
+    for sets in choices:
+        trial = list(contacts)
+        for i, corners in zip(involved, sets):
+            old = contacts[i]
+            keep = old is not None and old.slip is None and old.corners == corners
+            trial[i] = old if keep else (new_contact(ev.feet[i], corners, obj) if corners else None)
+        present = {i: trial[i] for i in involved if trial[i] is not None}
+        if not present:
+            continue
+        key = (-sum(trial[i].character.m for i in present), None)
+        if best_key is not None and key[0] > best_key[0]:
+            break  # sorted below: fewer rows than the best found
+        rows = {i: constraint_rows(ev.feet[i], present[i], obj, ev.v) for i in present}
+        order = sorted(present)
+        target = np.concatenate([-(1.0 + (e if i in impacting else 0.0)) * rows[i].s_dot for i in order])
+        solved = next((got for mode in modes if (got := mode.impact_modes(present, rows, ev.H, target, tol))
+                       is not None), None)
+        J = np.vstack([rows[i].J for i in order])
+        if solved is None:
+            dv, P = solve_impact(ev.H, J, target)
+            after, ok = dict(present), True
+        else:
+            P, after, ok = solved
+            dv = np.linalg.solve(ev.H, J.T @ P)
+        if not ok or (solved is None and np.max(np.abs(J @ dv - target)) > 1e-9 * max(1.0, np.max(np.abs(target)))):
+            continue  # the modes inconsistent, or (without friction) the rows' jump not reached
+        impulses, k = {}, 0
+        for i in order:
+            m = len(rows[i].A)
+            impulses[i] = (rows[i], P[k:k + m])
+            k += m
+            margins = sole_reaction(model, i, ev.feet[i], present[i], rows[i], obj, impulses[i][1]).margins
+            if impulses[i][1][2] < -tol or np.min(margins, initial=0.0) < -tol:
+                ok = False
+        result = [after.get(i, trial[i]) if i in involved else trial[i] for i in range(len(trial))]
+        if not ok or corners_approaching(settings, support, ev, result, compliant, ev.v + dv):
+            continue
+        key = (key[0], sum(c.slip is not None for c in after.values()))
+        if best_key is None or key < best_key:
+            best, best_key = (result, ev.v + dv, impulses), key
+    return best

@@ -131,6 +131,7 @@ def slip_rows(contact: SoleContact, rows: ConstraintRows, friction: Friction, rh
                    force_rows=E.T @ rows.J, expand=E, full=rows)
 
 
+IMPACT_SPEED_TOLERANCE = 1e-9  # m/s: a slip velocity after an impact this far against its friction still slides
 BLEND_SPEED = 1e-4  # m/s: below about this slip speed the friction's direction leans on the stored one
 
 
@@ -355,6 +356,31 @@ class StickSlip(ContactMode):
             return None
         p_t = tangential(contact, rows_full, P, 1.0 / rho if rho > 0 else 0.0)
         return replace(contact, slip=tuple(float(x) for x in -p_t / np.linalg.norm(p_t)))
+
+    def impact_modes(self, contacts, rows: dict, H: np.ndarray, target: np.ndarray, tol: float):
+        """Moreau's impact law on the friction ellipsoid, solved as the dynamics' modes are
+        (friction_solve.solve_modes) with impulses for the forces and the rows' velocities after
+        the impact for their accelerations: through the impact a contact sticks (its slip velocity
+        after it zero, its impulse inside the static cone) or slides with the friction impulse
+        mu_k P_n against its slip velocity after it (maximal dissipation), whatever it did before.
+        See ContactMode.impact_modes."""
+        from scipy.linalg import cho_factor, cho_solve
+
+        order = sorted(contacts)
+        blocks, start = [], 0
+        for i in order:
+            k = torsion_row(contacts[i], rows[i])
+            rho = self.radius(contacts[i], i) if k is not None else 0.0
+            blocks.append(friction_solve.ContactBlock(start, len(rows[i].A), (0, 1) if k is None else (0, 1, k), rho,
+                                                      self.friction.static, self.friction.kinetic))
+            start += len(rows[i].A)
+        J = np.vstack([rows[i].J for i in order])
+        W = J @ cho_solve(cho_factor(H), J.T)
+        solution = friction_solve.solve_modes(W, -target, blocks, force_tolerance=tol, arm=0.0,
+                                              acceleration_tolerance=IMPACT_SPEED_TOLERANCE)
+        after = {i: replace(contacts[i], slip=None if mode == "stick" else tuple(float(x) for x in d))
+                 for i, mode, d in zip(order, solution.modes, solution.directions)}
+        return solution.F, after, solution.consistent
 
     def carry(self, old: SoleContact | None, new: SoleContact | None) -> SoleContact | None:
         """A contact that changes character while it slips goes on slipping the same way."""
