@@ -155,14 +155,16 @@ def plastic_impact(model, settings, modes, ev: Evaluation, contacts, compliant, 
                 t_i *= 1.0 + e
             target.append(t_i)
         dv, P = solve_impact(ev.H, J, np.concatenate(target), G)
-        if approach < s.settle_speed:
-            break  # [choice] a slow slap ends rocking: keep the full set, no re-solve
+        slow = approach < s.settle_speed  # [choice] a slow slap ends rocking: keep the full set, no re-solve
         changed = False
         k = 0
         for i in order:
             m = len(rows[i].A)
             Pi = rows[i].full_reaction(P[k:k + m])
             k += m
+            if slow:  # its friction still holds: a sticking impulse outside the cone slides
+                changed |= _slides_through(modes, proposed, i, rows[i].all_rows, Pi, tol)
+                continue
             margins = sole_reaction(model, i, ev.feet[i], proposed[i], rows[i].all_rows, obj, Pi).margins
             corners = consistent_corners(proposed[i], Pi[2], margins, tol)
             if not corners and i in impacting:
@@ -175,11 +177,7 @@ def plastic_impact(model, settings, modes, ev: Evaluation, contacts, compliant, 
                 proposed[i] = new_contact(ev.feet[i], corners, obj) if corners else None
                 changed = True
                 continue
-            for mode in modes:  # [choice] a sticking impulse outside the cone: a sliding impact
-                sliding = mode.impact_mode(proposed[i], i, rows[i].all_rows, Pi, tol)
-                if sliding is not None:
-                    proposed[i] = sliding
-                    changed = True
+            changed |= _slides_through(modes, proposed, i, rows[i].all_rows, Pi, tol)
         if not changed:
             break
     else:
@@ -203,6 +201,17 @@ def plastic_impact(model, settings, modes, ev: Evaluation, contacts, compliant, 
                 warnings.append(f"the re-solved contact set left {note} approaching the surface: the contact set "
                                 "and its friction modes solved together instead")
     return _outcome(model, ev, proposed, v_after, impulses, impacting, e, before, warnings)
+
+
+def _slides_through(modes, proposed, i: int, rows_full, P_i, tol: float) -> bool:
+    """[choice] A sticking impulse outside the cone: a sliding impact (the modes' impact_mode).
+    Returns whether sole i's contact changed."""
+    for mode in modes:
+        sliding = mode.impact_mode(proposed[i], i, rows_full, P_i, tol)
+        if sliding is not None:
+            proposed[i] = sliding
+            return True
+    return False
 
 
 def _outcome(model, ev: Evaluation, contacts, v_after, impulses: dict, impacting, e, before, warnings) -> ImpactOutcome:
