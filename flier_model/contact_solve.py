@@ -278,7 +278,7 @@ def consistent_impact(model, settings, modes, ev: Evaluation, contacts, complian
              for i in involved}
     choices = sorted(itertools.product(*(corner_set_options(pools[i]) for i in involved)),
                      key=lambda sets: -sum(character_of(c).m for c in sets))
-    best, best_key = None, None
+    best, best_sliding, best_restricted = None, 0, 0
     for sets in choices:
         trial = list(contacts)
         for i, corners in zip(involved, sets):
@@ -288,14 +288,17 @@ def consistent_impact(model, settings, modes, ev: Evaluation, contacts, complian
         present = {i: trial[i] for i in involved if trial[i] is not None}
         if not present:
             continue
-        key = (-sum(trial[i].character.m for i in present), None)
-        if best_key is not None and key[0] > best_key[0]:
-            break  # sorted below: fewer rows than the best found
+        restricted = sum(trial[i].character.m for i in present)
+        if best is not None and restricted < best_restricted:
+            break  # the choices are sorted: fewer rows than the best one found from here on
         rows = {i: constraint_rows(ev.feet[i], present[i], obj, ev.v) for i in present}
         order = sorted(present)
         target = np.concatenate([-(1.0 + (e if i in impacting else 0.0)) * rows[i].s_dot for i in order])
-        solved = next((got for mode in modes if (got := mode.impact_modes(present, rows, ev.H, target, tol))
-                       is not None), None)
+        solved = None
+        for mode in modes:
+            solved = mode.impact_modes(present, rows, ev.H, target, tol)
+            if solved is not None:
+                break
         J = np.vstack([rows[i].J for i in order])
         if solved is None:
             dv, P = solve_impact(ev.H, J, target)
@@ -316,7 +319,7 @@ def consistent_impact(model, settings, modes, ev: Evaluation, contacts, complian
         result = [after.get(i, trial[i]) if i in involved else trial[i] for i in range(len(trial))]
         if not ok or corners_approaching(settings, support, ev, result, compliant, ev.v + dv):
             continue
-        key = (key[0], sum(c.slip is not None for c in after.values()))
-        if best_key is None or key < best_key:
-            best, best_key = (result, ev.v + dv, impulses), key
+        sliding = sum(c.slip is not None for c in after.values())
+        if best is None or sliding < best_sliding:
+            best, best_sliding, best_restricted = (result, ev.v + dv, impulses), sliding, restricted
     return best
