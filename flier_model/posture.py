@@ -34,10 +34,10 @@ README "Posture.fmu: a posture controller"]:
 
 In the stance at sea (flier_model/balance.py: the legs splayed, the feet turned out) both leans
 are resolved on each leg's six joints: the references are the exact inverse kinematics of the
-pelvis leaned over the soles (`_pelvis_pose`: a rigid turn about the ankles sagittally, the
+pelvis leaned over the soles (`leg_lean.pelvis_pose`: a rigid turn about the ankles sagittally, the
 four-bar of legs and pelvis frontally), so the two legs' references close the chain through the
 deck at any lean; the frontal torque is the minimum-norm joint torques of the four-bar's first
-order (`_nominal_lean_joints`) and the sagittal ankle torque goes on the turned ankle's pitch and
+order (`leg_lean.nominal_lean`) and the sagittal ankle torque goes on the turned ankle's pitch and
 roll joints, so that a lean neither twists nor rolls the soles.
 
 With every gain 0 the outputs are the nominal references (`q_nominal`, 0, 0) exactly, so the
@@ -52,23 +52,24 @@ import numpy as np
 import pinocchio as pin
 
 from flier_model import balance, hip_strategy
+from flier_model.leg_lean import (
+    IK_ITERATIONS,
+    IK_TOLERANCE,
+    LEGS,
+    TURN_TOLERANCE,
+    WAIST_PITCH,
+    WAIST_ROLL,
+    leaned_legs,
+    nominal_lean,
+)
 from flier_model.models import paper_humanoid
 from flier_model.models.human import human_model
 from flier_model.models.paper_humanoid import STAND_POSTURE
 from flier_model.objects import rpy_to_matrix
 from flier_model.ports import PLATFORM_SIGNALS, PLATFORM_UNITS, Port, PortValues
 
-# The paper humanoid's joints the law uses (1-based, README "Assumptions"): per leg
-# (right, left) hip roll, ankle pitch, ankle roll; the waist pitch and roll.
-LEGS = ({"hip_roll": 4, "hip_pitch": 5, "ankle_pitch": 7, "ankle_roll": 8},
-        {"hip_roll": 10, "hip_pitch": 11, "ankle_pitch": 13, "ankle_roll": 14})
-LEG_JOINTS = (range(3, 9), range(9, 15))   # each leg's six joints, hip yaw to ankle roll (1-based)
-TURN_TOLERANCE = 1e-12   # rad: a sole turned less than this from the heading is parallel to it
-WAIST_PITCH, WAIST_ROLL = 1, 2
 # m: xcom.margin where no sole touches or the body lies (no XcoM then: xcom.* the mass centre)
 NO_SUPPORT_MARGIN = -1.0
-IK_ITERATIONS, IK_TOLERANCE = 20, 1e-12   # the legs' Newton solutions (rad, m of the pose or distance error)
-RATE_STEP = 1e-4   # s: the central difference of the pelvis's pose that gives its twist at the leans' rates
 ALIGN_STEP = 1e-6   # rad: the difference that gives the alignment's Jacobian (_placed_alignment's Gauss-Newton)
 MIN_HEIGHT = 0.05   # m: below this the mass centre is not over the soles in any stance (lean undefined)
 
@@ -136,7 +137,7 @@ def aligned_posture(parameters: dict, roll: float, pitch: float) -> list[float]:
                 raise ValueError(f"Posture.fmu parameter: {controller.refusal}")
     controller._set_body()
     controller._turn = controller._nominal_sole_turns()
-    controller._lean_joints, controller._pelvis_motion = controller._nominal_lean_joints()
+    controller._lean_joints, controller._pelvis_motion = controller._nominal_lean()
     return [float(x) for x in controller._aligned(np.array([roll, pitch]))]
 
 
@@ -225,7 +226,7 @@ class PostureController(PortValues):
         self._tilt = np.zeros((2, 2))  # rad: the two stages of the filtered deck tilt (roll, pitch; tilt.tau > 0)
         self._turn = np.zeros(len(LEGS))   # rad: each sole's x axis from the heading (toe-out), nominal posture
         self._lean_joints = [None] * len(LEGS)   # per leg: (sagittal, frontal) joint increments per rad, or None
-        self._pelvis_motion = None   # splayed legs: PelvisMotion arrays (_nominal_lean_joints), else None
+        self._pelvis_motion = None   # splayed legs: the nominal geometry (leg_lean.nominal_lean), else None
 
     @property
     def initialized(self) -> bool:
@@ -241,7 +242,7 @@ class PostureController(PortValues):
         self._set_body()
         self._trunk_target = self._nominal_trunk_attitude()
         self._turn = self._nominal_sole_turns()
-        self._lean_joints, self._pelvis_motion = self._nominal_lean_joints()
+        self._lean_joints, self._pelvis_motion = self._nominal_lean()
         self._target = np.zeros(2)                  # measure() reads the lean against it
         self._target = self.measure()["offset"]     # the stance to hold: where it stands now
         self._giv = np.zeros(2)   # the lean starts upright, as the person is placed, and leans in over giv.tau
@@ -426,12 +427,13 @@ class PostureController(PortValues):
                 put(q_ref, h_r, h_p, -roll_ref, 0.0)
                 put(dq_ref, h_r, h_p, -roll_rate, 0.0)
                 put(tau, h_r, h_p, -0.5 * share * mode_y, 0.0)
-            else:   # splayed legs: both leans resolved on the whole leg (_nominal_lean_joints)
+            else:   # splayed legs: both leans resolved on the whole leg (leg_lean.nominal_lean)
                 sagittal, frontal = lean_joints
                 put(tau, a_r, a_p, 0.0, share * ankle_x)
                 tau += share * mode_y * frontal / (frontal @ frontal)
         if self._pelvis_motion is not None:   # the legs' references: the pelvis leaned, each leg's exact inverse
-            self._leaned_legs(pitch_ref, roll_ref, pitch_rate, roll_rate, q_ref, dq_ref)
+            leaned_legs(self.model, self._data, self._pelvis_motion, pitch_ref, roll_ref, pitch_rate, roll_rate, q_ref,
+                        dq_ref)
         # the trunk (the base; the pelvis is the waist joints' child: trunk = pelvis - q_waist):
         # waist roll follows the pelvis's parallelogram tilt; a PD on the trunk's world attitude
         # (a positive waist torque turns the trunk the negative way)
@@ -454,132 +456,11 @@ class PostureController(PortValues):
                     "xcom.margin": float(m["xcom_margin"])})
         return out
 
-    def _nominal_lean_joints(self) -> list:
-        """Per leg, (sagittal, frontal): the joint increments (n) of 1 rad of the law's two leans in
-        the nominal posture, or None where the legs are parallel and upright (feet together: the
-        ankle pitch and the parallelogram of ankle and hip roll are the leans).
-
-        Sagittal: the leg turns rigidly about the heading's y axis through its ankle, relative to
-        its sole (the sense of a positive ankle pitch). In a stance with the legs splayed (hip
-        roll) the ankle pitch axis tilts out of the horizontal, so a lean at the ankle pitch joints
-        alone would twist each leg about the vertical, the two the opposite ways, and the soles
-        would take the twist as torsion.
-        Frontal: the four-bar of the splayed legs, the pelvis and the deck: each leg turns rigidly
-        about the heading's x axis through its ankle (the sense of a positive ankle roll), and the
-        pelvis rolls as the two hips it joins move (the parallelogram of parallel legs generalised)."""
-        pm, data = self.model.pin_model, self._data
+    def _nominal_lean(self) -> tuple[list, dict | None]:
+        """leg_lean.nominal_lean of the nominal posture: per leg the leans' joint increments, and the
+        splayed legs' nominal geometry (None for feet together)."""
         q, first, turn = self._nominal_heading()
-        heading = first @ rpy_to_matrix(0.0, 0.0, turn)
-        x_heading, y_heading = heading[:, 0], heading[:, 1]
-        ankles = [data.oMi[leg["ankle_pitch"] + 1].translation for leg in LEGS]   # Pinocchio's index: 1 is the base
-        hips = [data.oMi[leg["hip_roll"] + 1].translation for leg in LEGS]
-        axes = [data.oMi[leg["ankle_pitch"] + 1].rotation[:, 1] for leg in LEGS]
-        if all(np.linalg.norm(np.cross(axis, y_heading)) < TURN_TOLERANCE for axis in axes):
-            return [None] * len(LEGS), None
-        # the hips' vertical speeds per rad of the legs' turn about x, and the pelvis's roll they give it
-        x_leg = -x_heading   # a positive ankle roll turns the sole about +x relative to the leg: the leg about -x
-        rise = [np.cross(x_leg, hip - ankle) for hip, ankle in zip(hips, ankles)]
-        pelvis_roll = (rise[1][2] - rise[0][2]) / ((hips[1] - hips[0]) @ y_heading)   # about +x, per rad
-        out = []
-        for leg, joints, sole, ankle, hip, axis in zip(LEGS, LEG_JOINTS, self.model.sole_frame_ids, ankles, hips, axes):
-            J = pin.computeFrameJacobian(pm, data, q, sole, pin.LOCAL_WORLD_ALIGNED)
-            J = J[:, [pm.joints[j + 1].idx_v for j in joints]]
-            sole_point = data.oMf[sole].translation
-            sagittal = math.copysign(1.0, axis @ y_heading) * y_heading   # the sole's turn relative to the pelvis
-            # frontal: the pelvis relative to the sole turns by pelvis_roll about x with its hip point moving
-            # as the leg's turn carries it; the sole relative to the pelvis is the opposite motion
-            w_pelvis = pelvis_roll * x_heading
-            v_pelvis_at_sole = np.cross(x_leg, hip - ankle) + np.cross(w_pelvis, sole_point - hip)
-            columns = []
-            for twist in (np.concatenate([np.cross(sagittal, sole_point - ankle), sagittal]),
-                          np.concatenate([-v_pelvis_at_sole, -w_pelvis])):
-                increments = np.zeros(self.model.n)
-                increments[[j - 1 for j in joints]] = np.linalg.solve(J, twist)
-                columns.append(increments)
-            columns[1][WAIST_ROLL - 1] = pelvis_roll / len(LEGS)   # the trunk stays upright over the rolling pelvis
-            out.append(tuple(columns))
-        pelvis = data.oMi[pm.parents[LEG_JOINTS[0][0] + 1]]   # the hip yaw joints' parent
-        # the finite leans (_pelvis_pose): the geometry of the nominal posture, world axes of its kinematics
-        motion = {"pelvis": pelvis.homogeneous.copy(), "ankles": np.array(ankles), "hips": np.array(hips),
-                  "soles": np.array([data.oMf[f].homogeneous for f in self.model.sole_frame_ids]),
-                  "x_leg": x_leg, "y_pelvis": -math.copysign(1.0, axes[0] @ y_heading) * y_heading,
-                  "legs": self._vector("q_nominal"), "spread": np.zeros(1), "pelvis_roll": np.array(pelvis_roll)}
-        return out, motion
-
-    def _pelvis_pose(self, pitch: float, roll: float) -> pin.SE3:
-        """The pelvis's pose (world axes of the nominal posture's kinematics, the soles where they
-        stand) at the leans pitch, roll (rad), the finite motions whose first order the columns of
-        _nominal_lean_joints are. Frontal, the four-bar of the splayed legs, the pelvis and the deck:
-        each leg turns rigidly about the heading's x through its ankle, the right by roll + d and
-        the left by roll - d, d (second order in roll) such that the hips stay as far apart as the
-        pelvis holds them; the pelvis follows its two hips. Sagittal: the whole body turns by pitch
-        about the line through the two ankles (the heading's y), as one rigid body."""
-        motion = self._pelvis_motion
-        a, h0, x = motion["ankles"], motion["hips"], motion["x_leg"]
-        apart = float(np.linalg.norm(h0[1] - h0[0]))
-
-        def hips(d):
-            return [ankle + pin.exp3(x * turn) @ (hip - ankle) for ankle, hip, turn in zip(a, h0, (roll + d, roll - d))]
-
-        d = float(motion["spread"][0])
-        for _ in range(IK_ITERATIONS):   # Newton on |h_l - h_r| = apart from the last step's d
-            right, left = hips(d)
-            gap = left - right
-            miss = float(np.linalg.norm(gap)) - apart
-            if abs(miss) < IK_TOLERANCE:
-                break
-            slope = gap @ (-np.cross(x, left - a[1]) - np.cross(x, right - a[0])) / np.linalg.norm(gap)
-            d -= miss / slope
-        else:
-            raise RuntimeError(f"the legs' four-bar did not close at the frontal lean {roll:g} rad")
-        motion["spread"][0] = d
-        u0, u1 = (v - (v @ x) * x for v in (h0[1] - h0[0], gap))   # the hip line across the legs' plane
-        turn = math.atan2(x @ np.cross(u1, u0), u0 @ u1)   # about -x_leg (the heading's x)
-        frontal = pin.SE3(pin.exp3(-x * turn), right - pin.exp3(-x * turn) @ h0[0])
-        axis = motion["y_pelvis"]
-        sagittal = pin.SE3(pin.exp3(axis * pitch), a[0] - pin.exp3(axis * pitch) @ a[0])
-        return sagittal * frontal * pin.SE3(motion["pelvis"])
-
-    def _leaned_legs(self, pitch: float, roll: float, pitch_rate: float, roll_rate: float, q_ref, dq_ref) -> None:
-        """Sets the legs' references in q_ref, dq_ref (and adds the waist roll's) for the leans pitch,
-        roll (rad) and their rates, with the legs splayed: the pelvis where _pelvis_pose puts it over
-        the soles, each leg's six joints that pose's exact inverse kinematics (Newton from the last
-        step's), the rates those of the pelvis's twist, so the two legs' references close the chain
-        through the deck at any lean. A lean added to the references joint by joint (linear in the
-        lean) leaves a closure error of second order that the legs' PD joints fight: the hip yaw
-        joints then twist the two soles the opposite ways (torsion)."""
-        motion = self._pelvis_motion
-        pm, data = self.model.pin_model, self._data
-        spread = motion["spread"].copy()
-        ahead, behind = (self._pelvis_pose(pitch + e * pitch_rate, roll + e * roll_rate)
-                         for e in (RATE_STEP, -RATE_STEP))
-        motion["spread"][:] = spread
-        rate = pin.log6(ahead * behind.inverse()) * (0.5 / RATE_STEP)   # the pelvis's twist, world axes
-        pelvis = self._pelvis_pose(pitch, roll)
-        legs = motion["legs"]
-        q = self.model.neutral_q(legs)
-        pelvis_id = pm.parents[LEG_JOINTS[0][0] + 1]
-        for joints, sole, sole_pose in zip(LEG_JOINTS, self.model.sole_frame_ids, motion["soles"]):
-            sole_pose = pin.SE3(sole_pose)
-            target = pelvis.inverse() * sole_pose   # the sole in the pelvis's frame
-            columns = [pm.joints[j + 1].idx_v for j in joints]
-            rows = [pm.joints[j + 1].idx_q for j in joints]
-            for _ in range(IK_ITERATIONS):
-                pin.forwardKinematics(pm, data, q)
-                pin.updateFramePlacement(pm, data, sole)
-                J = pin.computeFrameJacobian(pm, data, q, sole, pin.LOCAL)[:, columns]
-                error = pin.log6((data.oMi[pelvis_id].inverse() * data.oMf[sole]).inverse() * target).vector
-                if np.max(np.abs(error)) < IK_TOLERANCE:
-                    break
-                q[rows] += np.linalg.solve(J, error)
-            else:
-                raise RuntimeError(f"the legs' inverse kinematics did not converge at the leans ({pitch:g}, {roll:g})")
-            # the sole fixed, the pelvis moving at `rate`: the sole's twist relative to the pelvis, sole axes
-            dq_ref[[j - 1 for j in joints]] = np.linalg.solve(J, sole_pose.actInv(-rate).vector)
-            q_ref[[j - 1 for j in joints]] = q[rows]
-        legs[:] = q[7:]
-        q_ref[WAIST_ROLL - 1] += roll * motion["pelvis_roll"]
-        dq_ref[WAIST_ROLL - 1] += roll_rate * motion["pelvis_roll"]
+        return nominal_lean(self.model, self._data, q, first, turn, self._vector("q_nominal"))
 
     def _aligned(self, tilt: np.ndarray) -> np.ndarray:
         """The references (n) the law gives at a deck tilt (roll, pitch: about the heading's x and
@@ -588,7 +469,7 @@ class PostureController(PortValues):
         q, dq = self._vector("q_nominal"), np.zeros(self.model.n)
         roll, pitch = g * tilt[0], g * tilt[1]
         if self._pelvis_motion is not None:
-            self._leaned_legs(pitch, roll, 0.0, 0.0, q, dq)
+            leaned_legs(self.model, self._data, self._pelvis_motion, pitch, roll, 0.0, 0.0, q, dq)
         else:
             for leg, turn in zip(LEGS, self._turn):
                 put = _turned(math.cos(turn), math.sin(turn))
