@@ -11,6 +11,8 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from flier_model.contact import Character
+from flier_model.friction import torsional_radius
 from flier_model.objects import rpy_to_matrix
 
 # The paper humanoid's joints the law uses (1-based, README "Assumptions"): per leg
@@ -114,7 +116,7 @@ def pelvis_pose(motion: dict, pitch: float, roll: float) -> pin.SE3:
 
 
 def leaned_legs(model, data, motion: dict, pitch: float, roll: float, pitch_rate: float, roll_rate: float,
-                q_ref, dq_ref) -> None:
+                q_ref, dq_ref) -> pin.SE3:
     """Sets the legs' references in q_ref, dq_ref (and adds the waist roll's) for the leans pitch,
     roll (rad) and their rates, with the legs splayed: the pelvis where pelvis_pose puts it over
     the soles, each leg's six joints that pose's exact inverse kinematics (Newton from the last
@@ -153,3 +155,39 @@ def leaned_legs(model, data, motion: dict, pitch: float, roll: float, pitch_rate
     legs[:] = q[7:]
     q_ref[WAIST_ROLL - 1] += roll * motion["pelvis_roll"]
     dq_ref[WAIST_ROLL - 1] += roll_rate * motion["pelvis_roll"]
+    return pelvis
+
+
+def static_torques(model, data, motion: dict, q_ref, pelvis: pin.SE3, field_heading, to_heading, sole_rotation,
+                   soles) -> np.ndarray:
+    """The joint torques (n) that hold the reference posture q_ref, its pelvis at `pelvis` over
+    the soles (pelvis_pose), in static equilibrium on the touching `soles` (indices) under the
+    uniform field `field_heading` (m/s^2, heading axes; `to_heading` world -> heading, and
+    `sole_rotation` (i, R) a touching sole's rotation in the world): the soles' wrenches the
+    least-squares split of the load (forces in N, moments in N m over the sole's torsional radius
+    rho), which carries no internal load (no thrust of the splayed legs, no opposite torsions);
+    the joints' torques then follow from the legs' statics [choice]. Fed forward, the PD joints
+    hold the posture without the deflection of a sag, whose joint-space stiffness would load the
+    soles with internal thrust and torsion."""
+    pm = model.pin_model
+    pelvis_id = pm.parents[LEG_JOINTS[0][0] + 1]
+    q = model.neutral_q(q_ref)
+    pin.forwardKinematics(pm, data, q)
+    q[:7] = pin.SE3ToXYZQUAT(pelvis * data.oMi[pelvis_id].inverse())   # the torso where that pelvis puts it
+    # the field to the nominal kinematics' axes through a touching sole's rotation in the world and
+    # in the nominal posture
+    i, world = sole_rotation
+    field = pin.SE3(motion["soles"][i]).rotation @ world.T @ to_heading.T @ field_heading
+    saved = pm.gravity.linear.copy()
+    pm.gravity.linear = field
+    try:
+        load = pin.computeGeneralizedGravity(pm, data, q)
+    finally:
+        pm.gravity.linear = saved
+    pin.framesForwardKinematics(pm, data, q)
+    scale = [np.diag([1.0, 1.0, 1.0] + [torsional_radius(Character.FULL, s.length, s.width)] * 3)
+             for s in (model.soles[k] for k in soles)]
+    jacobians = [pin.computeFrameJacobian(pm, data, q, model.sole_frame_ids[k], pin.LOCAL_WORLD_ALIGNED) for k in soles]
+    split = np.linalg.lstsq(np.hstack([J[:, :6].T @ d for J, d in zip(jacobians, scale)]), load[:6], rcond=None)[0]
+    wrenches = [d @ w for d, w in zip(scale, np.split(split, len(soles)))]
+    return load[6:] - sum(J[:, 6:].T @ w for J, w in zip(jacobians, wrenches))

@@ -61,6 +61,7 @@ from flier_model.leg_lean import (
     WAIST_ROLL,
     leaned_legs,
     nominal_lean,
+    static_torques,
 )
 from flier_model.models import paper_humanoid
 from flier_model.models.human import human_model
@@ -355,6 +356,7 @@ class PostureController(PortValues):
             "trunk": np.array([math.atan2(trunk[2, 1], trunk[2, 2]), math.atan2(-trunk[2, 0], trunk[2, 2])]),
             "trunk_rate": w_trunk[:2], "to_heading": to_heading, "height": height,
             "xcom": xcom_xy, "xcom_margin": margin, "giv_shift": -giv_shift,
+            "touching_soles": touching, "sole_rotation": (used[0], frames[0].rotation.copy()),
         }
 
     def law(self, h: float) -> dict[str, float]:
@@ -431,14 +433,19 @@ class PostureController(PortValues):
                 sagittal, frontal = lean_joints
                 put(tau, a_r, a_p, 0.0, share * ankle_x)
                 tau += share * mode_y * frontal / (frontal @ frontal)
+        pelvis = None
         if self._pelvis_motion is not None:   # the legs' references: the pelvis leaned, each leg's exact inverse
-            leaned_legs(self.model, self._data, self._pelvis_motion, pitch_ref, roll_ref, pitch_rate, roll_rate, q_ref,
-                        dq_ref)
+            pelvis = leaned_legs(self.model, self._data, self._pelvis_motion, pitch_ref, roll_ref, pitch_rate,
+                                 roll_rate, q_ref, dq_ref)
         # the trunk (the base; the pelvis is the waist joints' child: trunk = pelvis - q_waist):
         # waist roll follows the pelvis's parallelogram tilt; a PD on the trunk's world attitude
         # (a positive waist torque turns the trunk the negative way)
         q_ref[WAIST_ROLL - 1] += g * tilt[0]
         dq_ref[WAIST_ROLL - 1] += g * tilt_rate[0]
+        if pelvis is not None and m["touching_soles"]:   # splayed legs: the reference posture's statics fed forward
+            field = hip_strategy.GRAVITY * np.array([-giv_lean[0], -giv_lean[1], -1.0])   # the lean's vertical
+            tau += static_torques(self.model, self._data, self._pelvis_motion, q_ref, pelvis, field, m["to_heading"],
+                                  m["sole_rotation"], m["touching_soles"])
         err = m["trunk"] - trunk_target
         tau[WAIST_ROLL - 1] += v["trunk.kp"] * err[0] + v["trunk.kd"] * m["trunk_rate"][0]
         tau[WAIST_PITCH - 1] += v["trunk.kp"] * err[1] + v["trunk.kd"] * m["trunk_rate"][1]
