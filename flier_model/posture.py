@@ -388,8 +388,8 @@ class PostureController(PortValues):
         tilt_rate = m["tilt_rate"]   # about the heading's x (roll) and y (pitch)
         trunk_target = self._trunk_target
         if v["tilt.tau"] > 0.0:   # off: the measured tilt, not one operation added
-            # two first-order stages of tilt.tau / 2 (implicit Euler): the filtered tilt and its rate
-            # both start from 0, so the references' rates do not step at a fresh start either
+            # two first-order stages of tilt.tau / 2 (implicit Euler): the filtered tilt starts at the
+            # placed alignment with zero rate, so the references' rates do not step at a fresh start either
             half = 0.5 * v["tilt.tau"]
             self._tilt[0] += (h / (half + h)) * (tilt - self._tilt[0])
             self._tilt[1] += (h / (half + h)) * (self._tilt[0] - self._tilt[1])
