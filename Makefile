@@ -33,8 +33,8 @@ demo: $(STAMP)
 test: chromium lint
 	$(PY) -m pytest -q
 
-# The tests not marked `slow` (pyproject.toml's markers): about 3.5 min on this 2-core machine (205 s,
-# the measured durations of the fast run less the tests since marked slow), against 29.5 min for all.
+# The tests not marked `slow` (pyproject.toml's markers): 613 of the 701; all 701 took 9.5 min of
+# pytest on this 2-core machine, 2026-12-18, with another run beside it.
 test-fast: chromium lint
 	$(PY) -m pytest -q -m "not slow"
 
