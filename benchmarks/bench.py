@@ -1,4 +1,4 @@
-"""The speed benchmark of issue 10 (a script, never a timed test): targets B1-B4 as ratios
+"""The speed benchmark of issue 10 (a script, never a timed test): targets B1-B5 as ratios
 measured side by side in one run, best of N repetitions (the machine is shared: timings are
 noisy, so every target is a ratio of two things measured in the same run, interleaved).
 
@@ -56,6 +56,10 @@ B4  The FMU's cost over the bare library on the same case: the FMU timing of B1 
     link, `cosim.soft_contact_of` with the FMU's default parameters: the FMU always has them), the
     library recording every output at every 1 ms, as the FMU computes its outputs at every step.
     Target <= 1.1.
+B5  One MII run of the controlled man (`co_sim/cases/mii_human_sea_state_5.toml`: the 1.80 m,
+    80 kg man, ShipDeck.fmu -> Human.fmu <-> Posture.fmu through the master, sea state 5), a
+    10-minute exposure (quick: 0.1 min) as `flier mii` runs it: its wall against issue 18's 30 s.
+    One run, no repetition (it is long).
 """
 from __future__ import annotations
 
@@ -417,6 +421,31 @@ def b1_floor(seconds: float, mujoco: float | None) -> None:
             scenario("paper-drop").simulator(Settings(rtol=rtol, atol=rtol / 10)).advance(seconds)
         note(f"    rtol {rtol:g}{' (default)' if rtol == 1e-10 else ''}: "
              + floor_lines(count[0] / seconds, verdict))
+
+
+# -- B5 -------------------------------------------------------------------------------------------
+MII_CASE = ROOT / "co_sim" / "cases" / "mii_human_sea_state_5.toml"
+B5_TARGET = 30.0   # s of wall for a 10-minute exposure (issue 18)
+
+
+def bench_b5(minutes: float) -> dict:
+    """B5: the controlled man's MII run over `minutes` of sea, timed whole (FMU builds excluded:
+    the study's FMUs are built from this tree into build/, as `flier build` does, and a 0.6 s run
+    first builds and caches Human.fmu)."""
+    from co_sim.mii import DEFAULT_FMU, load_mii_case, run_mii
+
+    build_fmus(DEFAULT_FMU.parent)
+    case = load_mii_case(MII_CASE)
+    case.duration = 0.6
+    run_mii(case, progress=False)   # warm-up: builds build/humans/ once
+    case.duration = 60.0 * minutes
+    start = time.perf_counter()
+    report = run_mii(case, progress=sys.stderr.isatty())
+    wall = time.perf_counter() - start
+    sim = report.simulated
+    note(f"\nB5: {MII_CASE.name}, {minutes:g} min of sea: wall {wall:.1f} s ({wall / case.duration:.2f} s per "
+         f"simulated s), {len(sim.miis)} MIIs, re-stood {len(sim.stands) - 1} times, observed {sim.observed:g} s")
+    return {"wall": wall, "seconds": case.duration}
 
 
 # -- B2 -------------------------------------------------------------------------------------------
@@ -914,7 +943,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true",
                         help="short runs, one repetition: a smoke check, not a measurement")
-    parser.add_argument("--only", default="B1,B2,B3,B4", help="comma-separated targets (default: all)")
+    parser.add_argument("--only", default="B1,B2,B3,B4,B5", help="comma-separated targets (default: all)")
     parser.add_argument("--repeat", type=int, default=None, help="repetitions, best taken (default 3; B2 2; quick 1)")
     parser.add_argument("--b2-seconds", type=float, default=None,
                         help="simulated seconds of B2 (default 2; quick 0.05)")
@@ -924,9 +953,9 @@ def main(argv=None) -> int:
                         help="use the FMUs in this folder instead of building them")
     args = parser.parse_args(argv)
     parts = {p.strip().upper() for p in args.only.split(",") if p.strip()}
-    unknown = parts - {"B1", "B2", "B3", "B4"}
+    unknown = parts - {"B1", "B2", "B3", "B4", "B5"}
     if unknown:
-        parser.error(f"unknown targets {sorted(unknown)}; choose from B1, B2, B3, B4")
+        parser.error(f"unknown targets {sorted(unknown)}; choose from B1, B2, B3, B4, B5")
     repeat = args.repeat or (1 if args.quick else 3)
     repeat_b2 = args.repeat or (1 if args.quick else 2)
     b1_seconds = args.b1_seconds or (0.2 if args.quick else 1.2)
@@ -1004,6 +1033,13 @@ def main(argv=None) -> int:
                     ratio = f"{p.wall / mj[0]:.2f}" if p is not None and mj is not None else "-"
                     rows.append(("B3", f"{label} error {level:.0e}: flier vs best MuJoCo", measured, ref, ratio,
                                  "(none)", "info"))
+        if "B5" in parts:
+            minutes = 0.1 if args.quick else 10.0
+            r = bench_b5(minutes)
+            scaled = r["wall"] * 600.0 / r["seconds"]   # the quick run's wall scaled to 10 minutes
+            rows.append(("B5", f"controlled man's MII, {minutes:g} min of sea SS5", f"{r['wall']:.1f} s",
+                         f"{B5_TARGET:g} s for 10 min", f"{scaled / B5_TARGET:.1f}", "<= 1 (10 min in 30 s)",
+                         verdict("<=", scaled, B5_TARGET)))
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
