@@ -615,12 +615,13 @@ def run_case(case: dict | str | Path, *, stop_time: float | None = None, out_dir
         columns = ["t"] + [f"{i.name}.{o}" for i in instances.values() for o in i.outputs]
         rows = [[float(start_time)] + _all_outputs(instances)]
         events = _event_rows(columns, None, rows[0])
+        exchange = _Exchange(links, instances, columns)
         bar = Progress(stop, label=Path(where).stem, enabled=progress)
         # every step h, the last one shorter if the stop time is not a multiple of h
         times = np.append(np.arange(float(start_time), stop - 1e-9 * h, h), stop)
         completed, message, stopped_at = True, "stop time reached", None
         for t, t_next in zip(times[:-1], times[1:]):
-            _transfer(links, instances)
+            exchange.send(rows[-1])
             if before_step is not None:
                 before_step(float(t), instances)
             try:
@@ -661,6 +662,36 @@ def _transfer(links, instances, *, only_from=None, to=None) -> None:
         if (only_from is not None and s_inst not in only_from) or (to is not None and d_inst != to):
             continue
         instances[d_inst].set(d_var, instances[s_inst].get([s_var])[0])
+
+
+class _Exchange:
+    """The connections' Jacobi exchange, planned once: every input is set from the row of
+    outputs the master has just read after the step (a link's source is always an output,
+    `_links`), one set call per destination and type instead of a get and a set per link.
+    All outputs are read before any input is set, as Jacobi stepping means (libcosim's
+    fixed-step algorithm does the same)."""
+
+    CONVERT = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool, "String": str}
+
+    def __init__(self, links, instances, columns: list[str]):
+        index = {name: i for i, name in enumerate(columns)}
+        plan: dict[tuple[str, str], tuple[list[int], list[int]]] = {}
+        for s_inst, s_var, d_inst, d_var in links:
+            v = instances[d_inst].variables[d_var]
+            if v.type not in self.CONVERT:
+                raise CaseError(f"{d_inst}.{d_var}: type {v.type} is not supported")
+            columns_of, vrs = plan.setdefault((d_inst, v.type), ([], []))
+            columns_of.append(index[f"{s_inst}.{s_var}"])
+            vrs.append(v.valueReference)
+        setters = {"Real": "setReal", "Integer": "setInteger", "Enumeration": "setInteger",
+                   "Boolean": "setBoolean", "String": "setString"}
+        self.calls = [(getattr(instances[d].fmu, setters[kind]), self.CONVERT[kind], columns_of, vrs)
+                      for (d, kind), (columns_of, vrs) in plan.items()]
+
+    def send(self, row: list) -> None:
+        """Set every connected input from `row` (the outputs as `_all_outputs` read them, after "t")."""
+        for setter, convert, columns_of, vrs in self.calls:
+            setter(vrs, [convert(row[i]) for i in columns_of])
 
 
 def _all_outputs(instances) -> list:
