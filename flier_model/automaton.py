@@ -231,8 +231,9 @@ class ContactAutomaton:
     def _project(self) -> None:
         """Newton projection of q onto s^c = 0 and H-metric projection of v onto s_dot^c = 0."""
         st = self.state
+        t = st.t
         st.q, st.v = project(self.model, self.evaluator.data, self.modes, st.q, st.v, st.contacts,
-                             st.obj.motion.at(st.t))
+                             st.obj.motion.at(t), compiled=lambda q, v: self.evaluator.compiled(t, q, v))
 
     def settle(self) -> None:
         """Project drift away and make the contact set consistent at force level: release a

@@ -78,22 +78,33 @@ def mode_rows(model, modes, feet, contacts, obj, v) -> list:
             for i, (fk, c) in enumerate(zip(feet, contacts))]
 
 
-def project(model, data, modes, q: np.ndarray, v: np.ndarray, contacts, obj):
-    """(q, v) projected onto the contacts: Newton on s^c = 0, the H metric on s_dot^c = 0."""
+def project(model, data, modes, q: np.ndarray, v: np.ndarray, contacts, obj, *, compiled=None):
+    """(q, v) projected onto the contacts: Newton on s^c = 0, the H metric on s_dot^c = 0.
+
+    `compiled(q, v)`, if given, is the evaluation of these contacts at this instant by the
+    compiled kernel (its rows in each contact's mode and H, the reference's to round-off), or
+    None where the kernel does not apply: one native call per iteration instead of the
+    kinematics here, which are the fallback."""
     if all(c is None for c in contacts):
         return q, v
+
+    def rows_and_inertia(q, need_inertia: bool):
+        ev = compiled(q, v) if compiled is not None else None
+        if ev is not None:
+            return [r for r in ev.rows if r is not None], ev.H
+        H = mass_matrix_and_bias(model, data, q, v)[0] if need_inertia else None
+        feet = kinematics(model, data, q, v)
+        return [r for r in mode_rows(model, modes, feet, contacts, obj, v) if r is not None], H
+
     pm = model.pin_model
     for _ in range(6):
-        feet = kinematics(model, data, q, v)
-        rows = [r for r in mode_rows(model, modes, feet, contacts, obj, v) if r is not None]
+        rows, _ = rows_and_inertia(q, False)
         err = np.concatenate([r.s for r in rows])
         if np.max(np.abs(err)) < 1e-14:
             break
         J = np.vstack([r.J for r in rows])
         q = pin.integrate(pm, q, -np.linalg.lstsq(J, err, rcond=None)[0])
-    H, _ = mass_matrix_and_bias(model, data, q, v)
-    feet = kinematics(model, data, q, v)
-    rows = [r for r in mode_rows(model, modes, feet, contacts, obj, v) if r is not None]
+    rows, H = rows_and_inertia(q, True)
     J = np.vstack([r.J for r in rows])
     sdot = np.concatenate([r.s_dot for r in rows])
     dv, _ = solve_impact(H, J, -sdot)

@@ -84,13 +84,13 @@ class Evaluator:
     def evaluate(self, t: float, q: np.ndarray, v: np.ndarray) -> Evaluation:
         """The evaluation with the current contact set: the kernel's where it applies (it is the
         reference's to 1e-12, tests/test_kernel.py), else the reference's."""
-        ev = self._by_kernel(t, q, v)
+        ev = self.compiled(t, q, v)
         return ev if ev is not None else self.reference(t, q, v)
 
     def for_output(self, t: float, q: np.ndarray, v: np.ndarray) -> Evaluation:
         """The evaluation for outputs and samples: as `evaluate`, except that a compliant sole's
         outputs need its spheres' slip velocities, which only the reference returns."""
-        ev = self._by_kernel(t, q, v) if not self.state.compliant else None
+        ev = self.compiled(t, q, v) if not self.state.compliant else None
         return ev if ev is not None else self.reference(t, q, v)
 
     @property
@@ -122,7 +122,8 @@ class Evaluator:
             return False
         return modes_cover(self.modes, st.contacts, st.obj.walls)
 
-    def _by_kernel(self, t: float, q: np.ndarray, v: np.ndarray) -> Evaluation | None:
+    def compiled(self, t: float, q: np.ndarray, v: np.ndarray) -> Evaluation | None:
+        """The kernel's evaluation with the current contact set, or None where it does not apply."""
         if not self.kernel_applies():
             return None
         kern = self.kernel
