@@ -20,7 +20,7 @@ import numpy as np
 
 from flier_model.objects import rpy_to_matrix
 from flier_model.ports import PLATFORM_SIGNALS, PLATFORM_UNITS, POSE, Port, PortValues
-from flier_model.spatial import GRAVITY
+from flier_model.spatial import GRAVITY, cross
 
 AXES = POSE
 # Bounds for quantities that must be > 0: model descriptions can only state inclusive bounds.
@@ -243,8 +243,8 @@ class ShipDeck(PlatformCore):
         R = rpy_to_matrix(*rpy)
         r = R @ np.array([self.values["deck.x"], self.values["deck.y"], self.values["deck.z"]])
         p = np.array([0.0, 0.0, heave[0]]) + r
-        v = np.array([0.0, 0.0, heave[1]]) + np.cross(w, r)
-        a = np.array([0.0, 0.0, heave[2]]) + np.cross(alpha, r) + np.cross(w, np.cross(w, r))
+        v = np.array([0.0, 0.0, heave[1]]) + cross(w, r)  # spatial.cross: numpy's costs 25 us a call on 3-vectors
+        a = np.array([0.0, 0.0, heave[2]]) + cross(alpha, r) + cross(w, cross(w, r))
         return platform_signals(p, rpy, v, drpy, a, ddrpy)
 
 
