@@ -28,7 +28,7 @@ from scipy.optimize import brentq
 from scipy.spatial import ConvexHull
 
 from flier_model.objects import rpy_to_matrix
-from flier_model.spatial import GRAVITY
+from flier_model.spatial import GRAVITY, cross
 
 MIN_HEIGHT = 0.05   # m: a mass centre lower than this is lying, not standing: no XcoM
 
@@ -68,8 +68,8 @@ def deck_relative(com, vcom, platform: dict) -> tuple[np.ndarray, np.ndarray, np
     a0 = np.array([p["platform.ax"], p["platform.ay"], p["platform.az"]])
     alpha = np.array([p["platform.alphax"], p["platform.alphay"], p["platform.alphaz"]])
     d = np.asarray(com, dtype=float) - origin
-    v_rel = np.asarray(vcom, dtype=float) - v0 - np.cross(w, d)
-    a_deck = a0 + np.cross(alpha, d) + np.cross(w, np.cross(w, d))
+    v_rel = np.asarray(vcom, dtype=float) - v0 - cross(w, d)
+    a_deck = a0 + cross(alpha, d) + cross(w, cross(w, d))
     G = np.array([0.0, 0.0, -GRAVITY]) - a_deck
     return R.T @ d, R.T @ v_rel, R.T @ G
 

@@ -14,6 +14,7 @@ import pinocchio as pin
 from flier_model.contact import Character
 from flier_model.friction import torsional_radius
 from flier_model.objects import rpy_to_matrix
+from flier_model.spatial import cross
 
 # The paper humanoid's joints the law uses (1-based, README "Assumptions"): per leg
 # (right, left) hip roll, ankle pitch, ankle roll; the waist pitch and roll.
@@ -48,11 +49,11 @@ def nominal_lean(model, data, q, first, turn, q_nominal) -> tuple[list, dict | N
     ankles = [data.oMi[leg["ankle_pitch"] + 1].translation for leg in LEGS]   # Pinocchio's index: 1 is the base
     hips = [data.oMi[leg["hip_roll"] + 1].translation for leg in LEGS]
     axes = [data.oMi[leg["ankle_pitch"] + 1].rotation[:, 1] for leg in LEGS]
-    if all(np.linalg.norm(np.cross(axis, y_heading)) < TURN_TOLERANCE for axis in axes):
+    if all(np.linalg.norm(cross(axis, y_heading)) < TURN_TOLERANCE for axis in axes):
         return [None] * len(LEGS), None
     # the hips' vertical speeds per rad of the legs' turn about x, and the pelvis's roll they give it
     x_leg = -x_heading   # a positive ankle roll turns the sole about +x relative to the leg: the leg about -x
-    rise = [np.cross(x_leg, hip - ankle) for hip, ankle in zip(hips, ankles)]
+    rise = [cross(x_leg, hip - ankle) for hip, ankle in zip(hips, ankles)]
     pelvis_roll = (rise[1][2] - rise[0][2]) / ((hips[1] - hips[0]) @ y_heading)   # about +x, per rad
     out = []
     for leg, joints, sole, ankle, hip, axis in zip(LEGS, LEG_JOINTS, model.sole_frame_ids, ankles, hips, axes):
@@ -63,9 +64,9 @@ def nominal_lean(model, data, q, first, turn, q_nominal) -> tuple[list, dict | N
         # frontal: the pelvis relative to the sole turns by pelvis_roll about x with its hip point moving
         # as the leg's turn carries it; the sole relative to the pelvis is the opposite motion
         w_pelvis = pelvis_roll * x_heading
-        v_pelvis_at_sole = np.cross(x_leg, hip - ankle) + np.cross(w_pelvis, sole_point - hip)
+        v_pelvis_at_sole = cross(x_leg, hip - ankle) + cross(w_pelvis, sole_point - hip)
         columns = []
-        for twist in (np.concatenate([np.cross(sagittal, sole_point - ankle), sagittal]),
+        for twist in (np.concatenate([cross(sagittal, sole_point - ankle), sagittal]),
                       np.concatenate([-v_pelvis_at_sole, -w_pelvis])):
             increments = np.zeros(model.n)
             increments[[j - 1 for j in joints]] = np.linalg.solve(J, twist)
@@ -102,13 +103,13 @@ def pelvis_pose(motion: dict, pitch: float, roll: float) -> pin.SE3:
         miss = float(np.linalg.norm(gap)) - apart
         if abs(miss) < IK_TOLERANCE:
             break
-        slope = gap @ (-np.cross(x, left - a[1]) - np.cross(x, right - a[0])) / np.linalg.norm(gap)
+        slope = gap @ (-cross(x, left - a[1]) - cross(x, right - a[0])) / np.linalg.norm(gap)
         d -= miss / slope
     else:
         raise RuntimeError(f"the legs' four-bar did not close at the frontal lean {roll:g} rad")
     motion["spread"][0] = d
     u0, u1 = (v - (v @ x) * x for v in (h0[1] - h0[0], gap))   # the hip line across the legs' plane
-    turn = math.atan2(x @ np.cross(u1, u0), u0 @ u1)   # about -x_leg (the heading's x)
+    turn = math.atan2(x @ cross(u1, u0), u0 @ u1)   # about -x_leg (the heading's x)
     frontal = pin.SE3(pin.exp3(-x * turn), right - pin.exp3(-x * turn) @ h0[0])
     axis = motion["y_pelvis"]
     sagittal = pin.SE3(pin.exp3(axis * pitch), a[0] - pin.exp3(axis * pitch) @ a[0])

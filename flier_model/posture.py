@@ -68,6 +68,7 @@ from flier_model.models.human import human_model
 from flier_model.models.paper_humanoid import STAND_POSTURE
 from flier_model.objects import rpy_to_matrix
 from flier_model.ports import PLATFORM_SIGNALS, PLATFORM_UNITS, Port, PortValues
+from flier_model.spatial import cross
 
 # m: xcom.margin where no sole touches or the body lies (no XcoM then: xcom.* the mass centre)
 NO_SUPPORT_MARGIN = -1.0
@@ -326,7 +327,7 @@ class PostureController(PortValues):
         p_P = np.array([v["platform.x"], v["platform.y"], v["platform.z"]])
         v_P = np.array([v["platform.vx"], v["platform.vy"], v["platform.vz"]])
         w_P = np.array([v["platform.wx"], v["platform.wy"], v["platform.wz"]])
-        v_s = v_P + np.cross(w_P, s - p_P)
+        v_s = v_P + cross(w_P, s - p_P)
         com = np.array([v["com.x"], v["com.y"], v["com.z"]])
         vcom = np.array([v["com.vx"], v["com.vy"], v["com.vz"]])
         e = to_heading @ (com - s)
