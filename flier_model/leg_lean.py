@@ -6,6 +6,7 @@ the two legs' references close the chain through the deck. Used by flier_model/p
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -91,29 +92,41 @@ def pelvis_pose(motion: dict, pitch: float, roll: float) -> pin.SE3:
     pelvis holds them; the pelvis follows its two hips. Sagittal: the whole body turns by pitch
     about the line through the two ankles (the heading's y), as one rigid body."""
     a, h0, x = motion["ankles"], motion["hips"], motion["x_leg"]
-    apart = float(np.linalg.norm(h0[1] - h0[0]))
+    across = h0[1] - h0[0]
+    apart = float(np.linalg.norm(across))
+
+    arms = [hip - ankle for ankle, hip in zip(a, h0)]   # each hip from its ankle, the same every Newton step
 
     def hips(d):
-        return [ankle + pin.exp3(x * turn) @ (hip - ankle) for ankle, hip, turn in zip(a, h0, (roll + d, roll - d))]
+        return [ankle + pin.exp3(x * turn) @ arm for ankle, arm, turn in zip(a, arms, (roll + d, roll - d))]
 
     d = float(motion["spread"][0])
     for _ in range(IK_ITERATIONS):   # Newton on |h_l - h_r| = apart from the last step's d
         right, left = hips(d)
         gap = left - right
-        miss = float(np.linalg.norm(gap)) - apart
+        length = np.linalg.norm(gap)
+        miss = float(length) - apart
         if abs(miss) < IK_TOLERANCE:
             break
-        slope = gap @ (-cross(x, left - a[1]) - cross(x, right - a[0])) / np.linalg.norm(gap)
+        slope = gap @ (-cross(x, left - a[1]) - cross(x, right - a[0])) / length
         d -= miss / slope
     else:
         raise RuntimeError(f"the legs' four-bar did not close at the frontal lean {roll:g} rad")
     motion["spread"][0] = d
-    u0, u1 = (v - (v @ x) * x for v in (h0[1] - h0[0], gap))   # the hip line across the legs' plane
+    u0, u1 = (v - (v @ x) * x for v in (across, gap))   # the hip line across the legs' plane
     turn = math.atan2(x @ cross(u1, u0), u0 @ u1)   # about -x_leg (the heading's x)
-    frontal = pin.SE3(pin.exp3(-x * turn), right - pin.exp3(-x * turn) @ h0[0])
-    axis = motion["y_pelvis"]
-    sagittal = pin.SE3(pin.exp3(axis * pitch), a[0] - pin.exp3(axis * pitch) @ a[0])
+    rolled = pin.exp3(-x * turn)
+    frontal = pin.SE3(rolled, right - rolled @ h0[0])
+    pitched = pin.exp3(motion["y_pelvis"] * pitch)
+    sagittal = pin.SE3(pitched, a[0] - pitched @ a[0])
     return sagittal * frontal * pin.SE3(motion["pelvis"])
+
+
+def _span(indices: list[int]):
+    """The indices as a slice where they are consecutive (a leg's joints: a view, not the copy and
+    the conversion a list index costs on every use), else as given."""
+    first = indices[0]
+    return slice(first, first + len(indices)) if indices == list(range(first, first + len(indices))) else indices
 
 
 def leaned_legs(model, data, motion: dict, pitch: float, roll: float, pitch_rate: float, roll_rate: float,
@@ -135,28 +148,43 @@ def leaned_legs(model, data, motion: dict, pitch: float, roll: float, pitch_rate
     legs = motion["legs"]
     q = model.neutral_q(legs)
     pelvis_id = pm.parents[LEG_JOINTS[0][0] + 1]
+    to_pelvis = pelvis.inverse()
+    # data holds the kinematics of q at the top of each Newton step (the second leg starts from
+    # the first's last); the legs' joints do not move the pelvis, so its inverse is taken once
+    pin.forwardKinematics(pm, data, q)
+    from_pelvis = data.oMi[pelvis_id].inverse()
     for joints, sole, sole_pose in zip(LEG_JOINTS, model.sole_frame_ids, motion["soles"]):
         sole_pose = pin.SE3(sole_pose)
-        target = pelvis.inverse() * sole_pose   # the sole in the pelvis's frame
-        columns = [pm.joints[j + 1].idx_v for j in joints]
-        rows = [pm.joints[j + 1].idx_q for j in joints]
+        target = to_pelvis * sole_pose   # the sole in the pelvis's frame
+        columns = _span([pm.joints[j + 1].idx_v for j in joints])
+        rows = _span([pm.joints[j + 1].idx_q for j in joints])
         for _ in range(IK_ITERATIONS):
-            pin.forwardKinematics(pm, data, q)
             pin.updateFramePlacement(pm, data, sole)
             J = pin.computeFrameJacobian(pm, data, q, sole, pin.LOCAL)[:, columns]
-            error = pin.log6((data.oMi[pelvis_id].inverse() * data.oMf[sole]).inverse() * target).vector
-            if np.max(np.abs(error)) < IK_TOLERANCE:
+            error = pin.log6((from_pelvis * data.oMf[sole]).inverse() * target).vector
+            if abs(error).max() < IK_TOLERANCE:
                 break
             q[rows] += np.linalg.solve(J, error)
+            pin.forwardKinematics(pm, data, q)
         else:
             raise RuntimeError(f"the legs' inverse kinematics did not converge at the leans ({pitch:g}, {roll:g})")
         # the sole fixed, the pelvis moving at `rate`: the sole's twist relative to the pelvis, sole axes
-        dq_ref[[j - 1 for j in joints]] = np.linalg.solve(J, sole_pose.actInv(-rate).vector)
-        q_ref[[j - 1 for j in joints]] = q[rows]
+        references = _span([j - 1 for j in joints])
+        dq_ref[references] = np.linalg.solve(J, sole_pose.actInv(-rate).vector)
+        q_ref[references] = q[rows]
     legs[:] = q[7:]
     q_ref[WAIST_ROLL - 1] += roll * motion["pelvis_roll"]
     dq_ref[WAIST_ROLL - 1] += roll_rate * motion["pelvis_roll"]
     return pelvis
+
+
+@functools.lru_cache(maxsize=16)
+def _wrench_scale(length: float, width: float) -> np.ndarray:
+    """diag(1, 1, 1, rho, rho, rho) of a full sole length x width (static_torques' moments over rho),
+    read-only: one array per sole shape, not one a step."""
+    scale = np.diag([1.0, 1.0, 1.0] + [torsional_radius(Character.FULL, length, width)] * 3)
+    scale.setflags(write=False)
+    return scale
 
 
 def static_torques(model, data, motion: dict, q_ref, pelvis: pin.SE3, field_heading, to_heading, sole_rotation,
@@ -185,9 +213,8 @@ def static_torques(model, data, motion: dict, q_ref, pelvis: pin.SE3, field_head
         load = pin.computeGeneralizedGravity(pm, data, q)
     finally:
         pm.gravity.linear = saved
-    pin.framesForwardKinematics(pm, data, q)
-    scale = [np.diag([1.0, 1.0, 1.0] + [torsional_radius(Character.FULL, s.length, s.width)] * 3)
-             for s in (model.soles[k] for k in soles)]
+    # computeFrameJacobian places its sole's support chain from q itself (no forward kinematics needed)
+    scale = [_wrench_scale(s.length, s.width) for s in (model.soles[k] for k in soles)]
     jacobians = [pin.computeFrameJacobian(pm, data, q, model.sole_frame_ids[k], pin.LOCAL_WORLD_ALIGNED) for k in soles]
     split = np.linalg.lstsq(np.hstack([J[:, :6].T @ d for J, d in zip(jacobians, scale)]), load[:6], rcond=None)[0]
     wrenches = [d @ w for d, w in zip(scale, np.split(split, len(soles)))]
