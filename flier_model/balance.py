@@ -56,12 +56,13 @@ RIGHT, LEFT = {"hip_yaw": 3, "hip_roll": 4, "ankle_pitch": 7, "ankle_roll": 8}, 
 SCALED_GAINS = ("ankle.kp", "ankle.kd", "trunk.kp", "trunk.kd")
 
 
-def deck_relative(com, vcom, platform: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def deck_relative(com, vcom, platform: dict, *, rotation=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(r, v, G): the mass centre from the deck frame's origin, its velocity relative to the
     deck and the gravito-inertial acceleration there, all in deck axes. `platform` holds the
-    18 platform signals (world axes) as `platform.*` keys."""
+    18 platform signals (world axes) as `platform.*` keys; `rotation`, if given, the deck's
+    rotation matrix in the world (the rpy_to_matrix of its roll, pitch, yaw a caller already has)."""
     p = platform
-    R = rpy_to_matrix(p["platform.roll"], p["platform.pitch"], p["platform.yaw"])
+    R = _deck_rotation(p) if rotation is None else rotation
     origin = np.array([p["platform.x"], p["platform.y"], p["platform.z"]])
     v0 = np.array([p["platform.vx"], p["platform.vy"], p["platform.vz"]])
     w = np.array([p["platform.wx"], p["platform.wy"], p["platform.wz"]])
@@ -74,15 +75,21 @@ def deck_relative(com, vcom, platform: dict) -> tuple[np.ndarray, np.ndarray, np
     return R.T @ d, R.T @ v_rel, R.T @ G
 
 
-def extrapolated_com(com, vcom, platform: dict) -> tuple[np.ndarray, float] | None:
+def extrapolated_com(com, vcom, platform: dict, *, rotation=None) -> tuple[np.ndarray, float] | None:
     """(XcoM in deck axes from the deck frame's origin (x, y), l the mass centre's height above
-    the deck), or None when the body is not standing (l < MIN_HEIGHT or G not towards the deck)."""
-    r, v, G = deck_relative(com, vcom, platform)
+    the deck), or None when the body is not standing (l < MIN_HEIGHT or G not towards the deck).
+    `rotation` as for deck_relative."""
+    r, v, G = deck_relative(com, vcom, platform, rotation=rotation)
     l, g_n = r[2], -G[2]
     if l < MIN_HEIGHT or g_n <= 0.0:
         return None
     omega0 = math.sqrt(g_n / l)
     return r[:2] + v[:2] / omega0 + l * G[:2] / g_n, l
+
+
+def _deck_rotation(platform: dict) -> np.ndarray:
+    """The deck's rotation matrix in the world, from the platform signals' roll, pitch, yaw."""
+    return rpy_to_matrix(platform["platform.roll"], platform["platform.pitch"], platform["platform.yaw"])
 
 
 def support_margin(point, corners) -> float:
@@ -93,11 +100,11 @@ def support_margin(point, corners) -> float:
     return float(-np.max(hull.equations[:, :2] @ np.asarray(point, dtype=float) + hull.equations[:, 2]))
 
 
-def sole_corners_in_deck(model, data, q_pin, platform: dict, soles) -> np.ndarray:
+def sole_corners_in_deck(model, data, q_pin, platform: dict, soles, *, rotation=None) -> np.ndarray:
     """The corners (x, y in deck axes, from the deck frame's origin) of the soles `soles`
-    (indices) after forward kinematics of q_pin (world) in `data`."""
+    (indices) after forward kinematics of q_pin (world) in `data`; `rotation` as for deck_relative."""
     p = platform
-    R = rpy_to_matrix(p["platform.roll"], p["platform.pitch"], p["platform.yaw"])
+    R = _deck_rotation(p) if rotation is None else rotation
     origin = np.array([p["platform.x"], p["platform.y"], p["platform.z"]])
     pts = [R.T @ (data.oMf[f].translation - origin) for i in soles for f in model.corner_frame_ids[i]]
     return np.array(pts)[:, :2]

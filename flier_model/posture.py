@@ -74,6 +74,8 @@ from flier_model.spatial import cross
 NO_SUPPORT_MARGIN = -1.0
 ALIGN_STEP = 1e-6   # rad: the difference that gives the alignment's Jacobian (_placed_alignment's Gauss-Newton)
 MIN_HEIGHT = 0.05   # m: below this the mass centre is not over the soles in any stance (lean undefined)
+LEVEL = rpy_to_matrix(0.0, 0.0, 0.0)   # a level deck's rotation, as rpy_to_matrix gives it (world axes)
+LEVEL.setflags(write=False)
 
 # Defaults [choice]: the lean PD at about the body's critical stiffness m g h (70.5 kg x 9.81 x
 # 0.93 m = 640 N m/rad) and damping for a well-damped pendulum (zeta ~ 0.7 with its inertia
@@ -218,6 +220,9 @@ class PostureController(PortValues):
                        "distance of the XcoM inside the touching soles' convex hull "
                        "(< 0 outside: a step or a handhold is needed)")]
         super().__init__(ports)
+        # the joints' port names, formatted once (the law reads and writes 90 of them a step)
+        self._joint_names = {prefix: tuple(f"{prefix}[{i}]" for i in j)
+                             for prefix in ("q", "q_nominal", "q_ref", "dq_ref", "tau_ff")}
         self.t: float | None = None
         self.integral = np.zeros(2)   # lean references (sagittal, frontal), rad
         self.hip = hip_strategy.HipStrategy()
@@ -235,7 +240,7 @@ class PostureController(PortValues):
         return self.t is not None
 
     def _vector(self, prefix: str) -> np.ndarray:
-        return np.array([self.values[f"{prefix}[{i}]"] for i in range(1, self.model.n + 1)])
+        return np.array([self.values[name] for name in self._joint_names[prefix]])
 
     # -- stepping --------------------------------------------------------------------------
     def initialize(self, t0: float) -> list[str]:
@@ -333,20 +338,21 @@ class PostureController(PortValues):
         e = to_heading @ (com - s)
         de = to_heading @ (vcom - v_s)
         height = max(e[2], MIN_HEIGHT)
-        n_deck = to_heading @ rpy_to_matrix(v["platform.roll"], v["platform.pitch"], v["platform.yaw"])[:, 2]
+        # the deck's rotation, computed once for the balance functions below (each would compute it again)
+        R_deck = rpy_to_matrix(v["platform.roll"], v["platform.pitch"], v["platform.yaw"])
+        n_deck = to_heading @ R_deck[:, 2]
         w_h = to_heading @ w_P
         w_trunk = to_heading @ np.array([v["base.wx"], v["base.wy"], v["base.wz"]])
         trunk = to_heading @ R_torso
         platform = {k: v[k] for k in PLATFORM_SIGNALS}
-        xcom = balance.extrapolated_com(com, vcom, platform)
+        xcom = balance.extrapolated_com(com, vcom, platform, rotation=R_deck)
         if xcom is None or not touching:   # lying, or no sole on the deck: no support to be inside
-            xcom_xy = balance.deck_relative(com, vcom, platform)[0][:2] if xcom is None else xcom[0]
+            xcom_xy = balance.deck_relative(com, vcom, platform, rotation=R_deck)[0][:2] if xcom is None else xcom[0]
             margin = NO_SUPPORT_MARGIN
         else:
-            corners = balance.sole_corners_in_deck(model, data, q, platform, touching)
+            corners = balance.sole_corners_in_deck(model, data, q, platform, touching, rotation=R_deck)
             xcom_xy, margin = xcom[0], balance.support_margin(xcom[0], corners)
-        _, _, G = balance.deck_relative(com, vcom, {**platform, "platform.roll": 0.0, "platform.pitch": 0.0,
-                                                    "platform.yaw": 0.0})   # world axes
+        _, _, G = balance.deck_relative(com, vcom, platform, rotation=LEVEL)   # world axes
         giv_shift = (to_heading @ G)[:2] * height / max(-G[2], 1e-9)   # CoP from the mass centre along G
         return {
             "offset": e[:2], "lean": (e[:2] - self._target) / height, "lean_rate": de[:2] / height,
@@ -452,11 +458,10 @@ class PostureController(PortValues):
         tau[WAIST_PITCH - 1] += v["trunk.kp"] * err[1] + v["trunk.kd"] * m["trunk_rate"][1]
         if v["hip.gain"] > 0.0:
             self.hip.step(v, over, self._weight, err[1], m["trunk_rate"][1], h, q_ref, dq_ref, tau)
-        out = {}
-        for i in range(n):
-            out[f"q_ref[{i + 1}]"] = float(q_ref[i])
-            out[f"dq_ref[{i + 1}]"] = float(dq_ref[i])
-            out[f"tau_ff[{i + 1}]"] = float(tau[i])
+        names = self._joint_names
+        out = dict(zip(names["q_ref"], q_ref.tolist()))   # tolist: the floats float() gives, at once
+        out.update(zip(names["dq_ref"], dq_ref.tolist()))
+        out.update(zip(names["tau_ff"], tau.tolist()))
         out.update({"lean.x": float(lean_x), "lean.y": float(lean_y), "offset.x": float(m["offset"][0]),
                     "offset.y": float(m["offset"][1]), "tilt.pitch": m["tilt_pitch"], "tilt.roll": m["tilt_roll"],
                     "hip.overshoot": float(over), "hip.torque": float(self.hip.torque),
