@@ -190,7 +190,10 @@ class StickSlip(ContactMode):
 
     kinds = ("slip", "stick")
     STOP_OFFSET = 1e-12      # m/s
-    TURN_SPEED = 1e-6        # m/s: at a "stick" event faster than this the slip only turned
+    # m/s: at a "stick" event faster than this the slip only turned; slower, its direction is the
+    # stored one's more than Coulomb's (BLEND_SPEED), so it stops and its mode is solved with the
+    # dynamics at the restart (a slip that turned back and forth at 3e-5 m/s, the ship case at 4.498 s)
+    TURN_SPEED = BLEND_SPEED
 
     def __init__(self, model, friction: Friction):
         self.model = model

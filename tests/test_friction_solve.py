@@ -7,12 +7,14 @@ and the paper humanoid on a deck whose acceleration ramps until both soles slip:
 continuous through the onset, the soles' reactions mirror images, the onset at mu_s.
 """
 import math
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
 from scipy.optimize import brentq
 
+from co_sim.master import run_case
 from flier_model.friction import Friction
 from flier_model.friction_solve import ContactBlock, solve_modes
 from flier_model.models import paper_humanoid, rigid_box
@@ -248,3 +250,29 @@ def test_fmu_ramp_both_soles_slip_together_without_load_collapse(fmus):
     s.close()
     assert slipping_from is not None and abs(slipping_from - t_slip) < 0.05
     assert all(r < MU for r in ratios) and ratios[-1] == pytest.approx(MU, rel=0.01)
+
+
+SHIP_CASE = Path(__file__).resolve().parent.parent / "co_sim" / "cases" / "ship_sea_state_5.toml"
+
+
+@pytest.mark.slow
+def test_the_ship_case_stands_on_rigid_soles_until_it_falls(fmus):
+    """The ship case (sea state 5, friction on) through the master and Flier.fmu: until the body
+    falls (5.74 s) no sphere carries it, so no sole is handed to compliant contact, and every
+    change of a sole's contact is an event located inside a step (a compliant sole's contact
+    changes at the steps' ends). Before: at 4.498 s the left sole slipping at 3e-5 m/s turned
+    its stored direction back and forth 16 times within 2e-5 s (the friction's direction leans on
+    the stored one below BLEND_SPEED, so each stretch overshot), and both soles were handed to
+    compliant contact for "release and re-touch alternate"; such a slow slip that turns now stops
+    and its mode is solved with the dynamics (it sticks there)."""
+    result = run_case(SHIP_CASE, stop_time=6.0, progress=False)
+    assert result.completed, result.message
+    col = {n: i for i, n in enumerate(result.columns)}
+    fallen = [row[0] for row in result.rows if row[col["flier.fallen"]] == 1]
+    assert fallen and 5.0 < fallen[0] < 6.0, fallen[:1]  # it falls, as the case says
+    standing = [row for row in result.rows if row[0] < fallen[0]]
+    assert all(row[col["flier.soft.contacts"]] == 0 for row in standing)
+    h = 0.01
+    changes = [t for t, name, _, _ in result.events if name.endswith(".contact") and 0.0 < t < fallen[0]]
+    assert len(changes) >= 5
+    assert all(abs(t / h - round(t / h)) > 1e-6 for t in changes), changes  # located, not a step's end
