@@ -27,11 +27,14 @@ PREBUILT = HERE / "prebuilt"
 _PREBUILT_FOLDERS = [PREBUILT]  # PREBUILT, then those add_prebuilt_folder registered
 DEFINES = ["BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", "BOOST_MPL_LIMIT_LIST_SIZE=30", "BOOST_MPL_LIMIT_VECTOR_SIZE=30",
            "BOOST_FUSION_INVOKE_MAX_ARITY=12", "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION"]
-# -O2 without -march=native and without FMA contraction: the round-off of a generic x86-64
-# build, like the wheel's own, so the kernel stays as close as it can to the Python reference.
+# Without -march=native and without FMA contraction: the round-off of a generic x86-64 build,
+# like the wheel's own, so the kernel stays as close as it can to the Python reference. -O3
+# rather than -O2: 12 % less CPU per evaluation (19.1 against 21.8 us, the paper humanoid in
+# full-sole contact, best of 3 interleaved), and bit-identical results (no fast-math, so no
+# reassociation: the controlled man's 2 s MII run gives the same output rows to the bit).
 # NDEBUG as in the wheel's own build: without it Eigen's and Pinocchio's asserts (model.check(data)
 # in every frame call) cost more than the dynamics.
-FLAGS = ["-std=c++17", "-O2", "-DNDEBUG", "-ffp-contract=off", "-shared", "-fPIC", "-fvisibility=hidden", "-w"]
+FLAGS = ["-std=c++17", "-O3", "-DNDEBUG", "-ffp-contract=off", "-shared", "-fPIC", "-fvisibility=hidden", "-w"]
 
 
 class KernelBuildError(RuntimeError):
