@@ -117,6 +117,7 @@ class ContactAutomaton:
         self.model, self.settings, self.state, self.evaluator = model, settings, state, evaluator
         self.modes, self.soft, self.friction = list(modes), soft, friction
         self._mode_of = {kind: mode for mode in self.modes for kind in mode.kinds}
+        self._settled = (None, set())  # (instant, the configurations the settles at it went through)
 
     def mode_of(self, tag: ModeEvent):
         """The contact mode that owns an event of its kind."""
@@ -235,11 +236,20 @@ class ContactAutomaton:
         st.q, st.v = project(self.model, self.evaluator.data, self.modes, st.q, st.v, st.contacts,
                              st.obj.motion.at(t), compiled=lambda q, v: self.evaluator.compiled(t, q, v))
 
+    SAME_INSTANT = 1e-9  # s [choice]: settles this close in time are at one instant
+
     def settle(self) -> None:
         """Project drift away and make the contact set consistent at force level: release a
         pulling contact, turn a CoP outside the sole into an edge or corner contact, and add a
         corner at the surface that is pushed into it."""
-        seen = {self._configuration()}
+        # A cycle can span restarts at one instant (a settle ends in a carried slip whose 'stick'
+        # event fires at once, and the next settle starts over): the configurations are
+        # remembered while the time stands within SAME_INSTANT.
+        at, seen = self._settled
+        if at is None or abs(self.t - at) > self.SAME_INSTANT:
+            seen = set()
+        self._settled = (self.t, seen)
+        seen.add(self._configuration())
         self._slip_moving_contacts()
         for _ in range(12):
             self._project()

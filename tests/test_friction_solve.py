@@ -276,3 +276,40 @@ def test_the_ship_case_stands_on_rigid_soles_until_it_falls(fmus):
     changes = [t for t, name, _, _ in result.events if name.endswith(".contact") and 0.0 < t < fallen[0]]
     assert len(changes) >= 5
     assert all(abs(t / h - round(t / h)) > 1e-6 for t in changes), changes  # located, not a step's end
+
+
+@pytest.mark.slow
+def test_the_knee_detour_on_a_rolling_platform_completes_on_rigid_contact(fmus):
+    """The paper humanoid lands on its right sole (0.145 s); from 0.2 s its right knee reference
+    rises 0.3 rad and its shoulder's falls 0.5 rad while the platform rolls 0.02 rad (period 0.4 s),
+    1 ms steps through fmpy on Flier.fmu with friction on, to 0.6 s: no sphere carries the sole at
+    any step. Before: at 0.354 s the sole went round FULL sticking (its CoP 46 um beyond the front
+    edge), the front edge slipping, its rear corners pushed back in (FULL with the edge's slip),
+    whose 'stick' event fired at once, across restarts at one instant, and after 12 such changes
+    it was handed to compliant contact; the settles at one instant now remember the configurations
+    they went through, so the cycle is seen and the larger set kept (a "held" entry)."""
+    from test_fmu import Slave
+
+    from flier_model.ports import PLATFORM_SIGNALS
+
+    dt, t_detour, t_end = 1e-3, 0.2, 0.6
+    s = Slave(fmus["Flier"], "detour").init(**{"friction.model": 1})
+    while s.t < t_detour - 1e-9:
+        s.step(dt)
+    platform = Slave(fmus["PlatformMotion"], "platform").init(
+        **{"roll.amplitude": 0.02, "roll.period": 0.4, "roll.phase": -2 * math.pi * t_detour / 0.4})
+    while platform.t < t_detour - 1e-9:
+        platform.step(dt)
+    s.set("q_ref[6]", s.get("q_ref[6]") + 0.3)
+    s.set("q_ref[15]", s.get("q_ref[15]") - 0.5)
+    spheres, slipping = [], []
+    while s.t < t_end - 1e-9:
+        for name in PLATFORM_SIGNALS:
+            s.set(name, platform.get(name))
+        s.step(dt)
+        platform.step(dt)
+        spheres.append(s.get("soft.contacts"))
+        slipping.append(s.get("right_foot.slip"))
+    assert len(spheres) == round((t_end - t_detour) / dt)
+    assert max(spheres) == 0, spheres.index(max(spheres))
+    assert max(slipping) == 1  # the detour slides the sole (else it proves little)
