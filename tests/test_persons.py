@@ -195,7 +195,9 @@ def test_the_shipped_people_sweep_and_human_case_check_without_building(fresh_hu
     from co_sim.sweep import grid, load_sweep, person_columns
     spec = load_sweep(Path(__file__).resolve().parent.parent / "co_sim" / "sweeps" / "operability_people.toml")
     points = grid(spec)
-    assert len(points) == 2 * 3 * 2 and sorted(spec["sea_states"]) == [4, 5]
+    # issue 20's grid: sea states 3-6, headings 0-180 deg, two people, 10-minute exposures
+    assert len(points) == 4 * 5 * 2 and sorted(spec["sea_states"]) == [3, 4, 5, 6] and spec["minutes"] == 10.0
+    assert min(spec["headings_deg"]) == 0.0 and max(spec["headings_deg"]) == 180.0
     assert {person_columns(p, spec)["person"] for p in points} == {"human female 1.6 m 55 kg", "human male 1.9 m 95 kg"}
     case = load_mii_case(Path(__file__).resolve().parent.parent / "co_sim" / "cases" / "mii_human_sea_state_5.toml")
     assert case.person_label == "human male 1.8 m 80 kg" and case.fmu is None
