@@ -33,8 +33,9 @@ demo: $(STAMP)
 test: chromium lint
 	$(PY) -m pytest -q
 
-# The tests not marked `slow` (pyproject.toml's markers): 613 of the 701; all 701 took 9.5 min of
-# pytest on this 2-core machine, 2026-12-18, with another run beside it.
+# The tests not marked `slow` (pyproject.toml's markers): 613 of the 703; all 703 took 9.8 min of
+# pytest (`.ci/run` on a fresh clone: 10.5 min with the install, the kernel's and the FMUs' builds)
+# on this 2-core machine, 2026-12-25, with another run beside it.
 test-fast: chromium lint
 	$(PY) -m pytest -q -m "not slow"
 
