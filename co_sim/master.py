@@ -90,6 +90,11 @@ class CaseError(ValueError):
     """A case file that cannot be run, with the reason and the fix."""
 
 
+# an FMI type's fmpy set call and the conversion of a value to it
+SETTERS = {"Real": ("setReal", float), "Integer": ("setInteger", int), "Enumeration": ("setInteger", int),
+           "Boolean": ("setBoolean", bool), "String": ("setString", str)}
+
+
 @dataclass
 class Instance:
     name: str
@@ -111,18 +116,17 @@ class Instance:
             values.update(zip(ints, self.fmu.getInteger([self.vr(n) for n in ints])))
         return [values[n] for n in names]
 
-    def set(self, name: str, value) -> None:
+    def setter(self, name: str):
+        """(the fmpy set call for variable `name`'s type, the conversion of its values)."""
         v = self.variables[name]
-        if v.type == "Real":
-            self.fmu.setReal([v.valueReference], [float(value)])
-        elif v.type in ("Integer", "Enumeration"):
-            self.fmu.setInteger([v.valueReference], [int(value)])
-        elif v.type == "Boolean":
-            self.fmu.setBoolean([v.valueReference], [bool(value)])
-        elif v.type == "String":
-            self.fmu.setString([v.valueReference], [str(value)])
-        else:
+        if v.type not in SETTERS:
             raise CaseError(f"{self.name}.{name}: type {v.type} is not supported")
+        call, convert = SETTERS[v.type]
+        return getattr(self.fmu, call), convert
+
+    def set(self, name: str, value) -> None:
+        call, convert = self.setter(name)
+        call([self.vr(name)], [convert(value)])
 
 
 @dataclass
@@ -671,22 +675,15 @@ class _Exchange:
     All outputs are read before any input is set, as Jacobi stepping means (libcosim's
     fixed-step algorithm does the same)."""
 
-    CONVERT = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool, "String": str}
-
     def __init__(self, links, instances, columns: list[str]):
         index = {name: i for i, name in enumerate(columns)}
-        plan: dict[tuple[str, str], tuple[list[int], list[int]]] = {}
+        plan: dict[tuple[str, str], tuple[str, list[int], list[int]]] = {}   # (to, type) -> (a variable, ...)
         for s_inst, s_var, d_inst, d_var in links:
-            v = instances[d_inst].variables[d_var]
-            if v.type not in self.CONVERT:
-                raise CaseError(f"{d_inst}.{d_var}: type {v.type} is not supported")
-            columns_of, vrs = plan.setdefault((d_inst, v.type), ([], []))
+            kind = instances[d_inst].variables[d_var].type
+            _, columns_of, vrs = plan.setdefault((d_inst, kind), (d_var, [], []))
             columns_of.append(index[f"{s_inst}.{s_var}"])
-            vrs.append(v.valueReference)
-        setters = {"Real": "setReal", "Integer": "setInteger", "Enumeration": "setInteger",
-                   "Boolean": "setBoolean", "String": "setString"}
-        self.calls = [(getattr(instances[d].fmu, setters[kind]), self.CONVERT[kind], columns_of, vrs)
-                      for (d, kind), (columns_of, vrs) in plan.items()]
+            vrs.append(instances[d_inst].vr(d_var))
+        self.calls = [(*instances[d].setter(var), columns_of, vrs) for (d, _), (var, columns_of, vrs) in plan.items()]
 
     def send(self, row: list) -> None:
         """Set every connected input from `row` (the outputs as `_all_outputs` read them, after "t")."""

@@ -71,7 +71,9 @@ class SimulationState:
     t (s), q, v (Pinocchio coordinates); obj, reference: the inputs; contacts: per sole;
     compliant: soles in compliant contact; bounced: soles a bounce released at the last impact;
     stopped: the status once the simulation has stopped, else None; horizon (s), first_step (s):
-    the bound and first step of the next restart for new inputs (`Simulator.set_inputs`)."""
+    the bound and first step of the next restart for new inputs (`Simulator.set_inputs`);
+    settled: (instant, the contact configurations the settles at it went through), the memory
+    that finds a cycle across restarts at one instant (`ContactAutomaton.settle`)."""
 
     t: float
     q: np.ndarray
@@ -86,6 +88,7 @@ class SimulationState:
     stopped: SimulatorStatus | None = None
     horizon: float = np.inf
     first_step: float | None = None
+    settled: tuple = (None, frozenset())
 
 
 class StateField:
@@ -117,7 +120,6 @@ class ContactAutomaton:
         self.model, self.settings, self.state, self.evaluator = model, settings, state, evaluator
         self.modes, self.soft, self.friction = list(modes), soft, friction
         self._mode_of = {kind: mode for mode in self.modes for kind in mode.kinds}
-        self._settled = (None, set())  # (instant, the configurations the settles at it went through)
 
     def mode_of(self, tag: ModeEvent):
         """The contact mode that owns an event of its kind."""
@@ -245,10 +247,9 @@ class ContactAutomaton:
         # A cycle can span restarts at one instant (a settle ends in a carried slip whose 'stick'
         # event fires at once, and the next settle starts over): the configurations are
         # remembered while the time stands within SAME_INSTANT.
-        at, seen = self._settled
-        if at is None or abs(self.t - at) > self.SAME_INSTANT:
-            seen = set()
-        self._settled = (self.t, seen)
+        at, seen = self.state.settled
+        seen = set(seen) if at is not None and abs(self.t - at) <= self.SAME_INSTANT else set()
+        self.state.settled = (self.t, seen)
         seen.add(self._configuration())
         self._slip_moving_contacts()
         for _ in range(12):

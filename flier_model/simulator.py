@@ -179,7 +179,8 @@ class Simulator:
                 "compliant": st.compliant, "bounced": st.bounced, "obj": st.obj, "reference": st.reference,
                 "horizon": st.horizon, "first_step": st.first_step,
                 "segment": {"integrator": run.integrator.state(), "tags": list(run.tags)} if run else None,
-                "integrator_memory": dict(self.stiffness.memory)}  # Settings.integrator "auto"
+                "integrator_memory": dict(self.stiffness.memory),  # Settings.integrator "auto"
+                "settled": (st.settled[0], frozenset(st.settled[1]))}
 
     def set_state(self, state: dict) -> None:
         st = self.state
@@ -192,6 +193,7 @@ class Simulator:
         st.stopped = state["stopped"]
         st.compliant = frozenset(state.get("compliant", st.compliant))
         st.bounced = frozenset(state.get("bounced", ()))
+        st.settled = state.get("settled", (None, frozenset()))
         self.evaluator.clear()
         self._run = None
         if "obj" in state:

@@ -164,3 +164,31 @@ def test_a_state_taken_with_the_masters_tolerance_continues_with_it_in_a_fresh_i
     assert first_difference(steps(fresh, 100, 100), after) is None
     default.close()
     fresh.close()
+
+
+def test_every_field_of_the_simulation_state_is_saved_and_restored():
+    """Simulator.get_state carries every field the automaton evolves (SimulationState), and
+    set_state gives them back in another simulator: a field added to the state and left out of the
+    saved one (as the settles' memory of one instant could be) fails here."""
+    from dataclasses import fields
+
+    from flier_model.models import paper_humanoid
+    from flier_model.objects import ContactObject
+    from flier_model.simulator import Simulator, place_on_object
+
+    model = paper_humanoid(q_reference=STAND_POSTURE)
+    ground = ContactObject.ground()
+    sim = Simulator(model, ground, *place_on_object(model, ground, height=0.0))
+    sim.advance(0.05)
+    configuration = ((frozenset({0, 1, 2, 3}), True), (frozenset({0, 1, 2, 3}), True))
+    sim.state.settled = (sim.t, {configuration})   # as a settle at this instant leaves it
+    saved = sim.get_state()
+    names = [f.name for f in fields(type(sim.state))]
+    assert set(names) <= set(saved), set(names) - set(saved)
+    other = Simulator(model, ground, *place_on_object(model, ground, height=0.01))
+    other.set_state(saved)
+    for name in names:
+        got, want = getattr(other.state, name), getattr(sim.state, name)
+        if name == "settled":
+            got, want = (got[0], frozenset(got[1])), (want[0], frozenset(want[1]))
+        assert repr(got) == repr(want), name
