@@ -33,9 +33,9 @@ demo: $(STAMP)
 test: chromium lint
 	$(PY) -m pytest -q
 
-# The tests not marked `slow` (pyproject.toml's markers): 613 of the 703; all 703 took 9.8 min of
-# pytest (`.ci/run` on a fresh clone: 10.5 min with the install, the kernel's and the FMUs' builds)
-# on this 2-core machine, 2026-12-25, with another run beside it.
+# The tests not marked `slow` (pyproject.toml's markers): 614 of the 704; all 704 took 7.3 min of
+# pytest (`.ci/run` on a fresh clone: 7.8 min with the install, the kernel's and the FMUs' builds)
+# on this 2-core machine, otherwise idle, 2026-12-25.
 test-fast: chromium lint
 	$(PY) -m pytest -q -m "not slow"
 
