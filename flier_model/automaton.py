@@ -19,7 +19,15 @@ import numpy as np
 
 from .contact import Character, SoleContact, corner_normal_accelerations, new_contact
 from .contact_modes import EventTag, LiftOff, ModeEvent, StopCondition, Touch
-from .contact_solve import consistent_corners, corners_at_surface, corners_resting, plastic_impact, project
+from .contact_solve import (
+    PUSHED_IN,
+    consistent_contact_set,
+    consistent_corners,
+    corners_at_surface,
+    corners_resting,
+    plastic_impact,
+    project,
+)
 from .dynamics import Evaluation
 from .model import CORNER_NAMES, EDGE_NAMES
 from .objects import ContactObject
@@ -150,16 +158,53 @@ class ContactAutomaton:
         """Contact changes that repeat at one instant or nearly (STUCK_EVENTS within STUCK_TIME),
         release and re-touch alternating: without friction the contact would have to slide (a
         tangential reaction without a normal one), with it no mode of the rigid contact is
-        consistent. The sole goes on in compliant contact when the body has soft contact
-        [choice, as for Painleve's paradox], else the run stops. The log says which."""
+        consistent. With friction, the soles' contact sets and modes are first chosen together at
+        the changes' accumulation point (`_settle_jointly`); if none is consistent, or the changes
+        go on after that choice, the sole goes on in compliant contact when the body has soft
+        contact [choice, as for Painleve's paradox], else the run stops. The log says which."""
         recent = self.events[-self.STUCK_EVENTS:]
         if not (len(recent) == self.STUCK_EVENTS and recent[-1].t - recent[0].t < self.STUCK_TIME):
+            return
+        if self.friction is not None and not any(e.detail.get("jointly") for e in recent) and self._settle_jointly():
             return
         why = ("contact cannot continue without sliding (tangential reaction with zero normal reaction), "
                "which the no-slip contact does not model" if self.friction is None else
                f"no consistent rigid contact: release and re-touch alternate within {self.STUCK_TIME} s")
         i = self.model.sole_index[recent[-1].sole]
         self._resolve_paradox(i, self.contacts[i], why, kind="compliant")
+
+    def _settle_jointly(self) -> bool:
+        """The accumulation point of a see-saw between the soles (each slow slap of one tipping
+        the other onto an edge, at impacts ever smaller and closer, a Zeno sequence; the 1.80 m
+        man in sea state 5 at 14.92 s): every corner at the surface comes to rest together (the
+        plastic impact of the sequence's remainder, the H-metric projection onto all of them) and
+        the contact sets and friction modes of all soles are chosen together at force level
+        (contact_solve.consistent_contact_set), where the settle changes one sole at a time and
+        carries a slip that the corners' rest has ended. Returns whether a consistent choice was
+        found and taken."""
+        st = self.state
+        ev = self.current()
+        at_rest = [new_contact(ev.feet[i], corners, ev.obj) if corners and i not in st.compliant else None
+                   for i, corners in enumerate(corners_at_surface(self.settings, st.obj.support, ev, i)
+                                               for i in range(len(st.contacts)))]
+        if all(c is None for c in at_rest):
+            return False
+        q, v = project(self.model, self.evaluator.data, self.modes, st.q, st.v, at_rest, st.obj.motion.at(st.t))
+        rested = self.evaluator.reference(st.t, q, v, at_rest)
+        chosen = consistent_contact_set(self.settings, self.modes,
+                                        lambda trial: self.evaluator.reference(st.t, q, v, trial), rested,
+                                        at_rest, st.compliant, st.obj.support, self.force_tolerance())
+        if chosen is None:
+            return False
+        before = [c.character if c is not None else Character.NONE for c in st.contacts]
+        st.q, st.v, st.contacts = q, v, chosen
+        for i, c in enumerate(chosen):
+            if i not in st.compliant:
+                self._log("settle", i, before[i], jointly=True, slipping=c is not None and c.slip is not None,
+                          reason="contact changes repeat at one instant: all corners at the surface brought to "
+                                 "rest and every sole's contact set and friction mode chosen together")
+        self._project()
+        return True
 
     def handle(self, tag: EventTag) -> None:
         if isinstance(tag, StopCondition):
@@ -204,7 +249,7 @@ class ContactAutomaton:
         if released:
             ev_trial = self.evaluator.reference(self.t, self.q, self.v, trial)
             acc = corner_normal_accelerations(ev_trial.feet[i], obj, ev_trial.v, ev_trial.a)
-            if min(acc[k] for k in released) < -1e-6:
+            if min(acc[k] for k in released) < PUSHED_IN:
                 why = ("needs sliding, which the no-slip contact does not model" if self.friction is None else
                        "no contact set with that corner released is consistent in the contact's friction mode")
                 self.events.append(EventRecord(self.t, "held", self.model.soles[i].name, before, before,
@@ -268,9 +313,7 @@ class ContactAutomaton:
                 joining = corners_resting(self.settings, self.obj.support, ev, i) - c.corners
                 if joining:
                     acc = corner_normal_accelerations(ev.feet[i], ev.obj, ev.v, ev.a)
-                    # at a switch to EDGE/CORNER the released corners' acceleration is zero up
-                    # to round-off; only a clear push into the surface counts
-                    joining = frozenset(k for k in joining if acc[k] < -1e-6)
+                    joining = frozenset(k for k in joining if acc[k] < PUSHED_IN)
                     if joining:
                         changed |= self._change(i, c.corners | joining, "settle")
                         continue

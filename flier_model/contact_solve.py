@@ -10,7 +10,15 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .contact import Character, SoleContact, character_of, constraint_rows, corner_normal_velocities, new_contact
+from .contact import (
+    Character,
+    SoleContact,
+    character_of,
+    constraint_rows,
+    corner_normal_accelerations,
+    corner_normal_velocities,
+    new_contact,
+)
 from .contact_modes import rows_in_modes
 from .dynamics import Evaluation, kinematics, mass_matrix_and_bias, sole_reaction, solve_impact, wrench_from_rows
 
@@ -54,6 +62,10 @@ def consistent_corners(contact: SoleContact, normal: float, margins: np.ndarray,
         if margins[1] < -tol:
             return frozenset([a])
     return contact.corners
+
+
+PUSHED_IN = -1e-6  # m/s^2: a released corner accelerating into the surface faster than this is pushed in
+#                   (at a switch to EDGE/CORNER its acceleration is zero up to round-off)
 
 
 def corners_at_surface(settings, support, ev: Evaluation, i: int) -> frozenset[int]:
@@ -334,3 +346,72 @@ def consistent_impact(model, settings, modes, ev: Evaluation, contacts, complian
         if best is None or sliding < best_sliding:
             best, best_sliding, best_restricted = (result, ev.v + dv, impulses), sliding, restricted
     return best
+
+
+def consistent_contact_set(settings, modes, evaluate, ev: Evaluation, contacts, compliant, support, tol: float):
+    """The contact set and contact modes of every sole chosen together at force level, or None
+    if no choice is consistent: the force-level counterpart of consistent_impact. Every choice
+    of resting corners per sole (the whole sole, an edge, a corner, none), each contact first
+    sticking and then in the modes the modes solve with the dynamics (a contact that cannot
+    stick slips), is consistent when each normal force pushes, each CoP lies on its contact, no
+    corner it releases is pushed into the surface and no mode finds a paradox: the
+    complementarity of the corners' normal forces and accelerations. `evaluate(contacts)` is the
+    dynamics at this instant with those contacts. Of the consistent choices the one restricting
+    the most rows is kept, then the fewest slipping contacts. Returns the contacts."""
+    involved = [i for i in range(len(ev.feet)) if i not in compliant]
+    pools = {i: corners_resting(settings, support, ev, i) | (contacts[i].corners if contacts[i] else frozenset())
+             for i in involved}
+    choices = sorted(itertools.product(*(corner_set_options(pools[i]) for i in involved)),
+                     key=lambda sets: -sum(character_of(c).m for c in sets))
+    best, best_sliding, best_restricted = None, 0, 0
+    for sets in choices:
+        restricted = sum(character_of(c).m for c in sets)
+        if best is not None and restricted < best_restricted:
+            break  # sorted: fewer rows than the best one from here on
+        trial = list(contacts)
+        for i, corners in zip(involved, sets):
+            old = contacts[i]
+            keep = old is not None and old.slip is None and old.corners == corners
+            trial[i] = old if keep else (new_contact(ev.feet[i], corners, ev.obj) if corners else None)
+        trial_ev = _in_consistent_modes(modes, evaluate, trial, involved, tol)
+        if trial_ev is None or not _forces_consistent(trial_ev, trial, involved, pools, tol):
+            continue
+        sliding = sum(trial[i] is not None and trial[i].slip is not None for i in involved)
+        if best is None or sliding < best_sliding:
+            best, best_sliding, best_restricted = trial, sliding, restricted
+    return best
+
+
+def _in_consistent_modes(modes, evaluate, trial, involved, tol: float):
+    """The evaluation of `trial` (changed in place) once every contact is in the mode the modes
+    find consistent with the dynamics, or None at a paradox or if the modes do not settle."""
+    for _ in range(4):
+        ev = evaluate(trial)
+        changed = False
+        for i in involved:
+            for mode in modes:
+                if trial[i] is None:
+                    break
+                if mode.paradox(trial[i], i, ev) is not None:
+                    return None
+                proposal = mode.consistent(trial[i], i, ev, tol)
+                if proposal is not None:
+                    trial[i], changed = proposal[0], True
+        if not changed:
+            return ev
+    return None
+
+
+def _forces_consistent(ev: Evaluation, trial, involved, pools, tol: float) -> bool:
+    """Each contact of `trial` pushes with its CoP on it, and no resting corner it leaves out is
+    pushed into the surface."""
+    for i in involved:
+        c = trial[i]
+        if c is not None and (ev.reactions[i].normal < -tol or np.min(ev.reactions[i].margins, initial=0.0) < -tol):
+            return False
+        released = pools[i] - (c.corners if c is not None else frozenset())
+        if released:
+            acc = corner_normal_accelerations(ev.feet[i], ev.obj, ev.v, ev.a)
+            if min(acc[k] for k in released) < PUSHED_IN:
+                return False
+    return True

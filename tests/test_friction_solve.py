@@ -313,3 +313,30 @@ def test_the_knee_detour_on_a_rolling_platform_completes_on_rigid_contact(fmus):
     assert len(spheres) == round((t_end - t_detour) / dt)
     assert max(spheres) == 0, spheres.index(max(spheres))
     assert max(slipping) == 1  # the detour slides the sole (else it proves little)
+
+
+@pytest.mark.slow
+def test_the_man_at_sea_state_5_rocks_to_rest_on_rigid_soles(fmus):
+    """The controlled 1.80 m man of mii_human_sea_state_5.toml through the master (ShipDeck,
+    Posture.fmu, Human.fmu) to 15.1 s: no sphere carries him at any step before his first
+    re-stand. Before: at 14.92 s the soles see-sawed, each slow slap of one sole (impulses of
+    1e-5 N s, 2 us apart and closer) tipping the other onto an edge because its carried slip was
+    kept, and after 12 changes within 1e-5 s both soles were handed to compliant contact. Now the
+    corners are brought to rest together at the sequence's accumulation point and both soles'
+    sets and modes are chosen together (ContactAutomaton._settle_jointly): both flat and sticking,
+    as the all-stick forces there say (margins of 2 N m and more)."""
+    import dataclasses
+
+    from co_sim.mii import load_mii_case
+    from co_sim.standing import simulate_controlled
+
+    case = load_mii_case(SHIP_CASE.parent / "mii_human_sea_state_5.toml")
+    run = simulate_controlled(dataclasses.replace(case, duration=15.1), progress=False)
+    result = run.cosim
+    assert result.completed, result.message
+    col = {n: i for i, n in enumerate(result.columns)}
+    first_stand = run.stands[1] if len(run.stands) > 1 else math.inf
+    rows = [row for row in result.rows if row[0] < first_stand]
+    assert rows[-1][0] > 14.95  # past the see-saw
+    spheres = [(row[0], row[col["flier.soft.contacts"]]) for row in rows if row[col["flier.soft.contacts"]] != 0]
+    assert not spheres, spheres[:3]
