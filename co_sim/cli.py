@@ -8,7 +8,7 @@
     flier build --platform FILE                    a pythonfmu slave script with this project's FMI layer
     flier cosim co_sim/cases/NAME.toml [--out DIR] [--stop-time S] [--initialization ordered|rounds] [--export-osp]
     flier mii CASE.toml [--out DIR] [--minutes M]    MIIs of a person at a deck point, next to Graham's
-    flier sweep SWEEP.toml [--out DIR] [--serial]     a grid of MII cases on Dask
+    flier sweep SWEEP.toml [--out DIR] [--serial] [--resume]   a grid of MII cases on Dask
     flier tipping [--person humanoid] [--directions forward,roll]   tipping coefficients on slow deck ramps
     flier export-urdf MODEL FILE
     flier verify [--out DIR]                       the Sec. 6 semi-inverse ZMP check
@@ -176,10 +176,14 @@ def _tipping(args) -> int:
 
 
 def _sweep(args) -> int:
-    from co_sim.sweep import PartialTable, load_sweep, run_sweep, write_sweep
+    from co_sim.sweep import PartialTable, load_sweep, read_rows, run_sweep, write_sweep
     sweep = load_sweep(args.case)
     out = args.out or f"results/sweep/{Path(args.case).stem}"
-    rows = run_sweep(sweep, progress=False if args.quiet else None, serial=args.serial, on_row=PartialTable(out))
+    done = read_rows(out) if args.resume else []
+    if done:
+        print(f"{args.case}: resuming in {out}: {sum(r.get('status') == 'ok' for r in done)} runs already ok")
+    rows = run_sweep(sweep, progress=False if args.quiet else None, serial=args.serial,
+                     on_row=PartialTable(out, resume=args.resume), done=done)
     failed = [r for r in rows if r.get("status") != "ok"]
     for r in failed:
         print(f"  failed: sea_state {r['sea_state']}, heading {r['heading_deg']} deg, seed {r['seed']}, "
@@ -273,6 +277,9 @@ def main(argv: list[str] | None = None) -> int:
     w.add_argument("case", help="a sweep file (TOML; co_sim/sweeps/*.toml)")
     w.add_argument("--out", help="output directory (default results/sweep/NAME)")
     w.add_argument("--serial", action="store_true", help="run in this process, without Dask")
+    w.add_argument("--resume", action="store_true",
+                   help="run only the points without an ok row in the output directory (a sweep interrupted "
+                        "or run in parts goes on; its rows are kept)")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
     tp = sub.add_parser("tipping",
                         help="force ratios where a person tips on slow ramps of the deck's acceleration and tilt")

@@ -44,6 +44,8 @@ COLUMNS = ["sea_state", "heading_deg", "seed", "person", *PERSON_COLUMNS, "deck.
            "status", "simulated_tips_per_min", "simulated_slides_per_min", "simulated_falls_per_min", "graham_per_min",
            "exact_block_per_min", "first_tip_s", "first_fall_s", "observed_s", "stopped_at_s", "wall_s", "note",
            "error", "controller", "simulated_xcom_per_min", "restands"]
+PARAMETER_COLUMNS = ("sea_state", "heading_deg", "seed", "person", *PERSON_COLUMNS, "deck.x", "deck.y", "deck.z",
+                     "minutes")   # a run's point (parameter_columns)
 # what each count column counts (written beside the table as sweep.columns.csv; the plot's legend says the same)
 COLUMN_MEANINGS = {
     "simulated_tips_per_min": "onsets of a sole leaving FULL contact (every touching sole was FULL), "
@@ -173,17 +175,49 @@ def project_path():
         sys.path[:] = saved
 
 
-def run_sweep(sweep: dict, *, progress: bool | None = None, serial: bool = False, on_row=None) -> list[dict]:
+def point_key(columns: dict) -> tuple:
+    """A run's parameters as its CSV row spells them (so a row read back finds its point)."""
+    written = _csv_row(columns)
+    return tuple(str(written.get(k, "")) for k in PARAMETER_COLUMNS)
+
+
+def read_rows(out_dir) -> list[dict]:
+    """The rows an earlier run of a sweep left in out_dir (its sweep.csv, then its interrupted
+    sweep.partial.csv, the later row of a point winning), numbers as numbers."""
+    rows = {}
+    for name in ("sweep.csv", "sweep.partial.csv"):
+        path = Path(out_dir) / name
+        if not path.is_file():
+            continue
+        with open(path, newline="") as fh:
+            for row in csv.DictReader(fh):
+                rows[point_key(row)] = {k: _number(v) for k, v in row.items()}
+    return list(rows.values())
+
+
+def _number(text: str):
+    try:
+        return int(text) if text.lstrip("-").isdigit() else float(text)
+    except ValueError:
+        return text
+
+
+def run_sweep(sweep: dict, *, progress: bool | None = None, serial: bool = False, on_row=None,
+              done: list[dict] = ()) -> list[dict]:
     """Run every point: on a LocalCluster of `workers` processes, or on the Dask scheduler at
     `scheduler`, or in this process with serial=True. Rows come back in grid order;
-    `on_row(row)`, if given, gets each as it finishes (PartialTable keeps them on disk)."""
+    `on_row(row)`, if given, gets each as it finishes (PartialTable keeps them on disk). A point
+    with an ok row in `done` (read_rows: a sweep run in parts) is not run again: its row is kept."""
     points = grid(sweep)
     build_humans(sweep)   # here, once per person, before any worker needs one
-    bar = tqdm(total=len(points), desc="sweep", unit="run", disable=progress is False)
-    rows: list[dict | None] = [None] * len(points)
-    if serial:
-        for i, p in enumerate(points):
-            rows[i] = run_point(p, sweep)
+    kept = {point_key(r): r for r in done if r.get("status") == "ok"}
+    rows: list[dict | None] = [kept.get(point_key(parameter_columns(p, sweep))) for p in points]
+    todo = [i for i, row in enumerate(rows) if row is None]
+    bar = tqdm(total=len(points), initial=len(points) - len(todo), desc="sweep", unit="run",
+               disable=progress is False)
+    if serial or not todo:
+        for i in todo:
+            rows[i] = run_point(points[i], sweep)
             if on_row is not None:
                 on_row(rows[i])
             bar.update(1)
@@ -199,7 +233,7 @@ def run_sweep(sweep: dict, *, progress: bool | None = None, serial: bool = False
                                    dashboard_address=":0")
         client = Client(cluster)
     try:
-        futures = {client.submit(run_point, p, sweep, pure=False): i for i, p in enumerate(points)}
+        futures = {client.submit(run_point, points[i], sweep, pure=False): i for i in todo}
         for future in as_completed(futures):
             i = futures[future]
             try:
@@ -223,10 +257,11 @@ class PartialTable:
     finish, so an interrupted sweep keeps what it ran; write_sweep removes it when the whole
     table is written."""
 
-    def __init__(self, out_dir):
+    def __init__(self, out_dir, *, resume: bool = False):
         self.path = Path(out_dir) / "sweep.partial.csv"
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.path.unlink(missing_ok=True)
+        if not resume:  # resumed, the rows already there stay (read_rows reads them back)
+            self.path.unlink(missing_ok=True)
 
     def __call__(self, row: dict) -> None:
         first = not self.path.exists()

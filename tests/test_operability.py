@@ -296,3 +296,38 @@ def test_an_interrupted_sweep_keeps_the_rows_it_finished(tmp_path, monkeypatch):
     monkeypatch.setattr(mii, "run_mii", real)
     assert main(["sweep", str(spec), "--serial", "--out", str(out), "--quiet"]) == 0
     assert (out / "sweep.csv").is_file() and not (out / "sweep.partial.csv").exists()
+
+
+def test_a_resumed_sweep_runs_only_what_is_missing(tmp_path, monkeypatch):
+    """`flier sweep --resume`: interrupted at its second run (planted), the sweep resumed runs the
+    second and third points only, keeps the first's row as it was written, and its table equals
+    the table of the whole sweep run at once (the counts and parameters; not the walls)."""
+    from co_sim import mii
+    from co_sim.cli import main
+
+    spec = tmp_path / "three.toml"
+    spec.write_text('minutes = 0.05\nsea_states = [6]\nheadings_deg = [0.0, 45.0, 90.0]\nseeds = [7]\n'
+                    'persons = ["block"]\n')
+    real, calls = mii.run_mii, []
+
+    def counted(case, **kw):
+        calls.append(round(math.degrees(case.ship_parameters["heading"]), 9))
+        if counted.interrupt and len(calls) == 2:
+            raise KeyboardInterrupt  # what a user's Ctrl-C or a killed run leaves
+        return real(case, **kw)
+    counted.interrupt = True
+
+    monkeypatch.setattr(mii, "run_mii", counted)
+    out = tmp_path / "parts"
+    with pytest.raises(KeyboardInterrupt):
+        main(["sweep", str(spec), "--serial", "--out", str(out), "--quiet"])
+    counted.interrupt, calls[:] = False, []
+    assert main(["sweep", str(spec), "--serial", "--out", str(out), "--quiet", "--resume"]) == 0
+    assert calls == [45.0, 90.0]
+    assert main(["sweep", str(spec), "--serial", "--out", str(tmp_path / "whole"), "--quiet"]) == 0
+
+    def table(folder):
+        with open(folder / "sweep.csv", newline="") as fh:
+            return [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(fh)]
+    assert table(out) == table(tmp_path / "whole")
+    assert [r["heading_deg"] for r in table(out)] == ["0", "45", "90"]
