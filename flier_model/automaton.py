@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .contact import Character, SoleContact, corner_normal_accelerations, new_contact
+from .contact import Character, SoleContact, corner_normal_accelerations, corner_normal_velocities, new_contact
 from .contact_modes import EventTag, LiftOff, ModeEvent, StopCondition, Touch
 from .contact_solve import (
     PUSHED_IN,
@@ -176,17 +176,18 @@ class ContactAutomaton:
     def _settle_jointly(self) -> bool:
         """The accumulation point of a see-saw between the soles (each slow slap of one tipping
         the other onto an edge, at impacts ever smaller and closer, a Zeno sequence; the 1.80 m
-        man in sea state 5 at 14.92 s): every corner at the surface comes to rest together (the
-        plastic impact of the sequence's remainder, the H-metric projection onto all of them) and
+        man in sea state 5 at 14.92 s): every corner at the surface slower than settle_speed comes to rest together (the
+        plastic impact of the sequence's remainder: the H-metric projection onto all of them) and
         the contact sets and friction modes of all soles are chosen together at force level
         (contact_solve.consistent_contact_set), where the settle changes one sole at a time and
         carries a slip that the corners' rest has ended. Returns whether a consistent choice was
         found and taken."""
         st = self.state
         ev = self.current()
+        # the corners at the surface slower than settle_speed (a slower impact ends rocking), moving
+        # away too: the sequence's own corners, which it brings to rest in its limit
         at_rest = [new_contact(ev.feet[i], corners, ev.obj) if corners and i not in st.compliant else None
-                   for i, corners in enumerate(corners_at_surface(self.settings, st.obj.support, ev, i)
-                                               for i in range(len(st.contacts)))]
+                   for i, corners in enumerate(self._slow_corners(ev, i) for i in range(len(st.contacts)))]
         if all(c is None for c in at_rest):
             return False
         q, v = project(self.model, self.evaluator.data, self.modes, st.q, st.v, at_rest, st.obj.motion.at(st.t))
@@ -205,6 +206,11 @@ class ContactAutomaton:
                                  "rest and every sole's contact set and friction mode chosen together")
         self._project()
         return True
+
+    def _slow_corners(self, ev: Evaluation, i: int) -> frozenset[int]:
+        vn = corner_normal_velocities(ev.feet[i], ev.obj, ev.v)
+        return frozenset(k for k in corners_at_surface(self.settings, self.obj.support, ev, i)
+                         if abs(vn[k]) < self.settings.settle_speed)
 
     def handle(self, tag: EventTag) -> None:
         if isinstance(tag, StopCondition):
