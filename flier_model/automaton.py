@@ -176,9 +176,9 @@ class ContactAutomaton:
     def _settle_jointly(self) -> bool:
         """The accumulation point of a see-saw between the soles (each slow slap of one tipping
         the other onto an edge, at impacts ever smaller and closer, a Zeno sequence; the 1.80 m
-        man in sea state 5 at 14.92 s): every corner at the surface slower than settle_speed comes to rest together (the
-        plastic impact of the sequence's remainder: the H-metric projection onto all of them) and
-        the contact sets and friction modes of all soles are chosen together at force level
+        man in sea state 5 at 14.92 s): every corner at the surface slower than settle_speed
+        comes to rest together (the plastic impact of the sequence's remainder: the H-metric
+        projection onto all of them) and the contact sets and friction modes of all soles are chosen together at force level
         (contact_solve.consistent_contact_set), where the settle changes one sole at a time and
         carries a slip that the corners' rest has ended. Returns whether a consistent choice was
         found and taken."""
