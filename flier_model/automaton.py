@@ -17,7 +17,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .contact import Character, SoleContact, corner_normal_accelerations, corner_normal_velocities, new_contact
+from .contact import (
+    Character,
+    SoleContact,
+    corner_normal_accelerations,
+    corner_normal_velocities,
+    new_contact,
+    whole_sole_on_surface,
+)
 from .contact_modes import EventTag, LiftOff, ModeEvent, StopCondition, Touch
 from .contact_solve import (
     PUSHED_IN,
@@ -159,29 +166,43 @@ class ContactAutomaton:
         release and re-touch alternating: without friction the contact would have to slide (a
         tangential reaction without a normal one), with it no mode of the rigid contact is
         consistent. With friction, the soles' contact sets and modes are first chosen together at
-        the changes' accumulation point (`_settle_jointly`); if none is consistent, or the changes
-        go on after that choice, the sole goes on in compliant contact when the body has soft
-        contact [choice, as for Painleve's paradox], else the run stops. The log says which."""
+        the changes' accumulation point (`_settle_jointly`). If none is consistent (Painleve's
+        paradox of the soles together, a "painleve" entry), or the changes go on after that
+        choice (a "compliant" entry), the sole goes on in compliant contact when the body has
+        soft contact [choice], else the run stops; it comes back to rigid contact once it rests
+        on its spheres (`_back_to_rigid`). The log says which and why."""
         recent = self.events[-self.STUCK_EVENTS:]
         if not (len(recent) == self.STUCK_EVENTS and recent[-1].t - recent[0].t < self.STUCK_TIME):
             return
-        if self.friction is not None and not any(e.detail.get("jointly") for e in recent) and self._settle_jointly():
-            return
-        why = ("contact cannot continue without sliding (tangential reaction with zero normal reaction), "
-               "which the no-slip contact does not model" if self.friction is None else
-               f"no consistent rigid contact: release and re-touch alternate within {self.STUCK_TIME} s")
         i = self.model.sole_index[recent[-1].sole]
-        self._resolve_paradox(i, self.contacts[i], why, kind="compliant")
+        if self.friction is None:
+            self._resolve_paradox(i, self.contacts[i], "contact cannot continue without sliding (tangential "
+                                  "reaction with zero normal reaction), which the no-slip contact does not model",
+                                  kind="compliant")
+            return
+        if any(e.detail.get("jointly") for e in recent):
+            self._resolve_paradox(i, self.contacts[i], "no consistent rigid contact: release and re-touch go on "
+                                  f"within {self.STUCK_TIME} s after the soles' joint choice", kind="compliant")
+            return
+        choices = self._settle_jointly()
+        if choices is None:
+            self._resolve_paradox(i, self.contacts[i], "no consistent rigid contact: release and re-touch alternate "
+                                  f"within {self.STUCK_TIME} s", kind="compliant")
+        elif choices:
+            self._resolve_paradox(i, self.contacts[i], f"Painleve's paradox of the soles together: none of the "
+                                  f"{choices} choices of their contact sets and friction modes is consistent with the "
+                                  "dynamics (rigid contact with Coulomb friction has no solution here)")
 
     def _settle_jointly(self) -> bool:
         """The accumulation point of a see-saw between the soles (each slow slap of one tipping
         the other onto an edge, at impacts ever smaller and closer, a Zeno sequence; the 1.80 m
         man in sea state 5 at 14.92 s): every corner at the surface slower than settle_speed
         comes to rest together (the plastic impact of the sequence's remainder: the H-metric
-        projection onto all of them) and the contact sets and friction modes of all soles are chosen together at force level
-        (contact_solve.consistent_contact_set), where the settle changes one sole at a time and
-        carries a slip that the corners' rest has ended. Returns whether a consistent choice was
-        found and taken."""
+        projection onto all of them) and the contact sets and friction modes of all soles are
+        chosen together at force level (contact_solve.consistent_contact_set), where the
+        settle changes one sole at a time and carries a slip that the corners' rest has ended.
+        Returns 0 if a consistent choice was found and taken, else the number of choices tried
+        (none consistent), or None if no corner is at the surface."""
         st = self.state
         ev = self.current()
         # the corners at the surface slower than settle_speed (a slower impact ends rocking), moving
@@ -189,14 +210,14 @@ class ContactAutomaton:
         at_rest = [new_contact(ev.feet[i], corners, ev.obj) if corners and i not in st.compliant else None
                    for i, corners in enumerate(self._slow_corners(ev, i) for i in range(len(st.contacts)))]
         if all(c is None for c in at_rest):
-            return False
+            return None
         q, v = project(self.model, self.evaluator.data, self.modes, st.q, st.v, at_rest, st.obj.motion.at(st.t))
         rested = self.evaluator.reference(st.t, q, v, at_rest)
-        chosen = consistent_contact_set(self.settings, self.modes,
-                                        lambda trial: self.evaluator.reference(st.t, q, v, trial), rested,
-                                        at_rest, st.compliant, st.obj.support, self.force_tolerance())
+        chosen, tried = consistent_contact_set(self.settings, self.modes,
+                                               lambda trial: self.evaluator.reference(st.t, q, v, trial), rested,
+                                               at_rest, st.compliant, st.obj.support, self.force_tolerance())
         if chosen is None:
-            return False
+            return tried
         before = [c.character if c is not None else Character.NONE for c in st.contacts]
         st.q, st.v, st.contacts = q, v, chosen
         for i, c in enumerate(chosen):
@@ -205,7 +226,7 @@ class ContactAutomaton:
                           reason="contact changes repeat at one instant: all corners at the surface brought to "
                                  "rest and every sole's contact set and friction mode chosen together")
         self._project()
-        return True
+        return 0
 
     def _slow_corners(self, ev: Evaluation, i: int) -> frozenset[int]:
         vn = corner_normal_velocities(ev.feet[i], ev.obj, ev.v)
@@ -298,6 +319,7 @@ class ContactAutomaton:
         # A cycle can span restarts at one instant (a settle ends in a carried slip whose 'stick'
         # event fires at once, and the next settle starts over): the configurations are
         # remembered while the time stands within SAME_INSTANT.
+        self._back_to_rigid()
         at, seen = self.state.settled
         seen = set(seen) if at is not None and abs(self.t - at) <= self.SAME_INSTANT else set()
         self.state.settled = (self.t, seen)
@@ -341,6 +363,47 @@ class ContactAutomaton:
                 return
             seen.add(self._configuration())
         raise RuntimeError(f"no consistent contact set found at t = {self.t} s")
+
+    RIGID_AGAIN_AFTER = 0.1  # s [choice]: a sole handed to compliant contact is tried on rigid contact again after this
+    HANDED_OFF = ("compliant", "painleve")  # the event kinds of a hand-off (_resolve_paradox)
+    # m/s [choice]: corners this slow rest on their spheres (a sole on them rocks at mm/s on a deck
+    # at sea); the projection onto the rigid contact is the plastic impact of that motion
+    RESTING_ON_SPHERES = 0.01
+
+    def _back_to_rigid(self) -> None:
+        """A sole the automaton handed to compliant contact (not one compliant by the simulator's
+        settings) goes back to rigid contact at a restart RIGID_AGAIN_AFTER or more after its
+        hand-off, once it rests on its spheres: three or more corners at or below the surface,
+        each slower than RESTING_ON_SPHERES. Its whole-sole contact is anchored flat on the surface and
+        the projection lifts it there (the spheres' penetration, logged); the settle that follows
+        makes the set consistent as after any change. Without this a hand-off lasted to the run's
+        end, every step stiff on the spheres (10 s of wall per simulated second for the man at
+        sea) and the rigid contact's events, which the MII counts read, gone."""
+        st = self.state
+        if not st.compliant:
+            return
+        handed = {}
+        for e in reversed(st.events):
+            if e.kind in self.HANDED_OFF and e.sole and e.sole not in handed:
+                handed[e.sole] = e.t
+        ev = None
+        for i in sorted(st.compliant):
+            name = self.model.soles[i].name
+            if name not in handed or st.t - handed[name] < self.RIGID_AGAIN_AFTER:
+                continue
+            ev = ev or self.evaluator.reference(st.t, st.q, st.v)
+            corners = corners_at_surface(self.settings, st.obj.support, ev, i)
+            speeds = np.abs(corner_normal_velocities(ev.feet[i], ev.obj, ev.v)[sorted(corners)])
+            if len(corners) < 3 or np.max(speeds) >= self.RESTING_ON_SPHERES:
+                continue
+            depth = -float(np.min(ev.gaps[i][sorted(corners)]))
+            st.compliant = st.compliant - {i}
+            st.contacts[i] = whole_sole_on_surface(ev.feet[i], corners, ev.obj)
+            self._project()
+            self.events.append(EventRecord(st.t, "rigid", name, Character.NONE, st.contacts[i].character,
+                                           {"reason": "the sole rests on its spheres: back to rigid contact",
+                                            "lifted": depth, "corner_speed": float(np.max(speeds))}))
+            ev = None
 
     def _slip_moving_contacts(self) -> None:
         """A contact at rest in its mode whose point moves (before the projection would zero it)

@@ -249,6 +249,17 @@ def new_contact(fk: FootKinematics, corners: frozenset[int], obj: ObjectKinemati
     return replace(probe, anchor_p=anchor, anchor_R=obj.R.T @ fk.R_S)
 
 
+def whole_sole_on_surface(fk: FootKinematics, corners: frozenset[int], obj: ObjectKinematics) -> SoleContact:
+    """A whole-sole contact anchored where the sole would lie flat on the surface: its centre
+    on it and its axes level with it, keeping its heading (for a sole sunk into the surface on
+    its soft spheres, which the projection then lifts onto the surface)."""
+    contact = new_contact(fk, corners, obj)
+    anchor = contact.anchor_p.copy()
+    anchor[2] = 0.0
+    heading = pin.rpy.matrixToRpy(contact.anchor_R)[2]
+    return replace(contact, anchor_p=anchor, anchor_R=pin.rpy.rpyToMatrix(0.0, 0.0, heading))
+
+
 def corner_gaps(fk: FootKinematics, obj: ObjectKinematics) -> np.ndarray:
     """Normal distance of the 4 corners above the object's surface (m)."""
     return (fk.p_corners - obj.p) @ obj.R[:, 2]

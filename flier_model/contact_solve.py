@@ -357,17 +357,19 @@ def consistent_contact_set(settings, modes, evaluate, ev: Evaluation, contacts, 
     corner it releases is pushed into the surface and no mode finds a paradox: the
     complementarity of the corners' normal forces and accelerations. `evaluate(contacts)` is the
     dynamics at this instant with those contacts. Of the consistent choices the one restricting
-    the most rows is kept, then the fewest slipping contacts. Returns the contacts."""
+    the most rows is kept, then the fewest slipping contacts. Returns (the contacts or None, the
+    number of choices tried)."""
     involved = [i for i in range(len(ev.feet)) if i not in compliant]
     pools = {i: corners_resting(settings, support, ev, i) | (contacts[i].corners if contacts[i] else frozenset())
              for i in involved}
     choices = sorted(itertools.product(*(corner_set_options(pools[i]) for i in involved)),
                      key=lambda sets: -sum(character_of(c).m for c in sets))
-    best, best_sliding, best_restricted = None, 0, 0
+    best, best_sliding, best_restricted, tried = None, 0, 0, 0
     for sets in choices:
         restricted = sum(character_of(c).m for c in sets)
         if best is not None and restricted < best_restricted:
             break  # sorted: fewer rows than the best one from here on
+        tried += 1
         trial = list(contacts)
         for i, corners in zip(involved, sets):
             old = contacts[i]
@@ -379,7 +381,7 @@ def consistent_contact_set(settings, modes, evaluate, ev: Evaluation, contacts, 
         sliding = sum(trial[i] is not None and trial[i].slip is not None for i in involved)
         if best is None or sliding < best_sliding:
             best, best_sliding, best_restricted = trial, sliding, restricted
-    return best
+    return best, tried
 
 
 def _in_consistent_modes(modes, evaluate, trial, involved, tol: float):

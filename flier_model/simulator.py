@@ -77,7 +77,7 @@ class Settings:
     touch_tolerance: float = 1e-9   # m: corners this close at an impact touch together
     settle_speed: float = 1e-4      # m/s: an impact slower than this ends rocking (flat contact)
     restitution: float = 0.0        # normal restitution of impacts (0: the paper's plastic impact)
-    max_events: int = 10000
+    max_events: int = 10000         # in one advance call: more is taken for a chattering contact (RuntimeError)
     kernel: str = "auto"            # "auto": the compiled kernel where it applies (flier_model/kernel),
     #                                 else the Python reference; "python": always the reference
     stepper: str = "auto"           # "auto": the kernel takes the integrator's steps where it applies
@@ -362,10 +362,11 @@ class Simulator:
                     q, v = self.evaluator.split(integ.dense(ts))
                     on_sample(self.evaluator.for_output(ts, q, v))
 
+        logged, t_start = len(st.events), st.t  # the bound is on one call's events: a long run's log grows
         while st.t < t_end and st.stopped is None:
-            if len(st.events) > self.settings.max_events:
-                raise RuntimeError(f"more than {self.settings.max_events} events before t = {t_end} s "
-                                   "(chattering contact?)")
+            if len(st.events) - logged > self.settings.max_events:
+                raise RuntimeError(f"more than {self.settings.max_events} events between t = {t_start} s and "
+                                   f"{t_end} s (chattering contact?)")
             run = self._run
             if run is not None and run.stop is not stop:
                 run = None

@@ -263,3 +263,48 @@ def test_the_papers_demonstration_runs_on_past_its_end_to_lying_at_rest():
     assert last["fallen"] == 1 and last["com.z"] < 0.3   # lying
     m = fall.model.total_mass
     assert last["energy.kinetic"] < 1e-3 * m * g * 0.01   # at rest: below the weight's work over 10 um
+
+
+def _restarted_every(sim, dt: float, t_end: float) -> None:
+    """Advance in steps of dt, each restarting the integration (a co-simulation step's new inputs)."""
+    while sim.t < t_end - 1e-12:
+        sim.set_object(sim.obj)
+        sim.advance(min(sim.t + dt, t_end))
+
+
+@pytest.mark.parametrize("configured", [False, True], ids=["handed-off", "configured"])
+def test_a_sole_handed_to_compliant_contact_comes_back_to_rigid_contact_at_rest(configured):
+    """The box on rigid contact with friction, its sole handed to compliant contact at t = 0 (a
+    planted hand-off, as the automaton makes for Painleve's paradox): it sinks onto its corner
+    spheres, and at the first restart 0.1 s or more later where it rests on them (every corner
+    slower than 0.01 m/s) it is back on rigid contact, lifted onto the surface by the spheres'
+    penetration at that instant (the "rigid" entry), and from there the rigid contact's statics
+    hold: normal force m g, the box centre at half its height, no corner below the surface. A sole
+    compliant by the simulator's settings (compliant_soles) stays on its spheres, at the law's
+    static penetration."""
+    box = rigid_box(**BOX)
+    law = SoftContactLaw(dissipation=20.0)
+    obj = ContactObject.ground()
+    q, v = place_on_object(box, obj, height=0.0)
+    sim = Simulator(box, obj, q, v, soft=SoftContact.of_model(box, law), friction=Friction(static=0.6, kinetic=0.5),
+                    compliant_soles=SOLE if configured else frozenset())
+    if not configured:
+        assert sim.contacts[0] is not None
+        sim.automaton._resolve_paradox(0, sim.contacts[0], "planted hand-off", kind="painleve")
+        assert sim.contacts == [None] and sim.compliant == SOLE
+    _restarted_every(sim, 0.01, 0.6)
+    m = box.total_mass
+    back = [e for e in sim.events if e.kind == "rigid"]
+    ev = sim.current()
+    if configured:
+        assert not back and sim.compliant == SOLE
+        assert abs(ev.soft.penetration - law.static_penetration(m * g / 4)) < 1e-8
+        return
+    assert len(back) == 1 and back[0].t >= 0.1 - 1e-9, [(e.t, e.detail) for e in back]
+    # lifted by the penetration it had sunk to: of the order of the static one (it still rocks)
+    delta = law.static_penetration(m * g / 4)
+    assert 0.5 * delta < back[0].detail["lifted"] < 2.0 * delta
+    assert sim.compliant == frozenset() and sim.contacts[0].character.name == "FULL"
+    assert ev.reactions[0].normal == pytest.approx(m * g, rel=1e-9)
+    assert abs(sim.q[2] - BOX["height"] / 2) < 1e-9
+    assert np.min(ev.gaps[0]) > -1e-9
