@@ -88,7 +88,9 @@ class SimulationState:
     stopped: the status once the simulation has stopped, else None; horizon (s), first_step (s):
     the bound and first step of the next restart for new inputs (`Simulator.set_inputs`);
     settled: (instant, the contact configurations the settles at it went through), the memory
-    that finds a cycle across restarts at one instant (`ContactAutomaton.settle`)."""
+    that finds a cycle across restarts at one instant (`ContactAutomaton.settle`); handed_off:
+    (sole, time) of each sole the automaton handed to compliant contact and still there (not one
+    compliant by the settings), for `ContactAutomaton._back_to_rigid`."""
 
     t: float
     q: np.ndarray
@@ -104,6 +106,7 @@ class SimulationState:
     horizon: float = np.inf
     first_step: float | None = None
     settled: tuple = (None, frozenset())
+    handed_off: tuple = ()
 
 
 class StateField:
@@ -193,7 +196,7 @@ class ContactAutomaton:
                                   f"{choices} choices of their contact sets and friction modes is consistent with the "
                                   "dynamics (rigid contact with Coulomb friction has no solution here)")
 
-    def _settle_jointly(self) -> bool:
+    def _settle_jointly(self) -> int | None:
         """The accumulation point of a see-saw between the soles (each slow slap of one tipping
         the other onto an edge, at impacts ever smaller and closer, a Zeno sequence; the 1.80 m
         man in sea state 5 at 14.92 s): every corner at the surface slower than settle_speed
@@ -365,7 +368,6 @@ class ContactAutomaton:
         raise RuntimeError(f"no consistent contact set found at t = {self.t} s")
 
     RIGID_AGAIN_AFTER = 0.1  # s [choice]: a sole handed to compliant contact is tried on rigid contact again after this
-    HANDED_OFF = ("compliant", "painleve")  # the event kinds of a hand-off (_resolve_paradox)
     # m/s [choice]: corners this slow rest on their spheres (a sole on them rocks at mm/s on a deck
     # at sea); the projection onto the rigid contact is the plastic impact of that motion
     RESTING_ON_SPHERES = 0.01
@@ -374,33 +376,30 @@ class ContactAutomaton:
         """A sole the automaton handed to compliant contact (not one compliant by the simulator's
         settings) goes back to rigid contact at a restart RIGID_AGAIN_AFTER or more after its
         hand-off, once it rests on its spheres: three or more corners at or below the surface,
-        each slower than RESTING_ON_SPHERES. Its whole-sole contact is anchored flat on the surface and
-        the projection lifts it there (the spheres' penetration, logged); the settle that follows
-        makes the set consistent as after any change. Without this a hand-off lasted to the run's
+        each slower than RESTING_ON_SPHERES. Its whole-sole contact is anchored flat on the
+        surface and the projection lifts it there (the spheres' penetration, logged); the settle
+        that follows makes the set consistent as after any change. Without this a hand-off lasted to the run's
         end, every step stiff on the spheres (10 s of wall per simulated second for the man at
         sea) and the rigid contact's events, which the MII counts read, gone."""
         st = self.state
-        if not st.compliant:
-            return
-        handed = {}
-        for e in reversed(st.events):
-            if e.kind in self.HANDED_OFF and e.sole and e.sole not in handed:
-                handed[e.sole] = e.t
         ev = None
-        for i in sorted(st.compliant):
-            name = self.model.soles[i].name
-            if name not in handed or st.t - handed[name] < self.RIGID_AGAIN_AFTER:
+        for i, since in st.handed_off:
+            if st.t - since < self.RIGID_AGAIN_AFTER:
                 continue
             ev = ev or self.evaluator.reference(st.t, st.q, st.v)
             corners = corners_at_surface(self.settings, st.obj.support, ev, i)
+            if len(corners) < 3:
+                continue
             speeds = np.abs(corner_normal_velocities(ev.feet[i], ev.obj, ev.v)[sorted(corners)])
-            if len(corners) < 3 or np.max(speeds) >= self.RESTING_ON_SPHERES:
+            if np.max(speeds) >= self.RESTING_ON_SPHERES:
                 continue
             depth = -float(np.min(ev.gaps[i][sorted(corners)]))
             st.compliant = st.compliant - {i}
+            st.handed_off = tuple(pair for pair in st.handed_off if pair[0] != i)
             st.contacts[i] = whole_sole_on_surface(ev.feet[i], corners, ev.obj)
             self._project()
-            self.events.append(EventRecord(st.t, "rigid", name, Character.NONE, st.contacts[i].character,
+            self.events.append(EventRecord(st.t, "rigid", self.model.soles[i].name, Character.NONE,
+                                           st.contacts[i].character,
                                            {"reason": "the sole rests on its spheres: back to rigid contact",
                                             "lifted": depth, "corner_speed": float(np.max(speeds))}))
             ev = None
@@ -461,6 +460,7 @@ class ContactAutomaton:
             return
         self.contacts[i] = None
         self.compliant = self.compliant | {i}
+        self.state.handed_off = tuple(pair for pair in self.state.handed_off if pair[0] != i) + ((i, self.t),)
         self.events.append(EventRecord(self.t, kind, self.model.soles[i].name, before, Character.NONE,
                                        {"reason": message, "resolution": "the sole goes on in compliant contact "
                                         "(spheres at its corners, soft_contact.py)"}))

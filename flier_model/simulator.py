@@ -180,7 +180,7 @@ class Simulator:
                 "horizon": st.horizon, "first_step": st.first_step,
                 "segment": {"integrator": run.integrator.state(), "tags": list(run.tags)} if run else None,
                 "integrator_memory": dict(self.stiffness.memory),  # Settings.integrator "auto"
-                "settled": (st.settled[0], frozenset(st.settled[1]))}
+                "settled": (st.settled[0], frozenset(st.settled[1])), "handed_off": st.handed_off}
 
     def set_state(self, state: dict) -> None:
         st = self.state
@@ -194,6 +194,7 @@ class Simulator:
         st.compliant = frozenset(state.get("compliant", st.compliant))
         st.bounced = frozenset(state.get("bounced", ()))
         st.settled = state.get("settled", (None, frozenset()))
+        st.handed_off = tuple(state.get("handed_off", ()))
         self.evaluator.clear()
         self._run = None
         if "obj" in state:

@@ -182,6 +182,7 @@ def test_every_field_of_the_simulation_state_is_saved_and_restored():
     sim.advance(0.05)
     configuration = ((frozenset({0, 1, 2, 3}), True), (frozenset({0, 1, 2, 3}), True))
     sim.state.settled = (sim.t, {configuration})   # as a settle at this instant leaves it
+    sim.state.handed_off = ((1, 0.01),)             # as a hand-off to compliant contact leaves it
     saved = sim.get_state()
     names = [f.name for f in fields(type(sim.state))]
     assert set(names) <= set(saved), set(names) - set(saved)
