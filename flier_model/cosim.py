@@ -108,6 +108,9 @@ class CoSimFlier(PortValues):
                  SoftContactLaw.friction, min=0.0, max=MAX_FRICTION),
             Port("soft.soles", "integer", "parameter", "", "1: the soles are soft too (spheres at their corners), "
                  "0: rigid soles (the paper's contact)", 0, min=0, max=1),
+            Port("reference.hold", "integer", "parameter", "", "1: over each step q_ref moves at dq_ref from its "
+                 "value at the step's start (a first-order hold of the joint references), 0: q_ref held",
+                 1, min=0, max=1),
         ]
         self.sim: Simulator | None = None
         self.start_time = 0.0  # what event.time and impact.time hold before the first event and impact
@@ -238,7 +241,7 @@ class CoSimFlier(PortValues):
         settings = Settings(**{**self.settings.__dict__, "restitution": values["restitution"]})
         friction = Friction(values["friction.static"], values["friction.kinetic"]) if values["friction.model"] else None
         compliant = frozenset(range(len(self.model.soles))) if values["soft.soles"] else frozenset()
-        return Simulator(self.model, obj, q, v, t=t, contacts=contacts, reference=self._reference(),
+        return Simulator(self.model, obj, q, v, t=t, contacts=contacts, reference=self._reference(t),
                          k=self._vector("k"), b=self._vector("b"), settings=settings,
                          soft=soft_contact_of(self.model, values), friction=friction, compliant_soles=compliant)
 
@@ -255,8 +258,12 @@ class CoSimFlier(PortValues):
                     "the kinetic coefficient must not exceed the static one"]
         return []
 
-    def _reference(self) -> JointReference:
-        return JointReference(self._vector("q_ref"), self._vector("dq_ref"), self._vector("tau_ff"))
+    def _reference(self, t: float) -> JointReference:
+        """The joint references of a step from t: a first-order hold by default (`reference.hold`),
+        so that the PD law's reference angle and rate agree over the step and the drive torques
+        do not jump at each communication point by k dq_ref h."""
+        return JointReference(self._vector("q_ref"), self._vector("dq_ref"), self._vector("tau_ff"),
+                              origin=t if self.values["reference.hold"] else None)
 
     def step(self, t: float, h: float) -> list[str]:
         """Advance from communication point t by h seconds. Returns the problems (empty: done).
@@ -272,7 +279,7 @@ class CoSimFlier(PortValues):
             return [f"the simulation stopped at t = {self.sim.t} s: {self.sim.stopped.message}"]
         saved = self.sim.get_state()
         try:
-            self.sim.set_inputs(self._platform(self.sim.t), self._reference(), t + h)
+            self.sim.set_inputs(self._platform(self.sim.t), self._reference(self.sim.t), t + h)
             status = self.sim.advance(t + h)
             self._update_outputs()
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:

@@ -187,7 +187,8 @@ class Evaluator:
         template = kern.packed_inputs(q, v, st.obj.motion.at(t0), self.torque(t0, q, v), st.contacts,
                                       omega=s.baumgarte_omega, zeta=s.baumgarte_zeta, compliant=st.compliant,
                                       support=st.obj.support)
-        return native_step(kern, template, st.obj.motion, t0, ref.at(t0), self.k, self.b, self._step_end)
+        return native_step(kern, template, st.obj.motion, t0, ref.at(t0), self.k, self.b, self._step_end,
+                           moving=ref.origin is not None)
 
     def _step_end(self, t: float, y: np.ndarray, out: np.ndarray, o: np.ndarray) -> None:
         """The kernel step's last stage `out`, the evaluation at its end, with the object's

@@ -91,11 +91,15 @@ class JointReference:
     """Joint references of the PD control (22) as functions of time.
 
     Each of q_ref (rad), dq_ref (rad/s), tau_ff (N m) is an array of n, or a callable t -> array.
+    With `origin` (s) and an array q_ref, the reference angle moves at its rate from there,
+    q_ref + dq_ref (t - origin): a first-order hold, as a co-simulation step holds its sampled
+    inputs (cosim.py); None: q_ref as given.
     """
 
     q_ref: np.ndarray | Callable[[float], np.ndarray]
     dq_ref: np.ndarray | Callable[[float], np.ndarray]
     tau_ff: np.ndarray | Callable[[float], np.ndarray]
+    origin: float | None = None
 
     @classmethod
     def hold(cls, q_ref: np.ndarray) -> "JointReference":
@@ -103,7 +107,10 @@ class JointReference:
         return cls(np.asarray(q_ref, dtype=float), np.zeros(n), np.zeros(n))
 
     def at(self, t: float):
-        return tuple(x(t) if callable(x) else x for x in (self.q_ref, self.dq_ref, self.tau_ff))
+        q_ref, dq_ref, tau_ff = (x(t) if callable(x) else x for x in (self.q_ref, self.dq_ref, self.tau_ff))
+        if self.origin is not None and not callable(self.q_ref):
+            q_ref = q_ref + dq_ref * (t - self.origin)
+        return q_ref, dq_ref, tau_ff
 
 
 @dataclass
@@ -426,13 +433,18 @@ def _same_kinematics(a, b, tol: float) -> bool:
 
 
 def _same_reference(a: JointReference, b: JointReference) -> bool:
-    for x, y in zip((a.q_ref, a.dq_ref, a.tau_ff), (b.q_ref, b.dq_ref, b.tau_ff)):
-        if callable(x) or callable(y):
-            if x is not y:
-                return False
-        elif not np.array_equal(x, y):
-            return False
-    return True
+    """Whether two references are the same function of time (a first-order hold whose line is
+    the running one's, or whose rate is zero, whatever its origin)."""
+    pairs = list(zip((a.q_ref, a.dq_ref, a.tau_ff), (b.q_ref, b.dq_ref, b.tau_ff)))
+    if any(callable(x) or callable(y) for x, y in pairs):
+        return all(x is y if callable(x) or callable(y) else np.array_equal(x, y) for x, y in pairs)
+    if not (np.array_equal(a.dq_ref, b.dq_ref) and np.array_equal(a.tau_ff, b.tau_ff)):
+        return False
+    if (a.origin is None and b.origin is None) or not np.any(a.dq_ref):
+        return np.array_equal(a.q_ref, b.q_ref)
+    if a.origin is None or b.origin is None:
+        return False
+    return np.array_equal(a.q_ref, b.q_ref + b.dq_ref * (a.origin - b.origin))
 
 
 

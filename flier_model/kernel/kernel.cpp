@@ -673,6 +673,8 @@ struct Stepper
   Vector3d p0, v0, a0, w0, alpha0;
   Matrix3d R0;
   VectorXd q_ref, dq_ref, tau_ff, kp, kd;
+  double ref_t0 = 0.0;        // a first-order hold's origin: q_ref + dq_ref (t - ref_t0) when ref_moving
+  bool ref_moving = false;
   // DOP853 coefficients (scipy.integrate._ivp.rk.DOP853): A 12x12, B 12, C 12, E3 13, E5 13,
   // A_EXTRA 3x16, C_EXTRA 3
   double A[12][12], B[12], C[12], E3[13], E5[13], AX[3][16], CX[3];
@@ -746,8 +748,10 @@ int rhs(Stepper & S, double t, const double * y, double * dy)
   const double qn = std::sqrt(in[3] * in[3] + in[4] * in[4] + in[5] * in[5] + in[6] * in[6]);
   for (int i = 3; i < 7; ++i)
     in[i] /= qn;
+  const double dt_ref = S.ref_moving ? t - S.ref_t0 : 0.0;
   for (int j = 0; j < S.n_joints; ++j)
-    in[S.o_tau + j] = -S.kp[j] * (in[7 + j] - S.q_ref[j]) - S.kd[j] * (in[nq + 6 + j] - S.dq_ref[j]) + S.tau_ff[j];
+    in[S.o_tau + j] = -S.kp[j] * (in[7 + j] - (S.q_ref[j] + S.dq_ref[j] * dt_ref))
+                      - S.kd[j] * (in[nq + 6 + j] - S.dq_ref[j]) + S.tau_ff[j];
   hold_at(S, t, in + S.o_obj);
   const int status = evaluate(K, in, S.out.data());
   if (status != 0)
@@ -1004,7 +1008,8 @@ __attribute__((visibility("default"))) int flier_kernel_time(void * k, const dou
 
 // The stepper of one integration segment: template = an evaluate() input with the contact set,
 // Baumgarte terms and soft contact packed (q, v, tau, object overwritten per stage); hold = still,
-// t0, p0 (3), R0 (9, row major), v0, a0, w0, alpha0; pd = q_ref, dq_ref, tau_ff, k, b (n each);
+// t0, p0 (3), R0 (9, row major), v0, a0, w0, alpha0; pd = q_ref, dq_ref, tau_ff, k, b (n each), then
+// the references' hold: its origin t_ref and 1 if q_ref moves along dq_ref from it (first-order), else 0;
 // coeffs = A (144), B (12), C (12), E3 (13), E5 (13), A_EXTRA (48), C_EXTRA (3).
 __attribute__((visibility("default"))) void * flier_stepper_create(void * k, const double * templ, int templ_size,
                                                                  const double * hold, const double * pd,
@@ -1035,6 +1040,8 @@ __attribute__((visibility("default"))) void * flier_stepper_create(void * k, con
   S->tau_ff = Map<const VectorXd>(pd + 2 * n, n);
   S->kp = Map<const VectorXd>(pd + 3 * n, n);
   S->kd = Map<const VectorXd>(pd + 4 * n, n);
+  S->ref_t0 = pd[5 * n];
+  S->ref_moving = pd[5 * n + 1] != 0.0;
   const double * c = coeffs;
   for (int i = 0; i < 12; ++i)
     for (int j = 0; j < 12; ++j)

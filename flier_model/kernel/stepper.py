@@ -123,15 +123,17 @@ class NativeStep:
 
 
 def native_step(kern: NativeKernel, template: np.ndarray, motion, t0: float, references, k, b,
-                on_end) -> NativeStep | None:
+                on_end, *, moving: bool = False) -> NativeStep | None:
     """The kernel's stepper for an integration from t0 with the kernel input `template` (the
-    contact set and terms it holds fixed), the object's `motion`, constant joint `references`
-    (q_ref, dq_ref, tau_ff) and gains k, b; None where the kernel cannot follow the motion."""
+    contact set and terms it holds fixed), the object's `motion`, the joint `references` at t0
+    (q_ref, dq_ref, tau_ff: constant, or with `moving` q_ref + dq_ref (t - t0), a first-order
+    hold) and gains k, b; None where the kernel cannot follow the motion."""
     hold = _hold_of(motion, t0)
     if hold is None:
         return None
     n = len(k)
-    pd = np.concatenate([np.broadcast_to(np.asarray(x, dtype=float), (n,)) for x in (*references, k, b)])
+    pd = np.concatenate([np.broadcast_to(np.asarray(x, dtype=float), (n,)) for x in (*references, k, b)]
+                        + [[t0, 1.0 if moving else 0.0]])
     handle = kern.lib.flier_stepper_create(kern.handle, template.ctypes.data, len(template), hold.ctypes.data,
                                            pd.ctypes.data, _COEFFS.ctypes.data)
     if not handle:
