@@ -156,6 +156,19 @@ def test_the_statue_tips_on_a_slow_ramp_where_its_mass_centre_is_over_the_sole_e
     assert 0.03 < result.sole_ratio < 0.2
 
 
+@pytest.mark.slow
+def test_the_controlled_man_tips_sideways_within_a_quarter_of_grahams_coefficient(fmus):
+    """Issue 20's target for item 3, sideways: the controlled 1.80 m, 80 kg man (Posture.fmu in
+    the loop, the stance at sea, the references held to first order over each step) on a slow
+    port ramp of the deck's acceleration first has a sole leave FULL at a force ratio within
+    25 % of Graham's l/h = 0.25 (measured 0.2755), his XcoM leaving the soles with it (0.2760);
+    with the references held to zero order he slipped at 0.2585 before any sole left FULL."""
+    from co_sim.tipping import run_tipping
+    (result,) = run_tipping(MAN, ["port"], who=("controlled",))
+    assert result.sole_ratio == pytest.approx(0.25, rel=0.25), result
+    assert result.xcom_ratio == pytest.approx(result.sole_ratio, abs=0.005), result
+
+
 def test_a_person_in_the_stance_at_sea_faces_along_the_decks_x_axis():
     """The controlled person's Human.fmu is placed with initial.yaw = -soles_heading (the first
     sole's heading turned out by the stance), so the soles' mean heading and the torso face the
