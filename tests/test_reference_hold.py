@@ -9,7 +9,6 @@ the zero-order hold (0); and with the first-order hold, the run does not depend 
 communication step (a linear ramp is held exactly), where the zero-order hold's does."""
 import numpy as np
 import pytest
-
 from test_fmu import Slave
 
 JOINT = 15            # the right shoulder of the paper humanoid (q_ref[15])
