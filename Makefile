@@ -33,9 +33,10 @@ demo: $(STAMP)
 test: chromium lint
 	$(PY) -m pytest -q
 
-# The tests not marked `slow` (pyproject.toml's markers): 614 of the 704; all 704 took 7.3 min of
-# pytest (`.ci/run` on a fresh clone: 7.8 min with the install, the kernel's and the FMUs' builds)
-# on this 2-core machine, otherwise idle, 2026-12-25.
+# The tests not marked `slow` (pyproject.toml's markers): 617 of the 710; all 710 took 15.0 min of
+# pytest (`.ci/run` on a fresh clone: 15.9 min with the install, the kernel's and the FMUs' builds)
+# on this 2-core machine with a two-worker sweep running beside them, 2026-12-25 (704 took 7.3 min
+# on the machine otherwise idle, earlier that day).
 test-fast: chromium lint
 	$(PY) -m pytest -q -m "not slow"
 
