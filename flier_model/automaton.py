@@ -177,7 +177,12 @@ class ContactAutomaton:
         recent = self.events[-self.STUCK_EVENTS:]
         if not (len(recent) == self.STUCK_EVENTS and recent[-1].t - recent[0].t < self.STUCK_TIME):
             return
-        i = self.model.sole_index[recent[-1].sole]
+        # the sole of the latest change (a cycle's "held" entry names none: it was the end of the
+        # 10-minute run of the 1.60 m woman in beam seas at 440.39 s, a KeyError inside the FMU)
+        soles = [e.sole for e in reversed(recent) if e.sole]
+        if not soles:
+            return
+        i = self.model.sole_index[soles[0]]
         if self.friction is None:
             self._resolve_paradox(i, self.contacts[i], "contact cannot continue without sliding (tangential "
                                   "reaction with zero normal reaction), which the no-slip contact does not model",

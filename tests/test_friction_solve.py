@@ -340,3 +340,28 @@ def test_the_man_at_sea_state_5_rocks_to_rest_on_rigid_soles(fmus):
     assert rows[-1][0] > 14.95  # past the see-saw
     spheres = [(row[0], row[col["flier.soft.contacts"]]) for row in rows if row[col["flier.soft.contacts"]] != 0]
     assert not spheres, spheres[:3]
+
+
+def test_a_chatter_that_ends_in_a_cycles_held_entry_is_resolved_for_its_latest_sole():
+    """Twelve contact changes within 1e-5 s whose latest entry is a settle cycle's "held" (which
+    names no sole), planted on the humanoid standing on still ground: the chatter rule goes on
+    for the latest change that names a sole, as for any chatter: its joint choice keeps both
+    soles whole and sticking (the statics of standing), and nothing is handed off. Before, it
+    looked up the sole named "" and raised a KeyError, which ended the 1.60 m woman's 10 minutes
+    in beam seas at 440.39 s (issue 20's sweep)."""
+    from flier_model.automaton import EventRecord
+    from flier_model.contact import Character
+
+    model = paper_humanoid()
+    obj = ContactObject.ground()
+    q, v = place_on_object(model, obj, height=0.0)
+    sim = Simulator(model, obj, q, v, soft=SoftContact.of_model(model), friction=Friction())
+    sole = model.soles[1].name
+    for k in range(11):
+        sim.events.append(EventRecord(1e-7 * k, "settle", sole, Character.FULL, Character.EDGE))
+    sim.events.append(EventRecord(1.1e-6, "held", "", Character.NONE, Character.NONE))
+    sim.automaton.stop_if_stuck()
+    jointly = [e for e in sim.events if e.detail.get("jointly")]
+    assert [(e.sole, e.after, e.detail["slipping"]) for e in jointly] == [
+        (s.name, Character.FULL, False) for s in model.soles]
+    assert not [e for e in sim.events if e.kind in ("compliant", "painleve")] and not sim.compliant
