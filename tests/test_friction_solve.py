@@ -316,9 +316,11 @@ def test_the_knee_detour_on_a_rolling_platform_completes_on_rigid_contact(fmus):
 
 
 @pytest.mark.slow
-def test_the_man_at_sea_state_5_rocks_to_rest_on_rigid_soles(fmus):
+def test_the_man_at_sea_state_5_rocks_to_rest_on_rigid_soles(fmus, monkeypatch):
     """The controlled 1.80 m man of mii_human_sea_state_5.toml through the master (ShipDeck,
-    Posture.fmu, Human.fmu) to 15.1 s: no sphere carries him at any step before his first
+    Posture.fmu, Human.fmu) to 15.1 s, his joint references held to zero order over each step
+    (reference.hold = 0: with the default first-order hold this run has no see-saw to end; it
+    has no contact event at all before 25 s): no sphere carries him at any step before his first
     re-stand. Before: at 14.92 s the soles see-sawed, each slow slap of one sole (impulses of
     1e-5 N s, 2 us apart and closer) tipping the other onto an edge because its carried slip was
     kept, and after 12 changes within 1e-5 s both soles were handed to compliant contact. Now the
@@ -327,9 +329,19 @@ def test_the_man_at_sea_state_5_rocks_to_rest_on_rigid_soles(fmus):
     as the all-stick forces there say (margins of 2 N m and more)."""
     import dataclasses
 
+    from co_sim import standing
     from co_sim.mii import load_mii_case
     from co_sim.standing import simulate_controlled
 
+    real = standing.controlled_case
+
+    def zero_order_hold(*args, **kwargs):
+        master_case = real(*args, **kwargs)
+        (flier,) = [f for f in master_case["fmu"] if f["name"] == "flier"]
+        flier["parameters"]["reference.hold"] = 0
+        return master_case
+
+    monkeypatch.setattr(standing, "controlled_case", zero_order_hold)
     case = load_mii_case(SHIP_CASE.parent / "mii_human_sea_state_5.toml")
     run = simulate_controlled(dataclasses.replace(case, duration=15.1), progress=False)
     result = run.cosim
