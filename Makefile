@@ -33,10 +33,10 @@ demo: $(STAMP)
 test: chromium lint
 	$(PY) -m pytest -q
 
-# The tests not marked `slow` (pyproject.toml's markers): 617 of the 710; all 710 took 15.0 min of
-# pytest (`.ci/run` on a fresh clone: 15.9 min with the install, the kernel's and the FMUs' builds)
-# on this 2-core machine with a two-worker sweep running beside them, 2026-12-25 (704 took 7.3 min
-# on the machine otherwise idle, earlier that day).
+# The tests not marked `slow` (pyproject.toml's markers): 618 of the 711; all 711 took 9.8 min of
+# pytest (`.ci/run` on a fresh clone: 10.4 min with the install, the kernel's and the FMUs' builds)
+# on this 2-core machine with a 10-minute MII run beside them, 2026-12-25 (704 took 7.3 min on the
+# machine otherwise idle, earlier that day).
 test-fast: chromium lint
 	$(PY) -m pytest -q -m "not slow"
 
