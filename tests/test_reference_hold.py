@@ -50,3 +50,29 @@ def test_a_ramped_reference_is_held_along_its_rate(fmus):
     # zero-order hold's shoulder lags it by 1.0e-3 rad at 0.3 s (measured)
     assert abs(q_fine - q_coarse) < 1e-12
     assert abs(q_held - q_coarse) > 1e-4
+
+
+def test_the_kernels_stepper_holds_the_reference_along_its_rate():
+    """The compiled stepper (kernel/stepper.py) integrates the first-order hold itself: the
+    humanoid standing on still ground, its right shoulder's reference a line from t = 0 given as
+    JointReference(origin=0) (the kernel steps it), ends where the same line given as a callable
+    ends (a time-varying reference: scipy's DOP853 on the Python reference steps it)."""
+    from flier_model.models import paper_humanoid
+    from flier_model.objects import ContactObject
+    from flier_model.simulator import JointReference, Simulator, place_on_object
+
+    model = paper_humanoid()
+    ground = ContactObject.ground()
+    q0 = model.q_reference.copy()
+    rate = np.zeros(model.n)
+    rate[JOINT - 1] = RATE
+    zeros = np.zeros(model.n)
+    held = JointReference(q0, rate, zeros, origin=0.0)
+    line = JointReference(lambda t: q0 + rate * t, lambda t: rate, lambda t: zeros)
+    ends = []
+    for reference in (held, line):
+        sim = Simulator(model, ground, *place_on_object(model, ground, height=0.0), reference=reference)
+        sim.advance(0.2)
+        ends.append(sim.q.copy())
+    assert np.max(np.abs(ends[0] - ends[1])) < 1e-8
+    assert abs(ends[0][7 + JOINT - 1] - q0[JOINT - 1]) > 0.05   # the shoulder did follow the line
