@@ -342,11 +342,12 @@ def counted_evaluations():
     be an Evaluator's rate bound before the block: counted there, not twice)."""
     from flier_model.evaluator import Evaluator
     from flier_model.integrators import RosenbrockW
-    from flier_model.kernel.stepper import KernelDOP853
+    from flier_model.kernel.stepper import KernelDOP853, KernelRosenbrockW
 
     count = [0]
-    in_rosenbrock = [False]
-    rhs, native_step, rosenbrock_step = Evaluator.rate, KernelDOP853._step_impl, RosenbrockW._step_impl
+    in_rosenbrock = [0]  # depth: a kernel ROS34PW2 step may fall back to the Python one inside it
+    rhs, native_step = Evaluator.rate, KernelDOP853._step_impl
+    rosenbrock_steps = {cls: cls.__dict__["_step_impl"] for cls in (RosenbrockW, KernelRosenbrockW)}
 
     def counted(self, t, y):
         count[0] += not in_rosenbrock[0]
@@ -359,20 +360,27 @@ def counted_evaluations():
             count[0] += self.nfev - before
         return result
 
-    def counted_rosenbrock_step(self):
-        before = self.nfev
-        in_rosenbrock[0] = True
-        try:
-            return rosenbrock_step(self)
-        finally:
-            in_rosenbrock[0] = False
-            count[0] += self.nfev - before
+    def counted_rosenbrock(step):
+        def counted_rosenbrock_step(self):
+            before = self.nfev
+            in_rosenbrock[0] += 1
+            try:
+                return step(self)
+            finally:
+                in_rosenbrock[0] -= 1
+                if not in_rosenbrock[0]:
+                    count[0] += self.nfev - before
+        return counted_rosenbrock_step
 
-    Evaluator.rate, KernelDOP853._step_impl, RosenbrockW._step_impl = counted, counted_step, counted_rosenbrock_step
+    Evaluator.rate, KernelDOP853._step_impl = counted, counted_step
+    for cls, step in rosenbrock_steps.items():
+        cls._step_impl = counted_rosenbrock(step)
     try:
         yield count
     finally:
-        Evaluator.rate, KernelDOP853._step_impl, RosenbrockW._step_impl = rhs, native_step, rosenbrock_step
+        Evaluator.rate, KernelDOP853._step_impl = rhs, native_step
+        for cls, step in rosenbrock_steps.items():
+            cls._step_impl = step
 
 
 @functools.lru_cache(maxsize=None)  # a 0.3 s run each time otherwise; every floor line asks

@@ -34,7 +34,7 @@ def test_touch_down_instant_to_1e9_s(integrator):
     assert abs(sim.impacts[0].t - exact) < 1e-9
 
 
-def ship_flier(integrator: str, ship: bool, tolerance: float = 1e-6):
+def ship_flier(integrator: str, ship: bool, tolerance: float = 1e-6, stepper: str = "auto"):
     """B2's body (the ship case's parameters) as the library's CoSimFlier on ShipDeck's core (or
     on still ground), initialised at t = 0 and stepped 0.3 s; returns (flier, step n windows)."""
     from flier_model.cosim import CoSimFlier
@@ -43,7 +43,8 @@ def ship_flier(integrator: str, ship: bool, tolerance: float = 1e-6):
     from flier_model.platforms import ShipDeck
 
     specs = {Path(f["path"]).stem: f for f in tomllib.loads(SHIP_CASE.read_text())["fmu"]}
-    flier = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE), settings=Settings(integrator=integrator))
+    flier = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE), settings=Settings(integrator=integrator,
+                                                                                 stepper=stepper))
     deck = ShipDeck() if ship else None
     for core, spec in ((flier, specs["Flier"]), (deck, specs["ShipDeck"])):
         for name, value in (spec["parameters"].items() if core is not None else ()):
@@ -84,6 +85,77 @@ def test_standing_pose_as_dop853s_within_the_tolerance(ship):
     # both within tolerance 1e-6 of the exact trajectory: their difference is of that order
     assert np.max(np.abs(poses["rosenbrock"] - poses["dop853"])) < 1e-5
     assert np.max(np.abs(poses["auto"] - poses["dop853"])) < 1e-5
+
+
+@pytest.fixture
+def steps_taken(monkeypatch):
+    """Counts accepted ROS34PW2 steps by who took them: {"kernel": kernel.cpp's, "python": RosenbrockW's}."""
+    from flier_model.integrators import RosenbrockW
+    from flier_model.kernel.stepper import KernelRosenbrockW
+
+    taken = {"kernel": 0, "python": 0}
+    kernel_step, python_step = KernelRosenbrockW._step_impl, RosenbrockW._step_impl
+
+    def by_kernel(self):
+        before = self.native_steps
+        result = kernel_step(self)
+        taken["kernel"] += self.native_steps - before
+        return result
+
+    def by_python(self):
+        result = python_step(self)
+        taken["python"] += bool(result[0])
+        return result
+
+    monkeypatch.setattr(KernelRosenbrockW, "_step_impl", by_kernel)
+    monkeypatch.setattr(RosenbrockW, "_step_impl", by_python)
+    return taken
+
+
+@pytest.mark.parametrize("ship", [False, True], ids=["still-ground", "ship-deck"])
+def test_the_kernels_rosenbrock_steps_are_the_python_ones(ship, steps_taken):
+    """kernel.cpp's ros34pw2_step (Settings.stepper "auto") against RosenbrockW's Python steps
+    (its reference, stepper "python") on B2's body at tolerance 1e-6: every step the kernel's,
+    the same number of them, and the same state to round-off after 0.5 s (measured: 7e-15 in q,
+    6e-14 in v on the deck)."""
+    runs = {}
+    for stepper in ("python", "auto"):
+        steps_taken.update(kernel=0, python=0)
+        flier, advance = ship_flier("rosenbrock", ship, stepper=stepper)
+        advance(20)
+        runs[stepper] = dict(steps_taken), flier.sim.q.copy(), flier.sim.v.copy()
+    (python, q_p, v_p), (kernel, q_k, v_k) = runs["python"], runs["auto"]
+    assert python["kernel"] == 0 and python["python"] > 0
+    assert kernel == {"kernel": python["python"], "python": 0}
+    assert np.max(np.abs(q_k - q_p)) < 1e-12 and np.max(np.abs(v_k - v_p)) < 1e-11
+
+
+def test_the_kernels_rosenbrock_hands_steps_on_the_spheres_to_python(steps_taken):
+    """While a compliant sole's spheres touch, W needs their gains (stiffness.sphere_gains, not
+    in kernel.cpp): every step from the first touch is RosenbrockW's own, as with stepper "python"
+    (placed at the surface, the body's first step is in the air; measured: 1 of 224 steps the kernel's,
+    the states 4e-15 apart in q, 6e-13 in v)."""
+    from flier_model.models import paper_humanoid
+    from flier_model.models.paper_humanoid import STAND_POSTURE
+    from flier_model.objects import ContactObject
+    from flier_model.simulator import place_on_object
+    from flier_model.soft_contact import SoftContact
+
+    model = paper_humanoid(q_reference=STAND_POSTURE)
+    obj = ContactObject.ground()
+    q, v = place_on_object(model, obj, height=0.0)
+    ends = {}
+    for stepper in ("python", "auto"):
+        steps_taken.update(kernel=0, python=0)
+        sim = Simulator(model, obj, q, v, soft=SoftContact.of_model(model), compliant_soles=frozenset({0, 1}),
+                        settings=Settings(rtol=1e-6, atol=1e-7, integrator="rosenbrock", stepper=stepper))
+        sim.advance(0.05)
+        assert len(sim.evaluator.at_state(sim.t, np.concatenate([sim.q, sim.v])).soft.spheres) >= 4
+        ends[stepper] = dict(steps_taken), sim.q.copy(), sim.v.copy()
+    (python, q_p, v_p), (kernel, q_k, v_k) = ends["python"], ends["auto"]
+    assert kernel["python"] >= python["python"] - 1 and kernel["kernel"] <= 1  # the kernel's: before any touch
+    assert kernel["kernel"] + kernel["python"] == python["python"]
+    assert np.max(np.abs(q_k - q_p)) < 1e-12 and np.max(np.abs(v_k - v_p)) < 1e-10
 
 
 def test_w_holds_the_fastest_eigenvalue_of_the_standing_body():

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..event_integrator import INTEGRATORS, DOP853Events
+from ..kernel.stepper import KernelRosenbrockW
 from .rosenbrock import RosenbrockW
 from .stiffness import AUTO_SPAN, choose
 
@@ -25,7 +26,10 @@ def integrator_kind(solver) -> str:
 def _rosenbrock(problem, t0, y0, t_bound, **options) -> RosenbrockW:
     if problem.stiffness is None:
         raise ValueError("ROS34PW2 needs the problem's stiffness (EventProblem.stiffness: its W)")
-    return RosenbrockW(problem.rhs, t0, y0, t_bound, jacobian=problem.stiffness.w, **options)
+    if problem.native_step is None:
+        return RosenbrockW(problem.rhs, t0, y0, t_bound, jacobian=problem.stiffness.w, **options)
+    return KernelRosenbrockW(problem.rhs, t0, y0, t_bound, jacobian=problem.stiffness.w,
+                             native=problem.native_step, **options)
 
 
 class RosenbrockEvents(DOP853Events):

@@ -141,7 +141,6 @@ class RosenbrockW(OdeSolver):
         self.rtol, self.atol = validate_tol(rtol, atol, self.n)
         self._jacobian = jacobian
         self.f = self.fun(self.t, self.y)
-        self._W = jacobian(self.t, self.y)
         if first_step is None:
             self.h_abs = select_initial_step(self.fun, self.t, self.y, t_bound, self.max_step, self.f, self.direction,
                                              self.tableau.order_embedded, self.rtol, self.atol)
@@ -169,7 +168,7 @@ class RosenbrockW(OdeSolver):
                 t_new = self.t_bound
             h = t_new - t
             h_abs = abs(h)
-            solve = self._W.solver(1.0 / (h * tb.gamma))
+            solve = self._w().solver(1.0 / (h * tb.gamma))
             with np.errstate(over="ignore", invalid="ignore"):
                 for i in range(tb.stages):
                     fi = f if i == 0 else self.fun(t + tb.c[i] * h, y + tb.A[i, :i] @ U[:i])
@@ -196,8 +195,14 @@ class RosenbrockW(OdeSolver):
         self.y_old, self.f_old, self._f_old_of = y, f, y
         self.t, self.y, self.f = t_new, y_new, f_new
         self.h_abs = h_abs * factor
-        self._W = self._jacobian(t_new, y_new)
         return True, None
+
+    def _w(self) -> WMatrix:
+        """W at the step's start (t, y), built when a step first needs it there: where `fun` was
+        just evaluated (the caller's cache holds that evaluation), and again after a restore."""
+        if self._W_of is not self.y:
+            self._W, self._W_of = self._jacobian(self.t, self.y), self.y
+        return self._W
 
     def _dense_output_impl(self):
         return HermiteDenseOutput(self.t_old, self.t, self.y_old, self._f_at_old(), self.y, self.f)
@@ -210,3 +215,4 @@ class RosenbrockW(OdeSolver):
         return self.f_old
 
     _f_old_of = None
+    _W_of = None

@@ -202,10 +202,13 @@ class Stiffness:
 
 
 AUTO_SPAN = 0.05  # s: with held inputs, "auto" decides again after this much of one integrator
-# [choice, measured] A ROS34PW2 evaluation (Python: the evaluation's Python side, W, the solves)
-# costs about 5 of the compiled DOP853 stepper's (benchmarks/bench.py, B2's body: 1.45 ms against
-# 0.31 ms per evaluation on the deck at tolerance 1e-6): the rule weighs evaluations by it.
-ROSENBROCK_EVALUATION_COST = 5.0
+# [choice, measured] What a ROS34PW2 evaluation costs in compiled DOP853 stepper evaluations, the
+# rule's weight: its steps in the kernel too (kernel.cpp's ros34pw2_step: W's projection, one LU
+# per step size, five solves a step) 1.6 (26.6 us against 16.7 us per evaluation inside the steps,
+# B2's body on the deck at tolerance 1e-6, 2026-12-25); its Python steps (while a soft sphere
+# touches: W needs the spheres' gains) 5 (1.45 ms against 0.31 ms per evaluation, the same body,
+# their Python side, W and the solves, loaded machine).
+ROSENBROCK_EVALUATION_COST = {"kernel": 1.6, "python": 5.0}
 
 
 def choose(stiffness: Stiffness, solver, first_step: float | None) -> tuple[str, float]:
@@ -215,8 +218,8 @@ def choose(stiffness: Stiffness, solver, first_step: float | None) -> tuple[str,
     DOP853's steps are bounded by h_s = 6.39 / |lambda| (|lambda| the fastest rate of W,
     `ContactPDW.fastest_rate`); ROS34PW2 costs 4 evaluations a step against DOP853's 12, each
     ROSENBROCK_EVALUATION_COST of the compiled DOP853's where DOP853's steps are compiled, so it
-    pays where its own (accuracy-bounded) step h_R exceeds h_s / 3 (h_s * 5 / 3 against the
-    compiled DOP853). The rule goes by steps
+    pays where its own (accuracy-bounded) step h_R exceeds h_s / 3 (h_s * 1.6 / 3 with both
+    compiled, h_s * 5 / 3 with ROS34PW2's steps Python's while spheres touch). The rule goes by steps
     measured on the run: `first_step`, the free step the integration before reached, is
     DOP853's or ROS34PW2's according to the kind that ran, kept in the simulator's
     `Stiffness.memory` (part of its state) with ROS34PW2's last free step:
@@ -228,13 +231,15 @@ def choose(stiffness: Stiffness, solver, first_step: float | None) -> tuple[str,
     With held inputs an integration runs AUTO_SPAN at most before the rule is asked again
     (integrators/events.py, AutoEvents), so a long segment takes the cheaper method too."""
     t0, y0 = solver.t, solver.y
-    rate = stiffness.w(t0, y0).fastest_rate()
+    w = stiffness.w(t0, y0)
+    rate = w.fastest_rate()
     h_s = DOP853_REAL_STABILITY_BOUND / rate if rate > 0 else np.inf
     memory = dict(stiffness.memory)
     last, h_r = memory.get("kind"), memory.get("rosenbrock_step")
     compiled = getattr(solver, "_stepper", None) is not None  # DOP853's steps in C++ (KernelDOP853)
-    per = {"dop853": EVALUATIONS_PER_STEP["dop853"],
-           "rosenbrock": EVALUATIONS_PER_STEP["rosenbrock"] * (ROSENBROCK_EVALUATION_COST if compiled else 1.0)}
+    # where DOP853's steps are compiled so are ROS34PW2's, but for W with touching spheres
+    cost = ROSENBROCK_EVALUATION_COST["python" if w.K_v is not None else "kernel"] if compiled else 1.0
+    per = {"dop853": EVALUATIONS_PER_STEP["dop853"], "rosenbrock": EVALUATIONS_PER_STEP["rosenbrock"] * cost}
     if last == "rosenbrock" and first_step is not None:
         h_r = memory["rosenbrock_step"] = first_step
     if first_step is None:

@@ -159,6 +159,10 @@ struct Kernel
   Eigen::SelfAdjointEigenSolver<MatrixXd> eig;
   Eigen::LDLT<MatrixXd> ldlt;
   Eigen::JacobiSVD<MatrixXd> svd;
+  // what a Rosenbrock step's W is built from (integrators/stiffness.py's ContactPDW): the mass
+  // matrix and the stacked contact rows J, G of the one evaluation made with keep_rows set
+  bool keep_rows = false;
+  MatrixXd kept_H, kept_J, kept_G;
 };
 
 void foot_kinematics(Kernel & K, int i, Foot & fk)
@@ -477,6 +481,12 @@ int evaluate(Kernel & K, const double * in, double * out)
   Eigen::LLT<MatrixXd> chol(H);
   if (chol.info() != Eigen::Success)
     return 2;
+  if (K.keep_rows)
+  {
+    K.kept_H = H;
+    K.kept_J.resize(0, nv);
+    K.kept_G.resize(0, nv);
+  }
   // gravity_acceleration: R^T (0, 0, -g) on the basic body's linear rows
   const Eigen::Quaterniond quat(q[6], q[3], q[4], q[5]);
   const Matrix3d Rb = quat.toRotationMatrix();
@@ -509,6 +519,11 @@ int evaluate(Kernel & K, const double * in, double * out)
         G.middleRows(k, r.m) = r.J;
       rhs.segment(k, r.m) = -(r.A + 2 * zeta * omega * r.s_dot + omega * omega * r.s);
       k += r.m;
+    }
+    if (K.keep_rows)
+    {
+      K.kept_J = J;
+      K.kept_G = any_slip ? G : J;
     }
     const MatrixXd MinvGT = chol.solve(any_slip ? G.transpose() : J.transpose());
     const MatrixXd S = J * MinvGT;
@@ -678,6 +693,14 @@ struct Stepper
   // DOP853 coefficients (scipy.integrate._ivp.rk.DOP853): A 12x12, B 12, C 12, E3 13, E5 13,
   // A_EXTRA 3x16, C_EXTRA 3
   double A[12][12], B[12], C[12], E3[13], E5[13], AX[3][16], CX[3];
+  // ROS34PW2's W at the state it was built (w_t, w_y): the projected inverse inertia's joint
+  // columns P_j (nv x n) and the configuration rate G(q) (nq x nv); its factorisation for one c
+  bool w_valid = false;
+  double w_t = 0.0;
+  std::vector<double> w_y;
+  MatrixXd w_Pj, w_G, w_PK;
+  double w_c = 0.0;
+  Eigen::PartialPivLU<MatrixXd> w_lu;
 };
 
 inline Matrix3d skew(const Vector3d & x)
@@ -879,6 +902,212 @@ int dop853_step(Stepper & S, double * io, const double * y, const double * f, do
   return 0;
 }
 
+
+// ROS34PW2 (integrators/rosenbrock.py, RosenbrockW._step_impl) with the W of
+// integrators/stiffness.py's ContactPDW for the joints' PD law alone, transcribed. While a soft
+// sphere touches, W needs the spheres' gains (sphere_gains): the step is then the Python one.
+
+// W at the evaluation just made with K.keep_rows at the state y: P = M^-1 - X (J X)^-1 J M^-1,
+// X = M^-1 G^T (projected_inverse_inertia), and G(q) (configuration_rate_matrix). False while a
+// sphere touches.
+bool build_w(Stepper & S, double t, const double * y)
+{
+  Kernel & K = *S.K;
+  const int nv = K.nv, nq = K.nq, n = nv - 6;
+  S.w_valid = false;
+  for (int i = 0; i < K.nspheres; ++i)
+    if (S.out[K.L.hit + i] != 0.0)
+      return false;
+  const MatrixXd M_inv = K.kept_H.partialPivLu().inverse();  // np.linalg.inv
+  MatrixXd P = M_inv;
+  if (K.kept_J.rows() > 0)
+  {
+    const MatrixXd X = M_inv * K.kept_G.transpose();
+    const MatrixXd JX = K.kept_J * X, JM = K.kept_J * M_inv;
+    MatrixXd Y = JX.partialPivLu().solve(JM);
+    if (!Y.allFinite())  // redundant rows: the least-squares projection
+      Y = JX.completeOrthogonalDecomposition().solve(JM);
+    P -= X * Y;
+  }
+  S.w_Pj = P.rightCols(n);
+  const double * q = S.in.data();  // the evaluation's q, its quaternion normalised by rhs
+  const double x = q[3], yq = q[4], z = q[5], w = q[6];
+  S.w_G.setZero(nq, nv);
+  S.w_G.topLeftCorner<3, 3>() << 1 - 2 * (yq * yq + z * z), 2 * (x * yq - z * w), 2 * (x * z + yq * w),
+    2 * (x * yq + z * w), 1 - 2 * (x * x + z * z), 2 * (yq * z - x * w),
+    2 * (x * z - yq * w), 2 * (yq * z + x * w), 1 - 2 * (x * x + yq * yq);
+  S.w_G.block<4, 3>(3, 3) << 0.5 * w, -0.5 * z, 0.5 * yq, 0.5 * z, 0.5 * w, -0.5 * x, -0.5 * yq, 0.5 * x, 0.5 * w,
+    -0.5 * x, -0.5 * yq, -0.5 * z;
+  for (int j = 0; j < n; ++j)
+    S.w_G(7 + j, 6 + j) = 1.0;
+  S.w_t = t;
+  S.w_y.assign(y, y + S.N);
+  S.w_c = 0.0;
+  S.w_valid = true;
+  return true;
+}
+
+// c I - W factorised (ContactPDW.solver): E = c I + P_j diag(b + k / c) on the joint columns
+bool factor_w(Stepper & S, double c)
+{
+  const int nv = S.K->nv, n = nv - 6;
+  MatrixXd E = MatrixXd::Zero(nv, nv);
+  const VectorXd d = S.kd + S.kp / c;
+  E.rightCols(n) = S.w_Pj * d.asDiagonal();
+  E.diagonal().array() += c;
+  S.w_lu.compute(E);
+  if (!(std::abs(S.w_lu.determinant()) > 0))
+    return false;
+  S.w_PK = S.w_Pj * (S.kp / c).asDiagonal();
+  S.w_c = c;
+  return true;
+}
+
+// u = (c I - W)^-1 r: z = E^-1 (r2 - P K / c r1_joints), x = (r1 + G z) / c
+void solve_w(const Stepper & S, const double * r, double * u)
+{
+  const int nv = S.K->nv, nq = S.K->nq, n = nv - 6;
+  const Map<const VectorXd> r1(r, nq), r2(r + nq, nv);
+  const VectorXd z = S.w_lu.solve(r2 - S.w_PK * r1.segment(7, n));
+  Map<VectorXd>(u, nq) = (r1 + S.w_G * z) / S.w_c;
+  Map<VectorXd>(u + nq, nv) = z;
+}
+
+// rhs at (t, y) keeping its rows for a W
+int rhs_keeping_rows(Stepper & S, double t, const double * y, double * dy)
+{
+  S.K->keep_rows = true;
+  const int st = rhs(S, t, y, dy);
+  S.K->keep_rows = false;
+  return st;
+}
+
+// io as dop853_step's; rc = gamma, A (4 x 4), C (4 x 4), m (4), e (4), c (4) of the transformed
+// tableau (rosenbrock._Tableau). Returns 0 (accepted), 1 (step too small), 8 (a sphere touches:
+// W is the Python one's), 9 (c I - W singular), or 16 + a failing evaluation's status; on any
+// code but 0 and 1 the caller takes the Python step.
+int ros34pw2_step(Stepper & S, double * io, const double * y, const double * f, const double * rc, double * y_new,
+                  double * f_new)
+{
+  const int N = S.N;
+  const double t = io[0], t_bound = io[1], max_step = io[3], rtol = io[4], atol = io[5];
+  const double gamma = rc[0];
+  const double * A = rc + 1, * C = rc + 17, * m = rc + 33, * e = rc + 37, * c = rc + 41;
+  int nfev = 0;
+  const bool same = S.w_valid && S.w_t == t && std::memcmp(S.w_y.data(), y, sizeof(double) * N) == 0;
+  if (!same)
+  {  // W where the integration starts (the Python one's comes from the cached evaluation)
+    std::vector<double> dy(N);
+    const int st = rhs_keeping_rows(S, t, y, dy.data());
+    ++nfev;
+    io[9] = nfev;
+    if (st != 0)
+      return 16 + st;
+    if (!build_w(S, t, y))
+      return 8;
+  }
+  const double min_step = 10 * std::abs(std::nextafter(t, INFINITY) - t);
+  double h_abs = io[2] > max_step ? max_step : (io[2] < min_step ? min_step : io[2]);
+  std::vector<double> U(4 * N), ys(N), fi(N), r(N), err(N);
+  bool rejected = false;
+  const double exponent = -1.0 / 3;  // -1 / (order_embedded + 1)
+  double factor = 1.0;
+  while (true)
+  {
+    if (h_abs < min_step)
+    {
+      io[9] = nfev;
+      return 1;
+    }
+    double t_new = t + h_abs;
+    if (t_new - t_bound > 0)
+      t_new = t_bound;
+    const double h = t_new - t;
+    h_abs = std::abs(h);
+    if (!factor_w(S, 1.0 / (h * gamma)))
+    {
+      io[9] = nfev;
+      return 9;
+    }
+    for (int i = 0; i < 4; ++i)
+    {
+      if (i == 0)
+      {
+        solve_w(S, f, U.data());
+        continue;
+      }
+      for (int k = 0; k < N; ++k)
+      {
+        double acc = 0.0;
+        for (int j = 0; j < i; ++j)
+          acc += A[4 * i + j] * U[j * N + k];
+        ys[k] = y[k] + acc;
+      }
+      const int st = rhs(S, t + c[i] * h, ys.data(), fi.data());
+      ++nfev;
+      if (st != 0)
+      {
+        io[9] = nfev;
+        return 16 + st;
+      }
+      for (int k = 0; k < N; ++k)
+      {
+        double acc = 0.0;
+        for (int j = 0; j < i; ++j)
+          acc += C[4 * i + j] * U[j * N + k];
+        r[k] = fi[k] + acc / h;
+      }
+      solve_w(S, r.data(), U.data() + i * N);
+    }
+    for (int k = 0; k < N; ++k)
+    {
+      double acc = 0.0, acc_e = 0.0;
+      for (int j = 0; j < 4; ++j)
+      {
+        acc += m[j] * U[j * N + k];
+        acc_e += e[j] * U[j * N + k];
+      }
+      y_new[k] = y[k] + acc;
+      r[k] = acc_e / (h * gamma);
+    }
+    // the error estimate filtered by (I - h gamma W)^-1, as the Python step
+    solve_w(S, r.data(), err.data());
+    double sum = 0.0;
+    for (int k = 0; k < N; ++k)
+    {
+      const double scale = atol + std::max(std::abs(y[k]), std::abs(y_new[k])) * rtol;
+      const double x = err[k] / scale;
+      sum += x * x;
+    }
+    const double error_norm = std::sqrt(sum / N);
+    if (error_norm < 1)
+    {
+      const int st = rhs_keeping_rows(S, t_new, y_new, f_new);
+      ++nfev;
+      if (st != 0)
+      {  // a non-finite end: the Python step rejects it and retries
+        io[9] = nfev;
+        return 16 + st;
+      }
+      factor = error_norm == 0 ? 5.0 : std::min(5.0, 0.9 * std::pow(error_norm, exponent));
+      if (rejected)
+        factor = std::min(1.0, factor);
+      io[6] = t_new;
+      io[8] = h;
+      break;
+    }
+    factor = !std::isfinite(error_norm) ? 0.2 : std::max(0.2, 0.9 * std::pow(error_norm, exponent));
+    h_abs *= factor;
+    rejected = true;
+  }
+  io[7] = h_abs * factor;
+  io[9] = nfev;
+  std::memcpy(S.fsal.data(), S.out.data(), sizeof(double) * S.out.size());
+  std::memcpy(S.fsal_obj.data(), S.in.data() + S.o_obj, sizeof(double) * 24);
+  build_w(S, io[6], y_new);  // false while a sphere touches: the next step is the Python one's
+  return 0;
+}
+
 }  // namespace
 
 extern "C" {
@@ -1067,6 +1296,29 @@ __attribute__((visibility("default"))) int flier_stepper_step(void * s, double *
   {
     Stepper & S = *static_cast<Stepper *>(s);
     const int code = dop853_step(S, io, y, f, K_ext, y_new, f_new);
+    if (code == 0)
+    {
+      std::memcpy(fsal, S.fsal.data(), sizeof(double) * S.fsal.size());
+      std::memcpy(fsal + S.fsal.size(), S.fsal_obj.data(), sizeof(double) * 24);
+    }
+    return code;
+  }
+  catch (const std::exception &)
+  {
+    return 3;
+  }
+}
+
+// One ROS34PW2 step (ros34pw2_step): io, y, f, y_new, f_new, fsal as flier_stepper_step; rc the
+// transformed tableau
+__attribute__((visibility("default"))) int flier_stepper_rosenbrock_step(void * s, double * io, const double * y,
+                                                                       const double * f, const double * rc,
+                                                                       double * y_new, double * f_new, double * fsal)
+{
+  try
+  {
+    Stepper & S = *static_cast<Stepper *>(s);
+    const int code = ros34pw2_step(S, io, y, f, rc, y_new, f_new);
     if (code == 0)
     {
       std::memcpy(fsal, S.fsal.data(), sizeof(double) * S.fsal.size());

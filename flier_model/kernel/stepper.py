@@ -1,4 +1,5 @@
-"""The integrator's inner loop in C++ (issue 10): scipy's DOP853 with its steps taken by the kernel.
+"""The integrators' inner loops in C++ (issues 10 and 18): scipy's DOP853 and ROS34PW2 with their
+steps taken by the kernel.
 
 `KernelDOP853` is scipy's `DOP853` (the same object the event integrator steps, saves and
 restores: t, y, f, h_abs, t_old, h_previous, y_old, status, t_bound, nfev) whose `_step_impl` is
@@ -13,8 +14,13 @@ evaluation fails (the Python one then says why). The last stage of every step is
 evaluation (DOP853 is FSAL): it goes into the evaluator's cache (`NativeStep.on_end`), so the
 event functions at the step's end cost no further evaluation.
 
-`Settings.stepper`: "auto" (this where it applies) or "python" (scipy's own steps always: the
-reference, and the comparison of tests/test_kernel.py).
+`KernelRosenbrockW` is integrators/rosenbrock.py's RosenbrockW whose steps are one call into
+kernel.cpp (`ros34pw2_step`, with ContactPDW's W of the joints' PD law built there from the
+mass matrix and contact rows of the evaluation at the step's start). While a soft sphere
+touches, W needs the spheres' gains, and the step is the Python one.
+
+`Settings.stepper`: "auto" (these where they apply) or "python" (the Python steps always: the
+references, and the comparisons of tests/test_kernel.py and tests/test_kernel_rosenbrock.py).
 """
 from __future__ import annotations
 
@@ -23,14 +29,18 @@ from scipy.integrate import DOP853
 from scipy.integrate._ivp import dop853_coefficients
 from scipy.integrate._ivp.rk import Dop853DenseOutput
 
+from ..integrators.rosenbrock import ROS34PW2, RosenbrockW
 from ..objects import SecondOrderHold
 from . import NativeKernel
 
-__all__ = ["KernelDOP853", "NativeStep", "native_step"]
+__all__ = ["KernelDOP853", "KernelRosenbrockW", "NativeStep", "native_step"]
 
 _COEFFS = np.concatenate([DOP853.A.reshape(-1), DOP853.B, DOP853.C, DOP853.E3, DOP853.E5,
                           DOP853.A_EXTRA.reshape(-1), DOP853.C_EXTRA]).astype(float)
 assert DOP853.A.shape == (12, 12) and DOP853.A_EXTRA.shape == (3, 16), "scipy's DOP853 tableau changed"
+# kernel.cpp's ros34pw2_step: gamma, A, C (4 x 4 each), m, e, c (4 each) of the transformed tableau
+_ROSENBROCK = np.concatenate([[ROS34PW2.gamma], ROS34PW2.A.reshape(-1), ROS34PW2.C.reshape(-1), ROS34PW2.m,
+                              ROS34PW2.e, ROS34PW2.c]).astype(float)
 
 
 def _hold_of(motion, t0: float) -> np.ndarray | None:
@@ -99,6 +109,46 @@ class KernelDOP853(DOP853):
         F[2] = 2 * delta_y - h * (self.f + f_old)
         F[3:] = h * np.dot(self.D, K)
         return Dop853DenseOutput(self.t_old, self.t, self.y_old, F)
+
+
+class KernelRosenbrockW(RosenbrockW):
+    """RosenbrockW whose steps the kernel takes (see the module's docstring).
+
+    Args:
+        as RosenbrockW's, and native as KernelDOP853's.
+    """
+
+    def __init__(self, fun, t0, y0, t_bound, *, native=None, **options):
+        super().__init__(fun, t0, y0, t_bound, **options)
+        self._stepper = native(t0, y0) if native is not None else None
+        self.native_steps = 0  # accepted steps the kernel took (the rest were Python's)
+
+    def _step_impl(self):
+        st = self._stepper
+        if st is None or np.ndim(self.atol) or np.ndim(self.rtol):
+            return super()._step_impl()
+        io = st.io
+        io[:6] = (self.t, self.t_bound, self.h_abs, self.max_step, self.rtol, self.atol)
+        io[9] = 0
+        y = np.ascontiguousarray(self.y, dtype=float)
+        f = np.ascontiguousarray(self.f, dtype=float)
+        y_new, f_new = np.empty_like(y), np.empty_like(y)
+        code = st.kernel.lib.flier_stepper_rosenbrock_step(st.handle, io.ctypes.data, y.ctypes.data, f.ctypes.data,
+                                                           _ROSENBROCK.ctypes.data, y_new.ctypes.data,
+                                                           f_new.ctypes.data, st.fsal.ctypes.data)
+        self.nfev += int(io[9])
+        if code == 1:
+            return False, self.TOO_SMALL_STEP
+        if code != 0:  # a sphere touches, or an evaluation failed in C++: the Python step (which says why)
+            return super()._step_impl()
+        self.h_previous = float(io[8])
+        self.y_old, self.f_old, self._f_old_of = self.y, self.f, self.y
+        self.t = float(io[6])
+        self.y, self.f = y_new, f_new
+        self.h_abs = float(io[7])
+        self.native_steps += 1
+        st.step_end(self.t, self.y)
+        return True, None
 
 
 class NativeStep:
