@@ -527,12 +527,13 @@ def dop853_real_stability_bound() -> float:
     return float(-z[np.argmax(np.abs(R) > 1.0)])
 
 
-def b2_library_flier(step: float, ship: bool, tolerance: float | None = None, integrator: str = "dop853"):
+def b2_library_flier(step: float, ship: bool, tolerance: float | None = None, integrator: str = "dop853",
+                     hold: int = 2):
     """B2's flier as the library's CoSimFlier with the ship case's parameters (as
     fmu_src/Flier.py makes it), and ShipDeck's core with the case's sea (ship=True; else still
     ground), initialised at t = 0 (at `tolerance`; None: the FMU's default) with `integrator`
-    (Settings.integrator) and stepped for 0.5 s; returns (flier, ship or None, a function that
-    steps both n times)."""
+    (Settings.integrator) and `platform.hold` = hold, and stepped for 0.5 s; returns (flier, ship
+    or None, a function that steps both n times)."""
     from co_sim.master import load_case
     from flier_model.cosim import CoSimFlier
     from flier_model.models import paper_humanoid
@@ -548,6 +549,8 @@ def b2_library_flier(step: float, ship: bool, tolerance: float | None = None, in
         for name, value in (spec["parameters"].items() if core is not None else ()):
             if not core.set(name, value):
                 raise RuntimeError(f"B2's library flier: {core.refusal}")
+    if not flier.set("platform.hold", hold):
+        raise RuntimeError(f"B2's library flier: {flier.refusal}")
     if deck is not None and deck.initialize(0.0):
         raise RuntimeError(f"B2's library flier: {deck.problems}")
 
@@ -609,15 +612,17 @@ def b2_implicit(step: float, seconds: float = 1.0, tolerance: float = B2_LOOSE_T
 
 def b2_rosenbrock(step: float, seconds: float = 1.0, repeat: int = 1, quick: bool = False) -> None:
     """B2's body in the library (as b2_implicit) with Settings.integrator dop853, rosenbrock
-    (ROS34PW2, flier_model/integrators) and auto, on the deck and on still ground, at the
-    default tolerance and at B2_LOOSE_TOLERANCE (quick: the deck at the latter only): evaluations
+    (ROS34PW2, flier_model/integrators) and auto, on the deck (with its second- and third-order
+    hold, `platform.hold`: "h2", "h3") and on still ground, at the default tolerance and at
+    B2_LOOSE_TOLERANCE (quick: the deck at the latter only): evaluations
     and wall per simulated second (best of `repeat`, interleaved), the ratios to DOP853's, and
     the final pose's difference from DOP853's."""
     note(f"  B2's body in the library, {seconds:g} s, Settings.integrator (evaluations, wall per simulated s; "
          f"ratio = DOP853 / this; best of {repeat}):")
-    cases = [(True, B2_LOOSE_TOLERANCE)] if quick else [(ship, tolerance) for ship in (True, False)
-                                                         for tolerance in (None, B2_LOOSE_TOLERANCE)]
-    for ship, tolerance in cases:
+    cases = [(True, B2_LOOSE_TOLERANCE, 2), (True, B2_LOOSE_TOLERANCE, 3)] if quick else [
+        (ship, tolerance, hold) for ship in (True, False) for tolerance in (None, B2_LOOSE_TOLERANCE)
+        for hold in ((2, 3) if ship else (2,))]  # the platform's hold (`platform.hold`): only the deck moves
+    for ship, tolerance, hold in cases:
         runs: dict[str, list] = {}
         # ROS34PW2 alone at the default tolerance: its order-3 steps there cost about 15 times
         # DOP853's wall, so it runs a tenth of the span (its pose then against DOP853's there)
@@ -625,7 +630,7 @@ def b2_rosenbrock(step: float, seconds: float = 1.0, repeat: int = 1, quick: boo
                 for kind in ("dop853", "rosenbrock", "auto")}
         for _ in range(repeat):
             for kind in ("dop853", "rosenbrock", "auto"):
-                flier, _, advance = b2_library_flier(step, ship=ship, tolerance=tolerance, integrator=kind)
+                flier, _, advance = b2_library_flier(step, ship=ship, tolerance=tolerance, integrator=kind, hold=hold)
                 with counted_evaluations() as count:
                     start = time.perf_counter()
                     advance(round(span[kind] / step))
@@ -633,17 +638,17 @@ def b2_rosenbrock(step: float, seconds: float = 1.0, repeat: int = 1, quick: boo
                 pose = np.concatenate([flier.sim.q[:3], flier.sim.q[7:]])
                 events = len(flier.sim.events)
                 if kind == "dop853" and span["rosenbrock"] < seconds:
-                    flier, _, advance = b2_library_flier(step, ship=ship, tolerance=tolerance)
+                    flier, _, advance = b2_library_flier(step, ship=ship, tolerance=tolerance, hold=hold)
                     advance(round(span["rosenbrock"] / step))
                     runs["dop853 short"] = np.concatenate([flier.sim.q[:3], flier.sim.q[7:]])
                 best = runs.get(kind)
                 runs[kind] = [min(wall, best[0]) if best else wall, count[0] / span[kind], pose, events]
         base = runs["dop853"]
-        where = "deck SS5" if ship else "still ground"
+        where = f"deck SS5 h{hold}" if ship else "still ground"
         for kind in ("dop853", "rosenbrock", "auto"):
             wall, per_s, pose, events = runs[kind]
             ref = runs["dop853 short"] if span[kind] < seconds else base[2]
-            note(f"    {where:12s} tol {'1e-10' if tolerance is None else format(tolerance, 'g'):5s} {kind:10s} "
+            note(f"    {where:15s} tol {'1e-10' if tolerance is None else format(tolerance, 'g'):5s} {kind:10s} "
                  f"{per_s:7.0f} ev/s ({base[1] / per_s:5.2f}x)  wall {wall / span[kind]:6.3f} s/s "
                  f"({base[0] / seconds / (wall / span[kind]):5.2f}x)  pose {np.max(np.abs(pose - ref)):.1e} from "
                  f"DOP853's, {events} events" + (f" ({span[kind]:g} s)" if span[kind] < seconds else ""))

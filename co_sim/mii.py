@@ -36,7 +36,7 @@ import numpy as np
 import tomllib
 
 from flier_model.contact import Character
-from flier_model.cosim import TOLERANCE_RANGE
+from flier_model.cosim import INTEGRATOR_CODES, TOLERANCE_RANGE
 from flier_model.results import Progress
 from flier_model.simulator import NO_CONSISTENT_CONTACT, Settings
 
@@ -207,7 +207,7 @@ CASE_KEYS = {"description": str, "minutes": (int, float), "sea_state": int, "Hs"
 DECK_KEYS = ("x", "y", "z")
 PERSON_KEYS = {"model": str, "height": (int, float), "half_width": (int, float), "half_length": (int, float),
                "mass": (int, float), "fmu": str, "step": (int, float), "stature": (int, float), "sex": str,
-               "tolerance": (int, float), "controller": str, "stance_width": (int, float), "toe_out_deg": (int, float),
+               "tolerance": (int, float), "integrator": str, "controller": str, "stance_width": (int, float), "toe_out_deg": (int, float),
                "posture": dict}
 CONTROL_KEYS = ("controller", "stance_width", "toe_out_deg", "posture")   # the humanoid's and the human's (standing.py)
 BLOCK_KEYS = ("height", "half_width", "half_length", "mass")
@@ -227,6 +227,7 @@ class MiiCase:
     step: float
     human: HumanPerson | None = None
     tolerance: float | None = None  # the FMU's relative tolerance (fmi2SetupExperiment); None: its default
+    integrator: str | None = None   # the FMU's parameter `integrator` by name; None: its default
     # "posture": Posture.fmu in the loop, re-stood (co_sim/standing.py); "none": the statue
     controller: str = "none"
     stance: object = None           # standing.Stance of the controlled person
@@ -314,9 +315,11 @@ def mii_case(data: dict, *, name: str = "case", where: str = "case", folder: Pat
         raise fail(f"person.model = {model!r}: choose one of {', '.join(PERSONS)}")
     human = None
     if model == "human":
-        other = [k for k in person if k not in ("model", "step", "tolerance", "stature", "mass", "sex", *CONTROL_KEYS)]
+        other = [k for k in person if k not in ("model", "step", "tolerance", "integrator", "stature", "mass", "sex",
+                                                *CONTROL_KEYS)]
         if other:
-            raise fail(f"person.{other[0]} is not a key of the human (its keys: stature, mass, sex, step, tolerance; "
+            raise fail(f"person.{other[0]} is not a key of the human (its keys: stature, mass, sex, step, tolerance, "
+                       "integrator; "
                        "height, half_width, half_length are the block's)")
         try:
             human = human_person(person)
@@ -352,9 +355,26 @@ def mii_case(data: dict, *, name: str = "case", where: str = "case", folder: Pat
             raise fail(f"person.tolerance = {tolerance:g} is outside [{lo:g}, {hi:g}]; e.g. tolerance = 1e-6 "
                        f"(the FMU's default is {Settings.rtol:g})")
         tolerance = float(tolerance)
+    integrator = person.get("integrator")
+    if integrator is not None:
+        if model not in FMU_PERSONS:
+            raise fail(f"person.integrator is the FMU's integrator (humanoid, human); the {model} is simulated by the "
+                       "library")
+        if integrator not in INTEGRATOR_CODES:
+            raise fail(f"person.integrator = {integrator!r}: choose one of {', '.join(map(repr, INTEGRATOR_CODES))} "
+                       f"(the FMU's default is {Settings.integrator!r}; docs/integrators.md)")
     controller, stance, posture_parameters = _control(person, model, fmu, fail)
     return MiiCase(name, data.get("description", ""), 60.0 * float(data["minutes"]), params, model, block, fmu, step,
-                   human, tolerance, controller, stance, posture_parameters)
+                   human, tolerance, integrator, controller, stance, posture_parameters)
+
+
+def apply_numerics(case: MiiCase, template: dict) -> None:
+    """The case's integrator tolerance and choice into a ship-case template (HUMANOID_TEMPLATE:
+    its second FMU the flier)."""
+    if case.tolerance is not None:
+        template["tolerance"] = case.tolerance
+    if case.integrator is not None:
+        template["fmu"][1].setdefault("parameters", {})["integrator"] = INTEGRATOR_CODES.index(case.integrator)
 
 
 def _control(person: dict, model: str, fmu: Path | None, fail):
@@ -430,8 +450,7 @@ def simulate_humanoid(case: MiiCase, *, progress: bool | None = None, stop_at_fa
     ship_spec["parameters"].update(case.ship_parameters)
     flier_spec["path"] = str(case.fmu if case.human is None else human_fmu(case.human))
     template["stop_time"], template["step"] = case.duration, case.step
-    if case.tolerance is not None:
-        template["tolerance"] = case.tolerance
+    apply_numerics(case, template)
     fell = (lambda t, outputs: outputs["flier.fallen"] == 1) if stop_at_fall else None
     result = run_case(template, progress=progress, stop_when=fell)
     run = count_from_outputs(result.columns, result.rows, prefix="flier.")

@@ -136,7 +136,7 @@ def simulate_controlled(case, *, progress: bool | None = None):
     and each fall (module docstring). Returns mii.MiiRun (its `stands`: the start times)."""
     from .humans import human_fmu
     from .master import CosimResult, run_case
-    from .mii import HUMANOID_TEMPLATE, Mii, MiiRun, count_from_outputs
+    from .mii import HUMANOID_TEMPLATE, Mii, MiiRun, apply_numerics, count_from_outputs
 
     flier_path = str(case.fmu if case.human is None else human_fmu(case.human))
     miis, stands, notes, columns, rows, events = [], [], [], None, [], []
@@ -146,8 +146,7 @@ def simulate_controlled(case, *, progress: bool | None = None):
         template["_file"] = str(HUMANOID_TEMPLATE)
         template["fmu"][0]["parameters"].update(case.ship_parameters)
         template["stop_time"], template["step"] = case.duration, case.step
-        if case.tolerance is not None:
-            template["tolerance"] = case.tolerance
+        apply_numerics(case, template)
         stands.append(t)
         tilt = deck_tilt_at(template["fmu"][0]["parameters"], t)
         result = run_case(controlled_case(case, template, flier_path, tilt), start_time=t, progress=progress,

@@ -38,6 +38,7 @@ DEFAULT_SINK = SoftContactLaw().static_penetration(70.53 * GRAVITY)  # m: the pa
 # error estimate is round-off; above 1e-4 the contact logic's force and settling tests, which
 # are scaled for an accurate trajectory, no longer hold.
 TOLERANCE_RANGE = (1e-12, 1e-4)
+INTEGRATOR_CODES = ("dop853", "rosenbrock", "auto")  # the parameter `integrator`: Settings.integrator by index
 
 
 def soft_contact_of(model: FlierModel, values: dict) -> SoftContact:
@@ -64,6 +65,7 @@ class CoSimFlier(PortValues):
         self.model = model
         self.settings = settings
         self._still_signals = None  # the platform signals of the running still hold (see _platform)
+        self._platform_samples: dict = {}  # t -> the sampled (a, alpha) of the last two holds (_platform_hold)
         n = model.n
         j = range(1, n + 1)
         q0 = model.q_reference
@@ -111,6 +113,13 @@ class CoSimFlier(PortValues):
             Port("reference.hold", "integer", "parameter", "", "1: over each step q_ref moves at dq_ref from its "
                  "value at the step's start (a first-order hold of the joint references), 0: q_ref held",
                  1, min=0, max=1),
+            Port("platform.hold", "integer", "parameter", "", "2: over each step the platform moves by the "
+                 "second-order hold of its inputs (pose, twist, acceleration), 3: a third-order hold, its jerk the "
+                 "change of the sampled accelerations since the step before over that step's length",
+                 2, min=2, max=3),
+            Port("integrator", "integer", "parameter", "", "0: DOP853 (explicit), 1: ROS34PW2 (linearly implicit), "
+                 "2: per segment the one that costs less (docs/integrators.md)",
+                 INTEGRATOR_CODES.index(settings.integrator), min=0, max=len(INTEGRATOR_CODES) - 1),
         ]
         self.sim: Simulator | None = None
         self.start_time = 0.0  # what event.time and impact.time hold before the first event and impact
@@ -194,8 +203,19 @@ class CoSimFlier(PortValues):
         return np.fromiter(map(self.values.__getitem__, names), float, len(names))
 
     def _platform_hold(self, t: float) -> SecondOrderHold:
+        """The platform's hold from t on: second order, or (`platform.hold` = 3) third order, its
+        jerks from the sample before t (`_platform_samples`; none: zero, a second-order start)."""
         v = [self.values[s] for s in PLATFORM_SIGNALS]
-        return SecondOrderHold(t, v[0:3], v[3:6], v[6:9], v[9:12], v[12:15], v[15:18])
+        a, alpha = np.array(v[12:15]), np.array(v[15:18])
+        samples = {s: x for s, x in self._platform_samples.items() if s < t}  # a rollback forgets the later ones
+        jerk = angular_jerk = (0.0, 0.0, 0.0)
+        if self.values["platform.hold"] == 3 and samples:
+            before = max(samples)
+            a_before, alpha_before = samples[before]
+            jerk, angular_jerk = (a - a_before) / (t - before), (alpha - alpha_before) / (t - before)
+        samples[t] = (a, alpha)
+        self._platform_samples = {s: samples[s] for s in sorted(samples)[-2:]}
+        return SecondOrderHold(t, v[0:3], v[3:6], v[6:9], v[9:12], a, alpha, jerk, angular_jerk)
 
     def _platform(self, t: float) -> ContactObject:
         """The object of a step from t: the platform's hold on the support. A still platform whose
@@ -238,7 +258,8 @@ class CoSimFlier(PortValues):
     def _simulator(self, obj: ContactObject, q, v, t: float, contacts=None) -> Simulator:
         """A simulator with the parameters as they are now (gains, restitution, friction, soft contact)."""
         values = self.values
-        settings = Settings(**{**self.settings.__dict__, "restitution": values["restitution"]})
+        settings = Settings(**{**self.settings.__dict__, "restitution": values["restitution"],
+                               "integrator": INTEGRATOR_CODES[int(values["integrator"])]})
         friction = Friction(values["friction.static"], values["friction.kinetic"]) if values["friction.model"] else None
         compliant = frozenset(range(len(self.model.soles))) if values["soft.soles"] else frozenset()
         return Simulator(self.model, obj, q, v, t=t, contacts=contacts, reference=self._reference(t),
@@ -268,7 +289,7 @@ class CoSimFlier(PortValues):
     def step(self, t: float, h: float) -> list[str]:
         """Advance from communication point t by h seconds. Returns the problems (empty: done).
 
-        The platform moves by the second-order hold of its inputs at t. When the inputs continue
+        The platform moves by the hold of its inputs at t (`platform.hold`). When the inputs continue
         the motion and references the running integration uses (a still platform, held joint
         references: `Simulator.set_inputs`), the integration goes on across t without a restart,
         so the trajectory does not depend on the communication step; otherwise it restarts at t."""
@@ -325,7 +346,7 @@ class CoSimFlier(PortValues):
     def get_state(self) -> dict:
         return {"values": dict(self.values), "problems": dict(self.problems), "settings": self.settings,
                 "sim": self.sim.get_state() if self.sim is not None else None, "support": self.support,
-                "start_time": self.start_time}
+                "start_time": self.start_time, "platform_samples": dict(self._platform_samples)}
 
     def set_state(self, state: dict) -> None:
         self._still_signals = None
@@ -335,6 +356,9 @@ class CoSimFlier(PortValues):
         self.support = state["support"]
         self.settings = state.get("settings", self.settings)
         self.start_time = state.get("start_time", self.start_time)
+        # the samples before the saved time (the hold rebuilt below is the saved one's: its jerk from them)
+        self._platform_samples = {s: x for s, x in state.get("platform_samples", {}).items()
+                                  if state["sim"] is None or s < state["sim"]["t"]}
         if state["sim"] is None:
             self.sim = None
         else:

@@ -190,19 +190,24 @@ def _skew(x: np.ndarray) -> np.ndarray:
 class SecondOrderHold(ObjectMotion):
     """The motion of an object over one communication step from its state at t0.
 
-    Position: p(t) = p0 + v0 s + a0 s^2 / 2, s = t - t0. Orientation: R(t) = exp([phi(s)]x) R0
-    with phi(s) = w0 s + alpha0 s^2 / 2 (world axes). The angular velocity and acceleration are
-    the exact derivatives of that R(t) (w = J_l(phi) phi_dot and its derivative), so pose,
-    twist and acceleration are consistent to round-off, as the contact constraints need; at
-    s = 0 they equal the inputs.
+    Position: p(t) = p0 + v0 s + a0 s^2 / 2 + j0 s^3 / 6, s = t - t0. Orientation: R(t) =
+    exp([phi(s)]x) R0 with phi(s) = w0 s + alpha0 s^2 / 2 + zeta0 s^3 / 6 (world axes). The
+    jerks j0, zeta0 are zero unless given (a third-order hold: CoSimFlier's `platform.hold` = 3
+    estimates them from the last two samples). The angular velocity and acceleration are the
+    exact derivatives of that R(t) (w = J_l(phi) phi_dot and its derivative), so pose, twist and
+    acceleration are consistent to round-off, as the contact constraints need; at s = 0 they
+    equal the inputs.
     """
 
-    def __init__(self, t0: float, position, rpy, velocity, angular_velocity, acceleration, angular_acceleration):
+    def __init__(self, t0: float, position, rpy, velocity, angular_velocity, acceleration, angular_acceleration,
+                 jerk=(0.0, 0.0, 0.0), angular_jerk=(0.0, 0.0, 0.0)):
         self.t0 = float(t0)
         self.p0, self.v0, self.a0 = (np.array(x, dtype=float) for x in (position, velocity, acceleration))
         self.w0, self.alpha0 = np.array(angular_velocity, dtype=float), np.array(angular_acceleration, dtype=float)
+        self.j0, self.zeta0 = np.array(jerk, dtype=float), np.array(angular_jerk, dtype=float)
         self.R0 = rpy_to_matrix(*rpy)
-        self._still = not (self.v0.any() or self.a0.any() or self.w0.any() or self.alpha0.any())  # asked every step
+        self._still = not (self.v0.any() or self.a0.any() or self.w0.any() or self.alpha0.any() or self.j0.any()
+                           or self.zeta0.any())  # asked every step
         # the kinematics last asked for: the same instant is asked for many times (the dynamics,
         # the kernel, the events), and a still hold's are constant (what the formulas give to
         # the bit at every s: the identity times R0, p0 plus zeros)
@@ -219,9 +224,10 @@ class SecondOrderHold(ObjectMotion):
 
     def _at(self, t: float) -> ObjectKinematics:
         s = t - self.t0
-        phi = self.w0 * s + 0.5 * self.alpha0 * s * s
-        dphi = self.w0 + self.alpha0 * s
-        ddphi = self.alpha0
+        # the jerk terms add exact zeros to a second-order hold's: the same numbers to the bit
+        phi = self.w0 * s + 0.5 * self.alpha0 * s * s + self.zeta0 * (s * s * s / 6)
+        dphi = self.w0 + self.alpha0 * s + self.zeta0 * (0.5 * s * s)
+        ddphi = self.alpha0 + self.zeta0 * s
         theta = float(np.linalg.norm(phi))
         a, b, da, db = _so3_left_jacobian_terms(theta)
         P, dP = _skew(phi), _skew(dphi)
@@ -231,8 +237,8 @@ class SecondOrderHold(ObjectMotion):
         w = J @ dphi
         alpha = dJ @ dphi + J @ ddphi
         R = _exp_so3(phi) @ self.R0
-        return ObjectKinematics(self.p0 + self.v0 * s + 0.5 * self.a0 * s * s, R, self.v0 + self.a0 * s, w,
-                                self.a0.copy(), alpha)
+        return ObjectKinematics(self.p0 + self.v0 * s + 0.5 * self.a0 * s * s + self.j0 * (s * s * s / 6), R,
+                                self.v0 + self.a0 * s + self.j0 * (0.5 * s * s), w, self.a0 + self.j0 * s, alpha)
 
     def is_still(self) -> bool:
         return self._still

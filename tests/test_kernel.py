@@ -490,22 +490,28 @@ def test_without_a_compiler_the_reference_runs_with_one_warning(monkeypatch):
 
 
 # -- the integrator's inner loop in C++ (kernel/stepper.py) ----------------------------------------
-def _standing_on_a_moving_deck():
+def _standing_on_a_moving_deck(jerks=((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))):
     """The paper humanoid in full-sole contact on a deck moving by a second-order hold (heave,
-    roll and surge with accelerations), its joints off their references: a step whose error
-    control is decided by the dynamics, not by round-off (a free fall's error is round-off)."""
+    roll and surge with accelerations; with `jerks`, linear and angular, a third-order one), its
+    joints off their references: a step whose error control is decided by the dynamics, not by
+    round-off (a free fall's error is round-off)."""
     from flier_model.objects import ContactObject, SecondOrderHold
     from flier_model.simulator import Settings, Simulator, place_on_object
 
     model = paper_humanoid()
     hold = SecondOrderHold(0.0, (0.3, -0.2, 0.1), (0.05, -0.03, 0.2), (0.4, 0.1, -0.2), (0.1, 0.05, -0.02),
-                           (0.8, -0.5, 1.2), (0.3, -0.4, 0.2))
+                           (0.8, -0.5, 1.2), (0.3, -0.4, 0.2), *jerks)
     obj = ContactObject(hold)
     q, v = place_on_object(model, obj, joints=model.q_reference + 0.02, t=0.0)
     return lambda stepper: Simulator(model, obj, q, v, settings=Settings(stepper=stepper))
 
 
-def test_kernel_stepper_takes_scipys_dop853_step():
+THIRD_ORDER = ((2.0, -1.5, 0.7), (-0.9, 0.6, 1.1))  # m/s^3, rad/s^3: the deck's jerks
+
+
+@pytest.mark.parametrize("jerks", [((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), THIRD_ORDER],
+                         ids=["second-order-hold", "third-order-hold"])
+def test_kernel_stepper_takes_scipys_dop853_step(jerks):
     """One DOP853 step from the same state by the kernel (KernelDOP853) and by scipy with the
     Python right-hand side: the same step, the next step size to 1e-6 relative (the error
     estimate is a difference of stage sums about 1/rtol = 1e10 times smaller than the stages, so
@@ -516,7 +522,7 @@ def test_kernel_stepper_takes_scipys_dop853_step():
 
     from flier_model.kernel.stepper import KernelDOP853
 
-    sim = _standing_on_a_moving_deck()("auto")
+    sim = _standing_on_a_moving_deck(jerks)("auto")
     s = sim.settings
     y0 = np.concatenate([sim.q, sim.v])
     ev = sim.evaluator

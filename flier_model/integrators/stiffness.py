@@ -202,6 +202,9 @@ class Stiffness:
 
 
 AUTO_SPAN = 0.05  # s: with held inputs, "auto" decides again after this much of one integrator
+# s: ROS34PW2's free step measured longer ago than this no longer speaks for it (the motion and the
+# inputs' hold change what it can take): "auto" tries it again where DOP853 is at its stability bound
+AUTO_RETRY = 1.0
 # [choice, measured] What a ROS34PW2 evaluation costs in compiled DOP853 stepper evaluations, the
 # rule's weight: its steps in the kernel too (kernel.cpp's ros34pw2_step: W's projection, one LU
 # per step size, five solves a step) 1.6 (26.6 us against 16.7 us per evaluation inside the steps,
@@ -225,7 +228,7 @@ def choose(stiffness: Stiffness, solver, first_step: float | None) -> tuple[str,
     `Stiffness.memory` (part of its state) with ROS34PW2's last free step:
     - after ROS34PW2: ROS34PW2 while it is the cheaper by h_R;
     - after DOP853: ROS34PW2 when DOP853 ran at its stability bound (its step >= 0.8 h_s),
-      unless ROS34PW2's last free step says it costs more;
+      unless ROS34PW2's last free step, measured within AUTO_RETRY, says it costs more;
     - with nothing measured (the first integration), and after an event (no free step carried
       over): DOP853 first, the kind that ran after an event.
     With held inputs an integration runs AUTO_SPAN at most before the rule is asked again
@@ -236,12 +239,15 @@ def choose(stiffness: Stiffness, solver, first_step: float | None) -> tuple[str,
     h_s = DOP853_REAL_STABILITY_BOUND / rate if rate > 0 else np.inf
     memory = dict(stiffness.memory)
     last, h_r = memory.get("kind"), memory.get("rosenbrock_step")
+    if h_r is not None and t0 - memory.get("rosenbrock_at", t0) > AUTO_RETRY:
+        h_r = None
     compiled = getattr(solver, "_stepper", None) is not None  # DOP853's steps in C++ (KernelDOP853)
     # where DOP853's steps are compiled so are ROS34PW2's, but for W with touching spheres
     cost = ROSENBROCK_EVALUATION_COST["python" if w.K_v is not None else "kernel"] if compiled else 1.0
     per = {"dop853": EVALUATIONS_PER_STEP["dop853"], "rosenbrock": EVALUATIONS_PER_STEP["rosenbrock"] * cost}
     if last == "rosenbrock" and first_step is not None:
         h_r = memory["rosenbrock_step"] = first_step
+        memory["rosenbrock_at"] = t0
     if first_step is None:
         kind = last or "dop853"
     elif last == "rosenbrock":

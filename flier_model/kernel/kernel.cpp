@@ -682,10 +682,10 @@ struct Stepper
   Kernel * K = nullptr;
   std::vector<double> in, out, fsal, fsal_obj;  // the step's last evaluation and its object kinematics
   int n_joints = 0, o_tau = 0, o_obj = 0, N = 0;
-  // hold: still flag, t0, p0, R0 (row major), v0, a0, w0, alpha0
+  // hold: still flag, t0, p0, R0 (row major), v0, a0, w0, alpha0, j0, zeta0 (objects.SecondOrderHold)
   bool still = true;
   double t0 = 0;
-  Vector3d p0, v0, a0, w0, alpha0;
+  Vector3d p0, v0, a0, w0, alpha0, j0, zeta0;
   Matrix3d R0;
   VectorXd q_ref, dq_ref, tau_ff, kp, kd;
   double ref_t0 = 0.0;        // a first-order hold's origin: q_ref + dq_ref (t - ref_t0) when ref_moving
@@ -739,9 +739,9 @@ void hold_at(const Stepper & S, double t, double * o)
     return;
   }
   const double s = t - S.t0;
-  const Vector3d phi = S.w0 * s + 0.5 * S.alpha0 * s * s;
-  const Vector3d dphi = S.w0 + S.alpha0 * s;
-  const Vector3d & ddphi = S.alpha0;
+  const Vector3d phi = S.w0 * s + 0.5 * S.alpha0 * s * s + S.zeta0 * (s * s * s / 6);
+  const Vector3d dphi = S.w0 + S.alpha0 * s + S.zeta0 * (0.5 * s * s);
+  const Vector3d ddphi = S.alpha0 + S.zeta0 * s;
   const double theta = phi.norm();
   double a, b, da, db;
   left_jacobian_terms(theta, a, b, da, db);
@@ -754,11 +754,11 @@ void hold_at(const Stepper & S, double t, double * o)
     E = Matrix3d::Identity() + P + 0.5 * P * P;
   else
     E = Matrix3d::Identity() + std::sin(theta) / theta * P + (1 - std::cos(theta)) / (theta * theta) * P * P;
-  Map<Vector3d>(o + 0) = S.p0 + S.v0 * s + 0.5 * S.a0 * s * s;
+  Map<Vector3d>(o + 0) = S.p0 + S.v0 * s + 0.5 * S.a0 * s * s + S.j0 * (s * s * s / 6);
   Map<RowMat3>(o + 3) = E * S.R0;
-  Map<Vector3d>(o + 12) = S.v0 + S.a0 * s;
+  Map<Vector3d>(o + 12) = S.v0 + S.a0 * s + S.j0 * (0.5 * s * s);
   Map<Vector3d>(o + 15) = J * dphi;
-  Map<Vector3d>(o + 18) = S.a0;
+  Map<Vector3d>(o + 18) = S.a0 + S.j0 * s;
   Map<Vector3d>(o + 21) = dJ * dphi + J * ddphi;
 }
 
@@ -1237,7 +1237,7 @@ __attribute__((visibility("default"))) int flier_kernel_time(void * k, const dou
 
 // The stepper of one integration segment: template = an evaluate() input with the contact set,
 // Baumgarte terms and soft contact packed (q, v, tau, object overwritten per stage); hold = still,
-// t0, p0 (3), R0 (9, row major), v0, a0, w0, alpha0; pd = q_ref, dq_ref, tau_ff, k, b (n each), then
+// t0, p0 (3), R0 (9, row major), v0, a0, w0, alpha0, j0, zeta0; pd = q_ref, dq_ref, tau_ff, k, b (n each), then
 // the references' hold: its origin t_ref and 1 if q_ref moves along dq_ref from it (first-order), else 0;
 // coeffs = A (144), B (12), C (12), E3 (13), E5 (13), A_EXTRA (48), C_EXTRA (3).
 __attribute__((visibility("default"))) void * flier_stepper_create(void * k, const double * templ, int templ_size,
@@ -1263,6 +1263,8 @@ __attribute__((visibility("default"))) void * flier_stepper_create(void * k, con
   S->a0 = Map<const Vector3d>(hold + 17);
   S->w0 = Map<const Vector3d>(hold + 20);
   S->alpha0 = Map<const Vector3d>(hold + 23);
+  S->j0 = Map<const Vector3d>(hold + 26);
+  S->zeta0 = Map<const Vector3d>(hold + 29);
   const int n = S->n_joints;
   S->q_ref = Map<const VectorXd>(pd, n);
   S->dq_ref = Map<const VectorXd>(pd + n, n);

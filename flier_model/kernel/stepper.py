@@ -44,13 +44,14 @@ _ROSENBROCK = np.concatenate([[ROS34PW2.gamma], ROS34PW2.A.reshape(-1), ROS34PW2
 
 
 def _hold_of(motion, t0: float) -> np.ndarray | None:
-    """kernel.cpp's hold: still, t0, p0, R0, v0, a0, w0, alpha0; None for a motion it cannot follow."""
+    """kernel.cpp's hold: still, t0, p0, R0, v0, a0, w0, alpha0, j0, zeta0; None for a motion it
+    cannot follow."""
     if isinstance(motion, SecondOrderHold):
         return np.concatenate([[float(motion.is_still()), motion.t0], motion.p0, motion.R0.reshape(9), motion.v0,
-                               motion.a0, motion.w0, motion.alpha0])
+                               motion.a0, motion.w0, motion.alpha0, motion.j0, motion.zeta0])
     if motion.is_still():
         k = motion.at(t0)
-        return np.concatenate([[1.0, t0], k.p, k.R.reshape(9), np.zeros(12)])
+        return np.concatenate([[1.0, t0], k.p, k.R.reshape(9), np.zeros(18)])
     return None
 
 
