@@ -346,7 +346,7 @@ def counted_evaluations():
 
     count = [0]
     in_rosenbrock = [0]  # depth: a kernel ROS34PW2 step may fall back to the Python one inside it
-    rhs, native_step = Evaluator.rate, KernelDOP853._step_impl
+    rhs, native_step, native_dense = Evaluator.rate, KernelDOP853._step_impl, KernelDOP853._dense_output_impl
     rosenbrock_steps = {cls: cls.__dict__["_step_impl"] for cls in (RosenbrockW, KernelRosenbrockW)}
 
     def counted(self, t, y):
@@ -357,6 +357,13 @@ def counted_evaluations():
         before = self.nfev
         result = native_step(self)
         if self._extra_ready:
+            count[0] += self.nfev - before
+        return result
+
+    def counted_dense(self):  # the extra stages, in C++ when the kernel took the step
+        before, native = self.nfev, self._extra_ready
+        result = native_dense(self)
+        if native and self._extra_ready:
             count[0] += self.nfev - before
         return result
 
@@ -372,13 +379,13 @@ def counted_evaluations():
                     count[0] += self.nfev - before
         return counted_rosenbrock_step
 
-    Evaluator.rate, KernelDOP853._step_impl = counted, counted_step
+    Evaluator.rate, KernelDOP853._step_impl, KernelDOP853._dense_output_impl = counted, counted_step, counted_dense
     for cls, step in rosenbrock_steps.items():
         cls._step_impl = counted_rosenbrock(step)
     try:
         yield count
     finally:
-        Evaluator.rate, KernelDOP853._step_impl = rhs, native_step
+        Evaluator.rate, KernelDOP853._step_impl, KernelDOP853._dense_output_impl = rhs, native_step, native_dense
         for cls, step in rosenbrock_steps.items():
             cls._step_impl = step
 

@@ -34,6 +34,32 @@ class EventProblem:
     stiffness: object | None = None  # integrators/stiffness.Stiffness: the W of the implicit integrators
 
 
+class LazyDense:
+    """The last step's dense output, made when it is first asked for: DOP853's costs three more
+    evaluations a step (its extra stages), and only a step with an event in it, a sample or the
+    run's end inside it is asked (as scipy's own solve_ivp makes it only where it is needed).
+    `detach` before the solver steps again: the solver's buffers are the next step's then."""
+
+    __slots__ = ("_solver", "_dense")
+
+    def __init__(self, solver):
+        self._solver, self._dense = solver, None
+
+    def made(self):
+        """The dense output itself (made now if it was not yet)."""
+        if self._dense is None:
+            if self._solver is None:
+                raise RuntimeError("the dense output of a step before the solver's last one")
+            self._dense = self._solver.dense_output()
+        return self._dense
+
+    def detach(self) -> None:
+        self._solver = None
+
+    def __call__(self, t):
+        return self.made()(t)
+
+
 class DOP853Events:
     """scipy's DOP853 stepped one step at a time (its steps the kernel's where `native_step`
     gives one), the event functions checked after every step and the earliest root located on
@@ -79,12 +105,14 @@ class DOP853Events:
         if sv.status == "finished":  # reached its bound with the inputs held: go on
             sv.t_bound, sv.status = np.inf, "running"
         free = sv.t + sv.h_abs < sv.t_bound  # a step its bound does not cut short
+        if isinstance(self.dense, LazyDense):
+            self.dense.detach()
         message = sv.step()
         if sv.status == "failed":
             raise RuntimeError(f"integration failed at t = {sv.t} s: {message}")
         if free:
             self.free_step = sv.h_abs  # the error control's proposal after a step of its own size
-        self.dense = sv.dense_output()
+        self.dense = LazyDense(sv)
         events = self.problem.events
         g_new = [f(sv.t, sv.y) for f in events]
         roots = []
@@ -111,7 +139,8 @@ class DOP853Events:
         sv = self.solver
         out = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k in self.SOLVER_STATE
                for v in [getattr(sv, k)]}
-        return {"solver": out, "g": list(self.g), "dense": self.dense, "hit": self.hit, "crawl": self.crawl,
+        dense = self.dense.made() if isinstance(self.dense, LazyDense) else self.dense
+        return {"solver": out, "g": list(self.g), "dense": dense, "hit": self.hit, "crawl": self.crawl,
                 "free_step": self.free_step}
 
     @classmethod

@@ -96,6 +96,8 @@ def load_library():
                                          ctypes.c_void_p]
     lib.flier_stepper_step.restype = ctypes.c_int
     lib.flier_stepper_step.argtypes = [P] + [ctypes.c_void_p] * 7
+    lib.flier_stepper_extras.restype = ctypes.c_int
+    lib.flier_stepper_extras.argtypes = [P] + [ctypes.c_void_p] * 3
     lib.flier_stepper_rosenbrock_step.restype = ctypes.c_int
     lib.flier_stepper_rosenbrock_step.argtypes = [P] + [ctypes.c_void_p] * 7
     lib.flier_stepper_destroy.argtypes = [P]

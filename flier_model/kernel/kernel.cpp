@@ -884,21 +884,27 @@ int dop853_step(Stepper & S, double * io, const double * y, const double * f, do
     h_abs *= (x > 0.2) ? x : 0.2;  // Python's max(MIN_FACTOR, nan) is MIN_FACTOR
     rejected = true;
   }
-  // the dense output's extra stages (DOP853._dense_output_impl) from t_old = t, y_old = y
-  const double h = io[8];
+  io[9] = nfev;
+  return 0;
+}
+
+// the dense output's extra stages (DOP853._dense_output_impl) of the step from t_old, y_old of
+// length h whose 13 stages are in Kx: only a step whose dense output is asked for (an event in
+// it, a sample) pays their three evaluations, as scipy's own DOP853. Returns 0 or 32 + the
+// failing evaluation's status.
+int dop853_extras(Stepper & S, double t_old, double h, const double * y_old, double * Kx, int * nfev)
+{
+  const int N = S.N;
+  std::vector<double> ys(N);
   for (int e = 0; e < 3; ++e)
   {
     const int s = 13 + e;
-    y_plus_stages(Kx, N, S.AX[e], s, y, h, ys.data());
-    const int st = rhs(S, t + S.CX[e] * h, ys.data(), Kx + s * N);
-    ++nfev;
+    y_plus_stages(Kx, N, S.AX[e], s, y_old, h, ys.data());
+    const int st = rhs(S, t_old + S.CX[e] * h, ys.data(), Kx + s * N);
+    ++*nfev;
     if (st != 0)
-    {
-      io[9] = nfev;
       return 32 + st;
-    }
   }
-  io[9] = nfev;
   return 0;
 }
 
@@ -1303,6 +1309,23 @@ __attribute__((visibility("default"))) int flier_stepper_step(void * s, double *
       std::memcpy(fsal, S.fsal.data(), sizeof(double) * S.fsal.size());
       std::memcpy(fsal + S.fsal.size(), S.fsal_obj.data(), sizeof(double) * 24);
     }
+    return code;
+  }
+  catch (const std::exception &)
+  {
+    return 3;
+  }
+}
+
+// DOP853's extra stages of the last step (dop853_extras): io[0] t_old, io[1] h; out io[9] nfev
+__attribute__((visibility("default"))) int flier_stepper_extras(void * s, double * io, const double * y_old,
+                                                              double * K_ext)
+{
+  try
+  {
+    int nfev = 0;
+    const int code = dop853_extras(*static_cast<Stepper *>(s), io[0], io[1], y_old, K_ext, &nfev);
+    io[9] = nfev;
     return code;
   }
   catch (const std::exception &)

@@ -4,8 +4,9 @@ steps taken by the kernel.
 `KernelDOP853` is scipy's `DOP853` (the same object the event integrator steps, saves and
 restores: t, y, f, h_abs, t_old, h_previous, y_old, status, t_bound, nfev) whose `_step_impl` is
 one call into kernel.cpp (`dop853_step`: scipy's step-size control, error norm and stages,
-transcribed) instead of twelve Python right-hand sides, and whose dense output takes the three
-extra stages that call computed. The right-hand side there is the kernel's evaluation with what
+transcribed) instead of twelve Python right-hand sides, and whose dense output computes the three
+extra stages in C++ when it is asked for (`dop853_extras`: as scipy's, only for a step whose dense
+output is used). The right-hand side there is the kernel's evaluation with what
 one integration segment holds fixed: the contact set, the joint references (constant arrays), the
 gains, the object's motion (a second-order hold, or a still object). Where any of that does not
 hold (walls under soft contact, time-varying references, another kind of motion, the kernel not
@@ -102,6 +103,14 @@ class KernelDOP853(DOP853):
             return super()._dense_output_impl()
         K = self.K_extended
         h = self.h_previous
+        st = self._stepper
+        io = st.io
+        io[0], io[1], io[9] = self.t_old, h, 0
+        code = st.kernel.lib.flier_stepper_extras(st.handle, io.ctypes.data, self.y_old.ctypes.data, K.ctypes.data)
+        self.nfev += int(io[9])
+        if code != 0:  # an evaluation failed in C++: scipy's own extra stages (the Python evaluation says why)
+            self._extra_ready = False
+            return super()._dense_output_impl()
         F = np.empty((dop853_coefficients.INTERPOLATOR_POWER, self.n), dtype=self.y_old.dtype)
         f_old = K[0]
         delta_y = self.y - self.y_old
