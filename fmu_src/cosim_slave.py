@@ -89,6 +89,7 @@ class CoSimSlave(Fmi2Slave):
         self.tolerance_given = False  # fmi2SetupExperiment set the integrator's tolerance
         self.messages: list[tuple[int, str, str]] = []
         self._initial_cache: tuple = (None, {})  # (values set, outputs in initialisation mode)
+        self._ports_found: tuple = (None, {})  # (the core, {(value reference, type): its port})
         self.core = self.make_core()
         for port in self.core.ports:
             self.register_variable(self._variable(port))
@@ -239,7 +240,20 @@ class CoSimSlave(Fmi2Slave):
 
     # -- values --------------------------------------------------------------------------------
     def _variable_for(self, vr: int, fmi_type: str, call: str):
-        """The port of value reference `vr` if it has the type `call` expects, else None (reported)."""
+        """The port of value reference `vr` if it has the type `call` expects, else None (reported).
+        Found once per core (every window's gets and sets ask for the same references)."""
+        core, found = self._ports_found
+        if core is not self.core:
+            self._ports_found = (self.core, {})
+            found = self._ports_found[1]
+        port = found.get((vr, fmi_type))
+        if port is None:
+            port = self._look_up(vr, fmi_type, call)
+            if port is not None:
+                found[(vr, fmi_type)] = port
+        return port
+
+    def _look_up(self, vr: int, fmi_type: str, call: str):
         var = self.vars.get(vr)
         if var is None:
             self.report(ERROR, f"{call}: unknown value reference {vr}; "
