@@ -157,7 +157,7 @@ def _mii(args) -> int:
 
 
 def _tipping(args) -> int:
-    from co_sim.tipping import DIRECTIONS, RATE, run_tipping, table_lines, write_tipping
+    from co_sim.tipping import DIRECTIONS, MAX_RATIO, RATE, run_tipping, table_lines, write_tipping
     person = ({"model": "humanoid"} if args.person == "humanoid" else
               {"model": "human", "stature": args.stature, "mass": args.mass, "sex": args.sex})
     directions = args.directions.split(",") if args.directions else list(DIRECTIONS)
@@ -167,8 +167,13 @@ def _tipping(args) -> int:
     rate = RATE if args.rate is None else args.rate
     if not 0 < rate <= 0.2:
         raise ValueError(f"--rate {rate} must be in (0, 0.2] per second (quasi-static: the default is {RATE})")
+    max_ratio = MAX_RATIO if args.max_ratio is None else args.max_ratio
+    if not 0 < max_ratio <= 1.0:
+        raise ValueError(f"--max-ratio {max_ratio} must be in (0, 1] (the force ratio the ramp ends at; default "
+                         f"{MAX_RATIO})")
     who = ("statue", "controlled") if args.who is None else (args.who,)
-    results = run_tipping(person, directions, rate=rate, progress=False if args.quiet else None, who=who)
+    results = run_tipping(person, directions, rate=rate, progress=False if args.quiet else None, who=who,
+                          max_ratio=max_ratio)
     for line in table_lines(results):
         print(line)
     print(f"  table: {write_tipping(results, args.out or 'results/tipping')}")
@@ -289,6 +294,8 @@ def main(argv: list[str] | None = None) -> int:
     tp.add_argument("--sex", default="male", help="male (default) or female")
     tp.add_argument("--directions", help="comma-separated: forward, aft, port, starboard, roll, pitch (default all)")
     tp.add_argument("--rate", type=float, default=None, help="force ratio per second (default co_sim.tipping.RATE)")
+    tp.add_argument("--max-ratio", type=float, default=None,
+                    help="the force ratio the ramp ends at (default co_sim.tipping.MAX_RATIO, 0.4)")
     tp.add_argument("--who", choices=("statue", "controlled"), help="one of the two only (default both)")
     tp.add_argument("--out", help="output directory (default results/tipping)")
     tp.add_argument("--quiet", action="store_true", help="no progress bar")

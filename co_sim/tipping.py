@@ -116,8 +116,10 @@ def static_prediction(direction: str, corners: np.ndarray, com_deck: np.ndarray)
     return float((edge - com_deck[:2] @ push) / com_deck[2])
 
 
-def ramp(case_dict: dict, model, direction: str, who: str, *, rate: float = RATE, progress=False) -> RampResult:
-    """One ramp of the case (a master case dict with instances "flier" and "posture")."""
+def ramp(case_dict: dict, model, direction: str, who: str, *, rate: float = RATE, max_ratio: float = MAX_RATIO,
+         progress=False) -> RampResult:
+    """One ramp of the case (a master case dict with instances "flier" and "posture") up to the
+    force ratio `max_ratio`."""
     from .master import run_case
     state = {"sole": None, "xcom": None, "slip": None}
 
@@ -144,7 +146,7 @@ def ramp(case_dict: dict, model, direction: str, who: str, *, rate: float = RATE
         done = state["sole"] is not None if who == "statue" else state["xcom"] is not None or state["slip"] is not None
         return done or out["flier.fallen"] == 1
 
-    stop_time = _time_of(MAX_RATIO, rate)
+    stop_time = _time_of(max_ratio, rate)
     result = run_case(case_dict, stop_time=stop_time, before_step=drive, stop_when=stop, progress=progress)
     cols, rows = result.columns, result.rows
     corners = _corners(model, cols, rows[0], deck_signals(direction, 0.0, rate))
@@ -196,14 +198,14 @@ def cases(person: dict, *, step: float = 0.01) -> dict[str, tuple[dict, object]]
 
 
 def run_tipping(person: dict, directions=tuple(DIRECTIONS), *, rate: float = RATE, step: float = 0.01,
-                progress=False, who=("statue", "controlled")) -> list[RampResult]:
+                progress=False, who=("statue", "controlled"), max_ratio: float = MAX_RATIO) -> list[RampResult]:
     import time
     runs = cases(person, step=step)
     out = []
     for d in directions:
         for w in who:
             start = time.perf_counter()
-            out.append(ramp(runs[w][0], runs[w][1], d, w, rate=rate, progress=progress))
+            out.append(ramp(runs[w][0], runs[w][1], d, w, rate=rate, max_ratio=max_ratio, progress=progress))
             out[-1].wall = time.perf_counter() - start
     return out
 

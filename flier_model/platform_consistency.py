@@ -32,6 +32,9 @@ PAIRS = (("position", "velocity", ("x", "y", "z"), ("vx", "vy", "vz")),
          ("angular velocity", "angular acceleration", ("wx", "wy", "wz"), ("alphax", "alphay", "alphaz")))
 
 
+RATES = tuple(f"platform.{n}" for _, _, _, rate_names in PAIRS for n in rate_names)  # the derivatives checked
+
+
 def _vector(signals: dict, names) -> np.ndarray:
     return np.array([signals[f"platform.{n}"] for n in names], dtype=float)
 
@@ -73,6 +76,8 @@ class PlatformConsistency:
         signals = {name: values[name] for name in PLATFORM_SIGNALS}
         previous, self.previous = self.previous, (t, signals)
         if previous is None or not t > previous[0]:
+            return []
+        if signals == previous[1] and not any(signals[n] for n in RATES):  # a still platform: nothing moved
             return []
         new = []
         for message in inconsistencies(previous[1], signals, t - previous[0]):

@@ -89,7 +89,8 @@ class CoSimSlave(Fmi2Slave):
         self.tolerance_given = False  # fmi2SetupExperiment set the integrator's tolerance
         self.messages: list[tuple[int, str, str]] = []
         self._initial_cache: tuple = (None, {})  # (values set, outputs in initialisation mode)
-        self._ports_found: tuple = (None, {})  # (the core, {(value reference, type): its port})
+        # (the core, {(value reference, type): its port, (type, references): their names})
+        self._ports_found: tuple = (None, {})
         self.core = self.make_core()
         for port in self.core.ports:
             self.register_variable(self._variable(port))
@@ -268,6 +269,11 @@ class CoSimSlave(Fmi2Slave):
         return port
 
     def fmi_get(self, fmi_type: str, vrs: list[int]) -> tuple[int, list]:
+        plans = self._ports_found[1] if self._ports_found[0] is self.core else {}
+        names = plans.get((fmi_type, tuple(vrs)))
+        if names is not None and self.mode != INITIALIZATION:  # a list asked for before, every reference valid
+            get, convert = self.core.get, float if fmi_type == "Real" else int
+            return OK, [convert(get(name)) for name in names]
         call = f"fmi2Get{fmi_type}"
         status, values = OK, []
         blank = {"Real": math.nan, "Integer": 0, "Boolean": False, "String": ""}[fmi_type]
@@ -281,6 +287,9 @@ class CoSimSlave(Fmi2Slave):
                 if self.mode == INITIALIZATION and port.causality == "output":
                     x = self._initial_outputs().get(port.name, x)
                 values.append(float(x) if fmi_type == "Real" else int(x))
+        if status == OK:  # the next call with this list skips the look-ups (the master asks it every window)
+            self._ports_found[1][(fmi_type, tuple(vrs))] = tuple(self._ports_found[1][(vr, fmi_type)].name
+                                                                 for vr in vrs)
         return status, values
 
     def _initial_outputs(self) -> dict:

@@ -354,3 +354,13 @@ def test_a_fresh_start_on_a_tilted_moving_deck_stands_without_a_start_transient(
         for s in ("right", "left"):
             assert row[col[f"flier.{s}_foot.contact"]] == 1 and row[col[f"flier.{s}_foot.slip"]] == 0, (row[0], s)
     assert result.rows[-1][0] == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("args, words", [(["--max-ratio", "1.5"], "--max-ratio 1.5 must be in (0, 1]"),
+                                         (["--max-ratio", "0"], "--max-ratio 0.0 must be in (0, 1]"),
+                                         (["--rate", "0.5"], "--rate 0.5 must be in (0, 0.2]")])
+def test_bad_tipping_options_are_refused_before_any_run(args, words, capsys):
+    from co_sim.cli import main
+
+    assert main(["tipping", "--quiet", *args]) == 2
+    assert words in capsys.readouterr().err
