@@ -207,8 +207,8 @@ CASE_KEYS = {"description": str, "minutes": (int, float), "sea_state": int, "Hs"
 DECK_KEYS = ("x", "y", "z")
 PERSON_KEYS = {"model": str, "height": (int, float), "half_width": (int, float), "half_length": (int, float),
                "mass": (int, float), "fmu": str, "step": (int, float), "stature": (int, float), "sex": str,
-               "tolerance": (int, float), "integrator": str, "controller": str, "stance_width": (int, float), "toe_out_deg": (int, float),
-               "posture": dict}
+               "tolerance": (int, float), "integrator": str, "controller": str, "stance_width": (int, float),
+               "toe_out_deg": (int, float), "posture": dict}
 CONTROL_KEYS = ("controller", "stance_width", "toe_out_deg", "posture")   # the humanoid's and the human's (standing.py)
 BLOCK_KEYS = ("height", "half_width", "half_length", "mass")
 
