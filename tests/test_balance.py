@@ -169,6 +169,21 @@ def test_the_controlled_man_tips_sideways_within_a_quarter_of_grahams_coefficien
     assert result.xcom_ratio == pytest.approx(result.sole_ratio, abs=0.005), result
 
 
+@pytest.mark.slow
+def test_the_controlled_man_on_a_slowly_pitching_deck_slides_where_the_slope_is_the_friction_coefficient(fmus):
+    """Past the default ramp's end (`max_ratio` 0.7): on a deck pitched slowly bow down (gravity
+    alone, the force ratio tan theta) the controlled man keeps both soles FULL, his XcoM inside
+    them, until he slides where tan theta = mu_s = 0.6 (the statics of a body at rest on a slope;
+    measured 0.6000)."""
+    import math
+
+    from co_sim.tipping import run_tipping
+    from flier_model.friction import Friction
+    (result,) = run_tipping(MAN, ["pitch"], who=("controlled",), max_ratio=0.7)
+    assert math.isnan(result.sole_ratio) and math.isnan(result.xcom_ratio), result
+    assert result.slip_ratio == pytest.approx(Friction.static, rel=0.01), result
+
+
 def test_a_person_in_the_stance_at_sea_faces_along_the_decks_x_axis():
     """The controlled person's Human.fmu is placed with initial.yaw = -soles_heading (the first
     sole's heading turned out by the stance), so the soles' mean heading and the torso face the
