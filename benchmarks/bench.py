@@ -467,7 +467,8 @@ def bench_b5(minutes: float) -> dict:
 B2_LOOSE_TOLERANCE = 1e-6  # B2 also at this case tolerance (README "Speed": the coupling's own error is larger)
 
 
-def ship_case(fmu_dir: Path, step: float, tolerance: float | None = None) -> dict:
+def ship_case(fmu_dir: Path, step: float, tolerance: float | None = None, flier: dict | None = None) -> dict:
+    """The ship case of B2 from `fmu_dir`'s FMUs, with Flier.fmu's parameters `flier` over its own."""
     case = tomllib.loads(SHIP_CASE.read_text())
     case["step"] = step
     if tolerance is not None:
@@ -476,14 +477,21 @@ def ship_case(fmu_dir: Path, step: float, tolerance: float | None = None) -> dic
         spec["path"] = str(fmu_dir / Path(spec["path"]).name)
         if Path(spec["path"]).stem == "Flier":
             spec.setdefault("parameters", {})["friction.model"] = 1
+            spec["parameters"].update(flier or {})
     case["_file"] = str(SHIP_CASE)
     return case
 
 
-def bench_b2(fmu_dir: Path, seconds: float, repeat: int, step: float = 0.01, tolerance: float | None = None) -> dict:
+# B2 with Flier.fmu's linearly implicit integrator and the platform's third-order hold (its
+# parameters `integrator` and `platform.hold`; docs/integrators.md)
+B2_IMPLICIT = {"integrator": 1, "platform.hold": 3}
+
+
+def bench_b2(fmu_dir: Path, seconds: float, repeat: int, step: float = 0.01, tolerance: float | None = None,
+             flier: dict | None = None) -> dict:
     from co_sim.master import run_case
 
-    case = ship_case(fmu_dir, step, tolerance)
+    case = ship_case(fmu_dir, step, tolerance, flier)
     full, short, last = [], [], None
     with tempfile.TemporaryDirectory(prefix="flier_bench_b2_") as out:
         run_case(case, stop_time=step, progress=False)  # warm-up, untimed (first-use builds and caches)
@@ -506,7 +514,8 @@ def bench_b2(fmu_dir: Path, seconds: float, repeat: int, step: float = 0.01, tol
     whole = reached / min(full)
     note(f"\nB2: standing on ShipDeck.fmu, sea state 5, {step * 1e3:g} ms steps, friction.model = 1, soft contact on, "
          f"through co_sim.master.run_case, {seconds:g} s, best of {repeat}, "
-         f"tolerance {'the default 1e-10' if tolerance is None else f'{tolerance:g}'}")
+         f"tolerance {'the default 1e-10' if tolerance is None else f'{tolerance:g}'}"
+         + (f", Flier.fmu {', '.join(f'{k} = {v}' for k, v in flier.items())}" if flier else ""))
     note(f"  wall {min(full):.2f} s for the run (all: {' '.join(f'{x:.2f}' for x in full)}), "
          f"{min(short):.2f} s for one step (instantiation and initialisation)")
     note(f"  {'completed' if last.completed else 'NOT completed'}: {last.message}; reached t = {reached:g} s; "
@@ -1020,6 +1029,11 @@ def main(argv=None) -> int:
                 rows.append(("B2", f"ship SS5, master, 10 ms, friction+soft, {what}", f"{r['rtf']:.4f}x RT",
                              "real time 1x", f"{r['rtf']:.4f}", ">= 20 (moon 50)", verdict(">=", r["rtf"], 20.0)
                              + ("" if r["completed"] else f" (stopped at {r['reached']:g} s)")))
+            r = bench_b2(fmu_dir, b2_seconds, repeat_b2, tolerance=B2_LOOSE_TOLERANCE, flier=B2_IMPLICIT)
+            rows.append(("B2", f"ship SS5 as above, tolerance {B2_LOOSE_TOLERANCE:g}, ROS34PW2, third-order hold",
+                         f"{r['rtf']:.4f}x RT", "real time 1x", f"{r['rtf']:.4f}", ">= 20 (moon 50)",
+                         verdict(">=", r["rtf"], 20.0)
+                         + ("" if r["completed"] else f" (stopped at {r['reached']:g} s)")))
             a, b = runs[None], runs[B2_LOOSE_TOLERANCE]
             if a["state"].shape == b["state"].shape and a["reached"] == b["reached"]:
                 note(f"  B2 at tolerance {B2_LOOSE_TOLERANCE:g} against the default: the final base pose and joint "
