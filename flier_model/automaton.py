@@ -311,6 +311,11 @@ class ContactAutomaton:
     def force_tolerance(self) -> float:
         return 1e-9 * self.model.total_mass * GRAVITY
 
+    def project(self) -> None:
+        """Newton projection of q onto s^c = 0 and H-metric projection of v onto s_dot^c = 0 (the
+        restart's drift correction, alone: Simulator.set_inputs' continuation)."""
+        self._project()
+
     def _project(self) -> None:
         """Newton projection of q onto s^c = 0 and H-metric projection of v onto s_dot^c = 0."""
         st = self.state

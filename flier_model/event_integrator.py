@@ -126,6 +126,29 @@ class DOP853Events:
         mark, steps = self.crawl
         self.crawl = (sv.t, 0) if sv.t - mark > self.CRAWL_SPAN else (mark, steps + 1)
 
+    def continue_with_new_inputs(self, until: float, y: np.ndarray) -> bool:
+        """Go on from the end of the last step, at the state `y` there (the owner's projection of
+        the step's end), with inputs that changed there (the problem's right-hand side, events and
+        native step see them now): the solver's state, f, kernel stepper and the event functions'
+        values are made again there, and its steps end at `until`. False, and nothing changed,
+        where an event function is not clearly positive there (it could not fall through zero: the
+        owner restarts and settles instead)."""
+        sv = self.solver
+        t, y = sv.t, np.array(y, dtype=float)
+        g = [f(t, y) for f in self.problem.events]
+        if not all(x > 0 for x in g):
+            return False
+        sv.y = y
+        sv.f = sv.fun(t, y)
+        if hasattr(sv, "_stepper"):  # the kernel's stepper holds the inputs: made for the new ones
+            native = self.problem.native_step
+            sv._stepper = native(t, y) if native is not None else None
+        if hasattr(sv, "_W_of"):
+            sv._W_of = None  # ROS34PW2's W from the new inputs' evaluation
+        sv.t_bound, sv.status = float(until), "running"
+        self.g, self.hit = g, None
+        return True
+
     @property
     def crawling(self) -> bool:
         """CRAWL_STEPS accepted steps within CRAWL_SPAN."""

@@ -84,6 +84,8 @@ class Settings:
     #                                 (kernel/stepper.py); "python": scipy's DOP853 steps them
     integrator: str = "dop853"      # the event integrator (event_integrator.INTEGRATORS): "dop853"; "rosenbrock"
     #                                 (ROS34PW2); "auto": the cheaper by the steps measured (docs/integrators.md)
+    continue_smooth_inputs: bool = True  # new inputs whose object pose and twist continue the running
+    #                                 ones (CONTINUITY) go on in the running integration, no restart
 
 
 @dataclass
@@ -236,6 +238,14 @@ class Simulator:
         self._run = None
 
     INPUT_TOLERANCE = 1e-12  # relative: inputs this close to the running ones count as held
+    # [choice] the new object's pose (m, rad) and twist (m/s, rad/s) this close to the running one's
+    # at the communication point continue the integration (after the projection onto the
+    # contacts: unprojected, the mismatches add up over the 1 / (omega h) windows the contacts'
+    # stabilisation takes to remove them, 1.4e-6 m at 1 ms on tests/test_moving_platform.py's
+    # heave). A third-order platform hold at 10 ms on ShipDeck's sea state 5 is off by about 1e-10
+    # to 5e-10 m and 2e-8 to 3e-7 m/s (with the waves' snap); a second-order hold at 10 ms by 1.4e-7 m
+    # and 4e-5 m/s, which restarts.
+    CONTINUITY = {"p": 1e-8, "R": 1e-8, "v": 1e-6, "w": 1e-6}
 
     def set_inputs(self, obj: ContactObject, reference: JointReference, until: float) -> bool:
         """Inputs from now (self.t) on, e.g. a co-simulation step's second-order hold of the
@@ -245,9 +255,11 @@ class Simulator:
         references; the object's pose, twist and acceleration equal at now and at `until` to
         1e-12 relative), nothing changes and the integration goes on across this point: a still
         object, or one whose hold continues the one running, such as a motion polynomial of
-        degree <= 2 about a fixed axis. Otherwise the integration restarts here, its first
-        segment bounded by `until` (the next inputs will likely differ again). Returns whether
-        the inputs were held."""
+        degree <= 2 about a fixed axis. When the object's new pose and twist continue the running
+        motion's (`_continues`: a third-order platform hold) the running integration goes on with
+        the new inputs, its steps ending at `until`, unless an event function is not clearly
+        positive under them. Otherwise the integration restarts here, its first segment bounded
+        by `until` (the next inputs will likely differ again). Returns whether the inputs were held."""
         st = self.state
         held = _same_reference(reference, st.reference) and (
             obj is st.obj or ((obj.support, obj.walls) == (st.obj.support, st.obj.walls)
@@ -255,16 +267,40 @@ class Simulator:
                                       for t in (st.t, until))))
         if held:
             return True
+        running = self._run
+        if running is not None and self._continues(obj, running):
+            # the running integration goes on from the state projected onto the contacts under the
+            # new inputs (the hold's mismatch, small, would otherwise add up window after window):
+            # no settling, no new integrator; where an event function is not clearly positive
+            # there the restart below decides
+            st.obj, st.reference = obj, reference
+            self.evaluator.clear()
+            self.automaton.project()
+            if running.integrator.continue_with_new_inputs(float(until), np.concatenate([st.q, st.v])):
+                return False
         # The state is continuous across the point (only the inputs' acceleration jumps), so the
         # new integration starts with the step size the interrupted one had reached on its own
         # (not the one its bound cut short): scipy's first-step heuristic ignores stiffness and
         # on the ship deck tried the whole 10 ms window, rejected three times per window.
-        running = self._run
         self.set_object(obj)
         st.reference = reference
         st.horizon = float(until)
         st.first_step = running.integrator.free_step if running is not None else None
         return False
+
+    def _continues(self, obj: ContactObject, running: _Run) -> bool:
+        """New inputs continue the running integration: the setting on, its last step ended here,
+        the same support and walls, no sole handed to compliant contact (a restart may take it
+        back), and the object's pose and twist here within CONTINUITY of the running motion's."""
+        st = self.state
+        if not self.settings.continue_smooth_inputs or running.integrator.t != st.t or st.handed_off:
+            return False
+        if (obj.support, obj.walls) != (st.obj.support, st.obj.walls):
+            return False
+        a, b = obj.motion.at(st.t), st.obj.motion.at(st.t)
+        c = self.CONTINUITY
+        return bool(np.max(np.abs(a.p - b.p)) <= c["p"] and np.max(np.abs(a.R - b.R)) <= c["R"]
+                    and np.max(np.abs(a.v - b.v)) <= c["v"] and np.max(np.abs(a.w - b.w)) <= c["w"])
 
     # -- evaluation ------------------------------------------------------------------------
     def evaluate(self, t: float, q: np.ndarray, v: np.ndarray, contacts=None) -> Evaluation:

@@ -29,11 +29,11 @@ SHIP_CASE = ROOT / "co_sim" / "cases" / "ship_sea_state_5.toml"
 STEP = 0.01
 
 
-def deck_flier(order: int):
+def deck_flier(order: int, settings: Settings = Settings()):
     """B2's body (the ship case's parameters) on ShipDeck's core with `platform.hold` = order,
     initialised at t = 0 at tolerance 1e-6; returns (flier, deck, step n windows)."""
     specs = {Path(f["path"]).stem: f for f in tomllib.loads(SHIP_CASE.read_text())["fmu"]}
-    flier = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE), settings=Settings())
+    flier = CoSimFlier(paper_humanoid(q_reference=DEMO_POSTURE), settings=settings)
     deck = ShipDeck()
     for core, spec in ((flier, specs["Flier"]), (deck, specs["ShipDeck"])):
         for name, value in spec["parameters"].items():
@@ -126,3 +126,70 @@ def test_a_hold_order_other_than_2_or_3_is_refused(value):
     flier = CoSimFlier(paper_humanoid())
     assert not flier.set("platform.hold", value)
     assert "platform.hold" in flier.refusal and "[2, 3]" in flier.refusal
+
+
+@pytest.fixture
+def restarts(monkeypatch):
+    """Counts the contact automaton's settles: one at every restart of the integration."""
+    from flier_model.automaton import ContactAutomaton
+
+    count = [0]
+    settle = ContactAutomaton.settle
+
+    def counted(self):
+        count[0] += 1
+        return settle(self)
+
+    monkeypatch.setattr(ContactAutomaton, "settle", counted)
+    return count
+
+
+def sole_corners_on_the_deck(flier, deck) -> np.ndarray:
+    """The soles' corners in the deck's frame (ShipDeck's own pose at the flier's time)."""
+    import pinocchio as pin
+
+    model = flier.model
+    data = model.pin_model.createData()
+    pin.framesForwardKinematics(model.pin_model, data, flier.sim.q)
+    s = deck.signals(flier.sim.t)
+    R = rpy_to_matrix(s["platform.roll"], s["platform.pitch"], s["platform.yaw"])
+    p = np.array([s["platform.x"], s["platform.y"], s["platform.z"]])
+    return np.array([R.T @ (data.oMf[f].translation - p) for ids in model.corner_frame_ids for f in ids])
+
+
+@pytest.mark.parametrize("integrator", ["dop853", "rosenbrock"])
+def test_a_third_order_hold_continues_the_integration_across_communication_points(integrator, restarts):
+    """With the third-order hold the new inputs continue the running motion (pose within 1e-8,
+    twist within 1e-6 of the running hold's: Simulator.CONTINUITY): the integration goes on, the
+    state projected onto the contacts, no restart (measured: none in 60 windows). Oracles: the
+    soles stay on ShipDeck's own deck at every communication point as closely as when every
+    window restarts (DOP853 to 1e-9 m), and the state is the restarted run's
+    (continue_smooth_inputs off) within the tolerance's reach (measured 3e-11 in q on DOP853)."""
+    runs = {}
+    for continued in (True, False):
+        flier, deck, advance = deck_flier(3, Settings(integrator=integrator, continue_smooth_inputs=continued))
+        advance(45)  # its left sole rocks on an edge to 0.353 s: both soles FULL from then on
+        assert all(c is not None and c.character.name == "FULL" for c in flier.sim.contacts)
+        start, before = sole_corners_on_the_deck(flier, deck), restarts[0]
+        drift = 0.0
+        for _ in range(60):
+            advance(1)
+            drift = max(drift, float(np.max(np.abs(sole_corners_on_the_deck(flier, deck) - start))))
+        runs[continued] = restarts[0] - before, drift, flier.sim.q.copy(), flier.sim.v.copy()
+    (n_on, drift_on, q_on, v_on), (n_off, drift_off, q_off, v_off) = runs[True], runs[False]
+    assert n_off >= 60 and n_on <= 2, (n_on, n_off)  # one settle at each restart, and at each event
+    # as close as when every window restarts and projects: DOP853 to 1e-9 m, ROS34PW2's steps at
+    # tolerance 1e-6 let the contacts drift within a window to about 8e-9 m either way
+    assert drift_on <= max(1e-9, 1.5 * drift_off) and drift_off < (1e-9 if integrator == "dop853" else 2e-8), \
+        (drift_on, drift_off)
+    assert np.max(np.abs(q_on - q_off)) < 1e-8 and np.max(np.abs(v_on - v_off)) < 1e-6
+
+
+def test_a_second_order_hold_restarts_at_every_communication_point(restarts):
+    """The second-order hold at 10 ms misses the deck's next pose by about 1e-7 m and its
+    velocity by 4e-5 m/s, beyond Simulator.CONTINUITY: every new input restarts and settles."""
+    flier, deck, advance = deck_flier(2)
+    advance(20)
+    before = restarts[0]
+    advance(10)
+    assert restarts[0] - before == 10

@@ -72,6 +72,9 @@ class AutoEvents(DOP853Events):
             self.solver = self._make_solver(self.problem, sv.t, sv.y, np.inf, **options)
         super().step()
 
+    def continue_with_new_inputs(self, until: float, y) -> bool:
+        return False  # it chooses its method again at each restart for new inputs
+
     def state(self) -> dict:
         return {**super().state(), "kind": integrator_kind(self.solver)}
 
