@@ -244,7 +244,7 @@ class Simulator:
     # stabilisation takes to remove them, 1.4e-6 m at 1 ms on tests/test_moving_platform.py's
     # heave). A third-order platform hold at 10 ms on ShipDeck's sea state 5 is off by about 1e-10
     # to 5e-10 m and 2e-8 to 3e-7 m/s (with the waves' snap); a second-order hold at 10 ms by 1.4e-7 m
-    # and 4e-5 m/s, which restarts.
+    # and 4e-5 m/s, which restarts (at 1 ms by j h^3 / 6 and j h^2 / 2, which often continues).
     CONTINUITY = {"p": 1e-8, "R": 1e-8, "v": 1e-6, "w": 1e-6}
 
     def set_inputs(self, obj: ContactObject, reference: JointReference, until: float) -> bool:
