@@ -207,7 +207,8 @@ CASE_KEYS = {"description": str, "minutes": (int, float), "sea_state": int, "Hs"
 DECK_KEYS = ("x", "y", "z")
 PERSON_KEYS = {"model": str, "height": (int, float), "half_width": (int, float), "half_length": (int, float),
                "mass": (int, float), "fmu": str, "step": (int, float), "stature": (int, float), "sex": str,
-               "tolerance": (int, float), "integrator": str, "controller": str, "stance_width": (int, float),
+               "tolerance": (int, float), "integrator": str, "platform_hold": int, "controller": str,
+               "stance_width": (int, float),
                "toe_out_deg": (int, float), "posture": dict}
 CONTROL_KEYS = ("controller", "stance_width", "toe_out_deg", "posture")   # the humanoid's and the human's (standing.py)
 BLOCK_KEYS = ("height", "half_width", "half_length", "mass")
@@ -228,6 +229,7 @@ class MiiCase:
     human: HumanPerson | None = None
     tolerance: float | None = None  # the FMU's relative tolerance (fmi2SetupExperiment); None: its default
     integrator: str | None = None   # the FMU's parameter `integrator` by name; None: its default
+    platform_hold: int | None = None  # the FMU's parameter `platform.hold` (2 or 3); None: its default
     # "posture": Posture.fmu in the loop, re-stood (co_sim/standing.py); "none": the statue
     controller: str = "none"
     stance: object = None           # standing.Stance of the controlled person
@@ -315,11 +317,11 @@ def mii_case(data: dict, *, name: str = "case", where: str = "case", folder: Pat
         raise fail(f"person.model = {model!r}: choose one of {', '.join(PERSONS)}")
     human = None
     if model == "human":
-        other = [k for k in person if k not in ("model", "step", "tolerance", "integrator", "stature", "mass", "sex",
-                                                *CONTROL_KEYS)]
+        other = [k for k in person if k not in ("model", "step", "tolerance", "integrator", "platform_hold", "stature",
+                                                "mass", "sex", *CONTROL_KEYS)]
         if other:
             raise fail(f"person.{other[0]} is not a key of the human (its keys: stature, mass, sex, step, tolerance, "
-                       "integrator; "
+                       "integrator, platform_hold; "
                        "height, half_width, half_length are the block's)")
         try:
             human = human_person(person)
@@ -363,18 +365,29 @@ def mii_case(data: dict, *, name: str = "case", where: str = "case", folder: Pat
         if integrator not in INTEGRATOR_CODES:
             raise fail(f"person.integrator = {integrator!r}: choose one of {', '.join(map(repr, INTEGRATOR_CODES))} "
                        f"(the FMU's default is {Settings.integrator!r}; docs/integrators.md)")
+    platform_hold = person.get("platform_hold")
+    if platform_hold is not None:
+        if model not in FMU_PERSONS:
+            raise fail(f"person.platform_hold is the FMU's platform hold (humanoid, human); the {model} is "
+                       "simulated by the library")
+        if platform_hold not in (2, 3):
+            raise fail(f"person.platform_hold = {platform_hold!r}: give 2 (the second-order hold, the FMU's "
+                       "default) or 3 (third order; docs/fmus.md)")
     controller, stance, posture_parameters = _control(person, model, fmu, fail)
     return MiiCase(name, data.get("description", ""), 60.0 * float(data["minutes"]), params, model, block, fmu, step,
-                   human, tolerance, integrator, controller, stance, posture_parameters)
+                   human, tolerance, integrator, platform_hold, controller, stance, posture_parameters)
 
 
 def apply_numerics(case: MiiCase, template: dict) -> None:
-    """The case's integrator tolerance and choice into a ship-case template (HUMANOID_TEMPLATE:
-    its second FMU the flier)."""
+    """The case's integrator tolerance and choice and the platform's hold into a ship-case
+    template (HUMANOID_TEMPLATE: its second FMU the flier)."""
     if case.tolerance is not None:
         template["tolerance"] = case.tolerance
+    parameters = template["fmu"][1].setdefault("parameters", {})
     if case.integrator is not None:
-        template["fmu"][1].setdefault("parameters", {})["integrator"] = INTEGRATOR_CODES.index(case.integrator)
+        parameters["integrator"] = INTEGRATOR_CODES.index(case.integrator)
+    if case.platform_hold is not None:
+        parameters["platform.hold"] = case.platform_hold
 
 
 def _control(person: dict, model: str, fmu: Path | None, fail):

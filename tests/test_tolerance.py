@@ -85,8 +85,9 @@ def _mii_case(tmp_path, name, person):
 @pytest.mark.slow
 def test_an_mii_case_runs_the_humanoid_at_its_tolerance_and_counts_the_same(fmus, tmp_path, capsys):
     """The humanoid in beam seas, sea state 5, 1.8 s (tips from 0.08 s): at tolerance 1e-6 the
-    same MIIs as at the default, each within 1e-6 s (the pose differs by about 1e-10 m, B2); and
-    with ROS34PW2 (person.integrator, the FMU's parameter) the same as DOP853's at 1e-6."""
+    same MIIs as at the default, each within 1e-6 s (the pose differs by about 1e-10 m, B2); with
+    ROS34PW2 (person.integrator, the FMU's parameter) the same as DOP853's at 1e-6; with the
+    third-order platform hold (person.platform_hold) the same within 1e-4 s."""
     import csv
 
     from co_sim.cli import main
@@ -95,7 +96,9 @@ def test_an_mii_case_runs_the_humanoid_at_its_tolerance_and_counts_the_same(fmus
     for name, person in (("default", 'model = "humanoid"\ncontroller = "none"\n'),
                          ("loose", 'model = "humanoid"\ncontroller = "none"\ntolerance = 1e-6\n'),
                          ("implicit", 'model = "humanoid"\ncontroller = "none"\ntolerance = 1e-6\n'
-                                      'integrator = "rosenbrock"\n')):
+                                      'integrator = "rosenbrock"\n'),
+                         ("smooth", 'model = "humanoid"\ncontroller = "none"\ntolerance = 1e-6\n'
+                                    'platform_hold = 3\n')):
         assert main(["mii", str(_mii_case(tmp_path, name, person)), "--out", str(tmp_path / name), "--quiet"]) == 0
         with open(tmp_path / name / "mii.csv", newline="") as fh:
             runs[name] = [(float(r["t"]), r["kind"], r["where"]) for r in csv.DictReader(fh)
@@ -106,15 +109,20 @@ def test_an_mii_case_runs_the_humanoid_at_its_tolerance_and_counts_the_same(fmus
         with open(tmp_path / name / "results.csv", newline="") as fh:
             last = list(csv.DictReader(fh))[-1]
         finals[name] = np.array([float(v) for k, v in last.items() if k.startswith(("flier.base.", "flier.q["))])
-    for name, other in (("loose", "default"), ("implicit", "loose")):  # ROS34PW2's run against DOP853's at 1e-6
+    # ROS34PW2's run against DOP853's at 1e-6; the third-order hold's (the deck's motion itself
+    # moves, by about 1e-7 m between samples, and the tipping body takes that to 1.7e-5 in its pose)
+    for name, other, dx, dt in (("loose", "default", 1e-6, 1e-6), ("implicit", "loose", 1e-6, 1e-6),
+                                ("smooth", "loose", 1e-4, 1e-4)):
         moved = float(np.max(np.abs(finals[name] - finals[other])))
-        assert 0.0 < moved < 1e-6, (name, moved)  # applied (not the other's run to the bit), and small (m, rad)
+        assert 0.0 < moved < dx, (name, moved)  # applied (not the other's run to the bit), and small (m, rad)
         assert [m[1:] for m in runs[name]] == [m[1:] for m in runs[other]]
-        assert all(abs(a[0] - b[0]) < 1e-6 for a, b in zip(runs[name], runs[other])), runs
+        assert all(abs(a[0] - b[0]) < dt for a, b in zip(runs[name], runs[other])), (name, runs)
     for person, words in (('model = "humanoid"\ntolerance = 1e-2\n', "outside [1e-12, 0.0001]"),
                           ('model = "block"\ntolerance = 1e-6\n', "the block is simulated by the library"),
                           ('model = "humanoid"\nintegrator = "euler"\n', "choose one of 'dop853', 'rosenbrock', "),
-                          ('model = "block"\nintegrator = "auto"\n', "the block is simulated by the library")):
+                          ('model = "block"\nintegrator = "auto"\n', "the block is simulated by the library"),
+                          ('model = "humanoid"\nplatform_hold = 4\n', "person.platform_hold = 4: give 2"),
+                          ('model = "block"\nplatform_hold = 3\n', "the block is simulated by the library")):
         capsys.readouterr()
         assert main(["mii", str(_mii_case(tmp_path, "bad", person)), "--quiet"]) == 2
         assert words in capsys.readouterr().err
