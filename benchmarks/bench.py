@@ -443,14 +443,20 @@ MII_CASE = ROOT / "co_sim" / "cases" / "mii_human_sea_state_5.toml"
 B5_TARGET = 30.0   # s of wall for a 10-minute exposure (issue 18)
 
 
-def bench_b5(minutes: float) -> dict:
+# B5 also with these person keys (tolerance, the third-order platform hold): docs/speed.md
+B5_FAST = {"tolerance": 1e-6, "platform_hold": 3}
+
+
+def bench_b5(minutes: float, numerics: dict | None = None) -> dict:
     """B5: the controlled man's MII run over `minutes` of sea, timed whole (FMU builds excluded:
     the study's FMUs are built from this tree into build/, as `flier build` does, and a 0.6 s run
-    first builds and caches Human.fmu)."""
+    first builds and caches Human.fmu); `numerics`: MiiCase fields over the case's (B5_FAST)."""
     from co_sim.mii import DEFAULT_FMU, load_mii_case, run_mii
 
     build_fmus(DEFAULT_FMU.parent)
     case = load_mii_case(MII_CASE)
+    for key, value in (numerics or {}).items():
+        setattr(case, key, value)
     case.duration = 0.6
     run_mii(case, progress=False)   # warm-up: builds build/humans/ once
     case.duration = 60.0 * minutes
@@ -458,7 +464,8 @@ def bench_b5(minutes: float) -> dict:
     report = run_mii(case, progress=sys.stderr.isatty())
     wall = time.perf_counter() - start
     sim = report.simulated
-    note(f"\nB5: {MII_CASE.name}, {minutes:g} min of sea: wall {wall:.1f} s ({wall / case.duration:.2f} s per "
+    what = f", {', '.join(f'{k} = {v}' for k, v in numerics.items())}" if numerics else ""
+    note(f"\nB5: {MII_CASE.name}{what}, {minutes:g} min of sea: wall {wall:.1f} s ({wall / case.duration:.2f} s per "
          f"simulated s), {len(sim.miis)} MIIs, re-stood {len(sim.stands) - 1} times, observed {sim.observed:g} s")
     return {"wall": wall, "seconds": case.duration}
 
@@ -1072,6 +1079,11 @@ def main(argv=None) -> int:
             r = bench_b5(minutes)
             scaled = r["wall"] * 600.0 / r["seconds"]   # the quick run's wall scaled to 10 minutes
             rows.append(("B5", f"controlled man's MII, {minutes:g} min of sea SS5", f"{r['wall']:.1f} s",
+                         f"{B5_TARGET:g} s for 10 min", f"{scaled / B5_TARGET:.1f}", "<= 1 (10 min in 30 s)",
+                         verdict("<=", scaled, B5_TARGET)))
+            r = bench_b5(minutes, B5_FAST)
+            scaled = r["wall"] * 600.0 / r["seconds"]
+            rows.append(("B5", "the same, tolerance 1e-6, third-order hold", f"{r['wall']:.1f} s",
                          f"{B5_TARGET:g} s for 10 min", f"{scaled / B5_TARGET:.1f}", "<= 1 (10 min in 30 s)",
                          verdict("<=", scaled, B5_TARGET)))
     finally:
