@@ -33,8 +33,8 @@ demo: $(STAMP)
 test: chromium lint
 	$(PY) -m pytest -q
 
-# The tests not marked `slow` (pyproject.toml's markers): 619 of the 712; 711 of them took 9.8 min of
-# pytest (`.ci/run` on a fresh clone: 10.4 min with the install, the kernel's and the FMUs' builds)
+# The tests not marked `slow` (pyproject.toml's markers): 634 of the 728; the 728 took 10.7 min of
+# pytest (`.ci/run` on a fresh clone: 11.5 min with the install, the kernel's and the FMUs' builds)
 # on this 2-core machine with a 10-minute MII run beside them, 2026-12-25 (704 took 7.3 min on the
 # machine otherwise idle, earlier that day).
 test-fast: chromium lint
