@@ -1114,6 +1114,14 @@ int ros34pw2_step(Stepper & S, double * io, const double * y, const double * f, 
   return 0;
 }
 
+// an accepted step's end: its evaluation and the object kinematics it was made with, into fsal
+// (L.size, then 24: p, R row major, v, w, a, alpha)
+void copy_step_end(const Stepper & S, double * fsal)
+{
+  std::memcpy(fsal, S.fsal.data(), sizeof(double) * S.fsal.size());
+  std::memcpy(fsal + S.fsal.size(), S.fsal_obj.data(), sizeof(double) * 24);
+}
+
 }  // namespace
 
 extern "C" {
@@ -1305,10 +1313,7 @@ __attribute__((visibility("default"))) int flier_stepper_step(void * s, double *
     Stepper & S = *static_cast<Stepper *>(s);
     const int code = dop853_step(S, io, y, f, K_ext, y_new, f_new);
     if (code == 0)
-    {
-      std::memcpy(fsal, S.fsal.data(), sizeof(double) * S.fsal.size());
-      std::memcpy(fsal + S.fsal.size(), S.fsal_obj.data(), sizeof(double) * 24);
-    }
+      copy_step_end(S, fsal);
     return code;
   }
   catch (const std::exception &)
@@ -1345,10 +1350,7 @@ __attribute__((visibility("default"))) int flier_stepper_rosenbrock_step(void * 
     Stepper & S = *static_cast<Stepper *>(s);
     const int code = ros34pw2_step(S, io, y, f, rc, y_new, f_new);
     if (code == 0)
-    {
-      std::memcpy(fsal, S.fsal.data(), sizeof(double) * S.fsal.size());
-      std::memcpy(fsal + S.fsal.size(), S.fsal_obj.data(), sizeof(double) * 24);
-    }
+      copy_step_end(S, fsal);
     return code;
   }
   catch (const std::exception &)
