@@ -21,7 +21,7 @@ mass matrix and contact rows of the evaluation at the step's start). While a sof
 touches, W needs the spheres' gains, and the step is the Python one.
 
 `Settings.stepper`: "auto" (these where they apply) or "python" (the Python steps always: the
-references, and the comparisons of tests/test_kernel.py and tests/test_kernel_rosenbrock.py).
+references, and the comparisons of tests/test_kernel.py and tests/test_rosenbrock_flier.py).
 """
 from __future__ import annotations
 
