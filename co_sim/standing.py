@@ -19,7 +19,11 @@ After each `xcom` onset and each fall the person is re-stood [choice: as the blo
 Graham's count assumes every interruption ends with the person standing]: the co-simulation
 stops at that sample and a fresh one starts there (fresh FMU instances, the flier placed in
 full contact on the deck, moving with it, at the deck's motion of that instant), and the count
-goes on to the end of the exposure: the rates are per minute of sea.
+goes on to the end of the exposure: the rates are per minute of sea. A fresh standing whose
+XcoM is already outside the support at its first sample (a re-stand in the middle of the motion
+that ended the last) is not a standing [choice: the person holds on]: nothing of it is counted
+and the person is stood again at the next sample, until a standing starts inside (the note says
+how often and how long). Before, such a standing was counted on with no onset to end it.
 """
 from __future__ import annotations
 
@@ -120,7 +124,9 @@ def xcom_onsets(columns: list[str], rows: list[list]) -> list[float]:
 
 
 class LossOfBalance:
-    """run_case's stop_when: the first sample with `fallen` = 1 or an XcoM onset."""
+    """run_case's stop_when: the first sample with `fallen` = 1 or an XcoM onset, or a first
+    step that ends with the XcoM outside (its start, the initial row, is not shown to stop_when:
+    either an onset within that step or a standing that started outside, `started_outside`)."""
 
     def __init__(self):
         self.margin = None
@@ -128,7 +134,13 @@ class LossOfBalance:
     def __call__(self, t: float, outputs: dict) -> bool:
         margin, before = outputs[XCOM], self.margin
         self.margin = margin
-        return outputs["flier.fallen"] == 1 or (before is not None and before >= 0.0 > margin)
+        return outputs["flier.fallen"] == 1 or ((before is None or before >= 0.0) and margin < 0.0)
+
+
+def started_outside(columns: list[str], rows: list[list]) -> bool:
+    """A standing whose XcoM is outside the support at its first sample: the deck's motion then
+    is past what the stance holds (a re-stand in the middle of a large motion)."""
+    return rows[0][columns.index(XCOM)] < 0.0
 
 
 def simulate_controlled(case, *, progress: bool | None = None):
@@ -139,7 +151,7 @@ def simulate_controlled(case, *, progress: bool | None = None):
     from .mii import HUMANOID_TEMPLATE, Mii, MiiRun, apply_numerics, count_from_outputs
 
     flier_path = str(case.fmu if case.human is None else human_fmu(case.human))
-    miis, stands, notes, columns, rows, events = [], [], [], None, [], []
+    miis, stands, held, notes, columns, rows, events = [], [], [], [], None, [], []
     t, completed = 0.0, True
     while t < case.duration - 1e-9:
         template = tomllib.loads(HUMANOID_TEMPLATE.read_text())
@@ -151,11 +163,17 @@ def simulate_controlled(case, *, progress: bool | None = None):
         tilt = deck_tilt_at(template["fmu"][0]["parameters"], t)
         result = run_case(controlled_case(case, template, flier_path, tilt), start_time=t, progress=progress,
                           stop_when=LossOfBalance())
+        columns, events = result.columns, events + result.events
+        rows += result.rows if not rows else result.rows[1:] if result.rows[0][0] == rows[-1][0] else result.rows
+        if started_outside(result.columns, result.rows) and result.stopped_at is not None:
+            # not a standing: the person holds on through this sample and stands at the next
+            stands.pop()
+            held.append(result.stopped_at - t)
+            t = result.stopped_at
+            continue
         segment = count_from_outputs(result.columns, result.rows, prefix="flier.")
         miis += segment.miis
         miis += [Mii(x, "xcom", "support") for x in xcom_onsets(result.columns, result.rows)]
-        columns, events = result.columns, events + result.events
-        rows += result.rows if not rows else result.rows[1:] if result.rows[0][0] == rows[-1][0] else result.rows
         if not result.completed:
             notes.append(result.message)
             completed = False
@@ -167,6 +185,9 @@ def simulate_controlled(case, *, progress: bool | None = None):
     observed = rows[-1][0] if rows else 0.0
     restands = len(stands) - 1
     notes.insert(0, f"Posture.fmu in the loop; re-stood {restands} time{'s' if restands != 1 else ''}")
+    if held:
+        notes.insert(1, f"held on {len(held)} time{'s' if len(held) != 1 else ''} ({sum(held):.2f} s in all) "
+                        "where a fresh standing's XcoM was outside the support")
     run = MiiRun(miis, observed, case.duration, "; ".join(notes), stands)
     run.cosim = CosimResult(columns or [], rows, sorted(events, key=lambda e: e[0]), completed, "; ".join(notes))
     return run
