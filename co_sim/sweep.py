@@ -40,12 +40,15 @@ from tqdm import tqdm
 SWEEP_KEYS = {"minutes": (int, float), "sea_states": list, "headings_deg": list, "seeds": list, "persons": list,
               "decks": list, "workers": int, "scheduler": str, "ship": dict, "description": str}
 PERSON_COLUMNS = ("person.stature", "person.mass", "person.sex")   # a human's (co_sim/humans.py), m, kg
-COLUMNS = ["sea_state", "heading_deg", "seed", "person", *PERSON_COLUMNS, "deck.x", "deck.y", "deck.z", "minutes",
-           "status", "simulated_tips_per_min", "simulated_slides_per_min", "simulated_falls_per_min", "graham_per_min",
+# the FMU person's numerics as run (the case's, else the FMU's defaults): a run's count depends on them
+NUMERICS_COLUMNS = ("person.tolerance", "person.integrator", "person.platform_hold")
+COLUMNS = ["sea_state", "heading_deg", "seed", "person", *PERSON_COLUMNS, *NUMERICS_COLUMNS,
+           "deck.x", "deck.y", "deck.z", "minutes", "status",
+           "simulated_tips_per_min", "simulated_slides_per_min", "simulated_falls_per_min", "graham_per_min",
            "exact_block_per_min", "first_tip_s", "first_fall_s", "observed_s", "stopped_at_s", "wall_s", "note",
            "error", "controller", "simulated_xcom_per_min", "restands"]
-PARAMETER_COLUMNS = ("sea_state", "heading_deg", "seed", "person", *PERSON_COLUMNS, "deck.x", "deck.y", "deck.z",
-                     "minutes")   # a run's point (parameter_columns)
+PARAMETER_COLUMNS = ("sea_state", "heading_deg", "seed", "person", *PERSON_COLUMNS, *NUMERICS_COLUMNS, "deck.x",
+                     "deck.y", "deck.z", "minutes")   # a run's point (parameter_columns)
 # what each count column counts (written beside the table as sweep.columns.csv; the plot's legend says the same)
 COLUMN_MEANINGS = {
     "simulated_tips_per_min": "onsets of a sole leaving FULL contact (every touching sole was FULL), "
@@ -59,6 +62,9 @@ COLUMN_MEANINGS = {
     "observed_s": "seconds the simulated counts are over (the statue's: until its fall; the controlled: the exposure)",
     "restands": "times the controlled person was re-stood (after an XcoM onset or a fall)",
     "controller": "posture: Posture.fmu in the loop; none: the statue (stiff posture hold) or the block",
+    "person.tolerance": "the FMU's relative integrator tolerance (humanoid, human; blank: the block)",
+    "person.integrator": "the FMU's event integrator: dop853 or rosenbrock (ROS34PW2) or auto",
+    "person.platform_hold": "the FMU's hold of the deck's motion over a step: 2 second order, 3 third order",
 }
 
 
@@ -112,13 +118,19 @@ def case_of(point: dict, sweep: dict) -> dict:
 
 
 def person_columns(point: dict, sweep: dict) -> dict:
-    """The row's person: its label (block, humanoid, or the human's parameters) and, for a
-    human, its stature, mass and sex."""
-    from .mii import mii_case
+    """The row's person: its label (block, humanoid, or the human's parameters), for a human its
+    stature, mass and sex, and for an FMU person the numerics it runs at."""
+    from flier_model.cosim import DEFAULT_PLATFORM_HOLD
+    from flier_model.simulator import Settings
+
+    from .mii import FMU_PERSONS, mii_case
     case = mii_case(case_of(point, sweep))
-    human = case.human
+    human, fmu = case.human, case.person in FMU_PERSONS
     return {"person": case.person_label, "person.stature": human.stature if human else "",
-            "person.mass": human.mass if human else "", "person.sex": human.sex if human else ""}
+            "person.mass": human.mass if human else "", "person.sex": human.sex if human else "",
+            "person.tolerance": (Settings.rtol if case.tolerance is None else case.tolerance) if fmu else "",
+            "person.integrator": (case.integrator or Settings.integrator) if fmu else "",
+            "person.platform_hold": (case.platform_hold or DEFAULT_PLATFORM_HOLD) if fmu else ""}
 
 
 def build_humans(sweep: dict) -> list:

@@ -48,6 +48,8 @@ def soft_contact_of(model: FlierModel, values: dict) -> SoftContact:
                                  dissipation=values["soft.dissipation"], friction=values["soft.friction"])
     return SoftContact.of_model(model, law)
 
+DEFAULT_PLATFORM_HOLD = 2   # `platform.hold`: the second-order hold (3: third order, docs/fmus.md)
+
 
 class CoSimFlier(PortValues):
     """A flier model stepped between communication points.
@@ -116,7 +118,7 @@ class CoSimFlier(PortValues):
             Port("platform.hold", "integer", "parameter", "", "2: over each step the platform moves by the "
                  "second-order hold of its inputs (pose, twist, acceleration), 3: a third-order hold, its jerk the "
                  "change of the sampled accelerations since the step before over that step's length",
-                 2, min=2, max=3),
+                 DEFAULT_PLATFORM_HOLD, min=2, max=3),
             Port("integrator", "integer", "parameter", "", "0: DOP853 (explicit), 1: ROS34PW2 (linearly implicit), "
                  "2: per segment the one that costs less (docs/integrators.md)",
                  INTEGRATOR_CODES.index(settings.integrator), min=0, max=len(INTEGRATOR_CODES) - 1),

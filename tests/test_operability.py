@@ -298,6 +298,23 @@ def test_an_interrupted_sweep_keeps_the_rows_it_finished(tmp_path, monkeypatch):
     assert (out / "sweep.csv").is_file() and not (out / "sweep.partial.csv").exists()
 
 
+def test_a_sweep_row_names_the_numerics_its_person_ran_at():
+    """A run's count depends on the FMU's numerics (docs/operability-people.md), so a sweep's row
+    names them (the case's, else the FMU's defaults) and they are part of the run's point: a sweep
+    resumed at other numerics runs its points again. The block has none (blank)."""
+    from co_sim.sweep import check_sweep, grid, parameter_columns, point_key
+    from flier_model.cosim import DEFAULT_PLATFORM_HOLD
+    from flier_model.simulator import Settings
+
+    man = {"model": "human", "stature": 1.8, "mass": 80.0, "sex": "male"}
+    sweep = check_sweep({"persons": [{**man, "tolerance": 1e-6, "platform_hold": 3}, man, "block"],
+                         "headings_deg": [0.0]})
+    rows = [parameter_columns(point, sweep) for point in grid(sweep)]
+    numerics = [(r["person.tolerance"], r["person.integrator"], r["person.platform_hold"]) for r in rows]
+    assert numerics == [(1e-6, "dop853", 3), (Settings.rtol, Settings.integrator, DEFAULT_PLATFORM_HOLD), ("", "", "")]
+    assert point_key(rows[0]) != point_key(rows[1])
+
+
 def test_a_resumed_sweep_runs_only_what_is_missing(tmp_path, monkeypatch):
     """`flier sweep --resume`: interrupted at its second run (planted), the sweep resumed runs the
     second and third points only, keeps the first's row as it was written, and its table equals

@@ -149,7 +149,8 @@ def test_flier_sweep_runs_people_as_a_dimension_built_once_each(fmus, fresh_huma
     are those `flier mii` gives for the same case (the same run). Then on Dask (2 workers) with the
     project's cache: the same rows, and no worker rebuilds an FMU. About 45 s of wall."""
     people = ('[{ model = "human", stature = 1.60, mass = 55.0, sex = "female", controller = "none" },\n'
-              ' { model = "human", stature = 1.90, mass = 95.0, sex = "male", controller = "none" }]')
+              ' { model = "human", stature = 1.90, mass = 95.0, sex = "male", controller = "none", tolerance = 1e-6,'
+              ' platform_hold = 3 }]')
     sweep_file = tmp_path / "people.toml"
     sweep_file.write_text(f'minutes = {2 / 60!r}\nsea_states = [5]\nheadings_deg = [90.0]\nseeds = [7]\n'
                           f'persons = {people}\ndecks = [{{ x = 10.0, y = 3.0, z = 2.0 }}]\nworkers = 2\n')
@@ -165,6 +166,7 @@ def test_flier_sweep_runs_people_as_a_dimension_built_once_each(fmus, fresh_huma
     rows = read_csv(out / "sweep.csv")
     assert [(r["person"], r["person.stature"], r["person.mass"], r["person.sex"]) for r in rows] == [
         ("human female 1.6 m 55 kg", "1.6", "55", "female"), ("human male 1.9 m 95 kg", "1.9", "95", "male")]
+    assert [(r["person.tolerance"], r["person.platform_hold"]) for r in rows] == [("1e-10", "2"), ("1e-06", "3")]
     assert all(r["status"] == "ok" and float(r["observed_s"]) > 0 for r in rows)
 
     case = tmp_path / "her.toml"   # the sweep's first point as a case file of its own
