@@ -74,6 +74,11 @@ class Mii:
     where: str
 
 
+# s: MIIs closer than this are one episode [choice: under half the shortest wave encounter period
+# of the study's seas (about 5 s in head seas at sea state 3), so one wave's rocking is one episode]
+EPISODE_GAP = 2.0
+
+
 @dataclass
 class MiiRun:
     """The simulated MIIs of one run and the time they were counted over."""
@@ -91,6 +96,23 @@ class MiiRun:
 
     def rate(self, kind: str) -> float:
         return per_minute(self.count(kind), self.observed)
+
+    def episodes(self, gap: float = None) -> list[list[Mii]]:
+        """The MIIs of every kind grouped into episodes: one starts at an MII more than `gap`
+        (EPISODE_GAP) after the last one before it. A wave that rocks a person counts one
+        episode however many onsets it has: the count a crew would report, and the one that is
+        robust to the trajectory's smallest changes (docs/operability-people.md)."""
+        gap = EPISODE_GAP if gap is None else gap
+        groups: list[list[Mii]] = []
+        for m in sorted(self.miis, key=lambda m: m.t):
+            if groups and m.t - groups[-1][-1].t <= gap:
+                groups[-1].append(m)
+            else:
+                groups.append([m])
+        return groups
+
+    def episode_rate(self) -> float:
+        return per_minute(len(self.episodes()), self.observed)
 
 
 # -- the counter from a flier's outputs ------------------------------------------------------
@@ -592,6 +614,7 @@ def summary_lines(report: MiiReport) -> list[str]:
              f"  {'simulated falls':28s} {run.count('fall'):6d} {run.rate('fall'):8.2f}",
              *([f"  {'simulated XcoM MIIs':28s} {run.count('xcom'):6d} {run.rate('xcom'):8.2f}"]
                if report.case.controller == "posture" else []),
+             f"  {'simulated MII episodes':28s} {len(run.episodes()):6d} {run.episode_rate():8.2f}",
              f"  {'Graham tipping MIIs':28s} {len(report.graham):6d} "
              f"{per_minute(len(report.graham), report.case.duration):8.2f}",
              f"  {'exact block criterion':28s} {len(report.exact):6d} "

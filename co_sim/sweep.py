@@ -37,6 +37,8 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from .mii import EPISODE_GAP
+
 SWEEP_KEYS = {"minutes": (int, float), "sea_states": list, "headings_deg": list, "seeds": list, "persons": list,
               "decks": list, "workers": int, "scheduler": str, "ship": dict, "description": str}
 PERSON_COLUMNS = ("person.stature", "person.mass", "person.sex")   # a human's (co_sim/humans.py), m, kg
@@ -46,7 +48,7 @@ COLUMNS = ["sea_state", "heading_deg", "seed", "person", *PERSON_COLUMNS, *NUMER
            "deck.x", "deck.y", "deck.z", "minutes", "status",
            "simulated_tips_per_min", "simulated_slides_per_min", "simulated_falls_per_min", "graham_per_min",
            "exact_block_per_min", "first_tip_s", "first_fall_s", "observed_s", "stopped_at_s", "wall_s", "note",
-           "error", "controller", "simulated_xcom_per_min", "restands"]
+           "error", "controller", "simulated_xcom_per_min", "restands", "simulated_episodes_per_min"]
 PARAMETER_COLUMNS = ("sea_state", "heading_deg", "seed", "person", *PERSON_COLUMNS, *NUMERICS_COLUMNS, "deck.x",
                      "deck.y", "deck.z", "minutes")   # a run's point (parameter_columns)
 # what each count column counts (written beside the table as sweep.columns.csv; the plot's legend says the same)
@@ -57,6 +59,8 @@ COLUMN_MEANINGS = {
     "simulated_falls_per_min": "falls (flier fallen = 1; the block: mass centre past its edge), per minute observed",
     "simulated_xcom_per_min": "onsets of the extrapolated mass centre (Hof 2005) leaving the soles' hull, per minute "
                               "(the controlled person, re-stood after each)",
+    "simulated_episodes_per_min": f"episodes of MIIs of any kind (an MII more than {EPISODE_GAP:g} s after the one "
+                                  "before starts one), per minute observed",
     "graham_per_min": "Graham's force ratio reaching l/h (0.25 sideways, 0.17 fore-aft), per minute of sea",
     "exact_block_per_min": "the rigid block's exact CoP criterion reaching its edge, per minute of sea",
     "observed_s": "seconds the simulated counts are over (the statue's: until its fall; the controlled: the exposure)",
@@ -164,7 +168,8 @@ def run_point(point: dict, sweep: dict) -> dict:
                    first_tip_s=min([m.t for m in run.miis if m.kind == "tip"], default=math.nan),
                    first_fall_s=min([m.t for m in run.miis if m.kind == "fall"], default=math.nan),
                    note=run.note, error="", controller=report.case.controller,
-                   simulated_xcom_per_min=run.rate("xcom"), restands=max(len(run.stands) - 1, 0)
+                   simulated_xcom_per_min=run.rate("xcom"), simulated_episodes_per_min=run.episode_rate(),
+                   restands=max(len(run.stands) - 1, 0)
                    if report.case.controller == "posture" else "")
     except Exception as exc:  # a failed run is reported with its parameters; the sweep goes on
         row.update(status="failed", error=f"{type(exc).__name__}: {exc}",

@@ -298,6 +298,20 @@ def test_an_interrupted_sweep_keeps_the_rows_it_finished(tmp_path, monkeypatch):
     assert (out / "sweep.csv").is_file() and not (out / "sweep.partial.csv").exists()
 
 
+def test_miis_within_the_episode_gap_of_the_one_before_are_one_episode():
+    """MiiRun.episodes: an MII more than EPISODE_GAP (2 s) after the one before starts an episode,
+    whatever the kinds (a wave's tip, slide and XcoM onset are one), in time order; the rate is
+    per minute observed."""
+    from co_sim.mii import EPISODE_GAP, Mii, MiiRun
+
+    assert EPISODE_GAP == 2.0
+    times = [(5.0, "xcom"), (1.0, "tip"), (1.5, "slide"), (3.6, "tip"), (20.0, "fall"), (22.0, "tip")]
+    run = MiiRun([Mii(t, kind, "") for t, kind in times], observed=30.0, duration=30.0)
+    assert [[m.t for m in e] for e in run.episodes()] == [[1.0, 1.5], [3.6, 5.0], [20.0, 22.0]]
+    assert run.episode_rate() == pytest.approx(6.0)
+    assert len(run.episodes(gap=0.1)) == 6 and MiiRun([], 60.0, 60.0).episodes() == []
+
+
 def test_a_sweep_row_names_the_numerics_its_person_ran_at():
     """A run's count depends on the FMU's numerics (docs/operability-people.md), so a sweep's row
     names them (the case's, else the FMU's defaults) and they are part of the run's point: a sweep

@@ -175,6 +175,10 @@ def test_flier_sweep_runs_people_as_a_dimension_built_once_each(fmus, fresh_huma
     assert main(["mii", str(case), "--out", str(tmp_path / "her"), "--quiet"]) == 0
     tips = [m for m in simulated(tmp_path / "her" / "mii.csv") if m[1] == "tip"]
     assert float(rows[0]["simulated_tips_per_min"]) == pytest.approx(len(tips) / 2.0 * 60.0, rel=1e-5) and tips
+    # her episodes, grouped here from mii.csv's times (the gap 2 s: a later MII within it is the same episode)
+    times = sorted(m[0] for m in simulated(tmp_path / "her" / "mii.csv"))
+    episodes = 1 + sum(1 for a, b in zip(times[:-1], times[1:]) if b - a > 2.0)
+    assert float(rows[0]["simulated_episodes_per_min"]) == pytest.approx(episodes / 2.0 * 60.0, rel=1e-5)
     assert len(fresh_humans) == 5                                           # the two builds, three runs
 
     from PIL import Image
