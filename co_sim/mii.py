@@ -90,6 +90,7 @@ class MiiRun:
     stands: list[float] = field(default_factory=list)  # s: when the block was stood up (first, then after falls)
     cosim: object = None        # the humanoid's: the master's CosimResult (every FMU output, the event table)
     stopped_at: float | None = None  # s: where the simulation was ended early, at the fall (None: ran to the end)
+    refused_at: list[float] = field(default_factory=list)  # s: the controlled person's refused steps (re-stood there)
 
     def count(self, kind: str) -> int:
         return sum(1 for m in self.miis if m.kind == kind)

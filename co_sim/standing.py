@@ -24,6 +24,9 @@ XcoM is already outside the support at its first sample (a re-stand in the middl
 that ended the last) is not a standing [choice: the person holds on]: nothing of it is counted
 and the person is stood again at the next sample, until a standing starts inside (the note says
 how often and how long). Before, such a standing was counted on with no onset to end it.
+A step the flier refuses (its integration failed) ends that standing without an MII: the person
+is stood again at its last sample [choice: the exposure goes on; `MiiRun.refused_at`, the sweep's
+`refused_steps` and the note say where], unless the refusal is a standing's first step.
 """
 from __future__ import annotations
 
@@ -151,7 +154,7 @@ def simulate_controlled(case, *, progress: bool | None = None):
     from .mii import HUMANOID_TEMPLATE, Mii, MiiRun, apply_numerics, count_from_outputs
 
     flier_path = str(case.fmu if case.human is None else human_fmu(case.human))
-    miis, stands, held, notes, columns, rows, events = [], [], [], [], None, [], []
+    miis, stands, held, refused, notes, columns, rows, events = [], [], [], [], [], None, [], []
     t, completed = 0.0, True
     while t < case.duration - 1e-9:
         template = tomllib.loads(HUMANOID_TEMPLATE.read_text())
@@ -175,9 +178,17 @@ def simulate_controlled(case, *, progress: bool | None = None):
         miis += segment.miis
         miis += [Mii(x, "xcom", "support") for x in xcom_onsets(result.columns, result.rows)]
         if not result.completed:
-            notes.append(result.message)
-            completed = False
-            break
+            end = result.rows[-1][0]
+            if end <= t + 1e-9:   # its first step refused: no sample to stand again from
+                notes.append(result.message)
+                completed = False
+                break
+            # the person's simulation cannot go on from here (e.g. a step that collapses on
+            # corner impacts): stood again at the last sample, the refusal kept in the note
+            refused.append(end)
+            notes.append(f"re-stood after a refused step ({result.message})")
+            t = end
+            continue
         if result.stopped_at is None:
             break
         t = result.stopped_at
@@ -188,7 +199,7 @@ def simulate_controlled(case, *, progress: bool | None = None):
     if held:
         notes.insert(1, f"held on {len(held)} time{'s' if len(held) != 1 else ''} ({sum(held):.2f} s in all) "
                         "where a fresh standing's XcoM was outside the support")
-    run = MiiRun(miis, observed, case.duration, "; ".join(notes), stands)
+    run = MiiRun(miis, observed, case.duration, "; ".join(notes), stands, refused_at=refused)
     run.cosim = CosimResult(columns or [], rows, sorted(events, key=lambda e: e[0]), completed, "; ".join(notes))
     return run
 

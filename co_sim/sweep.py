@@ -48,7 +48,8 @@ COLUMNS = ["sea_state", "heading_deg", "seed", "person", *PERSON_COLUMNS, *NUMER
            "deck.x", "deck.y", "deck.z", "minutes", "status",
            "simulated_tips_per_min", "simulated_slides_per_min", "simulated_falls_per_min", "graham_per_min",
            "exact_block_per_min", "first_tip_s", "first_fall_s", "observed_s", "stopped_at_s", "wall_s", "note",
-           "error", "controller", "simulated_xcom_per_min", "restands", "simulated_episodes_per_min"]
+           "error", "controller", "simulated_xcom_per_min", "restands", "simulated_episodes_per_min",
+           "refused_steps"]
 PARAMETER_COLUMNS = ("sea_state", "heading_deg", "seed", "person", *PERSON_COLUMNS, *NUMERICS_COLUMNS, "deck.x",
                      "deck.y", "deck.z", "minutes")   # a run's point (parameter_columns)
 # what each count column counts (written beside the table as sweep.columns.csv; the plot's legend says the same)
@@ -64,7 +65,8 @@ COLUMN_MEANINGS = {
     "graham_per_min": "Graham's force ratio reaching l/h (0.25 sideways, 0.17 fore-aft), per minute of sea",
     "exact_block_per_min": "the rigid block's exact CoP criterion reaching its edge, per minute of sea",
     "observed_s": "seconds the simulated counts are over (the statue's: until its fall; the controlled: the exposure)",
-    "restands": "times the controlled person was re-stood (after an XcoM onset or a fall)",
+    "restands": "times the controlled person was re-stood (after an XcoM onset, a fall or a refused step)",
+    "refused_steps": "steps the controlled person's flier refused (its integration failed): re-stood there, no MII",
     "controller": "posture: Posture.fmu in the loop; none: the statue (stiff posture hold) or the block",
     "person.tolerance": "the FMU's relative integrator tolerance (humanoid, human; blank: the block)",
     "person.integrator": "the FMU's event integrator: dop853 or rosenbrock (ROS34PW2) or auto",
@@ -169,6 +171,7 @@ def run_point(point: dict, sweep: dict) -> dict:
                    first_fall_s=min([m.t for m in run.miis if m.kind == "fall"], default=math.nan),
                    note=run.note, error="", controller=report.case.controller,
                    simulated_xcom_per_min=run.rate("xcom"), simulated_episodes_per_min=run.episode_rate(),
+                   refused_steps=len(run.refused_at) if report.case.controller == "posture" else "",
                    restands=max(len(run.stands) - 1, 0)
                    if report.case.controller == "posture" else "")
     except Exception as exc:  # a failed run is reported with its parameters; the sweep goes on

@@ -92,14 +92,11 @@ def test_a_restood_person_starts_with_every_sole_full_and_the_decks_velocity(fmu
     assert np.max(np.abs(vcom - deck_v)) < 1e-9
 
 
-def test_a_fresh_standing_that_starts_outside_its_support_is_held_on_not_counted(fmus, monkeypatch):
-    """The re-standing loop of `flier mii` (co_sim/standing.py) on a scripted co-simulation (the
-    master's run_case replaced by rows of the XcoM margin; the physics is elsewhere in this file):
-    an onset at 1.00 s; every standing from 1.00 to 1.04 s starts with its XcoM outside (and one
-    of its soles tips in its first step), so the person holds on and nothing of them counts; the
-    standing of 1.05 s starts inside and leaves in its first step (an onset at 1.06 s, re-stood
-    there); the last standing goes to the end. Before, the standing of 1.00 s was counted on with
-    no onset to end it, and an onset within a first step was counted but never re-stood."""
+def _scripted_standings(fmus, monkeypatch, margin, duration, refuse=lambda start, t: False):
+    """simulate_controlled of the humanoid on a scripted master: each standing (a run_case from
+    its start) samples `margin(start, t)` as Posture.fmu's xcom.margin every 10 ms, a sole off
+    FULL in the first step of a standing that starts outside, and its step to t refused where
+    `refuse(start, t)`."""
     import dataclasses
 
     from co_sim import master
@@ -110,6 +107,30 @@ def test_a_fresh_standing_that_starts_outside_its_support_is_held_on_not_counted
     columns = ["t", XCOM, "flier.fallen", "flier.right_foot.contact", "flier.left_foot.contact",
                "flier.right_foot.slip", "flier.left_foot.slip"]
 
+    def scripted(case, *, start_time=0.0, progress=None, stop_when=None, **_):
+        rows, stop = [], case["stop_time"]
+        for k, t in enumerate(np.round(np.arange(start_time, stop + 1e-9, case["step"]), 9)):
+            if k and refuse(start_time, t):
+                return master.CosimResult(columns, rows, [], False, f"stopped at t = {rows[-1][0]:.6f} s: refused")
+            tips = k == 1 and margin(start_time, start_time) < 0.0
+            rows.append([float(t), margin(start_time, t), 0, full, edge if tips else full, 0, 0])
+            if k and stop_when(float(t), dict(zip(columns, rows[-1]))):
+                return master.CosimResult(columns, rows, [], True, "stopped", stopped_at=float(t))
+        return master.CosimResult(columns, rows, [], True, "stop time reached")
+
+    monkeypatch.setattr(master, "run_case", scripted)
+    case, _ = _controlled(fmus, {"model": "humanoid", "fmu": str(fmus["Flier"])})
+    return simulate_controlled(dataclasses.replace(case, duration=duration), progress=False)
+
+
+def test_a_fresh_standing_that_starts_outside_its_support_is_held_on_not_counted(fmus, monkeypatch):
+    """The re-standing loop of `flier mii` (co_sim/standing.py) on a scripted co-simulation (the
+    master's run_case replaced by rows of the XcoM margin; the physics is elsewhere in this file):
+    an onset at 1.00 s; every standing from 1.00 to 1.04 s starts with its XcoM outside (and one
+    of its soles tips in its first step), so the person holds on and nothing of them counts; the
+    standing of 1.05 s starts inside and leaves in its first step (an onset at 1.06 s, re-stood
+    there); the last standing goes to the end. Before, the standing of 1.00 s was counted on with
+    no onset to end it, and an onset within a first step was counted but never re-stood."""
     def margin(start, t):
         if start < 1.0:
             return 0.05 if t < 1.0 - 1e-9 else -0.01
@@ -119,22 +140,26 @@ def test_a_fresh_standing_that_starts_outside_its_support_is_held_on_not_counted
             return 0.05 if t < 1.06 - 1e-9 else -0.01
         return 0.05
 
-    def scripted(case, *, start_time=0.0, progress=None, stop_when=None, **_):
-        rows, stop = [], case["stop_time"]
-        for k, t in enumerate(np.round(np.arange(start_time, stop + 1e-9, case["step"]), 9)):
-            tips = k == 1 and margin(start_time, start_time) < 0.0
-            rows.append([float(t), margin(start_time, t), 0, full, edge if tips else full, 0, 0])
-            if k and stop_when(float(t), dict(zip(columns, rows[-1]))):
-                return master.CosimResult(columns, rows, [], True, "stopped", stopped_at=float(t))
-        return master.CosimResult(columns, rows, [], True, "stop time reached")
-
-    monkeypatch.setattr(master, "run_case", scripted)
-    case, _ = _controlled(fmus, {"model": "humanoid", "fmu": str(fmus["Flier"])})
-    run = simulate_controlled(dataclasses.replace(case, duration=1.5), progress=False)
+    run = _scripted_standings(fmus, monkeypatch, margin, duration=1.5)
     assert [(round(m.t, 9), m.kind) for m in run.miis] == [(1.0, "xcom"), (1.06, "xcom")]
     assert [round(t, 9) for t in run.stands] == [0.0, 1.05, 1.06]
     assert "re-stood 2 times" in run.note and "held on 5 times (0.05 s in all)" in run.note, run.note
     assert run.observed == pytest.approx(1.5)
+
+
+def test_a_refused_step_ends_a_standing_and_the_person_is_stood_again_there(fmus, monkeypatch):
+    """A flier step refused (its integration failed: the woman's following seas at 400.13 s) ends
+    that standing without an MII; the person is stood again at its last sample and the count goes
+    on to the end, the refusal in `refused_at` and the note. A standing whose first step is
+    refused has no sample to go on from: the run ends there, not completed."""
+    run = _scripted_standings(fmus, monkeypatch, lambda start, t: 0.05, duration=1.0,
+                              refuse=lambda start, t: start == 0.0 and t > 0.4 + 1e-9)
+    assert run.miis == [] and [round(t, 9) for t in run.stands] == [0.0, 0.4] and run.refused_at == [0.4]
+    assert run.observed == pytest.approx(1.0) and run.cosim.completed
+    assert "re-stood 1 time;" in run.note and "re-stood after a refused step (stopped at t = 0.400000 s" in run.note
+    run = _scripted_standings(fmus, monkeypatch, lambda start, t: 0.05, duration=1.0,
+                              refuse=lambda start, t: t > 0.4 + 1e-9)
+    assert run.refused_at == [0.4] and run.observed == pytest.approx(0.4) and not run.cosim.completed
 
 
 def test_the_stance_at_sea_puts_the_soles_apart_level_and_the_mass_centre_midway():
