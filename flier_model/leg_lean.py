@@ -25,6 +25,11 @@ LEG_JOINTS = (range(3, 9), range(9, 15))   # each leg's six joints, hip yaw to a
 TURN_TOLERANCE = 1e-12   # rad: a sole turned less than this from the heading is parallel to it
 WAIST_PITCH, WAIST_ROLL = 1, 2
 IK_ITERATIONS, IK_TOLERANCE = 20, 1e-12   # the legs' Newton solutions (rad, m of the pose or distance error)
+# rad (the joints), rad (d): a Newton step's largest move. A start far from the solution (the first
+# alignment to a deck rolled 0.3 rad, from the nominal posture) wanders with whole steps; a step
+# from the last sample's solution is far smaller, and the limit never acts on it.
+IK_MAX_STEP = 0.2
+IK_LIMITED_ITERATIONS = 60   # the iterations allowed once a step was limited (a far start)
 RATE_STEP = 1e-4   # s: the central difference of the pelvis's pose that gives its twist at the leans' rates
 
 
@@ -101,17 +106,22 @@ def pelvis_pose(motion: dict, pitch: float, roll: float) -> pin.SE3:
         return [ankle + pin.exp3(x * turn) @ arm for ankle, arm, turn in zip(a, arms, (roll + d, roll - d))]
 
     d = float(motion["spread"][0])
-    for _ in range(IK_ITERATIONS):   # Newton on |h_l - h_r| = apart from the last step's d
+    iteration, limit = 0, IK_ITERATIONS
+    while True:   # Newton on |h_l - h_r| = apart from the last step's d
         right, left = hips(d)
         gap = left - right
         length = np.linalg.norm(gap)
         miss = float(length) - apart
         if abs(miss) < IK_TOLERANCE:
             break
+        iteration += 1
+        if iteration > limit:
+            raise RuntimeError(f"the legs' four-bar did not close at the frontal lean {roll:g} rad")
         slope = gap @ (-cross(x, left - a[1]) - cross(x, right - a[0])) / length
-        d -= miss / slope
-    else:
-        raise RuntimeError(f"the legs' four-bar did not close at the frontal lean {roll:g} rad")
+        step = miss / slope
+        if abs(step) > IK_MAX_STEP:
+            step, limit = math.copysign(IK_MAX_STEP, step), IK_LIMITED_ITERATIONS
+        d -= step
     motion["spread"][0] = d
     u0, u1 = (v - (v @ x) * x for v in (across, gap))   # the hip line across the legs' plane
     turn = math.atan2(x @ cross(u1, u0), u0 @ u1)   # about -x_leg (the heading's x)
@@ -158,16 +168,22 @@ def leaned_legs(model, data, motion: dict, pitch: float, roll: float, pitch_rate
         target = to_pelvis * sole_pose   # the sole in the pelvis's frame
         columns = _span([pm.joints[j + 1].idx_v for j in joints])
         rows = _span([pm.joints[j + 1].idx_q for j in joints])
-        for _ in range(IK_ITERATIONS):
+        iteration, limit = 0, IK_ITERATIONS
+        while True:
             pin.updateFramePlacement(pm, data, sole)
             J = pin.computeFrameJacobian(pm, data, q, sole, pin.LOCAL)[:, columns]
             error = pin.log6((from_pelvis * data.oMf[sole]).inverse() * target).vector
             if abs(error).max() < IK_TOLERANCE:
                 break
-            q[rows] += np.linalg.solve(J, error)
+            iteration += 1
+            if iteration > limit:
+                raise RuntimeError(f"the legs' inverse kinematics did not converge at the leans ({pitch:g}, {roll:g})")
+            step = np.linalg.solve(J, error)
+            largest = abs(step).max()
+            if largest > IK_MAX_STEP:
+                step, limit = step * (IK_MAX_STEP / largest), IK_LIMITED_ITERATIONS
+            q[rows] += step
             pin.forwardKinematics(pm, data, q)
-        else:
-            raise RuntimeError(f"the legs' inverse kinematics did not converge at the leans ({pitch:g}, {roll:g})")
         # the sole fixed, the pelvis moving at `rate`: the sole's twist relative to the pelvis, sole axes
         references = _span([j - 1 for j in joints])
         dq_ref[references] = np.linalg.solve(J, sole_pose.actInv(-rate).vector)

@@ -112,7 +112,15 @@ GIV = (
     ("giv.tau", "s", "time constant of the low-pass the gravito-inertial lean follows (0: at once)", 0.5, 0.0, 10.0),
     ("tilt.tau", "s", "time constant of the low-pass the references' tilt alignment follows, from the placed "
      "posture (0: at once)", 0.0, 0.0, 10.0),
+    ("lean.frontal_max", "rad", "bound of the splayed legs' frontal lean reference (the deck's roll followed, the "
+     "integral and the gravito-inertial lean together)", 0.3, 0.0, 1.0),
 )
+# [choice] lean.frontal_max 0.3 rad: the splayed legs' four-bar (leg_lean.pelvis_pose) stops closing
+# at a frontal lean of 0.38 rad for the 1.60 m woman of the people sweep (0.41 for a 1.80 m man,
+# 0.43 for the 1.90 m one), and its joints are far from a person's before that (at 0.3 rad the
+# loaded hip rolls 63 deg); the controlled man loses full contact on a deck rolled to a slope of
+# 0.289 (docs/operability-people.md), and sea state 6 in beam seas rolls the deck to 0.37 rad.
+# The feet-together humanoid has no four-bar and no bound.
 # [choice] tilt.tau > 0 (the study's 0.5 s): a person placed square to a tilted deck (a fresh
 # start on a moving ship) is not kicked towards the gravity-aligned posture by a step of every
 # reference or reference rate; the alignment follows the deck's tilt through two first-order
@@ -408,6 +416,7 @@ class PostureController(PortValues):
         roll_ref = g * tilt[0] + self.integral[1] + giv_lean[1]
         pitch_rate = g * tilt_rate[1] + rate_int[0]
         roll_rate = g * tilt_rate[0] + rate_int[1]
+        roll_ref, roll_rate = self._frontal_bound(roll_ref, roll_rate)
         # lean PD: sagittal ankle torque (positive ankle pitch torque pushes the body back);
         # frontal parallelogram-mode torque
         ankle_x = kp * lean_x + kd * rate_x
@@ -475,14 +484,23 @@ class PostureController(PortValues):
         q, first, turn = self._nominal_heading()
         return nominal_lean(self.model, self._data, q, first, turn, self._vector("q_nominal"))
 
+    def _frontal_bound(self, roll: float, rate: float) -> tuple[float, float]:
+        """The splayed legs' frontal lean reference and its rate within lean.frontal_max (the
+        rate 0 where the bound holds it); feet together, as given."""
+        bound = self.values["lean.frontal_max"]
+        if self._pelvis_motion is None or abs(roll) <= bound:
+            return roll, rate
+        return math.copysign(bound, roll), 0.0
+
     def _aligned(self, tilt: np.ndarray) -> np.ndarray:
         """The references (n) the law gives at a deck tilt (roll, pitch: about the heading's x and
         y) with every lean, rate and filter at rest: the terms `law` scales by tilt.gain."""
         g = self.values["tilt.gain"]
         q, dq = self._vector("q_nominal"), np.zeros(self.model.n)
         roll, pitch = g * tilt[0], g * tilt[1]
-        if self._pelvis_motion is not None:
-            leaned_legs(self.model, self._data, self._pelvis_motion, pitch, roll, 0.0, 0.0, q, dq)
+        if self._pelvis_motion is not None:   # the legs bounded as `law` bounds them; the waist is not
+            leaned_legs(self.model, self._data, self._pelvis_motion, pitch, self._frontal_bound(roll, 0.0)[0], 0.0,
+                        0.0, q, dq)
         else:
             for leg, turn in zip(LEGS, self._turn):
                 put = _turned(math.cos(turn), math.sin(turn))
@@ -500,12 +518,13 @@ class PostureController(PortValues):
                 or np.array_equal(measured, self._vector("q_nominal")):
             return np.zeros(2)
         x = np.zeros(2)
-        base = self._aligned(x)
-        J = np.column_stack([(self._aligned(step) - base) / ALIGN_STEP for step in ALIGN_STEP * np.eye(2)])
         for _ in range(IK_ITERATIONS):
-            residual = self._aligned(x) - measured
+            base = self._aligned(x)
+            residual = base - measured
             if np.max(np.abs(residual)) < IK_TOLERANCE:
                 break
+            # the Jacobian where x is (a chord from zero wanders for a deck rolled 0.3 rad)
+            J = np.column_stack([(self._aligned(x + step) - base) / ALIGN_STEP for step in ALIGN_STEP * np.eye(2)])
             x -= np.linalg.lstsq(J, residual, rcond=None)[0]
         return x
 

@@ -229,14 +229,18 @@ def test_the_statue_tips_on_a_slow_ramp_where_its_mass_centre_is_over_the_sole_e
 @pytest.mark.slow
 def test_the_controlled_man_tips_sideways_within_a_quarter_of_grahams_coefficient(fmus):
     """Issue 20's target for item 3, sideways: the controlled 1.80 m, 80 kg man (Posture.fmu in
-    the loop, the stance at sea, the references held to first order over each step) on a slow
-    port ramp of the deck's acceleration first has a sole leave FULL at a force ratio within
-    25 % of Graham's l/h = 0.25 (measured 0.2755), his XcoM leaving the soles with it (0.2760);
-    with the references held to zero order he slipped at 0.2585 before any sole left FULL."""
+    the loop, the stance at sea, the references held to first order over each step, the legs'
+    frontal lean bounded by lean.frontal_max) on a slow port ramp of the deck's acceleration
+    first has a sole leave FULL at a force ratio within 25 % of Graham's l/h = 0.25 (measured
+    0.3033), a sole slipping at once after it (0.3035) with his XcoM still over the soles. With
+    the lean unbounded (lean.frontal_max 1) the sole left FULL at 0.2755 and his XcoM with it,
+    his legs leaned past 0.35 rad (the loaded hip rolled past 60 deg); with the references held
+    to zero order he slipped at 0.2585 before any sole left FULL."""
     from co_sim.tipping import run_tipping
     (result,) = run_tipping(MAN, ["port"], who=("controlled",))
     assert result.sole_ratio == pytest.approx(0.25, rel=0.25), result
-    assert result.xcom_ratio == pytest.approx(result.sole_ratio, abs=0.005), result
+    assert result.slip_ratio == pytest.approx(result.sole_ratio, abs=0.005), result
+    assert math.isnan(result.xcom_ratio), result
 
 
 @pytest.mark.slow
@@ -328,9 +332,9 @@ def test_the_controlled_man_leans_into_a_slow_forward_push_on_full_mirror_image_
     assert math.hypot(fx, fy, tz / rho) / fz < Friction.static
 
 
-def _assert_both_soles_flat(master_case, tilt):
-    """The flier of a controlled master case, placed as Flier.fmu places it on a still deck of
-    that tilt: every corner of both soles on the deck (gap 0 to 1e-9 m)."""
+def _assert_both_soles_flat(master_case, tilt, model=None):
+    """The flier of a controlled master case (the 1.80 m man unless `model`), placed as Flier.fmu
+    places it on a still deck of that tilt: every corner of both soles on the deck (gap 0 to 1e-9 m)."""
     import pinocchio as pin
 
     from co_sim.mii import load_mii_case
@@ -339,7 +343,7 @@ def _assert_both_soles_flat(master_case, tilt):
     from flier_model.dynamics import kinematics
     from flier_model.objects import ContactObject, StillObject
     from flier_model.simulator import place_on_object
-    model = flier_model_of(load_mii_case(HUMANOID_TEMPLATE.parent / "mii_human_sea_state_5.toml"))
+    model = model or flier_model_of(load_mii_case(HUMANOID_TEMPLATE.parent / "mii_human_sea_state_5.toml"))
     p = master_case["fmu"][1]["parameters"]
     deck = ContactObject(StillObject(rpy=(*tilt, 0.0)))
     q, v = place_on_object(model, deck, joints=p["initial.q"], yaw=p["initial.yaw"])
@@ -439,6 +443,50 @@ def test_a_fresh_start_on_a_tilted_moving_deck_stands_without_a_start_transient(
         for s in ("right", "left"):
             assert row[col[f"flier.{s}_foot.contact"]] == 1 and row[col[f"flier.{s}_foot.slip"]] == 0, (row[0], s)
     assert result.rows[-1][0] == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("start", [0.0, 1.15, 11.65])
+def test_a_fresh_start_on_a_deck_rolled_past_the_legs_reach_is_placed_at_the_bounded_lean(fmus, start):
+    """The 1.60 m woman of the people sweep started at sea state 6 in beam seas, where the deck is
+    rolled -0.30 rad (t = 0), -0.367 rad (t = 1.15 s, the largest roll of the sea's first minute)
+    and -0.20 rad (t = 11.65 s), through the master and fmpy. Before, her placement or
+    Posture.fmu's initialisation raised past about 0.3 rad (the legs' inverse kinematics from the
+    nominal posture wandered, and the splayed legs' four-bar stops closing at 0.38 rad): 4 of the
+    sweep's first 5 sea-state-6 runs failed so. Oracles: the legs' frontal lean is bounded by
+    lean.frontal_max (0.3 rad: her placed legs at the deck's roll are those at -0.3 to 1e-9 where
+    the roll is past it), both placed soles are flat on the deck (1e-9 m), Posture.fmu reads the
+    placement back (its first references the placed joints to 1e-6 rad), and 0.2 s run; at -0.20
+    rad, within the stance's reach, with both soles FULL throughout (at -0.30 rad and beyond she
+    does not stand: a sole goes to a corner in the first step, with or without the bound)."""
+    from co_sim.humans import human_fmu
+    from co_sim.standing import controlled_case, deck_tilt_at
+    from flier_model import posture
+
+    case = mii_case({"minutes": 1.0, "sea_state": 6, "heading_deg": 90.0, "seed": 7,
+                     "deck": {"x": 10.0, "y": 3.0, "z": 2.0},
+                     "person": {"model": "human", "stature": 1.60, "mass": 55.0, "sex": "female"}})
+    template = tomllib.loads(HUMANOID_TEMPLATE.read_text())
+    template["_file"] = str(HUMANOID_TEMPLATE)
+    template["fmu"][0]["parameters"].update(case.ship_parameters)
+    template["step"] = case.step
+    tilt = deck_tilt_at(template["fmu"][0]["parameters"], start)
+    assert tilt[0] < -0.19
+    placed_case = controlled_case(case, template, str(human_fmu(case.human)), tilt)
+    parameters = placed_case["fmu"][2]["parameters"]
+    bounded = posture.aligned_posture(parameters, max(tilt[0], -0.3), tilt[1])
+    if tilt[0] < -0.3:
+        legs = slice(2, 14)   # the waist follows the whole roll (the trunk upright), the legs the bounded one
+        assert np.max(np.abs(np.subtract(placed_case["fmu"][1]["parameters"]["initial.q"], bounded)[legs])) < 1e-9
+    _assert_both_soles_flat(placed_case, tilt, flier_model_of(case))
+    result = run_case(placed_case, start_time=start, stop_time=start + 0.2)
+    col = {n: i for i, n in enumerate(result.columns)}
+    assert result.completed and result.rows[-1][0] == pytest.approx(start + 0.2), result.message
+    first = result.rows[0]
+    for i in range(1, 19):
+        assert first[col[f"posture.q_ref[{i}]"]] == pytest.approx(first[col[f"flier.q[{i}]"]], abs=1e-6), i
+    assert all(math.isfinite(x) for row in result.rows for x in row[1:])
+    for row in result.rows if tilt[0] > -0.25 else ():
+        assert all(row[col[f"flier.{s}_foot.contact"]] == 1 for s in ("right", "left")), row[0]
 
 
 @pytest.mark.parametrize("args, words", [(["--max-ratio", "1.5"], "--max-ratio 1.5 must be in (0, 1]"),
