@@ -325,46 +325,58 @@ def write_sweep(rows: list[dict], out_dir) -> dict[str, Path]:
 
 
 def polar_plot(rows: list[dict], path: Path) -> None:
-    """MIIs per minute against heading (0 head seas at the top, beam seas at 90 deg), one panel
-    per person, one curve per sea state: the simulated tips solid, Graham's dashed (the mean
-    over the seeds and deck points of each)."""
+    """MIIs per minute against heading (0 head seas at the top, beam seas at 90 deg): a row of
+    panels per person, a panel per sea state (one radial scale down each column, so the persons
+    compare), in each the simulated tips (sole leaves FULL), XcoM onsets and MII episodes and
+    Graham's count (large hollow squares: an equal count is a marker inside a square), the mean
+    over the seeds and deck points of each; zero counts sit on the inner ring, off the centre."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     ok = [r for r in rows if r.get("status") == "ok"]
     persons = list(dict.fromkeys(r["person"] for r in rows)) or ["(no runs)"]
-    fig, axes = plt.subplots(1, len(persons), figsize=(6.5 * len(persons), 7), squeeze=False,
-                             subplot_kw={"projection": "polar"})
-    sea_states = sorted({r["sea_state"] for r in ok})
-    for ax, person in zip(axes[0], persons):
-        ax.set_theta_zero_location("N")
-        ax.set_theta_direction(-1)
-        for k, ss in enumerate(sea_states):
-            series = (("simulated_tips_per_min", "-", "o", 5, "full", "sole leaves FULL"),
-                      ("simulated_xcom_per_min", ":", "^", 6, "full", "XcoM leaves support"),
-                      ("graham_per_min", "--", "s", 9, "none", "Graham"))
-            for key, line, marker, size, fill, label in series:
+    sea_states = sorted({r["sea_state"] for r in ok}) or [None]
+    half = all(0.0 <= r["heading_deg"] <= 180.0 for r in ok)
+    width = 2.4 if half else 3.6
+    fig, axes = plt.subplots(len(persons), len(sea_states), figsize=(width * len(sea_states), 3.9 * len(persons) + 0.8),
+                             squeeze=False, subplot_kw={"projection": "polar"})
+    series = (("simulated_tips_per_min", "-", "o", 5, "full", "C0", "sole leaves FULL"),
+              ("simulated_xcom_per_min", ":", "^", 6, "full", "C1", "XcoM leaves support"),
+              ("simulated_episodes_per_min", "-.", "D", 5, "full", "C2", "MII episodes"),
+              ("graham_per_min", "--", "s", 10, "none", "C3", "Graham"))
+    for row_axes, person in zip(axes, persons):
+        for ax, ss in zip(row_axes, sea_states):
+            ax.set_theta_zero_location("N")
+            ax.set_theta_direction(-1)
+            if half:   # headings 0 to 180 deg (a ship is symmetric): the half disc, drawn larger
+                ax.set_thetamin(0.0)
+                ax.set_thetamax(180.0)
+            ax.tick_params(labelsize=7)
+            for key, line, marker, size, fill, color, _ in series:
                 by_heading = {}
                 for r in ok:
                     value = r.get(key)
                     if r["sea_state"] == ss and r["person"] == person and isinstance(value, (int, float)):
                         by_heading.setdefault(r["heading_deg"], []).append(value)
-                if not by_heading:
-                    continue
                 h = sorted(by_heading)
-                # hollow large Graham markers around filled small simulated ones: equal counts show as a
-                # marker inside a square; zero counts sit on the zero ring, off the centre (rorigin below)
-                ax.plot([math.radians(x) for x in h], [sum(by_heading[x]) / len(by_heading[x]) for x in h],
-                        ls=line, marker=marker, ms=size, fillstyle=fill, color=f"C{k}", label=f"SS{ss} {label}")
-        ax.set_title(f"{person}: MIIs per minute against heading (0: head seas)", fontsize=10)
-        ax.legend(loc="lower left", bbox_to_anchor=(-0.1, -0.12), ncol=2, fontsize=8)
-    top = max(ax.get_ylim()[1] for ax in axes[0])
-    for ax in axes[0]:   # one radial scale: the panels compare the persons
-        ax.set_ylim(0.0, top)
-        ax.set_rorigin(-0.15 * top)   # the zero ring a circle, not the centre point: zero counts stay visible
+                if h:
+                    ax.plot([math.radians(x) for x in h], [sum(by_heading[x]) / len(by_heading[x]) for x in h],
+                            ls=line, marker=marker, ms=size, fillstyle=fill, color=color)
+            ax.set_title(f"{person}\nsea state {ss}" if ss is not None else person, fontsize=9)
+    for column in axes.T:   # one radial scale down a column: the persons compare at each sea state
+        top = max(max(ax.get_ylim()[1] for ax in column), 0.5)
+        for ax in column:
+            ax.set_ylim(0.0, top)
+            ax.set_rorigin(-0.2 * top)   # the zero ring a circle, not the centre point: zero counts stay visible
+    handles = [Line2D([], [], ls=line, marker=marker, ms=size, fillstyle=fill, color=color, label=label)
+               for _, line, marker, size, fill, color, label in series]
+    fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=8,
+               title="per minute against heading (0: head seas, 90: beam seas)", title_fontsize=8)
     failed = [r for r in rows if r.get("status") != "ok"]
     if failed:
-        fig.text(0.5, 0.01, f"{len(failed)} failed runs (see sweep.csv)", ha="center", color="red")
+        fig.text(0.5, 1.0, f"{len(failed)} failed runs (see sweep.csv)", ha="center", color="red")
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)

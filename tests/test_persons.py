@@ -194,7 +194,7 @@ def test_flier_sweep_runs_people_as_a_dimension_built_once_each(fmus, fresh_huma
     assert [[f"{r[k]:.6g}" if isinstance(r[k], float) else str(r[k]) for k in keys] for r in on_dask] == \
         [[r[k] for k in keys] for r in rows]
     one = write_sweep([r for r in on_dask if r["person.sex"] == "female"], tmp_path / "one")["plot"]
-    assert Image.open(out / "sweep.png").width > 1.7 * Image.open(one).width   # a panel per person
+    assert Image.open(out / "sweep.png").height > 1.6 * Image.open(one).height   # a row of panels per person
 
 
 def test_the_shipped_people_sweep_and_human_case_check_without_building(fresh_humans):
