@@ -74,8 +74,9 @@ class Mii:
     where: str
 
 
-# s: MIIs closer than this are one episode [choice: under half the shortest wave encounter period
-# of the study's seas (about 5 s in head seas at sea state 3), so one wave's rocking is one episode]
+# s: MIIs closer than this are one episode [choice: under half the shortest modal period of the
+# study's seas (5.0 s, sea state 3's range in operability.SEA_STATES; ShipDeck has no forward
+# speed, so waves meet the deck at their own periods): one wave's rocking is one episode]
 EPISODE_GAP = 2.0
 
 
@@ -98,7 +99,7 @@ class MiiRun:
     def rate(self, kind: str) -> float:
         return per_minute(self.count(kind), self.observed)
 
-    def episodes(self, gap: float = None) -> list[list[Mii]]:
+    def episodes(self, gap: float | None = None) -> list[list[Mii]]:
         """The MIIs of every kind grouped into episodes: one starts at an MII more than `gap`
         (EPISODE_GAP) after the last one before it. A wave that rocks a person counts one
         episode however many onsets it has: the count a crew would report, and the one that is
