@@ -48,8 +48,8 @@ def soft_contact_of(model: FlierModel, values: dict) -> SoftContact:
                                  dissipation=values["soft.dissipation"], friction=values["soft.friction"])
     return SoftContact.of_model(model, law)
 
-DEFAULT_PLATFORM_HOLD = 2   # `platform.hold`: the second-order hold (3: third order, docs/fmus.md)
 
+DEFAULT_PLATFORM_HOLD = 2   # `platform.hold`: the second-order hold (3: third order, docs/fmus.md)
 
 class CoSimFlier(PortValues):
     """A flier model stepped between communication points.
