@@ -51,6 +51,7 @@ def soft_contact_of(model: FlierModel, values: dict) -> SoftContact:
 
 DEFAULT_PLATFORM_HOLD = 2   # `platform.hold`: the second-order hold (3: third order, docs/fmus.md)
 
+
 class CoSimFlier(PortValues):
     """A flier model stepped between communication points.
 
