@@ -33,10 +33,9 @@ demo: $(STAMP)
 test: chromium lint
 	$(PY) -m pytest -q
 
-# The tests not marked `slow` (pyproject.toml's markers): 634 of the 728; the 728 took 10.7 min of
-# pytest (`.ci/run` on a fresh clone: 11.5 min with the install, the kernel's and the FMUs' builds)
-# on this 2-core machine with a 10-minute MII run beside them, 2026-12-25 (704 took 7.3 min on the
-# machine otherwise idle, earlier that day).
+# The tests not marked `slow` (pyproject.toml's markers): 641 of the 735; the 735 took 11.6 min of
+# pytest on this 2-core machine beside a 2-worker sweep, 2026-12-25 (704 took 7.3 min on the
+# machine otherwise idle, earlier that day); `.ci/run` on a fresh clone adds the install and builds.
 test-fast: chromium lint
 	$(PY) -m pytest -q -m "not slow"
 
