@@ -35,7 +35,8 @@ test: chromium lint
 
 # The tests not marked `slow` (pyproject.toml's markers): 641 of the 735; the 735 took 11.6 min of
 # pytest on this 2-core machine beside a 2-worker sweep, 2026-12-25 (704 took 7.3 min on the
-# machine otherwise idle, earlier that day); `.ci/run` on a fresh clone adds the install and builds.
+# machine otherwise idle, earlier that day); `.ci/run` on a fresh clone beside the same sweep: 22.0 min
+# with the install and the builds.
 test-fast: chromium lint
 	$(PY) -m pytest -q -m "not slow"
 
