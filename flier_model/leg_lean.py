@@ -27,9 +27,18 @@ WAIST_PITCH, WAIST_ROLL = 1, 2
 IK_ITERATIONS, IK_TOLERANCE = 20, 1e-12   # the legs' Newton solutions (rad, m of the pose or distance error)
 # rad (the joints), rad (d): a Newton step's largest move. A start far from the solution (the first
 # alignment to a deck rolled 0.3 rad, from the nominal posture) wanders with whole steps; a step
-# from the last sample's solution is far smaller, and the limit never acts on it.
+# from the last sample's solution is normally far smaller than this.
 IK_MAX_STEP = 0.2
 IK_LIMITED_ITERATIONS = 60   # the iterations allowed once a step was limited (a far start)
+
+
+def _limited(step, limit: int):
+    """A Newton step (a number or an array) scaled to at most IK_MAX_STEP in its largest entry, and
+    the iteration limit from then on (IK_LIMITED_ITERATIONS once a step was limited)."""
+    largest = float(np.max(np.abs(step)))
+    if largest <= IK_MAX_STEP:
+        return step, limit
+    return step * (IK_MAX_STEP / largest), IK_LIMITED_ITERATIONS
 RATE_STEP = 1e-4   # s: the central difference of the pelvis's pose that gives its twist at the leans' rates
 
 
@@ -118,9 +127,7 @@ def pelvis_pose(motion: dict, pitch: float, roll: float) -> pin.SE3:
         if iteration > limit:
             raise RuntimeError(f"the legs' four-bar did not close at the frontal lean {roll:g} rad")
         slope = gap @ (-cross(x, left - a[1]) - cross(x, right - a[0])) / length
-        step = miss / slope
-        if abs(step) > IK_MAX_STEP:
-            step, limit = math.copysign(IK_MAX_STEP, step), IK_LIMITED_ITERATIONS
+        step, limit = _limited(miss / slope, limit)
         d -= step
     motion["spread"][0] = d
     u0, u1 = (v - (v @ x) * x for v in (across, gap))   # the hip line across the legs' plane
@@ -178,10 +185,7 @@ def leaned_legs(model, data, motion: dict, pitch: float, roll: float, pitch_rate
             iteration += 1
             if iteration > limit:
                 raise RuntimeError(f"the legs' inverse kinematics did not converge at the leans ({pitch:g}, {roll:g})")
-            step = np.linalg.solve(J, error)
-            largest = abs(step).max()
-            if largest > IK_MAX_STEP:
-                step, limit = step * (IK_MAX_STEP / largest), IK_LIMITED_ITERATIONS
+            step, limit = _limited(np.linalg.solve(J, error), limit)
             q[rows] += step
             pin.forwardKinematics(pm, data, q)
         # the sole fixed, the pelvis moving at `rate`: the sole's twist relative to the pelvis, sole axes
