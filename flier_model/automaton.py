@@ -336,8 +336,9 @@ class ContactAutomaton:
         at, seen = self.state.settled
         seen = set(seen) if at is not None and abs(self.t - at) <= self.SAME_INSTANT else set()
         self.state.settled = (self.t, seen)
-        seen.add(self._configuration())
         self._slip_moving_contacts()
+        self._stop_creeping_contacts()
+        seen.add(self._configuration())
         for _ in range(12):
             self._project()
             before = list(self.contacts)
@@ -413,6 +414,26 @@ class ContactAutomaton:
                                            {"reason": "the sole rests on its spheres: back to rigid contact",
                                             "lifted": depth, "corner_speed": float(np.max(speeds))}))
             ev = None
+
+    def _stop_creeping_contacts(self) -> None:
+        """A moving contact that comes to rest in its mode without an event (a slip creeping in
+        Karnopp's stiction band, friction.STICTION_SPEED) is set at rest; the rounds below keep
+        it there where that is consistent. Not at an impact's instant: Moreau's law has just
+        chosen each contact's mode through it (a contact slides through with a residual slip).
+        Before the cycle watch: a contact that cannot stay at rest goes back to its mode once,
+        not round a cycle; after the moving contacts' check, which would find it moving (the
+        rounds' projection takes its creep)."""
+        impacts = self.state.impacts
+        if not self.modes or (impacts and impacts[-1].t == self.t):  # the impact law chose the modes now
+            return
+        ev = self.current()
+        for i, c in enumerate(self.contacts):
+            for mode in self.modes:
+                got = mode.stopping(c, i, ev) if c is not None else None
+                if got is not None:
+                    self.contacts[i], detail = got
+                    self._log("stick", i, c.character, **detail)
+                    break
 
     def _slip_moving_contacts(self) -> None:
         """A contact at rest in its mode whose point moves (before the projection would zero it)

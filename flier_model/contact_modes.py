@@ -10,8 +10,8 @@ paper (contact.py), after Drake's DiscreteUpdateManager and Simbody's contact el
     kernel_slip     what the kernel needs of a contact this mode has slip (its radius, mu_k)
     event_tags      the witness functions it arms now, each a `ModeEvent` of one of its `kinds`,
     value           with their values, and what happens at one (`on_event`)
-    consistent, refresh, paradox, moving, absorbable_speed   its consistency when the
-                    simulator settles the contact set
+    consistent, refresh, paradox, stopping, moving, absorbable_speed   its consistency
+                    when the simulator settles the contact set
     impact_mode     its contact through an impact
     impact_modes    the modes of every contact through an impact solved with its impulses
     carry           what a contact keeps when it changes character
@@ -136,6 +136,12 @@ class ContactMode:
 
     def paradox(self, contact: SoleContact, i: int, ev) -> str | None:
         """Why no mode of this contact is consistent (the sole then goes compliant), or None."""
+        return None
+
+    def stopping(self, contact: SoleContact, i: int, ev):
+        """(the contact at rest, log detail) if a moving contact of this mode comes to rest at a
+        settle though no event of the mode fell through zero (new inputs then restart the
+        integration instead of going on), else None."""
         return None
 
     def moving(self, contact: SoleContact, i: int, ev, absorbed: float = 0.0):

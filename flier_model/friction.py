@@ -133,6 +133,13 @@ def slip_rows(contact: SoleContact, rows: ConstraintRows, friction: Friction, rh
 
 IMPACT_SPEED_TOLERANCE = 1e-9  # m/s: a slip velocity after an impact this far against its friction still slides
 BLEND_SPEED = 1e-4  # m/s: below about this slip speed the friction's direction leans on the stored one
+# Karnopp's stiction band (Karnopp 1985) [choice]: a slip slower than STICTION_SPEED that its own
+# deceleration does not stop within STOP_HORIZON (that one is left to its "stick" event, located
+# exactly) is at rest in the modes solved with the dynamics, and where static friction holds it
+# there it sticks at a settle (StickSlip.stopping). Without it a slip driven at about mu_k F_n creeps at ~BLEND_SPEED,
+# where the friction's direction is stiffest (1,000 DOP853 steps per 10 ms window, docs/speed.md).
+STICTION_SPEED = 1e-3  # m/s
+STOP_HORIZON = 1e-3    # s
 
 
 def slip_direction(contact: SoleContact, rows_full: ConstraintRows, rho: float):
@@ -202,6 +209,34 @@ class StickSlip(ContactMode):
     def rows(self, contact: SoleContact, rows: ConstraintRows, i: int) -> ConstraintRows:
         return rows_in_mode(contact, rows, self.model.soles[i], self.friction)
 
+    def creeping(self, contact: SoleContact, i: int, ev) -> bool:
+        """A slipping contact in Karnopp's stiction band (STICTION_SPEED, STOP_HORIZON): slower than
+        STICTION_SPEED, faster than a slip that has just begun, and not about to stop by itself."""
+        if contact.slip is None:
+            return False
+        w, speed = self.slip_speed(contact, i, ev)
+        if not friction_solve.REST_SPEED < speed <= STICTION_SPEED:
+            return False
+        rows = ev.rows[i].all_rows
+        w_dot = tangential(contact, rows, rows.J @ ev.a + rows.A, self.radius(contact, i))
+        deceleration = -float(w_dot @ w) / speed
+        return not (deceleration > 0 and speed <= deceleration * STOP_HORIZON)
+
+    def stopping(self, contact: SoleContact, i: int, ev):
+        """(the contact sticking where it is, log detail) if it creeps (Karnopp's stiction band)
+        and sticks in the modes of every contact solved with the dynamics, the creeping ones at
+        rest (friction_solve.contact_blocks), else None. The settle then checks the stick again
+        on the state projected onto it (`consistent`): where it cannot hold after all, it slips
+        again from rest."""
+        if not self.creeping(contact, i, ev):
+            return None
+        j, solution = self.joint_mode(i, ev, self.force_tolerance())
+        if solution is None or solution.modes[j] != "stick":
+            return None
+        return new_contact(ev.feet[i], contact.corners, ev.obj), {
+            "reason": "a creeping slip that static friction holds (Karnopp's stiction band)",
+            "speed": self.slip_speed(contact, i, ev)[1]}
+
     def kernel_slip(self, contact: SoleContact, i: int) -> tuple[float, float] | None:
         """The kernel evaluates sticking contacts (the no-slip rows) and slipping ones (rows_in_mode,
         transcribed in kernel.cpp), given a slipping contact's rho and mu_k."""
@@ -270,7 +305,8 @@ class StickSlip(ContactMode):
         evaluation."""
         arm = tol * 1e-3
         at_rest = [k for k, c in enumerate(ev.contacts) if c is not None and ev.reactions[k] is not None
-                   and (c.slip is None or self.slip_speed(c, k, ev)[1] <= friction_solve.REST_SPEED)]
+                   and (c.slip is None or self.slip_speed(c, k, ev)[1] <= friction_solve.REST_SPEED
+                        or self.creeping(c, k, ev))]
         if all(ev.contacts[k].slip is None and self.value(ModeEvent("slip", k), ev) > arm for k in at_rest):
             return None, None
         cached = getattr(self, "_joint", None)
@@ -328,7 +364,7 @@ class StickSlip(ContactMode):
         if contact.slip is None:
             return None
         w, speed = self.slip_speed(contact, i, ev)
-        if speed <= friction_solve.REST_SPEED:  # a slip from rest: its direction solved with the dynamics
+        if speed <= friction_solve.REST_SPEED or self.creeping(contact, i, ev):  # at rest: solved with the dynamics
             j, solution = self.joint_mode(i, ev, self.force_tolerance())
             if solution is None or solution.modes[j] != "slip":
                 return None

@@ -286,7 +286,9 @@ def contact_blocks(stick_slip, ev) -> tuple[dict[int, int], list[ContactBlock], 
         if c.slip is not None:
             y[list(tangential)] = (full.J @ ev.a + full.A)[list(tangential)]
             direction, speed = slip_direction(c, full, rho)
-            if speed > REST_SPEED:
+            if stick_slip.creeping(c, i, ev):
+                pass  # in the stiction band: at rest, it may stick (friction.STICTION_SPEED)
+            elif speed > REST_SPEED:
                 sliding = direction
             else:
                 must_slip = True

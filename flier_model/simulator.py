@@ -291,12 +291,18 @@ class Simulator:
     def _continues(self, obj: ContactObject, running: _Run) -> bool:
         """New inputs continue the running integration: the setting on, its last step ended here,
         the same support and walls, no sole handed to compliant contact (a restart may take it
-        back), and the object's pose and twist here within CONTINUITY of the running motion's."""
+        back), no contact that stops at a settle (ContactMode.stopping), and the object's pose
+        and twist here within CONTINUITY of the running motion's."""
         st = self.state
         if not self.settings.continue_smooth_inputs or running.integrator.t != st.t or st.handed_off:
             return False
         if (obj.support, obj.walls) != (st.obj.support, st.obj.walls):
             return False
+        if self.modes:  # a contact a settle would change now (a creeping slip that may stick)
+            ev = self.current()
+            if any(mode.stopping(c, i, ev) is not None for mode in self.modes
+                   for i, c in enumerate(st.contacts) if c is not None):
+                return False
         a, b = obj.motion.at(st.t), st.obj.motion.at(st.t)
         c = self.CONTINUITY
         return bool(np.max(np.abs(a.p - b.p)) <= c["p"] and np.max(np.abs(a.R - b.R)) <= c["R"]

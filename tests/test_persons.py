@@ -205,6 +205,13 @@ def test_the_shipped_people_sweep_and_human_case_check_without_building(fresh_hu
     assert len(points) == 4 * 5 * 2 and sorted(spec["sea_states"]) == [3, 4, 5, 6] and spec["minutes"] == 10.0
     assert min(spec["headings_deg"]) == 0.0 and max(spec["headings_deg"]) == 180.0
     assert {person_columns(p, spec)["person"] for p in points} == {"human female 1.6 m 55 kg", "human male 1.9 m 95 kg"}
+    # the statue beside them: the same grid and people, without the controller
+    statue = load_sweep(Path(__file__).resolve().parent.parent / "co_sim" / "sweeps" / "operability_people_statue.toml")
+    statue_points = grid(statue)
+    without_controller = [{**p, "person": {k: v for k, v in p["person"].items() if k != "controller"}}
+                          for p in statue_points]
+    assert without_controller == points
+    assert {p["person"]["controller"] for p in statue_points} == {"none"}
     case = load_mii_case(Path(__file__).resolve().parent.parent / "co_sim" / "cases" / "mii_human_sea_state_5.toml")
     assert case.person_label == "human male 1.8 m 80 kg" and case.fmu is None
     assert fresh_humans == []                                               # checking builds nothing
