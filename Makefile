@@ -48,10 +48,10 @@ chromium:
 
 # The speed benchmark of issue 10 (targets B1-B4 as ratios measured side by side, best of N; a
 # script, never a timed test): a few minutes. BENCH_ARGS="--quick" for a smoke run, "--only B1,B4"
-# for some targets. MuJoCo (the reference) is installed here only.
+# for some targets. MuJoCo and Drake (the references) are installed here only.
 BENCH_ARGS ?=
 bench: $(STAMP)
-	$(PY) -m pip install --quiet "mujoco>=3.2"
+	$(PY) -m pip install --quiet "mujoco>=3.2" "drake>=1.40"
 	$(PY) benchmarks/bench.py $(BENCH_ARGS)
 
 clean:

@@ -46,6 +46,10 @@ B3  Work-precision: (i) the free-fall touch-down instant of the demonstration's 
     end at which the sole's lowest corner is at or below the plane ("step"), or linearly
     interpolated between the two step ends around it ("interp", a post-processing MuJoCo does
     not do itself); energy from MuJoCo's own data.energy (joint springs as joint stiffness).
+    Drake (benchmarks/drake_humanoid.py, when pydrake is installed): a discrete MultibodyPlant with
+    the SAP solver, the PD law as its implicit PD actuators, time steps from 2 ms down to 10 us
+    (first order: finer steps cost more than the table's levels need), the touch-down instant as
+    MuJoCo's, energy as the flier's from Drake's kinetic and potential energy and the springs'.
     For each error level 1e-3, 1e-4, 1e-6: the wall time of the cheapest setting in the sweep
     that reaches it ("not reached" when none does); MuJoCo timed by mj_step with nstep (its
     cheapest way), the flier by one Simulator.advance call (accuracy and timing in separate
@@ -66,6 +70,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import functools
+import importlib.metadata
 import math
 import os
 import platform
@@ -122,11 +127,11 @@ def machine() -> list[str]:
     except OSError:
         load = "?"
     versions = [f"Python {platform.python_version()}"]
-    for mod in ("numpy", "scipy", "pinocchio", "fmpy", "pythonfmu", "mujoco"):
+    for package in ("numpy", "scipy", "pin", "fmpy", "pythonfmu", "mujoco", "drake"):
         try:
-            versions.append(f"{mod} {__import__(mod).__version__}")
-        except Exception:  # noqa: BLE001 - a missing package is reported, not fatal
-            versions.append(f"{mod} (not installed)")
+            versions.append(f"{package} {importlib.metadata.version(package)}")
+        except importlib.metadata.PackageNotFoundError:  # a missing package is reported, not fatal
+            versions.append(f"{package} (not installed)")
     try:
         commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
                                 text=True, check=True).stdout.strip()
@@ -143,6 +148,14 @@ def machine() -> list[str]:
 def have_mujoco() -> bool:
     try:
         import mujoco  # noqa: F401
+        return True
+    except ImportError:
+        return False
+
+
+def have_drake() -> bool:
+    try:
+        import pydrake  # noqa: F401
         return True
     except ImportError:
         return False
@@ -814,6 +827,24 @@ def mujoco_steps(quick: bool):
     return [1e-3, 1e-4] if quick else [2e-3, 1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5, 5e-6, 2e-6, 1e-6]
 
 
+def drake_steps(quick: bool):
+    return [1e-3, 1e-4] if quick else [2e-3, 1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5]
+
+
+def touch_instants(advance, lowest_z, now, steps: int) -> tuple[float, float]:
+    """(the first step end with the sole at or below the ground, the instant linearly
+    interpolated between the two step ends around it), stepping by `advance()` at most `steps`
+    times; inf when it does not touch."""
+    z_prev, t_prev = lowest_z(), now()
+    for _ in range(steps):
+        advance()
+        z = lowest_z()
+        if z <= 0.0:
+            return now(), t_prev + (now() - t_prev) * z_prev / (z_prev - z)
+        z_prev, t_prev = z, now()
+    return math.inf, math.inf
+
+
 def touchdown_setup():
     from flier_model.models.paper_humanoid import DEMO_DROP_HEIGHT
     from flier_model.scenarios import scenario
@@ -822,7 +853,7 @@ def touchdown_setup():
     return s, math.sqrt(2 * DEMO_DROP_HEIGHT / GRAVITY)
 
 
-def b3_touchdown(quick: bool, repeat: int, mujoco_ok: bool) -> list[Method]:
+def b3_touchdown(quick: bool, repeat: int, mujoco_ok: bool, drake_ok: bool) -> list[Method]:
     from flier_model.simulator import Settings, Simulator
 
     s, exact = touchdown_setup()
@@ -844,6 +875,8 @@ def b3_touchdown(quick: bool, repeat: int, mujoco_ok: bool) -> list[Method]:
         return Point(f"rtol {rtol:.0e}", error, wall)
 
     methods = [_sweep(Method("flier (DOP853, events)"), flier_rtols(quick), flier, "touch-down, flier")]
+    if drake_ok:
+        methods += drake_touchdown(quick, repeat, s, exact, span)
     if not mujoco_ok:
         return methods
     from mujoco_humanoid import MujocoHumanoid
@@ -861,23 +894,35 @@ def b3_touchdown(quick: bool, repeat: int, mujoco_ok: bool) -> list[Method]:
             skip = max(int((exact - 0.005) / dt), 0)
             h.step(skip)
             mj.mj_kinematics(model, data)
-            z_prev, t_prev = h.sole_lowest_z("right_foot"), data.time
-            t_step = t_interp = math.inf
-            for _ in range(n - skip):
-                mj.mj_step(model, data)
-                mj.mj_kinematics(model, data)
-                z = h.sole_lowest_z("right_foot")
-                if z <= 0.0:
-                    t_step = data.time
-                    t_interp = t_prev + (data.time - t_prev) * z_prev / (z_prev - z)
-                    break
-                z_prev, t_prev = z, data.time
+            t_step, t_interp = touch_instants(
+                lambda: (mj.mj_step(model, data), mj.mj_kinematics(model, data)),
+                lambda: h.sole_lowest_z("right_foot"), lambda: data.time, n - skip)
             step_m.points.append(Point(f"dt {dt:.0e}", abs(t_step - exact), wall))
             interp_m.points.append(Point(f"dt {dt:.0e}", abs(t_interp - exact), wall))
             if i >= 2 and step_m.points[-1].error <= min(LEVELS):
                 break
         methods += [step_m, interp_m]
     return methods
+
+
+def drake_touchdown(quick: bool, repeat: int, s, exact: float, span: float) -> list[Method]:
+    """B3 (i) for Drake's SAP plant: its touch-down instant as MuJoCo's (step and interpolated)."""
+    from drake_humanoid import DrakeHumanoid
+
+    step_m, interp_m = Method("Drake SAP, step"), Method("Drake SAP, interp")
+    for i, dt in enumerate(progress(drake_steps(quick), desc="B3 touch-down, Drake SAP")):
+        h = DrakeHumanoid(s.model, timestep=dt, colliding_soles=["right_foot"])
+        n = math.ceil(span / dt - 1e-9)
+        wall = _timed(lambda h=h, n=n: (h.set_state(s.q, s.v), h.step(n)), repeat)
+        h.set_state(s.q, s.v)   # accuracy (untimed): step ends around the touch-down
+        skip = max(int((exact - 0.005) / dt), 0)
+        h.step(skip)
+        t_step, t_interp = touch_instants(h.step, lambda: h.sole_lowest_z("right_foot"), lambda: h.time, n - skip)
+        step_m.points.append(Point(f"dt {dt:.0e}", abs(t_step - exact), wall))
+        interp_m.points.append(Point(f"dt {dt:.0e}", abs(t_interp - exact), wall))
+        if i >= 2 and step_m.points[-1].error <= min(LEVELS):
+            break
+    return [step_m, interp_m]
 
 
 def flight_setup():
@@ -893,7 +938,7 @@ def flight_setup():
     return model, obj, q, v
 
 
-def b3_energy(quick: bool, repeat: int, mujoco_ok: bool) -> list[Method]:
+def b3_energy(quick: bool, repeat: int, mujoco_ok: bool, drake_ok: bool) -> list[Method]:
     import pinocchio as pin
 
     from flier_model.simulator import Settings, Simulator
@@ -924,6 +969,26 @@ def b3_energy(quick: bool, repeat: int, mujoco_ok: bool) -> list[Method]:
         return Point(f"rtol {rtol:.0e}", error, wall)
 
     methods = [_sweep(Method("flier (DOP853)"), flier_rtols(quick), flier, "energy, flier")]
+    if drake_ok:
+        from drake_humanoid import DrakeHumanoid
+
+        h = DrakeHumanoid(model, b=np.zeros(model.n), floor=False)
+        h.set_state(q0, v0)  # the state mapping's check: the same energy from Drake's own terms
+        note(f"  B3 energy: Drake's E(0) - the flier's = {h.energy() - e0:.1e} J")
+
+        def drake(dt):
+            h = DrakeHumanoid(model, timestep=dt, b=np.zeros(model.n), floor=False)
+            n = round(span / dt)
+            wall = _timed(lambda: (h.set_state(q0, v0), h.step(n)), repeat)
+            h.set_state(q0, v0)
+            chunk = max(round(span / 100 / dt), 1)
+            worst, done = 0.0, 0
+            while done < n:
+                h.step(min(chunk, n - done))
+                done += min(chunk, n - done)
+                worst = max(worst, abs(h.energy() - e0))
+            return Point(f"dt {dt:.0e}", worst / e_swing, wall)
+        methods.append(_sweep(Method("Drake SAP"), drake_steps(quick), drake, "energy, Drake SAP"))
     if not mujoco_ok:
         return methods, f"E(0) = {e0:.3f} J, E_swing = {e_swing:.3f} J"
     from mujoco_humanoid import MujocoHumanoid
@@ -964,8 +1029,10 @@ def print_sweeps(title: str, methods: list[Method]) -> None:
         note(f"    {m.name:28s} " + ", ".join(f"{p.setting.split()[-1]}: {p.error:.1e}/{p.wall:.3g}" for p in m.points))
 
 
-def best_mujoco(methods: list[Method], level: float):
-    found = [(p.wall, m.name, p) for m in methods if m.name.startswith("MuJoCo") for p in [m.reach(level)] if p]
+def best_of(methods: list[Method], level: float, family: str):
+    """(wall, method name, point) of the cheapest setting of a family ("MuJoCo", "Drake") that
+    reaches `level`, or None."""
+    found = [(p.wall, m.name, p) for m in methods if m.name.startswith(family) for p in [m.reach(level)] if p]
     return min(found, key=lambda x: x[0]) if found else None
 
 
@@ -1055,25 +1122,28 @@ def main(argv=None) -> int:
                     b2_window_profile(0.01, windows=100, integrator=kind)
 
         if "B3" in parts:
-            if not mujoco_ok:
-                note("\nB3: MuJoCo is not installed (pip install 'mujoco>=3.2'): the flier's side only")
-            touch = b3_touchdown(args.quick, repeat, mujoco_ok)
+            drake_ok = have_drake()
+            for name, ok, package in (("MuJoCo", mujoco_ok, "'mujoco>=3.2'"), ("Drake", drake_ok, "drake")):
+                if not ok:
+                    note(f"\nB3: {name} is not installed (pip install {package}): not beside the flier")
+            touch = b3_touchdown(args.quick, repeat, mujoco_ok, drake_ok)
             print_sweeps(f"B3 (i): free-fall touch-down instant vs sqrt(2h/g) = {touchdown_setup()[1]:.12f} s "
                          f"(error in s; wall s of a run to {TOUCH_MARGIN * 1e3:g} ms past it)", touch)
-            energy, scale = b3_energy(args.quick, repeat, mujoco_ok)
+            energy, scale = b3_energy(args.quick, repeat, mujoco_ok, drake_ok)
             print_sweeps(f"B3 (ii): energy drift over {0.2 if args.quick else FLIGHT_SPAN:g} s of flight, swinging "
                          f"joints on springs (relative to E_swing; {scale}; wall s of the run)", energy)
             for label, methods in (("touch-down", touch), ("energy", energy)):
                 flier = methods[0]
-                for level in LEVELS:
-                    p = flier.reach(level)
-                    mj = best_mujoco(methods, level)
-                    measured = "not reached" if p is None else f"{p.wall:.4f} s"
-                    ref = ("no MuJoCo" if not mujoco_ok else "not reached" if mj is None
-                           else f"{mj[0]:.4f} s {mj[1].replace('MuJoCo ', '')} {mj[2].setting.split()[-1]}")
-                    ratio = f"{p.wall / mj[0]:.2f}" if p is not None and mj is not None else "-"
-                    rows.append(("B3", f"{label} error {level:.0e}: flier vs best MuJoCo", measured, ref, ratio,
-                                 "(none)", "info"))
+                for family, ok in (("MuJoCo", mujoco_ok), ("Drake", drake_ok)):
+                    for level in LEVELS:
+                        p = flier.reach(level)
+                        best = best_of(methods, level, family)
+                        measured = "not reached" if p is None else f"{p.wall:.4f} s"
+                        ref = (f"no {family}" if not ok else "not reached" if best is None else
+                               f"{best[0]:.4f} s {best[1].replace(family + ' ', '')} {best[2].setting.split()[-1]}")
+                        ratio = f"{p.wall / best[0]:.2f}" if p is not None and best is not None else "-"
+                        rows.append(("B3", f"{label} error {level:.0e}: flier vs best {family}", measured, ref, ratio,
+                                     "(none)", "info"))
         if "B5" in parts:
             minutes = 0.1 if args.quick else 10.0
             r = bench_b5(minutes)
