@@ -59,7 +59,8 @@ COLUMN_MEANINGS = {
     "simulated_slides_per_min": "onsets of a sole slipping (no sole slipped before), per minute observed",
     "simulated_falls_per_min": "falls (flier fallen = 1; the block: mass centre past its edge), per minute observed",
     "simulated_xcom_per_min": "onsets of the extrapolated mass centre (Hof 2005) leaving the soles' hull, per minute "
-                              "(the controlled person, re-stood after each)",
+                              "(the controlled person, re-stood after each; empty for the statue and the block, "
+                              "which have no Posture.fmu to measure it)",
     "simulated_episodes_per_min": f"episodes of MIIs of any kind (an MII more than {EPISODE_GAP:g} s after the one "
                                   "before starts one), per minute observed",
     "graham_per_min": "Graham's force ratio reaching l/h (0.25 sideways, 0.17 fore-aft), per minute of sea",
@@ -170,7 +171,9 @@ def run_point(point: dict, sweep: dict) -> dict:
                    first_tip_s=min([m.t for m in run.miis if m.kind == "tip"], default=math.nan),
                    first_fall_s=min([m.t for m in run.miis if m.kind == "fall"], default=math.nan),
                    note=run.note, error="", controller=report.case.controller,
-                   simulated_xcom_per_min=run.rate("xcom"), simulated_episodes_per_min=run.episode_rate(),
+                   # the statue and the block have no Posture.fmu to measure their XcoM: not counted, not 0
+                   simulated_xcom_per_min=run.rate("xcom") if report.case.controller == "posture" else "",
+                   simulated_episodes_per_min=run.episode_rate(),
                    refused_steps=len(run.refused_at) if report.case.controller == "posture" else "",
                    restands=max(len(run.stands) - 1, 0)
                    if report.case.controller == "posture" else "")

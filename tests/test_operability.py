@@ -213,6 +213,7 @@ def test_sweep_on_dask_equals_serial_and_reports_a_failed_run(tmp_path, monkeypa
     assert [[r[k] for k in keys] for r in on_dask] == [[r[k] for k in keys] for r in serial]
     assert [r["heading_deg"] for r in on_dask] == [60.0, 90.0]
     assert serial[1]["simulated_tips_per_min"] > 0  # beam seas tip the block at 5.55 s: a count to compare
+    assert [r["simulated_xcom_per_min"] for r in serial] == ["", ""]  # no Posture.fmu measures it: not 0
     # the same on a running scheduler given by its address (here a cluster started apart)
     from dask.distributed import LocalCluster
     with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0") as cluster:
