@@ -232,15 +232,25 @@ def time_fmu_paper_drop(fmu_dir: Path, seconds: float, step: float, parameters: 
     wall = time.perf_counter() - start
     bar.close()
     info = {"impacts": slave.integer("impacts"), "events": slave.integer("events"), "z": slave.real("base.z"),
-            "stopped": stopped and f"the FMU refused the step at t = {reached:g} s ({stopped})"}
+            "stopped": stopped and f"the FMU refused the step at t = {reached:g} s ({stopped})",
+            "pose": np.array([slave.real(name) for name in pose_names(len(parameters_q(slave)))])}
     slave.close()
     if reached <= 0:
         raise RuntimeError(info["stopped"])
     return wall / reached, info
 
 
-def time_library_paper_drop(seconds: float, step: float) -> tuple[float, dict]:
-    """The library on B1's case: the demonstration with the soft contact Flier.fmu always has (its
+def pose_names(n: int) -> list[str]:
+    """The outputs B1's error compares at the end: the torso mass centre (m) and the joint angles (rad)."""
+    return ["base.x", "base.y", "base.z", *(f"q[{j}]" for j in range(1, n + 1))]
+
+
+def parameters_q(slave) -> list[str]:
+    return [name for name in slave.vars if name.startswith("q[")]
+
+
+def paper_drop_as_fmu():
+    """B1's case in the library: the demonstration with the soft contact Flier.fmu always has (its
     spheres on every link and its default law), so the FMU and the library do the same physics."""
     from dataclasses import replace
 
@@ -248,14 +258,34 @@ def time_library_paper_drop(seconds: float, step: float) -> tuple[float, dict]:
     from flier_model.scenarios import scenario
 
     s = scenario("paper-drop")
-    s = replace(s, soft=soft_contact_of(s.model, CoSimFlier(s.model).values))
+    return replace(s, soft=soft_contact_of(s.model, CoSimFlier(s.model).values))
+
+
+def time_library_paper_drop(seconds: float, step: float) -> tuple[float, dict]:
+    s = paper_drop_as_fmu()
     start = time.perf_counter()
     result = s.run(dt=step, t_end=seconds, progress=False)
     wall = time.perf_counter() - start
     impacts = [e for e in result.events if e.kind == "impact"]
     z = result.column("base.z")[-1] if hasattr(result, "column") else float("nan")
     return wall / seconds, {"impacts": len(result.impacts), "events": len(result.events), "z": float(z),
-                            "first_impact": impacts[0].t if impacts else None}
+                            "first_impact": impacts[0].t if impacts else None,
+                            "pose": np.array([result.column(name)[-1] for name in pose_names(s.model.n)])}
+
+
+REFERENCE_RTOL = 1e-12  # B1's and B2's error: each side's final pose against a run at this tolerance
+
+
+def reference_paper_drop(seconds: float) -> np.ndarray:
+    """The final pose (pose_names) of B1's case simulated by the library at REFERENCE_RTOL (untimed)."""
+    from flier_model.results import snapshot
+    from flier_model.simulator import Settings
+
+    s = paper_drop_as_fmu()
+    sim = s.simulator(Settings(rtol=REFERENCE_RTOL, atol=REFERENCE_RTOL / 10))
+    sim.advance(seconds)
+    snap = snapshot(s.model, s.model.pin_model.createData(), sim.reached(), sim.contacts, sim.soft)
+    return np.array([snap[name] for name in pose_names(s.model.n)])
 
 
 def mujoco_paper_drop(seconds: float, step: float, integrator: str) -> tuple[float, dict]:
@@ -272,10 +302,10 @@ def mujoco_paper_drop(seconds: float, step: float, integrator: str) -> tuple[flo
     for _ in range(n):
         mj.mj_step(model, data)
     wall = time.perf_counter() - start
-    # the torso mass centre's height, as the flier's base.z output
+    # the torso mass centre, as the flier's base.x, y, z outputs
     mj.mj_kinematics(model, data)
-    z = float(data.xipos[model.body("trunk").id][2])
-    return wall / seconds, {"z": z}
+    com = data.xipos[model.body("trunk").id]
+    return wall / seconds, {"z": float(com[2]), "pose": np.concatenate([com, data.qpos[h.qadr]])}
 
 
 def warm_up() -> float:
@@ -325,26 +355,32 @@ def bench_b1_b4(fmu_dir: Path, seconds: float, repeat: int, parts: set, mujoco_o
             value, infos["mj_euler"] = mujoco_paper_drop(seconds, step, "Euler")
             runs["mj_euler"].append(value)
     best = {k: min(v) for k, v in runs.items() if v}
+    reference = reference_paper_drop(seconds)
+    errors = {k: float(np.max(np.abs(info["pose"] - reference))) for k, info in infos.items()}
     note(f"\nB1/B4: the paper demonstration, {seconds:g} s simulated at {step * 1e3:g} ms steps, best of {repeat} "
          "(wall s per simulated s; all runs: " + "; ".join(f"{k} " + " ".join(f"{x:.4g}" for x in v)
                                                          for k, v in runs.items() if v) + ")")
+    note(f"  error: the final torso mass centre (m) and joint angles (rad) against the library at rtol "
+         f"{REFERENCE_RTOL:g}, the largest difference (MuJoCo's includes its soft contact's model difference)")
     f = infos["fmu"]
     note(f"  Flier.fmu via fmpy       {best['fmu']:10.4f}   {f['impacts']} impacts, {f['events']} events, "
-         f"torso CoM z at the end {f['z']:.4f} m" + (f"; {f['stopped']}" if f["stopped"] else ""))
+         f"torso CoM z at the end {f['z']:.4f} m, error {errors['fmu']:.1e}"
+         + (f"; {f['stopped']}" if f["stopped"] else ""))
     if "lib" in best:
         lib = infos["lib"]
         first = "none" if lib["first_impact"] is None else format(lib["first_impact"], ".9f")
         note(f"  library run(dt=1e-3)     {best['lib']:10.4f}   {lib['impacts']} impacts, {lib['events']} events, "
-             f"first impact {first} s, torso CoM z at the end {lib['z']:.4f} m")
+             f"first impact {first} s, torso CoM z at the end {lib['z']:.4f} m, error {errors['lib']:.1e}")
     if "mj" in best:
-        note(f"  MuJoCo implicitfast 1 ms {best['mj']:10.5f}   torso CoM z at the end {infos['mj']['z']:.4f} m")
+        note(f"  MuJoCo implicitfast 1 ms {best['mj']:10.5f}   torso CoM z at the end {infos['mj']['z']:.4f} m, "
+             f"error {errors['mj']:.1e}")
         note(f"  MuJoCo Euler 1 ms        {best['mj_euler']:10.5f}   "
-             f"torso CoM z at the end {infos['mj_euler']['z']:.4f} m")
+             f"torso CoM z at the end {infos['mj_euler']['z']:.4f} m, error {errors['mj_euler']:.1e}")
     elif "B1" in parts:
         note("  MuJoCo is not installed (pip install 'mujoco>=3.2'): B1 not measured")
     if "B1" in parts:
         b1_floor(seconds, best.get("mj"))
-    return {"best": best, "seconds": seconds}
+    return {"best": best, "seconds": seconds, "errors": errors}
 
 
 @contextlib.contextmanager
@@ -530,8 +566,10 @@ def bench_b2(fmu_dir: Path, seconds: float, repeat: int, step: float = 0.01, tol
         return last.rows[-1][col[name]] if name in col else float("nan")
 
     slipping = sum(1 for row in last.rows if any(row[col[c]] for c in col if c.endswith(".slip")))
-    steady = (reached - step) / max(min(full) - min(short), 1e-9)
     whole = reached / min(full)
+    stepping = min(full) - min(short)
+    # a run too short to tell its stepping from the one-step run's noise (--quick) gets the whole run's factor
+    steady = (reached - step) / stepping if stepping > 0.2 * min(full) else whole
     note(f"\nB2: standing on ShipDeck.fmu, sea state 5, {step * 1e3:g} ms steps, friction.model = 1, soft contact on, "
          f"through co_sim.master.run_case, {seconds:g} s, best of {repeat}, "
          f"tolerance {'the default 1e-10' if tolerance is None else f'{tolerance:g}'}"
@@ -542,7 +580,8 @@ def bench_b2(fmu_dir: Path, seconds: float, repeat: int, step: float = 0.01, tol
          f"{int(final('flier.events'))} events, {int(final('flier.impacts'))} impacts, rows with a slipping sole "
          f"{slipping}/{len(last.rows)}, fallen {int(final('flier.fallen'))}, "
          f"soft contacts {int(final('flier.soft.contacts'))}")
-    note(f"  real-time factor of the stepping {steady:.4f}x (whole run {whole:.4f}x); "
+    note(f"  real-time factor of the stepping {steady:.4f}x (whole run {whole:.4f}x"
+         + ("" if stepping > 0.2 * min(full) else "; the run too short to time its stepping apart") + "); "
          f"wall per simulated s {1 / steady:.2f} s")
     note("  B2 floor (the evaluations of the last run, counted; per-evaluation costs timed in C++): "
          + floor_lines(count[0] / reached, lambda floor: f"real-time factor <= {1 / floor:.0f}x"))
@@ -1080,39 +1119,41 @@ def main(argv=None) -> int:
             note(f"FMUs built from this tree into {fmu_dir} in {time.perf_counter() - start:.1f} s")
 
         if parts & {"B1", "B4"}:
-            r = bench_b1_b4(fmu_dir, b1_seconds, repeat, parts, mujoco_ok)["best"]
+            b1 = bench_b1_b4(fmu_dir, b1_seconds, repeat, parts, mujoco_ok)
+            r, err = b1["best"], b1["errors"]   # err: the final pose against the library at REFERENCE_RTOL
+            fmu = f"{r['fmu']:.4f} s/s (error {err['fmu']:.0e})"
             if "B1" in parts:
                 if "mj" in r:
                     ratio = r["fmu"] / r["mj"]
-                    rows.append(("B1", "paper drop: Flier.fmu/fmpy 1 ms vs MuJoCo 1 ms", f"{r['fmu']:.4f} s/s",
-                                 f"{r['mj']:.5f} s/s implicitfast", f"{ratio:.1f}", "<= 1.5 (moon 1)",
-                                 verdict("<=", ratio, 1.5)))
+                    rows.append(("B1", "paper drop: Flier.fmu/fmpy 1 ms vs MuJoCo 1 ms", fmu,
+                                 f"{r['mj']:.5f} s/s implicitfast (error {err['mj']:.0e})", f"{ratio:.1f}",
+                                 "<= 1.5 (moon 1)", verdict("<=", ratio, 1.5)))
                 else:
-                    rows.append(("B1", "paper drop: Flier.fmu/fmpy 1 ms vs MuJoCo 1 ms", f"{r['fmu']:.4f} s/s",
+                    rows.append(("B1", "paper drop: Flier.fmu/fmpy 1 ms vs MuJoCo 1 ms", fmu,
                                  "no MuJoCo", "-", "<= 1.5 (moon 1)", "not measured"))
             if "B4" in parts:
                 ratio = r["fmu"] / r["lib"]
-                rows.append(("B4", "paper drop: Flier.fmu/fmpy 1 ms vs library", f"{r['fmu']:.4f} s/s",
-                             f"{r['lib']:.4f} s/s", f"{ratio:.3f}", "<= 1.1", verdict("<=", ratio, 1.1)))
+                rows.append(("B4", "paper drop: Flier.fmu/fmpy 1 ms vs library", fmu,
+                             f"{r['lib']:.4f} s/s (error {err['lib']:.0e})", f"{ratio:.3f}", "<= 1.1",
+                             verdict("<=", ratio, 1.1)))
 
         if "B2" in parts:
-            runs = {}
-            for tolerance in (None, B2_LOOSE_TOLERANCE):
-                runs[tolerance] = r = bench_b2(fmu_dir, b2_seconds, repeat_b2, tolerance=tolerance)
-                what = "default tolerance 1e-10" if tolerance is None else f"tolerance {tolerance:g}"
-                rows.append(("B2", f"ship SS5, master, 10 ms, friction+soft, {what}", f"{r['rtf']:.4f}x RT",
-                             "real time 1x", f"{r['rtf']:.4f}", ">= 20 (moon 50)", verdict(">=", r["rtf"], 20.0)
+            note(f"\nB2's reference (untimed): the same run at tolerance {REFERENCE_RTOL:g}; each row's error is its "
+                 "final base pose and joint angles' largest difference from it (m, rad)")
+            reference = bench_b2(fmu_dir, b2_seconds, 1, tolerance=REFERENCE_RTOL)
+
+            def b2_row(what: str, r: dict):
+                same = r["state"].shape == reference["state"].shape and r["reached"] == reference["reached"]
+                error = f" (error {np.max(np.abs(r['state'] - reference['state'])):.0e})" if same else ""
+                rows.append(("B2", what, f"{r['rtf']:.4f}x RT{error}", "real time 1x", f"{r['rtf']:.4f}",
+                             ">= 20 (moon 50)", verdict(">=", r["rtf"], 20.0)
                              + ("" if r["completed"] else f" (stopped at {r['reached']:g} s)")))
+            for tolerance in (None, B2_LOOSE_TOLERANCE):
+                r = bench_b2(fmu_dir, b2_seconds, repeat_b2, tolerance=tolerance)
+                what = "default tolerance 1e-10" if tolerance is None else f"tolerance {tolerance:g}"
+                b2_row(f"ship SS5, master, 10 ms, friction+soft, {what}", r)
             r = bench_b2(fmu_dir, b2_seconds, repeat_b2, tolerance=B2_LOOSE_TOLERANCE, flier=B2_IMPLICIT)
-            rows.append(("B2", f"ship SS5 as above, tolerance {B2_LOOSE_TOLERANCE:g}, ROS34PW2, third-order hold",
-                         f"{r['rtf']:.4f}x RT", "real time 1x", f"{r['rtf']:.4f}", ">= 20 (moon 50)",
-                         verdict(">=", r["rtf"], 20.0)
-                         + ("" if r["completed"] else f" (stopped at {r['reached']:g} s)")))
-            a, b = runs[None], runs[B2_LOOSE_TOLERANCE]
-            if a["state"].shape == b["state"].shape and a["reached"] == b["reached"]:
-                note(f"  B2 at tolerance {B2_LOOSE_TOLERANCE:g} against the default: the final base pose and joint "
-                     f"angles differ by at most {np.max(np.abs(a['state'] - b['state'])):.1e} (m, rad) after "
-                     f"{a['reached']:g} s; {b['evaluations']:.0f} against {a['evaluations']:.0f} evaluations per s")
+            b2_row(f"ship SS5 as above, tolerance {B2_LOOSE_TOLERANCE:g}, ROS34PW2, third-order hold", r)
             b2_stability_floor(0.01)
             b2_implicit(0.01, seconds=0.1 if args.quick else 1.0)
             b2_rosenbrock(0.01, seconds=0.05 if args.quick else 1.0, repeat=1 if args.quick else 2, quick=args.quick)
