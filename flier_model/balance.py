@@ -25,7 +25,6 @@ import math
 import numpy as np
 import pinocchio as pin
 from scipy.optimize import brentq
-from scipy.spatial import ConvexHull
 
 from flier_model.objects import rpy_to_matrix
 from flier_model.spatial import GRAVITY, cross
@@ -92,12 +91,43 @@ def _deck_rotation(platform: dict) -> np.ndarray:
     return rpy_to_matrix(platform["platform.roll"], platform["platform.pitch"], platform["platform.yaw"])
 
 
+def convex_hull_2d(points) -> list[tuple[float, float]]:
+    """The convex hull's vertices of a few points (k x 2), counter-clockwise, without collinear
+    ones (Andrew's monotone chain). [choice, measured] Here rather than scipy's ConvexHull
+    (Qhull): Posture.fmu asks it once a window for the soles' 8 corners, where Qhull took 0.4 to
+    1.2 ms a call inside a run (its setup per call), this about 20 us."""
+    pts = sorted(set(map(tuple, np.asarray(points, dtype=float).tolist())))
+    if len(pts) < 3:
+        raise ValueError(f"a support polygon needs 3 corners not on one line; got {len(pts)} distinct points")
+
+    def turn(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower, upper = [], []
+    for p in pts:
+        while len(lower) >= 2 and turn(lower[-2], lower[-1], p) <= 0.0:
+            lower.pop()
+        lower.append(p)
+    for p in reversed(pts):
+        while len(upper) >= 2 and turn(upper[-2], upper[-1], p) <= 0.0:
+            upper.pop()
+        upper.append(p)
+    hull = lower[:-1] + upper[:-1]
+    if len(hull) < 3:
+        raise ValueError("a support polygon needs 3 corners not on one line; these are collinear")
+    return hull
+
+
 def support_margin(point, corners) -> float:
     """Signed distance (m) of `point` (x, y) inside the convex hull of `corners` (k x 2): > 0
     inside, < 0 outside (then the distance to the nearest edge's line, the worst one)."""
-    hull = ConvexHull(np.asarray(corners, dtype=float))
-    # hull.equations: unit outward normals n and offsets c with n . x + c <= 0 inside
-    return float(-np.max(hull.equations[:, :2] @ np.asarray(point, dtype=float) + hull.equations[:, 2]))
+    hull = convex_hull_2d(corners)
+    x, y = float(point[0]), float(point[1])
+    margin = math.inf
+    for (ax, ay), (bx, by) in zip(hull, hull[1:] + hull[:1]):
+        ex, ey = bx - ax, by - ay   # counter-clockwise: the inside is to the left of each edge
+        margin = min(margin, (ex * (y - ay) - ey * (x - ax)) / math.hypot(ex, ey))
+    return margin
 
 
 def sole_corners_in_deck(model, data, q_pin, platform: dict, soles, *, rotation=None) -> np.ndarray:

@@ -53,6 +53,29 @@ def _independent_xcom(row, col):
     return r[:2] + v[:2] / omega0 + r[2] * gi[:2] / -gi[2]
 
 
+def _qhull_margin(point, corners):
+    """The oracle: scipy's Qhull, its facets' unit outward normals n and offsets c (n . x + c <= 0 inside)."""
+    from scipy.spatial import ConvexHull
+    hull = ConvexHull(np.asarray(corners, dtype=float))
+    return float(-np.max(hull.equations[:, :2] @ np.asarray(point, dtype=float) + hull.equations[:, 2]))
+
+
+def test_the_support_margin_is_qhulls_signed_distance_inside_and_out():
+    """balance.support_margin (its own monotone-chain hull) against scipy's Qhull: random point
+    sets, two parallel soles whose heel and toe corners line up (collinear hull points), points
+    inside and outside; a degenerate support is refused with the reason."""
+    rng = np.random.default_rng(20)
+    sole = np.array([[0.2, 0.05], [0.2, -0.05], [-0.06, 0.05], [-0.06, -0.05]])
+    soles = np.vstack([sole + [0.0, 0.2], sole - [0.0, 0.2]])
+    cases = [(rng.normal(size=(int(rng.integers(3, 12)), 2)), rng.normal(size=2) * 1.5) for _ in range(500)]
+    cases += [(soles, p) for p in ([0.0, 0.0], [0.07, 0.249], [0.3, 0.0], [-0.5, 0.4], [0.2, 0.0])]
+    for corners, point in cases:
+        assert balance.support_margin(point, corners) == pytest.approx(_qhull_margin(point, corners), abs=1e-12)
+    assert balance.support_margin([0.0, 0.0], soles) == pytest.approx(0.06)   # the heel edge is nearest
+    with pytest.raises(ValueError, match="collinear"):
+        balance.support_margin([0.0, 0.0], [[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]])
+
+
 @pytest.mark.slow
 def test_posture_fmu_xcom_equals_an_independent_computation_from_the_mass_centre(fmus):
     """0.3 s of the controlled humanoid in sea state 5 (through fmpy): Posture.fmu's xcom.x,
