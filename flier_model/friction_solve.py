@@ -97,57 +97,58 @@ def friction_of(block: ContactBlock, F: np.ndarray) -> np.ndarray:
 
 def _mode_system(W, y0, blocks, slipping, lam_index):
     """The residual and Jacobian of the modes for one split (slipping: the contacts at rest that
-    slip). Unknowns x = (F, lambda_ of each slipping contact); y = W F + y0."""
+    slip). Unknowns x = (F, lambda_ of each slipping contact); y = W F + y0.
+
+    The rows' layout depends on the split only, so it is laid out here once and each call fills
+    slices (Newton calls it a hundred times a solve; row by row it was most of a solve's time)."""
     m = len(y0)
     n = m + len(lam_index)
+    constrained, sliding, from_rest, count = [], [], [], 0
+    for i, b in enumerate(blocks):
+        slips = i in slipping or b.sliding is not None
+        rows = b.start + np.asarray(b.others if slips else range(b.size), dtype=int)
+        constrained.append((count, rows))
+        count += len(rows)
+        if not slips:
+            continue
+        t_idx, D = b.rows(b.tangential), b.scale
+        if b.sliding is not None:  # f = -mu_k F_n d: F_t + mu_k F_n D d = 0 (linear)
+            sliding.append((count, t_idx, b.start + NORMAL, b.kinetic, D, np.asarray(b.sliding, dtype=float)))
+            count += len(t_idx)
+        else:  # slip from rest: w_dot + lambda_ f = 0 and |f| = mu_k F_n
+            from_rest.append((count, t_idx, b.start + NORMAL, D, b.kinetic, m + lam_index[i]))
+            count += len(t_idx) + 1
+    J0 = np.zeros((count, n))   # the parts that do not depend on x
+    for at, rows in constrained:
+        J0[at:at + len(rows), :m] = W[rows]
+    for at, t_idx, n_idx, mu, D, d in sliding:
+        J0[at + np.arange(len(t_idx)), t_idx] = 1.0
+        J0[at:at + len(t_idx), n_idx] += mu * D * d
+    for at, t_idx, n_idx, D, mu, li in from_rest:
+        J0[at:at + len(t_idx), :m] = D[:, None] * W[t_idx]
+        J0[at + len(t_idx), n_idx] -= mu
 
     def residual_and_jacobian(x):
         F = x[:m]
         y = W @ F + y0
-        r, rows = [], []
-        for i, b in enumerate(blocks):
-            mode = "slip" if (i in slipping or b.sliding is not None) else "stick"
-            constrained = range(b.size) if mode == "stick" else b.others
-            for loc in constrained:
-                k = b.start + loc
-                r.append(y[k])
-                row = np.zeros(n)
-                row[:m] = W[k]
-                rows.append(row)
-            if mode == "stick":
-                continue
-            t_idx = b.rows(b.tangential)
-            n_idx = b.start + NORMAL
-            D = b.scale
-            mu = b.kinetic
-            if b.sliding is not None:  # f = -mu_k F_n d: F_t + mu_k F_n D d = 0 (linear)
-                d = np.asarray(b.sliding, dtype=float)
-                for j, k in enumerate(t_idx):
-                    r.append(F[k] + mu * F[n_idx] * D[j] * d[j])
-                    row = np.zeros(n)
-                    row[k] = 1.0
-                    row[n_idx] += mu * D[j] * d[j]
-                    rows.append(row)
-                continue
-            # slip from rest: w_dot + lambda_ f = 0 and |f| = mu_k F_n
-            li = m + lam_index[i]
+        r = np.empty(count)
+        J = J0.copy()
+        for at, rows in constrained:
+            r[at:at + len(rows)] = y[rows]
+        for at, t_idx, n_idx, mu, D, d in sliding:
+            r[at:at + len(t_idx)] = F[t_idx] + mu * F[n_idx] * D * d
+        for at, t_idx, n_idx, D, mu, li in from_rest:
+            k = len(t_idx)
             lam = x[li]
             f = F[t_idx] / D
-            for j, k in enumerate(t_idx):
-                r.append(D[j] * y[k] + lam * f[j])
-                row = np.zeros(n)
-                row[:m] = D[j] * W[k]
-                row[k] += lam / D[j]
-                row[li] = f[j]
-                rows.append(row)
+            r[at:at + k] = D * y[t_idx] + lam * f
+            J[at + np.arange(k), t_idx] += lam / D
+            J[at:at + k, li] = f
             norm = float(np.linalg.norm(f))
-            r.append(norm - mu * F[n_idx])
-            row = np.zeros(n)
+            r[at + k] = norm - mu * F[n_idx]
             if norm > 0:
-                row[t_idx] = f / norm / D
-            row[n_idx] -= mu
-            rows.append(row)
-        return np.array(r), np.array(rows)
+                J[at + k, t_idx] = f / norm / D
+        return r, J
 
     return residual_and_jacobian
 
@@ -176,22 +177,23 @@ def solve_split(W, y0, blocks, slipping, F_start, iterations: int = 40):
     system = _mode_system(W, y0, blocks, slipping, lam_index)
     acc_scale = _acceleration_scale(y0)
     r, Jac = system(x)
+    size = float(np.linalg.norm(r))
     for _ in range(iterations):
-        err = float(np.linalg.norm(r)) / acc_scale
-        if err < 1e-14:
+        if size / acc_scale < 1e-14:
             break
         step = np.linalg.lstsq(Jac, -r, rcond=1e-13)[0]
         t = 1.0
         for _ in range(20):  # backtracking on the residual's norm
             x_new = x + t * step
             r_new, J_new = system(x_new)
-            if np.linalg.norm(r_new) < np.linalg.norm(r) or t < 1e-5:
+            size_new = float(np.linalg.norm(r_new))
+            if size_new < size or t < 1e-5:
                 break
             t /= 2
-        if np.linalg.norm(r_new) >= np.linalg.norm(r):
+        if size_new >= size:
             break  # no descent left: round-off reached (or stuck; solve_modes judges the residual)
-        x, r, Jac = x_new, r_new, J_new
-    return x[:m], {i: float(x[m + lam_index[i]]) for i in order}, float(np.linalg.norm(r)) / acc_scale
+        x, r, Jac, size = x_new, r_new, J_new, size_new
+    return x[:m], {i: float(x[m + lam_index[i]]) for i in order}, size / acc_scale
 
 
 def solve_modes(W: np.ndarray, y0: np.ndarray, blocks: list[ContactBlock], *, force_tolerance: float,
