@@ -233,7 +233,8 @@ def time_fmu_paper_drop(fmu_dir: Path, seconds: float, step: float, parameters: 
     bar.close()
     info = {"impacts": slave.integer("impacts"), "events": slave.integer("events"), "z": slave.real("base.z"),
             "stopped": stopped and f"the FMU refused the step at t = {reached:g} s ({stopped})",
-            "pose": np.array([slave.real(name) for name in pose_names(len(parameters_q(slave)))])}
+            "pose": np.array([slave.real(name)
+                              for name in pose_names(sum(1 for name in slave.vars if name.startswith("q[")))])}
     slave.close()
     if reached <= 0:
         raise RuntimeError(info["stopped"])
@@ -243,10 +244,6 @@ def time_fmu_paper_drop(fmu_dir: Path, seconds: float, step: float, parameters: 
 def pose_names(n: int) -> list[str]:
     """The outputs B1's error compares at the end: the torso mass centre (m) and the joint angles (rad)."""
     return ["base.x", "base.y", "base.z", *(f"q[{j}]" for j in range(1, n + 1))]
-
-
-def parameters_q(slave) -> list[str]:
-    return [name for name in slave.vars if name.startswith("q[")]
 
 
 def paper_drop_as_fmu():
