@@ -55,6 +55,9 @@ B3  Work-precision: (i) the free-fall touch-down instant of the demonstration's 
     cheapest way), the flier by one Simulator.advance call (accuracy and timing in separate
     runs, so sampling is not timed on either side). A method's sweep stops once it has reached
     1e-6 (after at least 3 settings). No target: informative.
+Errors beside the speeds: B1's and B4's sides their final torso mass centre and joint angles
+    against the library at rtol 1e-12 (REFERENCE_RTOL); B2's rows their final base pose and joint
+    angles against the same B2 run at tolerance 1e-12 (one untimed run first).
 B4  The FMU's cost over the bare library on the same case: the FMU timing of B1 against
     `scenario("paper-drop").run(dt=1e-3, t_end=1.2)` with the FMU's soft contact (spheres on every
     link, `cosim.soft_contact_of` with the FMU's default parameters: the FMU always has them), the
