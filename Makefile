@@ -51,7 +51,8 @@ chromium:
 # for some targets. MuJoCo and Drake (the references) are installed here only.
 BENCH_ARGS ?=
 bench: $(STAMP)
-	$(PY) -m pip install --quiet "mujoco>=3.2" "drake>=1.40"
+	$(PY) -m pip install --quiet "mujoco>=3.2"
+	$(PY) -m pip install --quiet "drake>=1.40" || echo "drake has no wheel here: B3 runs without Drake's SAP"
 	$(PY) benchmarks/bench.py $(BENCH_ARGS)
 
 clean:

@@ -56,8 +56,9 @@ B3  Work-precision: (i) the free-fall touch-down instant of the demonstration's 
     runs, so sampling is not timed on either side). A method's sweep stops once it has reached
     1e-6 (after at least 3 settings). No target: informative.
 Errors beside the speeds: B1's and B4's sides their final torso mass centre and joint angles
-    against the library at rtol 1e-12 (REFERENCE_RTOL); B2's rows their final base pose and joint
-    angles against the same B2 run at tolerance 1e-12 (one untimed run first).
+    against the library at rtol 1e-12 (REFERENCE_RTOL); B2's rows their final base pose and
+    velocities and joint angles against the same B2 run at tolerance 1e-12 (one untimed run
+    first; its platform hold the default, so the third-order hold's row differs by the hold too).
 B4  The FMU's cost over the bare library on the same case: the FMU timing of B1 against
     `scenario("paper-drop").run(dt=1e-3, t_end=1.2)` with the FMU's soft contact (spheres on every
     link, `cosim.soft_contact_of` with the FMU's default parameters: the FMU always has them), the
@@ -130,11 +131,15 @@ def machine() -> list[str]:
     except OSError:
         load = "?"
     versions = [f"Python {platform.python_version()}"]
-    for package in ("numpy", "scipy", "pin", "fmpy", "pythonfmu", "mujoco", "drake"):
+    for package, module in (("numpy", "numpy"), ("scipy", "scipy"), ("pin", "pinocchio"), ("fmpy", "fmpy"),
+                            ("pythonfmu", "pythonfmu"), ("mujoco", "mujoco"), ("drake", "pydrake")):
         try:
             versions.append(f"{package} {importlib.metadata.version(package)}")
-        except importlib.metadata.PackageNotFoundError:  # a missing package is reported, not fatal
-            versions.append(f"{package} (not installed)")
+        except importlib.metadata.PackageNotFoundError:  # e.g. a conda build: its module's own version
+            try:
+                versions.append(f"{module} {__import__(module).__version__}")
+            except Exception:  # noqa: BLE001 - a missing package is reported, not fatal
+                versions.append(f"{package} (not installed)")
     try:
         commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
                                 text=True, check=True).stdout.strip()
@@ -1139,7 +1144,7 @@ def main(argv=None) -> int:
 
         if "B2" in parts:
             note(f"\nB2's reference (untimed): the same run at tolerance {REFERENCE_RTOL:g}; each row's error is its "
-                 "final base pose and joint angles' largest difference from it (m, rad)")
+                 "final base pose and velocities and joint angles' largest difference from it (m, rad, m/s, rad/s)")
             reference = bench_b2(fmu_dir, b2_seconds, 1, tolerance=REFERENCE_RTOL)
 
             def b2_row(what: str, r: dict):

@@ -95,8 +95,11 @@ def convex_hull_2d(points) -> list[tuple[float, float]]:
     """The convex hull's vertices of a few points (k x 2), counter-clockwise, without collinear
     ones (Andrew's monotone chain). [choice, measured] Here rather than scipy's ConvexHull
     (Qhull): Posture.fmu asks it once a window for the soles' 8 corners, where Qhull took 0.4 to
-    1.2 ms a call inside a run (its setup per call), this about 20 us."""
-    pts = sorted(set(map(tuple, np.asarray(points, dtype=float).tolist())))
+    1.2 ms a call inside a run (its setup per call), this about 0.03 ms."""
+    array = np.asarray(points, dtype=float)
+    if not np.all(np.isfinite(array)):
+        raise ValueError("a support polygon's corners must be finite numbers")
+    pts = sorted(set(map(tuple, array.tolist())))
     if len(pts) < 3:
         raise ValueError(f"a support polygon needs 3 corners not on one line; got {len(pts)} distinct points")
 
@@ -120,9 +123,12 @@ def convex_hull_2d(points) -> list[tuple[float, float]]:
 
 def support_margin(point, corners) -> float:
     """Signed distance (m) of `point` (x, y) inside the convex hull of `corners` (k x 2): > 0
-    inside, < 0 outside (then the distance to the nearest edge's line, the worst one)."""
+    inside, < 0 outside (then the distance to the nearest edge's line, the worst one); NaN for a
+    point that is not finite."""
     hull = convex_hull_2d(corners)
     x, y = float(point[0]), float(point[1])
+    if not (math.isfinite(x) and math.isfinite(y)):
+        return math.nan
     margin = math.inf
     for (ax, ay), (bx, by) in zip(hull, hull[1:] + hull[:1]):
         ex, ey = bx - ax, by - ay   # counter-clockwise: the inside is to the left of each edge

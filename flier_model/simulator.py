@@ -298,7 +298,8 @@ class Simulator:
             return False
         if (obj.support, obj.walls) != (st.obj.support, st.obj.walls):
             return False
-        if self.modes:  # a contact a settle would change now (a creeping slip that may stick)
+        if self.modes and any(c is not None and c.slip is not None for c in st.contacts):
+            # a contact a settle would change now (a creeping slip that may stick; only a slip stops)
             ev = self.current()
             if any(mode.stopping(c, i, ev) is not None for mode in self.modes
                    for i, c in enumerate(st.contacts) if c is not None):

@@ -74,6 +74,9 @@ def test_the_support_margin_is_qhulls_signed_distance_inside_and_out():
     assert balance.support_margin([0.0, 0.0], soles) == pytest.approx(0.06)   # the heel edge is nearest
     with pytest.raises(ValueError, match="collinear"):
         balance.support_margin([0.0, 0.0], [[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]])
+    with pytest.raises(ValueError, match="finite"):
+        balance.support_margin([0.0, 0.0], np.vstack([soles, [math.nan, 0.0]]))
+    assert math.isnan(balance.support_margin([math.nan, 0.0], soles))   # not a number: not "deep inside"
 
 
 @pytest.mark.slow
