@@ -96,18 +96,19 @@ def torsion_row(contact: SoleContact, rows: ConstraintRows) -> int | None:
     return len(rows.A) - 1 if contact.character in (Character.FULL, Character.EDGE) else None
 
 
-def tangential(contact: SoleContact, rows: ConstraintRows, values: np.ndarray, rho: float) -> np.ndarray:
-    """The generalised tangential vector (x, y, rho * normal rotation) of row values (a slip
-    velocity from s_dot) or (x, y, torque / rho) of a reaction: pass `rho` or 1/rho."""
-    k = torsion_row(contact, rows)
+def tangential(contact: SoleContact, values: np.ndarray, rho: float) -> np.ndarray:
+    """The generalised tangential vector (x, y, rho * normal rotation) of values on the contact's
+    full rows (a slip velocity from s_dot) or (x, y, torque / rho) of a reaction on them: pass
+    `rho` or 1/rho. The rotation about the normal is the last full row (torsion_row)."""
+    k = len(values) - 1 if contact.character in (Character.FULL, Character.EDGE) else None
     if k is None or rho == 0:
         return np.array([values[0], values[1]])
     return np.array([values[0], values[1], rho * values[k]])
 
 
-def stick_margin(contact: SoleContact, rows: ConstraintRows, F: np.ndarray, friction: Friction, rho: float) -> float:
+def stick_margin(contact: SoleContact, F: np.ndarray, friction: Friction, rho: float) -> float:
     """mu_s F_n - |f| of a sticking contact's reaction F (its full rows): >= 0 inside the cone."""
-    f = tangential(contact, rows, F, 1.0 / rho if rho > 0 else 0.0)
+    f = tangential(contact, F, 1.0 / rho if rho > 0 else 0.0)
     return friction.static * F[NORMAL_ROW] - float(np.linalg.norm(f))
 
 
@@ -150,7 +151,7 @@ def slip_direction(contact: SoleContact, rows_full: ConstraintRows, rho: float):
     |w| itself, a stiffness ~ mu F_n / (m |w|) that makes an explicit integrator crawl; since
     |w| + V exp(-|w| / V) >= V the blend bounds it by mu F_n / (m V), and it changes nothing while
     w stays along d."""
-    w = tangential(contact, rows_full, rows_full.s_dot, rho)
+    w = tangential(contact, rows_full.s_dot, rho)
     speed = float(np.linalg.norm(w))
     if contact.slip is None:
         return (w / speed if speed > 0 else np.zeros_like(w)), speed
@@ -205,6 +206,7 @@ class StickSlip(ContactMode):
     def __init__(self, model, friction: Friction):
         self.model = model
         self.friction = friction
+        self._radii: dict = {}  # (sole, corners) -> rho: the event functions ask it after every step
 
     def rows(self, contact: SoleContact, rows: ConstraintRows, i: int) -> ConstraintRows:
         return rows_in_mode(contact, rows, self.model.soles[i], self.friction)
@@ -218,7 +220,7 @@ class StickSlip(ContactMode):
         if not friction_solve.REST_SPEED < speed <= STICTION_SPEED:
             return False
         rows = ev.rows[i].all_rows
-        w_dot = tangential(contact, rows, rows.J @ ev.a + rows.A, self.radius(contact, i))
+        w_dot = tangential(contact, rows.J @ ev.a + rows.A, self.radius(contact, i))
         deceleration = -float(w_dot @ w) / speed
         return not (deceleration > 0 and speed <= deceleration * STOP_HORIZON)
 
@@ -243,11 +245,15 @@ class StickSlip(ContactMode):
         return None if contact.slip is None else (self.radius(contact, i), self.friction.kinetic)
 
     def radius(self, contact: SoleContact, i: int) -> float:
-        return contact_radius(contact, self.model.soles[i])
+        key = (i, contact.corners)
+        rho = self._radii.get(key)
+        if rho is None:
+            rho = self._radii[key] = contact_radius(contact, self.model.soles[i])
+        return rho
 
     def tangential_reaction(self, contact: SoleContact, i: int, ev) -> np.ndarray:
         rho = self.radius(contact, i)
-        return tangential(contact, ev.rows[i].all_rows, ev.reactions[i].F, 1.0 / rho if rho > 0 else 0.0)
+        return tangential(contact, ev.reactions[i].F, 1.0 / rho if rho > 0 else 0.0)
 
     def event_tags(self, contacts, ev, arm: float) -> list[ModeEvent]:
         out = []
@@ -263,9 +269,9 @@ class StickSlip(ContactMode):
         kind, i = tag.kind, tag.sole
         c = ev.contacts[i]
         if kind == "slip":
-            return stick_margin(c, ev.rows[i].all_rows, ev.reactions[i].F, self.friction, self.radius(c, i))
+            return stick_margin(c, ev.reactions[i].F, self.friction, self.radius(c, i))
         rows = ev.rows[i].all_rows
-        w = tangential(c, rows, rows.s_dot, self.radius(c, i))
+        w = tangential(c, rows.s_dot, self.radius(c, i))
         return float(w @ np.asarray(c.slip)) + self.STOP_OFFSET
 
     def slipping(self, contact: SoleContact, i: int, ev, reason: str) -> tuple[SoleContact, dict]:
@@ -317,7 +323,7 @@ class StickSlip(ContactMode):
 
     def slip_speed(self, contact: SoleContact, i: int, ev) -> tuple[np.ndarray, float]:
         rows = ev.rows[i].all_rows
-        w = tangential(contact, rows, rows.s_dot, self.radius(contact, i))
+        w = tangential(contact, rows.s_dot, self.radius(contact, i))
         return w, float(np.linalg.norm(w))
 
     def absorbable_speed(self, step: float) -> float:
@@ -392,9 +398,9 @@ class StickSlip(ContactMode):
         if contact.slip is not None:
             return None
         rho = self.radius(contact, i)
-        if stick_margin(contact, rows_full, P, self.friction, rho) >= -tol:
+        if stick_margin(contact, P, self.friction, rho) >= -tol:
             return None
-        p_t = tangential(contact, rows_full, P, 1.0 / rho if rho > 0 else 0.0)
+        p_t = tangential(contact, P, 1.0 / rho if rho > 0 else 0.0)
         return replace(contact, slip=tuple(float(x) for x in -p_t / np.linalg.norm(p_t)))
 
     def impact_modes(self, contacts, rows: dict, H: np.ndarray, target: np.ndarray, tol: float):

@@ -28,6 +28,7 @@ has the fewest slipping contacts (a contact that can stick sticks).
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +36,12 @@ import numpy as np
 from .dynamics import minimum_norm_solve
 
 NORMAL = 2  # the normal row's index among a contact's sticking rows
+
+
+def _norm(v: np.ndarray) -> float:
+    """The 2-norm as np.linalg.norm computes it for a real vector, sqrt(v . v), without its
+    dispatch (a solve takes hundreds; the same bits)."""
+    return math.sqrt(v.dot(v))
 
 
 @dataclass(frozen=True)
@@ -96,11 +103,12 @@ def friction_of(block: ContactBlock, F: np.ndarray) -> np.ndarray:
 
 
 def _mode_system(W, y0, blocks, slipping, lam_index):
-    """The residual and Jacobian of the modes for one split (slipping: the contacts at rest that
+    """(residual, jacobian) of the modes for one split (slipping: the contacts at rest that
     slip). Unknowns x = (F, lambda_ of each slipping contact); y = W F + y0.
 
     The rows' layout depends on the split only, so it is laid out here once and each call fills
-    slices (Newton calls it a hundred times a solve; row by row it was most of a solve's time)."""
+    slices (Newton calls it a hundred times a solve; row by row it was most of a solve's time).
+    Apart, since the backtracking needs the residual alone at each trial."""
     m = len(y0)
     n = m + len(lam_index)
     constrained, sliding, from_rest, count = [], [], [], 0
@@ -128,29 +136,35 @@ def _mode_system(W, y0, blocks, slipping, lam_index):
         J0[at:at + len(t_idx), :m] = D[:, None] * W[t_idx]
         J0[at + len(t_idx), n_idx] -= mu
 
-    def residual_and_jacobian(x):
+    def residual(x):
         F = x[:m]
         y = W @ F + y0
         r = np.empty(count)
-        J = J0.copy()
         for at, rows in constrained:
             r[at:at + len(rows)] = y[rows]
         for at, t_idx, n_idx, mu, D, d in sliding:
             r[at:at + len(t_idx)] = F[t_idx] + mu * F[n_idx] * D * d
         for at, t_idx, n_idx, D, mu, li in from_rest:
             k = len(t_idx)
-            lam = x[li]
             f = F[t_idx] / D
-            r[at:at + k] = D * y[t_idx] + lam * f
-            J[at + np.arange(k), t_idx] += lam / D
+            r[at:at + k] = D * y[t_idx] + x[li] * f
+            r[at + k] = _norm(f) - mu * F[n_idx]
+        return r
+
+    def jacobian(x):
+        F = x[:m]
+        J = J0.copy()
+        for at, t_idx, n_idx, D, mu, li in from_rest:
+            k = len(t_idx)
+            f = F[t_idx] / D
+            J[at + np.arange(k), t_idx] += x[li] / D
             J[at:at + k, li] = f
-            norm = float(np.linalg.norm(f))
-            r[at + k] = norm - mu * F[n_idx]
+            norm = _norm(f)
             if norm > 0:
                 J[at + k, t_idx] = f / norm / D
-        return r, J
+        return J
 
-    return residual_and_jacobian
+    return residual, jacobian
 
 
 def _acceleration_scale(y0) -> float:
@@ -171,28 +185,28 @@ def solve_split(W, y0, blocks, slipping, F_start, iterations: int = 40):
         t_idx = b.rows(b.tangential)
         f = x[t_idx] / b.scale
         fn = max(x[b.start + NORMAL], 0.0)
-        norm = float(np.linalg.norm(f))
+        norm = _norm(f)
         f = f / norm * b.kinetic * fn if norm > 0 else -b.kinetic * fn * np.eye(len(f))[0]
         x[t_idx] = f * b.scale
-    system = _mode_system(W, y0, blocks, slipping, lam_index)
+    residual, jacobian = _mode_system(W, y0, blocks, slipping, lam_index)
     acc_scale = _acceleration_scale(y0)
-    r, Jac = system(x)
-    size = float(np.linalg.norm(r))
+    r = residual(x)
+    size = _norm(r)
     for _ in range(iterations):
         if size / acc_scale < 1e-14:
             break
-        step = np.linalg.lstsq(Jac, -r, rcond=1e-13)[0]
+        step = np.linalg.lstsq(jacobian(x), -r, rcond=1e-13)[0]
         t = 1.0
         for _ in range(20):  # backtracking on the residual's norm
             x_new = x + t * step
-            r_new, J_new = system(x_new)
-            size_new = float(np.linalg.norm(r_new))
+            r_new = residual(x_new)
+            size_new = _norm(r_new)
             if size_new < size or t < 1e-5:
                 break
             t /= 2
         if size_new >= size:
             break  # no descent left: round-off reached (or stuck; solve_modes judges the residual)
-        x, r, Jac, size = x_new, r_new, J_new, size_new
+        x, r, size = x_new, r_new, size_new
     return x[:m], {i: float(x[m + lam_index[i]]) for i in order}, size / acc_scale
 
 
@@ -216,30 +230,33 @@ def solve_modes(W: np.ndarray, y0: np.ndarray, blocks: list[ContactBlock], *, fo
     forced = frozenset(i for i in at_rest if blocks[i].must_slip)
     free = [i for i in at_rest if i not in forced]
     candidates = []
-    for k in range(len(free) + 1):
-        for extra in itertools.combinations(free, k):
-            slipping = forced | frozenset(extra)
-            F, lams, res = solve_split(W, y0, blocks, slipping, F_stick)
-            margins, violation, edge_sticks = [], 0.0, 0
-            for i, b in enumerate(blocks):
-                fn = float(F[b.start + NORMAL])
-                if i in slipping or b.sliding is not None:
-                    margins.append(np.nan)
-                    if i in slipping:
-                        f = friction_of(b, F)
-                        accel_against = -lams[i] * float(np.linalg.norm(f))  # < 0: w_dot along d
-                        violation = max(violation, accel_against / acceleration_tolerance - 1.0 if
-                                        accel_against > acceleration_tolerance else 0.0)
-                    continue
-                margin = b.static * fn - float(np.linalg.norm(friction_of(b, F)))
-                margins.append(margin)
-                if margin < -force_tolerance:
-                    violation = max(violation, -margin / force_tolerance)
-                elif margin < arm and fn > arm:
-                    edge_sticks += 1
-            if res > 1e-6:
-                violation = max(violation, res * 1e6)
-            candidates.append((violation > 0, edge_sticks, len(slipping), violation, slipping, F, lams, margins, res))
+    for slipping in _splits(forced, free):
+        if candidates and not candidates[-1][0] and candidates[-1][1] == 0:
+            # a consistent split with no contact sticking on its cone's edge: no later split
+            # (as many slipping contacts or more) can come first in the choice below, and the
+            # inconsistent ones are most of a solve's cost (Newton's 40 iterations on no root)
+            break
+        F, lams, res = solve_split(W, y0, blocks, slipping, F_stick)
+        margins, violation, edge_sticks = [], 0.0, 0
+        for i, b in enumerate(blocks):
+            fn = float(F[b.start + NORMAL])
+            if i in slipping or b.sliding is not None:
+                margins.append(np.nan)
+                if i in slipping:
+                    f = friction_of(b, F)
+                    accel_against = -lams[i] * _norm(f)  # < 0: w_dot along d
+                    violation = max(violation, accel_against / acceleration_tolerance - 1.0 if
+                                    accel_against > acceleration_tolerance else 0.0)
+                continue
+            margin = b.static * fn - _norm(friction_of(b, F))
+            margins.append(margin)
+            if margin < -force_tolerance:
+                violation = max(violation, -margin / force_tolerance)
+            elif margin < arm and fn > arm:
+                edge_sticks += 1
+        if res > 1e-6:
+            violation = max(violation, res * 1e6)
+        candidates.append((violation > 0, edge_sticks, len(slipping), violation, slipping, F, lams, margins, res))
     best = min(candidates, key=lambda c: (c[0], c[3] if c[0] else 0.0, c[1], c[2]))
     inconsistent, _, _, _, slipping, F, lams, margins, res = best
     modes, directions, rates = [], [], []
@@ -250,7 +267,7 @@ def solve_modes(W: np.ndarray, y0: np.ndarray, blocks: list[ContactBlock], *, fo
             rates.append(np.nan)
         elif i in slipping:
             f = friction_of(b, F)
-            norm = float(np.linalg.norm(f))
+            norm = _norm(f)
             modes.append("slip")
             directions.append(-f / norm if norm > 0 else np.eye(len(f))[0])
             rates.append(lams[i])
@@ -259,6 +276,14 @@ def solve_modes(W: np.ndarray, y0: np.ndarray, blocks: list[ContactBlock], *, fo
             directions.append(None)
             rates.append(np.nan)
     return ModeSolution(modes, directions, F, margins, rates, not inconsistent, res)
+
+
+def _splits(forced: frozenset, free: list[int]):
+    """The splits to try (the contacts at rest that slip): the forced ones with each subset of
+    the free ones, fewest slipping first (solve_modes' choice relies on that order)."""
+    for k in range(len(free) + 1):
+        for extra in itertools.combinations(free, k):
+            yield forced | frozenset(extra)
 
 
 REST_SPEED = 1e-9  # m/s: a slipping contact slower than this is at rest (its slip has just begun)

@@ -358,6 +358,11 @@ class Simulator:
             return lambda t, y: mode.value(tag, at(t, y))
         if isinstance(tag, Touch):
             i, k, hyst = tag.sole, tag.corner, self.settings.gap_hysteresis + tag.offset
+            if self.state.obj.support == SupportRegion.plane():  # (it changes only with a restart)
+                def gap_on_plane(t, y):
+                    g = at(t, y).gaps[i][k]
+                    return g + hyst if g == g else 1.0  # a NaN corner: in no region, as below
+                return gap_on_plane
 
             def gap(t, y):
                 ev = at(t, y)

@@ -110,8 +110,7 @@ def test_swinging_joints_drop_with_friction_goes_on_with_rigid_contact():
             gaps = corner_gaps(fk, ev.obj)
             worst["depth"] = max(worst["depth"], max((-gaps[k] for k in range(4) if inside[k]), default=0.0))
             if c is not None and c.slip is None:
-                rows = ev.rows[i].all_rows
-                margin = stick_margin(c, rows, ev.reactions[i].F, friction, contact_radius(c, sim.model.soles[i]))
+                margin = stick_margin(c, ev.reactions[i].F, friction, contact_radius(c, sim.model.soles[i]))
                 worst["cone"] = max(worst["cone"], -margin)
 
     status = sim.advance(SWING_END, sample_times=np.arange(0.001, SWING_END, 0.001), on_sample=check)

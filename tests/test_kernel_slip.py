@@ -81,7 +81,7 @@ def slipping_state(model, mode, q, v, obj, contacts, slips, how, rng):
             k = torsion_row(c, rows)
             idx = [0, 1] + ([k] if k is not None else [])
             scale = np.array([1.0, 1.0, rho][:len(idx)])
-            w = tangential(c, rows, rows.s_dot, rho)
+            w = tangential(c, rows.s_dot, rho)
             target = 1.5 * BLEND_SPEED * _unit(rng.normal(size=len(w))) if how == "blend" else np.zeros(len(w))
             sel_J.append(scale[:, None] * rows.J[idx])
             sel_err.append(target - w)
@@ -91,7 +91,7 @@ def slipping_state(model, mode, q, v, obj, contacts, slips, how, rng):
     for i in chosen:
         c = contacts[i]
         rows = constraint_rows(feet[i], c, obj, v)
-        w = tangential(c, rows, rows.s_dot, contact_radius(c, model.soles[i]))
+        w = tangential(c, rows.s_dot, contact_radius(c, model.soles[i]))
         if how == "blend":
             assert abs(np.linalg.norm(w) - 1.5 * BLEND_SPEED) < 1e-9
         elif how == "rest":
