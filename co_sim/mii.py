@@ -20,10 +20,12 @@ After a fall [choice]: the rigid block is re-stood (placed back in full contact,
 the deck) as soon as the deck lets it stand (its exact criterion back inside l/h), and the
 count goes on: Graham's count assumes every interruption ends with the person standing again.
 A block has fallen when its mass centre is past the edge it pivots on (seen along the deck
-normal: beyond it gravity alone keeps it going). The humanoid is not re-stood: its count stops
-at the first `fallen` = 1 and the rates are per minute of the time it stood, which the run
-reports; the co-simulation stops there too (run_case's stop_when), since the body lying on
-the deck is the slowest part to simulate and counts nothing.
+normal: beyond it gravity alone keeps it going). The humanoid and the human with Posture.fmu
+in the loop (the default) are re-stood after each loss of balance and each fall
+(co_sim/standing.py). The statue (`controller = "none"`) is not: its count stops at the first
+`fallen` = 1 and the rates are per minute of the time it stood, which the run reports; the
+co-simulation stops there too (run_case's stop_when), since the body lying on the deck is the
+slowest part to simulate and counts nothing.
 """
 from __future__ import annotations
 
