@@ -210,6 +210,48 @@ def solve_split(W, y0, blocks, slipping, F_start, iterations: int = 40):
     return x[:m], {i: float(x[m + lam_index[i]]) for i in order}, size / acc_scale
 
 
+def _splits(forced: frozenset, free: list[int]):
+    """The splits to try (the contacts at rest that slip): the forced ones with each subset of
+    the free ones, fewest slipping first (solve_modes' choice relies on that order)."""
+    for k in range(len(free) + 1):
+        for extra in itertools.combinations(free, k):
+            yield forced | frozenset(extra)
+
+
+def _candidate(W, y0, blocks, slipping, F_stick, force_tolerance, arm, acceleration_tolerance) -> tuple:
+    """One split solved and judged: (inconsistent, edge sticks, slipping contacts, violation,
+    slipping, F, lambdas, margins, residual); see solve_modes."""
+    F, lams, res = solve_split(W, y0, blocks, slipping, F_stick)
+    margins, violation, edge_sticks = [], 0.0, 0
+    for i, b in enumerate(blocks):
+        fn = float(F[b.start + NORMAL])
+        if i in slipping or b.sliding is not None:
+            margins.append(np.nan)
+            if i in slipping:
+                f = friction_of(b, F)
+                accel_against = -lams[i] * _norm(f)  # < 0: w_dot along d
+                violation = max(violation, accel_against / acceleration_tolerance - 1.0 if
+                                accel_against > acceleration_tolerance else 0.0)
+            continue
+        margin = b.static * fn - _norm(friction_of(b, F))
+        margins.append(margin)
+        if margin < -force_tolerance:
+            violation = max(violation, -margin / force_tolerance)
+        elif margin < arm and fn > arm:
+            edge_sticks += 1
+    if res > 1e-6:
+        violation = max(violation, res * 1e6)
+    return (violation > 0, edge_sticks, len(slipping), violation, slipping, F, lams, margins, res)
+
+
+def _choice(candidate) -> tuple:
+    """solve_modes' order of the candidates: consistent first (else the least violation), then
+    the fewest contacts sticking on their cone's edge, then the fewest slipping (a contact that
+    can stick sticks); min keeps the first of equals, i.e. the first split tried."""
+    inconsistent, edge_sticks, n_slipping, violation = candidate[:4]
+    return inconsistent, violation if inconsistent else 0.0, edge_sticks, n_slipping
+
+
 def solve_modes(W: np.ndarray, y0: np.ndarray, blocks: list[ContactBlock], *, force_tolerance: float,
                 arm: float, acceleration_tolerance: float = 1e-7) -> ModeSolution:
     """The modes of all contacts at one instant (see the module docstring).
@@ -236,28 +278,8 @@ def solve_modes(W: np.ndarray, y0: np.ndarray, blocks: list[ContactBlock], *, fo
             # (as many slipping contacts or more) can come first in the choice below, and the
             # inconsistent ones are most of a solve's cost (Newton's 40 iterations on no root)
             break
-        F, lams, res = solve_split(W, y0, blocks, slipping, F_stick)
-        margins, violation, edge_sticks = [], 0.0, 0
-        for i, b in enumerate(blocks):
-            fn = float(F[b.start + NORMAL])
-            if i in slipping or b.sliding is not None:
-                margins.append(np.nan)
-                if i in slipping:
-                    f = friction_of(b, F)
-                    accel_against = -lams[i] * _norm(f)  # < 0: w_dot along d
-                    violation = max(violation, accel_against / acceleration_tolerance - 1.0 if
-                                    accel_against > acceleration_tolerance else 0.0)
-                continue
-            margin = b.static * fn - _norm(friction_of(b, F))
-            margins.append(margin)
-            if margin < -force_tolerance:
-                violation = max(violation, -margin / force_tolerance)
-            elif margin < arm and fn > arm:
-                edge_sticks += 1
-        if res > 1e-6:
-            violation = max(violation, res * 1e6)
-        candidates.append((violation > 0, edge_sticks, len(slipping), violation, slipping, F, lams, margins, res))
-    best = min(candidates, key=lambda c: (c[0], c[3] if c[0] else 0.0, c[1], c[2]))
+        candidates.append(_candidate(W, y0, blocks, slipping, F_stick, force_tolerance, arm, acceleration_tolerance))
+    best = min(candidates, key=_choice)
     inconsistent, _, _, _, slipping, F, lams, margins, res = best
     modes, directions, rates = [], [], []
     for i, b in enumerate(blocks):
@@ -276,14 +298,6 @@ def solve_modes(W: np.ndarray, y0: np.ndarray, blocks: list[ContactBlock], *, fo
             directions.append(None)
             rates.append(np.nan)
     return ModeSolution(modes, directions, F, margins, rates, not inconsistent, res)
-
-
-def _splits(forced: frozenset, free: list[int]):
-    """The splits to try (the contacts at rest that slip): the forced ones with each subset of
-    the free ones, fewest slipping first (solve_modes' choice relies on that order)."""
-    for k in range(len(free) + 1):
-        for extra in itertools.combinations(free, k):
-            yield forced | frozenset(extra)
 
 
 REST_SPEED = 1e-9  # m/s: a slipping contact slower than this is at rest (its slip has just begun)

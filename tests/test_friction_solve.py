@@ -15,6 +15,7 @@ import pytest
 from scipy.optimize import brentq
 
 from co_sim.master import run_case
+from flier_model.dynamics import minimum_norm_solve
 from flier_model.friction import Friction
 from flier_model.friction_solve import ContactBlock, solve_modes
 from flier_model.models import paper_humanoid, rigid_box
@@ -91,6 +92,61 @@ def test_mu_s_above_mu_k_a_contact_outside_the_static_cone_slips_at_mu_k():
     F = solution.F
     assert np.linalg.norm(F[:2]) == pytest.approx(0.3 * F[2], rel=1e-10)
     assert np.linalg.norm(solution.directions[0] - scanned_directions(W, y0, 0.3)[0]) < 1e-9
+
+
+def random_contacts(rng):
+    """Two FULL contacts (rows x, y, n, rx, ry, rz: the torsion last) on a random symmetric
+    positive definite Delassus operator, their sticking reactions pressing with a random
+    tangential part (the first's at times on its static cone's edge, mu_s = 0.6), each contact at
+    rest, must-slip or already sliding (a random direction)."""
+    A = rng.normal(size=(12, 12)) * 0.4 + np.eye(12)
+    W = A @ A.T
+    F_target = np.concatenate([[rng.normal() * 60, rng.normal() * 60, rng.uniform(-50, 400)] +
+                               list(rng.normal(size=3) * 10) for _ in range(2)])
+    edge = rng.uniform() < 0.3
+    if edge:  # the first contact's sticking reaction on its static cone's edge, the second's well inside
+        f = rng.normal(size=3)
+        F_target[2], F_target[8] = abs(F_target[2]) + 50.0, 300.0
+        F_target[[0, 1, 5]] = f / np.linalg.norm(f) * 0.6 * F_target[2] * np.array([1.0, 1.0, 0.05])
+        F_target[[6, 7, 11]] *= 0.1
+    y0 = -W @ F_target
+    blocks = []
+    for start in (0, 6):
+        kind = "rest" if edge else rng.choice(["rest", "rest", "must", "sliding"])
+        d = rng.normal(size=3)
+        blocks.append(ContactBlock(start, 6, (0, 1, 5), 0.05, 0.6, float(rng.uniform(0.3, 0.6)),
+                                   sliding=d / np.linalg.norm(d) if kind == "sliding" else None,
+                                   must_slip=kind == "must"))
+    return W, y0, blocks
+
+
+def test_the_split_search_stopping_early_chooses_what_the_whole_search_chooses():
+    """solve_modes stops at the first consistent split with no contact on its cone's edge; every
+    split solved and the same choice applied (friction_solve._choice) gives the same solution,
+    on random two-contact systems that stick, slip, or have no consistent split."""
+    from flier_model import friction_solve as fs
+
+    rng = np.random.default_rng(11)
+    outcomes, edges = set(), 0
+    for _ in range(120):
+        W, y0, blocks = random_contacts(rng)
+        tol, arm = 1e-6, 1e-9
+        solution = solve_modes(W, y0, blocks, force_tolerance=tol, arm=arm)
+        F_stick = minimum_norm_solve(W, -y0)  # solve_modes' start
+        at_rest = [i for i, b in enumerate(blocks) if b.sliding is None]
+        forced = frozenset(i for i in at_rest if blocks[i].must_slip)
+        every = [fs._candidate(W, y0, blocks, s, F_stick, tol, arm, 1e-7)
+                 for s in fs._splits(forced, [i for i in at_rest if i not in forced])]
+        best = min(every, key=fs._choice)
+        assert solution.consistent == (not best[0])
+        assert solution.modes == ["slip" if i in best[4] or b.sliding is not None else "stick"
+                                  for i, b in enumerate(blocks)]
+        assert np.array_equal(solution.F, best[5]) and solution.residual == best[8]
+        outcomes.add((solution.consistent, tuple(solution.modes)))
+        edges += any(c[1] > 0 and not c[0] for c in every)  # a consistent split sticking on an edge
+    # the systems reach every kind of answer the early stop could get wrong
+    assert {(True, ("stick", "stick")), (True, ("slip", "stick")), (True, ("slip", "slip"))} <= outcomes
+    assert any(not consistent for consistent, _ in outcomes) and edges > 5
 
 
 # -- a box sliding across an incline ------------------------------------------------------------
