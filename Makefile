@@ -33,7 +33,7 @@ demo: $(STAMP)
 test: chromium lint
 	$(PY) -m pytest -q
 
-# The tests not marked `slow` (pyproject.toml's markers): 647 of the 741; the 741 took 15.6 min of
+# The tests not marked `slow` (pyproject.toml's markers): 648 of the 742; the 741 took 15.6 min of
 # pytest on this 2-core machine beside a 2-worker sweep, 2026-12-25 (740 took 7.7 min beside a
 # 1-worker sweep, 704 took 7.3 min on the machine otherwise idle, earlier that day); `.ci/run` on
 # a fresh clone beside a 1-worker sweep: 18.5 min with the install and the builds.
