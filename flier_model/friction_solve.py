@@ -20,10 +20,11 @@ contact that starts to slip opposes the acceleration it starts to slip with, wha
 contacts do, so its direction is solved together with the normal forces and the other contacts'
 modes, not assumed as -f/|f| of the sticking reaction. For a given split (which contacts at rest
 slip) the modes are a square nonlinear system in (F, lambda_), solved by Newton's method with a
-minimum-norm step (rank-robust: two soles may restrict the same freedom). Every split of the
-contacts at rest is tried (they are few: one per sole); the consistent one is kept that leaves
-no contact sticking on the edge of its cone (where no slip event can be armed) and, of those,
-has the fewest slipping contacts (a contact that can stick sticks).
+minimum-norm step (rank-robust: two soles may restrict the same freedom). The splits of the
+contacts at rest are tried fewest slipping first (they are few: one per sole); the consistent one
+is kept that leaves no contact sticking on the edge of its cone (where no slip event can be
+armed) and, of those, has the fewest slipping contacts (a contact that can stick sticks), so the
+search stops at the first consistent split with no contact on its cone's edge.
 """
 from __future__ import annotations
 
@@ -39,8 +40,9 @@ NORMAL = 2  # the normal row's index among a contact's sticking rows
 
 
 def _norm(v: np.ndarray) -> float:
-    """The 2-norm as np.linalg.norm computes it for a real vector, sqrt(v . v), without its
-    dispatch (a solve takes hundreds; the same bits)."""
+    """The 2-norm as np.linalg.norm computes it for a contiguous real vector, sqrt(v . v),
+    without its dispatch (a solve takes hundreds; the same bits; numpy copies a strided view
+    first, which can change the dot's rounding: pass contiguous arrays)."""
     return math.sqrt(v.dot(v))
 
 
@@ -239,8 +241,8 @@ def _candidate(W, y0, blocks, slipping, F_stick, force_tolerance, arm, accelerat
             violation = max(violation, -margin / force_tolerance)
         elif margin < arm and fn > arm:
             edge_sticks += 1
-    if res > 1e-6:
-        violation = max(violation, res * 1e6)
+    if not res <= 1e-6:  # a NaN residual (a non-finite system) is no solution either
+        violation = max(violation, res * 1e6) if math.isfinite(res) else math.inf
     return (violation > 0, edge_sticks, len(slipping), violation, slipping, F, lams, margins, res)
 
 

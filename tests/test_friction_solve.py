@@ -147,6 +147,16 @@ def test_the_split_search_stopping_early_chooses_what_the_whole_search_chooses()
     # the systems reach every kind of answer the early stop could get wrong
     assert {(True, ("stick", "stick")), (True, ("slip", "stick")), (True, ("slip", "slip"))} <= outcomes
     assert any(not consistent for consistent, _ in outcomes) and edges > 5
+    # a non-finite system is no consistent split to stop at (its NaN residual is inconsistent)
+    A = np.random.default_rng(5).normal(size=(12, 12)) * 0.4 + np.eye(12)
+    W = A @ A.T
+    y0 = -W @ np.array([10, 5, 300, 1, 2, 0.5, 3, -4, 200, 1, -1, 0.2])
+    y0[3] = np.nan
+    blocks = [ContactBlock(0, 6, (0, 1, 5), 0.05, 0.6, 0.5), ContactBlock(6, 6, (0, 1, 5), 0.05, 0.6, 0.5)]
+    try:
+        assert not solve_modes(W, y0, blocks, force_tolerance=1e-6, arm=1e-9).consistent
+    except np.linalg.LinAlgError:
+        pass  # the later splits' least squares refuse it, as the whole search always did
 
 
 # -- a box sliding across an incline ------------------------------------------------------------
