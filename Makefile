@@ -33,10 +33,9 @@ demo: $(STAMP)
 test: chromium lint
 	$(PY) -m pytest -q
 
-# The tests not marked `slow` (pyproject.toml's markers): 648 of the 742; the 741 took 15.6 min of
-# pytest on this 2-core machine beside a 2-worker sweep, 2026-12-25 (740 took 7.7 min beside a
-# 1-worker sweep, 704 took 7.3 min on the machine otherwise idle, earlier that day); `.ci/run` on
-# a fresh clone beside a 1-worker sweep: 18.5 min with the install and the builds.
+# The tests not marked `slow` (pyproject.toml's markers): 648 of the 742; `.ci/run` on a fresh
+# clone of this 2-core machine otherwise idle, 2026-12-25: 7.2 min with the install and the builds,
+# 6.6 min of it pytest (the 741 took 15.6 min of pytest beside a 2-worker sweep earlier that day).
 test-fast: chromium lint
 	$(PY) -m pytest -q -m "not slow"
 
