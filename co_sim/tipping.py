@@ -17,7 +17,8 @@ r(t) = rate (t - 2 tau + (t + 2 tau) exp(-t / tau)), smooth from rest (r, r', r'
 The static prediction (the statue's oracle): a stiff body on fixed soles tips when the
 gravito-inertial vertical through its mass centre reaches the support's edge, i.e. at the ratio
 (distance of the mass centre to that edge) / (its height), both in deck axes, read from the
-flier's `com.*` at the tip and the soles' corners at the start.
+flier's `com.*` at the first sole's tip (`predicted`) and at the XcoM's exit (`xcom_predicted`),
+the soles' corners at the start.
 """
 from __future__ import annotations
 
@@ -89,6 +90,7 @@ class RampResult:
     sole_time: float
     stopped: str
     wall: float = float("nan")   # s of wall time of the run
+    xcom_predicted: float = float("nan")   # the static prediction at the XcoM's exit (nan without one)
 
 
 def _corners(model, columns, row, platform) -> np.ndarray:
@@ -139,28 +141,36 @@ def ramp(case_dict: dict, model, direction: str, who: str, *, rate: float = RATE
             state["xcom"] = t - case_dict["step"]   # the controller's output lags one step
         if state["slip"] is None and any(out[f"flier.{s.name}.slip"] == 1 for s in model.soles):
             state["slip"] = t
-        # the statue's run ends at its first sole off FULL (it then rocks on an edge and falls: the slow
-        # part, and its XcoM is read only if it left before); the controlled one's at its XcoM's exit or
-        # its first slip (a `slide` MII; what follows, a sole sliding on its edge, is slow to simulate
-        # and says nothing of the two ratios before it)
-        done = state["sole"] is not None if who == "statue" else state["xcom"] is not None or state["slip"] is not None
+        # the statue's run ends once its first sole is off FULL and its XcoM out (fore and aft the XcoM
+        # leaves first; sideways the unloaded sole rolls onto its inner edge at about half the ratio
+        # the XcoM leaves at); the controlled one's at its XcoM's exit or its first slip (a `slide` MII;
+        # what follows, a sole sliding on its edge, is slow to simulate and says nothing of the two
+        # ratios before it)
+        if who == "statue":
+            done = state["sole"] is not None and state["xcom"] is not None
+        else:
+            done = state["xcom"] is not None or state["slip"] is not None
         return done or out["flier.fallen"] == 1
 
     stop_time = _time_of(max_ratio, rate)
     result = run_case(case_dict, stop_time=stop_time, before_step=drive, stop_when=stop, progress=progress)
     cols, rows = result.columns, result.rows
     corners = _corners(model, cols, rows[0], deck_signals(direction, 0.0, rate))
-    predicted, ratio_of = math.nan, lambda t: ratio(t, rate)[0]
-    if state["sole"] is not None:
-        k = min(range(len(rows)), key=lambda i: abs(rows[i][0] - state["sole"]))
+
+    def prediction_at(t):   # the static prediction from the mass centre at time t (nan: no such time)
+        if t is None:
+            return math.nan
+        k = min(range(len(rows)), key=lambda i: abs(rows[i][0] - t))
         com = np.array([rows[k][cols.index(f"flier.com.{a}")] for a in "xyz"])
         vcom = np.array([rows[k][cols.index(f"flier.com.v{a}")] for a in "xyz"])
         r, _, _ = balance.deck_relative(com, vcom, deck_signals(direction, rows[k][0], rate))
-        predicted = static_prediction(direction, corners, r)
+        return static_prediction(direction, corners, r)
+
     def at(key):
-        return ratio_of(state[key]) if state[key] is not None else math.nan
-    return RampResult(direction, who, at("sole"), at("xcom"), at("slip"), predicted,
-                      state["sole"] if state["sole"] is not None else math.nan, result.message)
+        return ratio(state[key], rate)[0] if state[key] is not None else math.nan
+    return RampResult(direction, who, at("sole"), at("xcom"), at("slip"), prediction_at(state["sole"]),
+                      state["sole"] if state["sole"] is not None else math.nan, result.message,
+                      xcom_predicted=prediction_at(state["xcom"]))
 
 
 def _time_of(target: float, rate: float) -> float:
@@ -211,7 +221,7 @@ def run_tipping(person: dict, directions=tuple(DIRECTIONS), *, rate: float = RAT
 
 
 COLUMNS = ("direction", "who", "sole_leaves_full_ratio", "xcom_leaves_support_ratio", "slip_ratio", "static_prediction",
-           "graham_l_over_h", "sole_time_s", "stopped", "wall_s")
+           "static_prediction_at_xcom", "graham_l_over_h", "sole_time_s", "stopped", "wall_s")
 
 
 def write_tipping(results: list[RampResult], out_dir) -> Path:
@@ -223,15 +233,15 @@ def write_tipping(results: list[RampResult], out_dir) -> Path:
         w.writerow(COLUMNS)
         for r in results:
             w.writerow([r.direction, r.who, f"{r.sole_ratio:.4f}", f"{r.xcom_ratio:.4f}", f"{r.slip_ratio:.4f}",
-                        f"{r.predicted:.4f}",
+                        f"{r.predicted:.4f}", f"{r.xcom_predicted:.4f}",
                         GRAHAM[r.direction], f"{r.sole_time:.3f}", r.stopped, f"{r.wall:.0f}"])
     return path
 
 
 def table_lines(results: list[RampResult]) -> list[str]:
     lines = [f"{'direction':10s} {'who':10s} {'sole off FULL':>13s} {'XcoM out':>9s} {'slip':>7s} {'static':>7s} "
-             f"{'Graham':>7s} {'wall s':>7s}"]
+             f"{'at XcoM':>7s} {'Graham':>7s} {'wall s':>7s}"]
     for r in results:
         lines.append(f"{r.direction:10s} {r.who:10s} {r.sole_ratio:13.4f} {r.xcom_ratio:9.4f} {r.slip_ratio:7.4f} "
-                     f"{r.predicted:7.4f} {GRAHAM[r.direction]:7.2f} {r.wall:7.0f}")
+                     f"{r.predicted:7.4f} {r.xcom_predicted:7.4f} {GRAHAM[r.direction]:7.2f} {r.wall:7.0f}")
     return lines

@@ -253,6 +253,20 @@ def test_the_statue_tips_on_a_slow_ramp_where_its_mass_centre_is_over_the_sole_e
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("direction", ["port", "roll"])
+def test_the_statue_sideways_loses_its_xcom_where_its_mass_centre_is_over_the_outer_sole_edge(fmus, direction):
+    """Sideways the statue's unloaded sole rolls onto its inner edge at about half the ratio
+    the whole body tips at, an onset the polygon's statics do not predict; the body's own tip,
+    its XcoM leaving the support, is at the statics' ratio from the mass centre measured then
+    (over the downhill sole's outer edge) to 5 %."""
+    from co_sim.tipping import run_tipping
+    (result,) = run_tipping(MAN, [direction], who=("statue",))
+    assert result.xcom_ratio == pytest.approx(result.xcom_predicted, rel=0.05), result
+    assert result.sole_ratio < 0.6 * result.xcom_ratio, result  # the inner-edge onset comes first
+    assert 0.08 < result.xcom_ratio < 0.2
+
+
+@pytest.mark.slow
 def test_the_controlled_man_tips_sideways_within_a_quarter_of_grahams_coefficient(fmus):
     """Issue 20's target for item 3, sideways: the controlled 1.80 m, 80 kg man (Posture.fmu in
     the loop, the stance at sea, the references held to first order over each step, the legs'
