@@ -34,8 +34,8 @@ test: chromium lint
 	$(PY) -m pytest -q
 
 # The tests not marked `slow` (pyproject.toml's markers): 648 of the 744; `.ci/run` on a fresh
-# clone of this 2-core machine otherwise idle, 2026-12-25, with 742: 7.2 min with the install and
-# the builds, 6.6 min of it pytest (the 741 took 15.6 min of pytest beside a 2-worker sweep earlier that day).
+# clone of this 2-core machine otherwise idle, 2026-12-25: 9.1 min with the install and the
+# builds, 8.6 min of it pytest (the 741 took 15.6 min of pytest beside a 2-worker sweep earlier that day).
 test-fast: chromium lint
 	$(PY) -m pytest -q -m "not slow"
 
