@@ -93,14 +93,19 @@ def mean_distance_in_rectangle(length: float, width: float) -> float:
 
 def torsion_row(contact: SoleContact, rows: ConstraintRows) -> int | None:
     """Index of the row that restricts the rotation about the sole's normal (None: a corner)."""
-    return len(rows.A) - 1 if contact.character in (Character.FULL, Character.EDGE) else None
+    return _torsion_index(contact, len(rows.A))
+
+
+def _torsion_index(contact: SoleContact, n_rows: int) -> int | None:
+    """The last of a FULL or EDGE contact's n_rows full rows is its rotation about the normal."""
+    return n_rows - 1 if contact.character in (Character.FULL, Character.EDGE) else None
 
 
 def tangential(contact: SoleContact, values: np.ndarray, rho: float) -> np.ndarray:
     """The generalised tangential vector (x, y, rho * normal rotation) of values on the contact's
     full rows (a slip velocity from s_dot) or (x, y, torque / rho) of a reaction on them: pass
     `rho` or 1/rho. The rotation about the normal is the last full row (torsion_row)."""
-    k = len(values) - 1 if contact.character in (Character.FULL, Character.EDGE) else None
+    k = _torsion_index(contact, len(values))
     if k is None or rho == 0:
         return np.array([values[0], values[1]])
     return np.array([values[0], values[1], rho * values[k]])
